@@ -1,0 +1,1 @@
+"""bearing_as_agent: the per-drone controller (ROS-free core + the rclpy node that wraps it)."""

@@ -1,0 +1,30 @@
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros`.
+
+Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
+one JSON line. Targets are reported, never asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUITES = {
+    "experiment": ("bearing_as_sim.bench_experiment", "full default experiment vs one run at a time"),
+    "distributed": ("bearing_as_sim.bench_distributed", "in-process distributed run vs centralized run"),
+    "ros": ("bearing_as_sim.bench_ros", "ROS 2 lockstep/realtime throughput, CPU, max N at 50 Hz"),
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bearing_as_sim.bench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("suite", choices=sorted(SUITES),
+                        help="; ".join(f"{k}: {v[1]}" for k, v in SUITES.items()))
+    args, rest = parser.parse_known_args(argv)
+    module = importlib.import_module(SUITES[args.suite][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
