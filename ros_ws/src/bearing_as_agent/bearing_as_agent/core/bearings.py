@@ -1,0 +1,72 @@
+"""Bearings (2), projectors and the bearing Laplacian L_beta (Section II-C).
+
+Edge k = (i, j), i < j, has bearing beta_k = (p_j - p_i) / d_k. The signed incidence matrix used throughout
+the core is E[i, k] = -1, E[j, k] = +1, so that E^T p stacks p_j - p_i and L = E diag(w) E^T.
+All functions accept arbitrary leading batch axes (runs).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def incidence(n: int, edges: np.ndarray) -> np.ndarray:
+    """Signed incidence matrix (n, M): E[i, k] = -1, E[j, k] = +1 for edge k = (i, j)."""
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    E = np.zeros((n, len(edges)))
+    k = np.arange(len(edges))
+    E[edges[:, 0], k] = -1.0
+    E[edges[:, 1], k] = 1.0
+    return E
+
+
+def edge_vectors(p: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """p_j - p_i per edge: (..., M, 3) from positions (..., N, 3)."""
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    return p[..., edges[:, 1], :] - p[..., edges[:, 0], :]
+
+
+def bearings(p: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(beta (..., M, 3), d (..., M)): unit bearing beta_k = (p_j - p_i)/d_k and distance d_k, eq. (2)."""
+    rel = edge_vectors(p, edges)
+    d = np.sqrt(np.einsum("...x,...x->...", rel, rel))
+    return rel / d[..., None], d
+
+
+def projectors(beta: np.ndarray) -> np.ndarray:
+    """Orthogonal projectors Pi = I3 - beta beta^T, (..., 3, 3) per bearing (..., 3)."""
+    return np.eye(3) - beta[..., :, None] * beta[..., None, :]
+
+
+def laplacian_from_blocks(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
+    """Dense matrix-weighted Laplacian (..., 3n, 3n) from per-edge blocks W (..., M, 3, 3):
+    [L]_ij = [L]_ji = -W_k for edge k = (i, j), [L]_ii = sum of W_k over the edges at i.
+
+    Vectorized by fancy assignment of whole 3x3 blocks (no Python loop over edges); each pair (i, j) appears
+    at most once in `edges`, so plain assignment is exact for the off-diagonal blocks.
+    """
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    W = np.asarray(W, dtype=float)
+    batch = W.shape[:-3]
+    L4 = np.zeros(batch + (n, n, 3, 3))
+    i, j = edges[:, 0], edges[:, 1]
+    L4[..., i, j, :, :] = -W
+    L4[..., j, i, :, :] = -np.swapaxes(W, -1, -2)
+    absE = np.abs(incidence(n, edges))
+    diag = np.matmul(absE, W.reshape(batch + (len(edges), 9))).reshape(batch + (n, 3, 3))
+    idx = np.arange(n)
+    L4[..., idx, idx, :, :] = diag
+    return np.swapaxes(L4, -3, -2).reshape(batch + (3 * n, 3 * n))
+
+
+def bearing_laplacian(p: np.ndarray, edges: np.ndarray, n: int | None = None) -> np.ndarray:
+    """L_beta(p) = E3 diag(Pi_k) E3^T, dense (..., 3N, 3N)."""
+    n = p.shape[-2] if n is None else n
+    beta, _ = bearings(p, edges)
+    return laplacian_from_blocks(projectors(beta), edges, n)
+
+
+def neighbor_bearings(p_i: np.ndarray, p_nbrs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-drone form: bearings beta_ij (..., K, 3) and distances (..., K) from p_i (..., 3) to p_j (..., K, 3)."""
+    rel = p_nbrs - p_i[..., None, :]
+    d = np.linalg.norm(rel, axis=-1)
+    return rel / d[..., None], d
