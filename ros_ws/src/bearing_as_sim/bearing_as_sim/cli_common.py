@@ -1,0 +1,339 @@
+"""Command-line parsing shared by `python -m bearing_as_sim.experiment` and the ROS bringup.
+
+One flag per `Params` field (name with `_` -> `-`), the graph choice (`--graphs` / `--graph` / `--edges`),
+an optional desired formation and initial positions, and `--params FILE.yaml` that may give any flag's
+value (flags on the command line override the file). The YAML is either a flat mapping or a ROS 2
+parameter file (`/**: {ros__parameters: {...}}`, or any node name instead of `/**`).
+
+Every bad input raises `CliError` (or `ParamError` / `GraphError`, all `ValueError`s) with a one-line
+message; `run_cli` prints it as `error: ...` and returns exit code 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from dataclasses import fields
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from bearing_as_agent.core.params import ParamError, Params
+
+GRAPH_NAMES = ("line", "cycle", "complete", "rbr", "custom")
+DEFAULT_GRAPHS = "line,cycle,rbr"
+
+
+class CliError(ValueError):
+    """A bad command line or configuration file; the message is one line naming the problem."""
+
+
+# Help text for each Params field (defaults are appended from Params() so they never go stale).
+PARAM_HELP = {
+    "n": "number of drones N",
+    "duration": "simulated horizon T [s]; 'final' values are taken at t = T",
+    "dt": "explicit Euler step [s] (also the control period)",
+    "seed": "base seed s: run r starts from seed s + r, the same for every graph and method",
+    "formation_radius": "radius of the default desired formation (a circle in the plane z = 0) [m]",
+    "box": "initial positions are uniform in the cube [0, box]^3 [m]",
+    "min_init_dist": "minimum distance between initial positions [m]",
+    "sigma_hat": "std of the initial estimate error per axis, p_hat(0) = p(0) + N(0, sigma_hat^2 I) [m]",
+    "k_e": "observer gain k_e, eq. (8)",
+    "rho": "forgetting factor rho of the Observability Gramian, eq. (9)",
+    "g0": "weight of the initial Gramian G(0) = L (x) g0*I3, eq. (9)",
+    "k": "active-sensing gain k, eqs. (23), (28)",
+    "eta": "regularisation eta of the QP Hessian H_i = c c^T + eta (I - c c^T), eq. (23)",
+    "gamma": "CLF class-K gain gamma, alpha(x) = gamma x, eq. (23)",
+    "d_min": "floor of the estimated inter-drone distance in the gradient (19) [m]",
+    "tie_tol": "relative eigen-gap below which lambda4 counts as tied (gradient averaged over the cluster)",
+    "grad_eps": "|g_i| below grad_eps * scale(v4) gives c_i = 0",
+    "d_safe": "CBF safety distance D_s [m]",
+    "gamma_c": "CBF gain gamma_c (gamma_c * dt <= 1 keeps an Euler step safe)",
+    "r_prox": "proximity-sensing radius: a drone senses every drone closer than this [m]",
+    "cbf": "enable the pairwise CBF safety filter",
+    "u_max": "speed limit (saturation) [m/s]; 0 = none",
+    "bearing_noise": "angular std of Gaussian bearing noise [rad]; 0 = none",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are CliErrors: `run_cli` prints them on one line with exit code 2
+    (plain argparse prints the usage and the error on two lines)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        raise CliError(f"{message} (see {self.prog} --help)")
+
+
+def make_parser(prog: str, description: str, multi_graph: bool = True,
+                default_graphs: str = DEFAULT_GRAPHS) -> argparse.ArgumentParser:
+    """A parser with the shared flags; callers add their own (e.g. --runs, --out) before `parse`."""
+    parser = _Parser(prog=prog, description=description,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_common_arguments(parser, multi_graph=multi_graph, default_graphs=default_graphs)
+    return parser
+
+
+def add_common_arguments(parser: argparse.ArgumentParser, multi_graph: bool = True,
+                         default_graphs: str = DEFAULT_GRAPHS) -> None:
+    """Add --params, the graph flags, --formation/--initial and one flag per Params field.
+
+    Every default is None so that `parse` can tell a flag given on the command line (which overrides the
+    YAML file) from one left out; the effective defaults are shown in the help text."""
+    parser.set_defaults(_multi_graph=multi_graph, _default_graphs=default_graphs)
+    g = parser.add_argument_group("configuration")
+    g.add_argument("--params", metavar="FILE.yaml", default=None,
+                   help="YAML file giving any flag's value (flat mapping or ROS 2 '/**: ros__parameters:' "
+                        "file); flags on the command line override it")
+    g = parser.add_argument_group("graph and formation")
+    if multi_graph:
+        g.add_argument("--graphs", "--graph", dest="graphs", default=None, metavar="G1,G2,...",
+                       help=f"comma-separated graphs among {', '.join(GRAPH_NAMES)} "
+                            f"(default: {default_graphs}; 'custom' = the --edges graph)")
+    else:
+        g.add_argument("--graph", "--graphs", dest="graphs", default=None, metavar="NAME",
+                       help=f"graph: one of {', '.join(GRAPH_NAMES)} (default: {default_graphs}; "
+                            f"'custom' = the --edges graph)")
+    g.add_argument("--edges", default=None, metavar="0-1,1-2,...",
+                   help="user graph as an edge list of drone ids in 0..n-1 (selects graph 'custom')")
+    g.add_argument("--formation", default=None, metavar="X,Y,Z;X,Y,Z;...|FILE",
+                   help="desired positions p^d, one 'x,y,z' per drone separated by ';' (or a file with one "
+                        "row per drone); default: n points on a circle of radius --formation-radius")
+    g.add_argument("--initial", default=None, metavar="X,Y,Z;X,Y,Z;...|FILE",
+                   help="initial positions p(0) for every run (default: random from the seed)")
+    g = parser.add_argument_group("parameters (paper symbols; see docs/readme)")
+    defaults = Params()
+    for f in fields(Params):
+        flag = "--" + f.name.replace("_", "-")
+        text = PARAM_HELP.get(f.name, f"parameter {f.name} (see core/params.py)")
+        default = getattr(defaults, f.name)
+        if isinstance(default, bool):
+            g.add_argument(flag, dest=f.name, default=None, action=argparse.BooleanOptionalAction,
+                           help=f"{text} (default: {default})")
+        else:
+            typ = int if isinstance(default, int) else float
+            g.add_argument(flag, dest=f.name, default=None, type=typ, metavar=typ.__name__.upper(),
+                           help=f"{text} (default: {default})")
+
+
+def param_names() -> list[str]:
+    return [f.name for f in fields(Params)]
+
+
+# --------------------------------------------------------------------------------------- config file
+def load_config_file(path: str) -> dict:
+    """Read a flat or ROS-format YAML mapping; keys normalised to underscores. One-line errors."""
+    import yaml
+
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        raise CliError(f"cannot read config file {path!r}: {reason}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise CliError(f"config file {path!r} is not valid YAML{where}: {problem}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise CliError(f"config file {path!r} must be a mapping of parameter names to values")
+    # ROS 2 parameter file: {node_name_or_/**: {ros__parameters: {...}}}; merge the sections in order.
+    if data and all(isinstance(v, dict) and "ros__parameters" in v for v in data.values()):
+        merged: dict = {}
+        for section in data.values():
+            inner = section["ros__parameters"]
+            if inner is None:
+                continue
+            if not isinstance(inner, dict):
+                raise CliError(f"config file {path!r}: ros__parameters must be a mapping")
+            merged.update(inner)
+        data = merged
+    elif any(isinstance(v, dict) and "ros__parameters" in v for v in data.values()):
+        raise CliError(f"config file {path!r} mixes ROS '...: ros__parameters:' sections with flat keys")
+    out = {}
+    for key, value in data.items():
+        if not isinstance(key, str):
+            raise CliError(f"config file {path!r}: key {key!r} is not a string")
+        out[key.replace("-", "_")] = value
+    return out
+
+
+def _file_value_to_arg(key: str, value: Any, action: argparse.Action, path: str) -> Any:
+    """Convert a YAML value to what argparse would have produced for that flag."""
+    if isinstance(value, (list, tuple)) and key in ("graphs", "edges", "formation", "initial"):
+        if key == "graphs":
+            return ",".join(str(v) for v in value)
+        if key == "edges":
+            return ",".join(f"{e[0]}-{e[1]}" if isinstance(e, (list, tuple)) else str(e) for e in value)
+        return value  # formation / initial: a list of rows, parsed by parse_points
+    if isinstance(action, argparse.BooleanOptionalAction) or isinstance(action.const, bool):
+        return value
+    if action.type is not None and value is not None:
+        if isinstance(value, (dict, list)):
+            raise CliError(f"config file {path!r}: {key} must be a single value, got {value!r}")
+        try:
+            if action.type is int and isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            return action.type(value)
+        except (TypeError, ValueError):
+            raise CliError(f"config file {path!r}: {key} must be of type {action.type.__name__}, "
+                           f"got {value!r}") from None
+    return value if not isinstance(value, (int, float)) or isinstance(value, bool) else str(value)
+
+
+# ----------------------------------------------------------------------------------------- parsing
+def parse_points(text: Any, n: int, what: str) -> np.ndarray:
+    """Parse 'x,y,z;x,y,z;...', a file with one row per drone, or a YAML list of rows -> (n, 3)."""
+    if isinstance(text, (list, tuple)):
+        rows = text
+    else:
+        text = str(text).strip()
+        if os.path.isfile(text):
+            try:
+                with open(text, "r", encoding="utf-8") as fh:
+                    body = fh.read()
+            except (OSError, UnicodeDecodeError) as exc:
+                raise CliError(f"cannot read {what} file {text!r}: {exc}") from None
+            body = "\n".join(line.split("#", 1)[0] for line in body.splitlines())
+            rows = [r for r in body.replace(";", "\n").splitlines() if r.strip()]
+        else:
+            rows = [r for r in text.split(";") if r.strip()]
+    pts = []
+    for idx, row in enumerate(rows):
+        try:
+            vals = row if isinstance(row, (list, tuple)) else row.replace(",", " ").split()
+            vals = [float(v) for v in vals]
+        except (TypeError, ValueError):
+            raise CliError(f"{what}: point {idx} ({row!r}) is not three numbers") from None
+        if len(vals) != 3:
+            raise CliError(f"{what}: point {idx} ({row!r}) has {len(vals)} coordinates, expected 3")
+        pts.append(vals)
+    arr = np.asarray(pts, dtype=float).reshape(-1, 3)
+    if arr.shape[0] != n:
+        raise CliError(f"{what} has {arr.shape[0]} points but n = {n}")
+    if not np.all(np.isfinite(arr)):
+        raise CliError(f"{what} contains a non-finite coordinate")
+    return arr
+
+
+def check_separated(points: np.ndarray, min_dist: float, what: str) -> None:
+    """Raise if two points are closer than min_dist (coincident drones make bearings undefined)."""
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    iu = np.triu_indices(len(points), 1)
+    if len(iu[0]) == 0:
+        return
+    k = int(np.argmin(d[iu]))
+    if d[iu][k] < min_dist:
+        i, j = int(iu[0][k]), int(iu[1][k])
+        raise CliError(f"{what}: drones {i} and {j} coincide or are closer than {min_dist:g} m "
+                       f"(distance {d[i, j]:.3g} m)")
+
+
+def _graph_names(spec: str) -> list[str]:
+    names = [s.strip() for s in str(spec).split(",")]
+    if any(not s for s in names):
+        raise CliError(f"--graphs {spec!r}: empty graph name")
+    bad = [s for s in names if s not in GRAPH_NAMES]
+    if bad:
+        raise CliError(f"unknown graph {bad[0]!r}; choose among {', '.join(GRAPH_NAMES)}")
+    if len(set(names)) != len(names):
+        raise CliError(f"--graphs {spec!r} names a graph twice")
+    return names
+
+
+def build_graphs(names: Sequence[str], n: int, edges: str | None):
+    """Make the graphs (core.graphs.make_graph); 'custom' needs --edges."""
+    from bearing_as_agent.core.graphs import make_graph, parse_edges
+
+    graphs = []
+    for name in names:
+        if name == "custom":
+            if edges is None:
+                raise CliError("graph 'custom' needs --edges")
+            graphs.append(make_graph("custom", n, parse_edges(edges, n)))
+        else:
+            graphs.append(make_graph(name, n))
+    return graphs
+
+
+def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
+    """argv -> (Params, graphs, extras).
+
+    extras holds every non-parameter flag by dest name (the caller's own flags such as runs/out) plus
+    'formation' and 'initial' ((n, 3) arrays or None), 'graph_names' and 'config_file'.
+    Raises CliError / ParamError / GraphError with a one-line message on any bad input."""
+    args = parser.parse_args(argv)
+    values = vars(args)
+    actions = {a.dest: a for a in parser._actions if a.dest not in ("help",)}
+    config_path = values.get("params")
+    if config_path is not None:
+        file_values = load_config_file(config_path)
+        unknown = sorted(k for k in file_values if k not in actions or k.startswith("_") or k == "params")
+        if unknown:
+            raise CliError(f"config file {config_path!r}: unknown key(s): {', '.join(unknown)}")
+        for key, value in file_values.items():
+            if values.get(key) is None:  # the command line wins
+                values[key] = _file_value_to_arg(key, value, actions[key], config_path)
+
+    pnames = param_names()
+    given = {k: values[k] for k in pnames if values.get(k) is not None}
+    params = Params.from_mapping(given)  # validates: positive gains/step/horizon, stable step, ...
+
+    multi = values.get("_multi_graph", True)
+    spec = values.get("graphs")
+    edges = values.get("edges")
+    if edges is not None and not isinstance(edges, str):
+        raise CliError(f"--edges must be a string like '0-1,1-2', got {edges!r}")
+    if spec is None:
+        names = ["custom"] if edges is not None else _graph_names(values.get("_default_graphs"))
+    else:
+        names = _graph_names(spec)
+        if edges is not None and "custom" not in names:
+            raise CliError("--edges given but the graph list does not include 'custom'")
+    if not multi and len(names) != 1:
+        raise CliError(f"--graph takes one graph, got {spec!r}")
+    graphs = build_graphs(names, params.n, edges)
+
+    formation = None
+    if values.get("formation") is not None:
+        formation = parse_points(values["formation"], params.n, "--formation")
+        check_separated(formation, 1e-9, "--formation")
+    initial = None
+    if values.get("initial") is not None:
+        initial = parse_points(values["initial"], params.n, "--initial")
+        check_separated(initial, max(params.d_safe, 1e-9), "--initial")
+
+    extras = {k: v for k, v in values.items() if k not in pnames and not k.startswith("_")
+              and k not in ("params", "graphs", "edges", "formation", "initial")}
+    extras.update(formation=formation, initial=initial, graph_names=names, config_file=config_path,
+                  edges=edges)
+    return params, graphs, extras
+
+
+def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None = None) -> int:
+    """Run `main`, turning the one-line errors of bad input into `error: ...` on stderr and exit code 2."""
+    from bearing_as_agent.core.params import ParamError as _PE
+
+    error_types: tuple = (CliError, _PE)
+    try:
+        from bearing_as_agent.core.graphs import GraphError
+        error_types += (GraphError,)
+    except ImportError:  # pragma: no cover - core not installed
+        pass
+    try:
+        return int(main(argv) or 0)
+    except error_types as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+__all__ = ["CliError", "ParamError", "make_parser", "add_common_arguments", "parse", "run_cli",
+           "load_config_file", "parse_points", "check_separated", "build_graphs", "GRAPH_NAMES"]

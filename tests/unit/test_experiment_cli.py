@@ -1,0 +1,201 @@
+"""The experiment CLI end to end on a tiny case, the output layout, atomic outputs, batched = one at a time."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bearing_as_agent.core.params import Params
+from bearing_as_agent.core.scenario import initial_conditions
+from bearing_as_sim import cli_common, experiment
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+PYTHONPATH = os.pathsep.join([os.path.join(ROOT, "ros_ws", "src", "bearing_as_agent"),
+                              os.path.join(ROOT, "ros_ws", "src", "bearing_as_sim"),
+                              os.environ.get("PYTHONPATH", "")])
+TINY = ["--runs", "2", "--duration", "2", "--seed", "3", "--no-progress"]
+M_KEYS = {"runs", "lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed"}
+
+
+def run_cli(*argv):
+    return subprocess.run([sys.executable, "-m", "bearing_as_sim.experiment", *argv], capture_output=True,
+                          text=True, timeout=300, env=dict(os.environ, PYTHONPATH=PYTHONPATH))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("exp") / "out"
+    proc = run_cli(*TINY, "--graphs", "line,cycle,rbr", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_summary_json_layout(tiny_run):
+    out, proc = tiny_run
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == {"schema", "provenance", "config", "results"}
+    assert summary["schema"] == 1
+    prov = summary["provenance"]
+    assert "git_commit" in prov and prov["package_versions"]["numpy"] == np.__version__
+    assert set(summary["config"]["params"]) == set(Params().to_dict())
+    assert summary["config"]["params"]["duration"] == 2.0
+    assert summary["config"]["seeds"] == [3, 4]
+    assert set(summary["results"]) == {"line", "cycle", "rbr"}
+    for graph, by_method in summary["results"].items():
+        assert set(by_method) == {"as", "clf"}
+        for m in by_method.values():
+            assert M_KEYS <= set(m)
+            assert m["runs"] == 2
+            for key in M_KEYS - {"runs"}:
+                assert set(m[key]) == {"mean", "std"}
+                assert np.isfinite(m[key]["mean"]) and m[key]["std"] >= 0
+    assert "line" in proc.stdout and "CLF-only" in proc.stdout  # the printed table
+
+
+def test_summary_matches_the_timeseries(tiny_run):
+    out, _ = tiny_run
+    summary = json.loads((out / "summary.json").read_text())
+    ts = np.load(out / "timeseries.npz")
+    assert ts["seeds"].tolist() == [3, 4]
+    for graph in ("line", "cycle", "rbr"):
+        for method in ("as", "clf"):
+            m = summary["results"][graph][method]
+            for key in ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed"):
+                x = ts[f"{graph}/{method}/{key}"]
+                assert x.shape == (2,)
+                assert m[key]["mean"] == pytest.approx(np.mean(x), rel=1e-12)
+                assert m[key]["std"] == pytest.approx(np.std(x, ddof=1), rel=1e-12, abs=1e-15)
+            t = ts[f"{graph}/{method}/t"]
+            assert t[0] == 0.0 and t[-1] == pytest.approx(2.0)
+            lam = ts[f"{graph}/{method}/lambda4"]
+            assert lam.shape == (2, t.size)
+            np.testing.assert_allclose(lam[:, -1], ts[f"{graph}/{method}/lambda4_final"], rtol=1e-12)
+            assert np.all(ts[f"{graph}/{method}/peak_speed"] >= ts[f"{graph}/{method}/max_speed"].max(axis=1)
+                          - 1e-12)
+
+
+def test_same_seeds_for_every_graph_and_method(tiny_run):
+    """Run r starts from seed s + r: the estimation error at t = 0 is the same for every graph and method
+    and equals the metric of core.scenario's initial conditions (computed here independently)."""
+    out, _ = tiny_run
+    ts = np.load(out / "timeseries.npz")
+    params = Params(duration=2.0)
+    expected = []
+    for seed in (3, 4):
+        p0, ph0 = initial_conditions(seed, params)
+        e = ph0 - p0
+        expected.append(np.mean(np.linalg.norm(e - e.mean(axis=0), axis=1)))
+    for graph in ("line", "cycle", "rbr"):
+        for method in ("as", "clf"):
+            np.testing.assert_allclose(ts[f"{graph}/{method}/estimation_error"][:, 0], expected, rtol=1e-9)
+
+
+def test_figures_written_small(tiny_run):
+    out, _ = tiny_run
+    for graph in ("line", "cycle", "rbr"):
+        data = (out / f"{graph}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(data) < 300_000
+    assert not [n for n in os.listdir(out) if n.startswith(".partial")]
+
+
+def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path):
+    """Run 1 of the 2-run batch (seed 4) equals a 1-run experiment with seed 4."""
+    out, _ = tiny_run
+    proc = run_cli("--runs", "1", "--duration", "2", "--seed", "4", "--no-progress", "--no-figures",
+                   "--graphs", "line,rbr", "--out", str(tmp_path / "one"))
+    assert proc.returncode == 0, proc.stderr
+    batch = np.load(out / "timeseries.npz")
+    one = np.load(tmp_path / "one" / "timeseries.npz")
+    for graph in ("line", "rbr"):
+        for method in ("as", "clf"):
+            for key in ("lambda4", "estimation_error", "formation_error", "max_speed", "peak_speed",
+                        "p_final", "p_hat_final"):
+                np.testing.assert_allclose(one[f"{graph}/{method}/{key}"][0], batch[f"{graph}/{method}/{key}"][1],
+                                           rtol=1e-9, atol=1e-12, err_msg=f"{graph}/{method}/{key}")
+
+
+def test_dt_study_tiny(tmp_path):
+    out = tmp_path / "dt"
+    proc = run_cli("--runs", "2", "--duration", "1", "--no-progress", "--graphs", "cycle",
+                   "--dt-study", "0.02,0.01", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    study = json.loads((out / "dt_study.json").read_text())
+    assert study["schema"] == 1 and study["dt"] == [0.02, 0.01]
+    for method in ("as", "clf"):
+        entries = study["results"]["cycle"][method]
+        assert len(entries) == 2 and all(M_KEYS <= set(m) for m in entries)
+    assert (out / "dt_study.png").read_bytes()[:4] == b"\x89PNG"
+    assert "0.02" in proc.stdout and "0.01" in proc.stdout
+
+
+def _fake_result(graph, params, seeds, method, record_every=1, **_):
+    steps = params.steps
+    t = np.arange(0, steps + 1, record_every) * params.dt
+    r = len(seeds)
+    series = {k: np.ones((r, t.size)) for k in ("lambda4", "lambda5", "estimation_error", "formation_error",
+                                                "max_speed")}
+    finals = {k: np.ones(r) for k in ("lambda4_final", "estimation_error_final", "formation_error_final",
+                                      "peak_speed")}
+    return dict(series, **finals, t=t)
+
+
+def test_failed_run_leaves_no_output(tmp_path, capsys):
+    """A simulator failure on the second graph: nothing is written (no summary, no partial folder)."""
+    calls = []
+
+    def failing(graph, params, seeds, method, **kw):
+        calls.append(graph.name)
+        if graph.name == "cycle":
+            raise RuntimeError("simulated failure")
+        return _fake_result(graph, params, seeds, method, **kw)
+
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError):
+        experiment.main(["--runs", "2", "--duration", "0.5", "--out", str(out), "--no-progress"], simulate=failing)
+    assert "cycle" in calls
+    assert not out.exists() or os.listdir(out) == []
+
+
+def test_failed_figure_leaves_previous_results_untouched(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    argv = ["--runs", "2", "--duration", "0.5", "--out", str(out), "--no-progress", "--graphs", "line"]
+    assert experiment.main(argv, simulate=_fake_result) == 0
+    before = {n: (out / n).read_bytes() for n in os.listdir(out)}
+    from bearing_as_sim import figures
+
+    def broken(*a, **k):
+        raise RuntimeError("figure failed")
+
+    monkeypatch.setattr(figures, "experiment_figure", broken)
+    with pytest.raises(RuntimeError):
+        experiment.main(argv + ["--seed", "9"], simulate=_fake_result)
+    assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
+
+
+def test_std_is_the_sample_std():
+    s = experiment.stat([1.0, 2.0, 4.0])
+    assert s["mean"] == pytest.approx(7 / 3)
+    assert s["std"] == pytest.approx(np.sqrt(((1 - 7 / 3) ** 2 + (2 - 7 / 3) ** 2 + (4 - 7 / 3) ** 2) / 2))
+    assert experiment.stat([5.0])["std"] is None  # undefined for one run: null in the JSON
+
+
+def test_progress_bar_reaches_the_total(tmp_path, capsys):
+    seen = []
+
+    def counting(graph, params, seeds, method, progress=None, **kw):
+        for _ in range(params.steps):
+            progress(1)
+        seen.append(params.steps)
+        return _fake_result(graph, params, seeds, method, **kw)
+
+    rc = cli_common.run_cli(lambda a: experiment.main(a, simulate=counting),
+                            ["--runs", "1", "--duration", "0.5", "--graphs", "line", "--out", str(tmp_path / "o"),
+                             "--no-figures"])
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert "100/100" in err.replace(" ", "") and seen == [50, 50]
