@@ -1,0 +1,16 @@
+# Bearing measurements of one drone for one control step (published by the simulator on
+# /drone_<id>/bearings). One message per drone per step.
+
+# stamp = simulation time of the step (t = step * dt); frame_id = "world" (bearings are in world axes).
+std_msgs/Header header
+# Id of the measuring drone i, 0 .. N-1.
+uint32 id
+# Control-step index t (0-based); the agent answers StepDone with the same step.
+uint64 step
+# Graph neighbours j of drone i, sorted ascending (the same order as the bearings below).
+uint32[] neighbor_ids
+# Unit bearings beta_ij = (p_j - p_i) / |p_j - p_i|, 3 numbers per neighbour (x, y, z), flattened in
+# neighbor_ids order: length = 3 * len(neighbor_ids). May include bearing noise if the run enables it.
+float64[] bearings
+# Velocity u_i [m/s] that the simulator actually applied to drone i in the previous step (zeros at step 0).
+float64[3] applied_velocity

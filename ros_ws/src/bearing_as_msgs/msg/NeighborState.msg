@@ -1,0 +1,19 @@
+# What drone i sends its graph neighbours each round of each control step (published on
+# /drone_<sender_id>/state). Receivers reject a message whose (step, round) is not newer than the last one
+# accepted from that sender, from a non-neighbour, with wrong sizes or non-finite numbers.
+
+# stamp = simulation time of the step; frame_id = "world".
+std_msgs/Header header
+# Id of the sending drone i, 0 .. N-1.
+uint32 sender_id
+# Control-step index t of this state.
+uint64 step
+# Communication round r within the step, 0 .. rounds-1 (round r uses neighbours' round r-1 values).
+uint32 round
+# Sender's position estimate p_hat_i [m] (observer, eq. 8).
+float64[3] p_hat
+# Sender's block x_i of the distributed power iteration for the Gramian eigenvector v4 (3 numbers).
+float64[3] x
+# Sender's dynamic-average-consensus states, flattened float64; the layout (which sums, in which order) is
+# documented in bearing_as_agent.distributed.messages and checked for length by the receiver.
+float64[] consensus

@@ -1,0 +1,29 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>bearing_as_sim</name>
+  <version>0.1.0</version>
+  <description>Simulators of bearing-as (batched centralized, in-process distributed, ROS 2 simulator node), experiment CLI, bringup, benchmarks and figures.</description>
+  <maintainer email="bearing-as@example.invalid">bearing-as</maintainer>
+  <license>MIT</license>
+
+  <!-- rosdep keys: on the apt path these bring numpy/scipy/... from the distribution (PEP 668). -->
+  <exec_depend>bearing_as_agent</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>bearing_as_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
