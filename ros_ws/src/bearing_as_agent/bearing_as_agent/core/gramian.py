@@ -1,0 +1,70 @@
+"""Observability Gramian with forgetting, eq. (9):  G' = -rho G + L_beta(p(t)).
+
+G stays a matrix-weighted Laplacian of the graph (paper eqs. (10)-(11)), so it is stored per edge:
+W (..., M, 3, 3) with [G]_ij = -W_k and [G]_ii = sum_k W_k, W(0) = g0 I3, W_k' = -rho W_k + Pi_k.
+
+lambda4 is the smallest eigenvalue of G on the complement of the translations span(1 (x) I3): with an
+orthonormal basis Q (3N, 3N-3) of that complement we diagonalize Q^T G Q, so the three structural zeros
+never mix numerically with a small lambda4 (method.md, pitfalls).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from .bearings import laplacian_from_blocks
+
+
+def initial_blocks(m: int, g0: float, batch: tuple = ()) -> np.ndarray:
+    """W(0) = g0 I3 on each of the m edges: (*batch, m, 3, 3)."""
+    return np.broadcast_to(g0 * np.eye(3), tuple(batch) + (m, 3, 3)).copy()
+
+
+def blocks_rate(W: np.ndarray, Pi: np.ndarray, rho: float, edge_weight: np.ndarray | None = None) -> np.ndarray:
+    """W_k' = -rho W_k + Pi_k, eq. (9) per edge (edge_weight (..., M) masks absent edges)."""
+    if edge_weight is not None:
+        Pi = Pi * edge_weight[..., None, None]
+    return -rho * W + Pi
+
+
+def assemble(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
+    """Dense G (..., 3n, 3n) from per-edge blocks."""
+    return laplacian_from_blocks(W, edges, n)
+
+
+@lru_cache(maxsize=32)
+def _complement_basis(n: int) -> np.ndarray:
+    # Orthonormal basis of 1_N^perp (Helmert-like, from a QR of [1, I]), then (x) I3.
+    A = np.concatenate([np.ones((n, 1)), np.eye(n)[:, : n - 1]], axis=1)
+    Qn, _ = np.linalg.qr(A)
+    return np.kron(Qn[:, 1:], np.eye(3))
+
+
+def translation_complement(n: int) -> np.ndarray:
+    """Q (3n, 3n-3): orthonormal basis of the complement of the translations span(1_N (x) I3)."""
+    return _complement_basis(n).copy()
+
+
+def spectrum(G: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (..., 3N-3) ascending and unit eigenvectors (..., 3N, 3N-3) of G restricted to the
+    complement of the translations (exact eigh of Q^T G Q). w[..., 0] is lambda4, w[..., 1] lambda5."""
+    n = G.shape[-1] // 3 if n is None else n
+    Q = _complement_basis(n)
+    w, Vc = np.linalg.eigh(Q.T @ G @ Q)
+    return w, Q @ Vc
+
+
+def tie_mask(w: np.ndarray, tie_tol: float, eps: float = 1e-12) -> np.ndarray:
+    """Eigenvalues tied with lambda4 = w[..., 0]: (w_j - lambda4) <= tie_tol * max(|lambda4|, eps).
+    Returns a bool mask (..., K); entry 0 is always True."""
+    lam4 = w[..., :1]
+    return (w - lam4) <= tie_tol * np.maximum(np.abs(lam4), eps)
+
+
+def cluster_weights(w: np.ndarray, tie_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(weights (..., K), size (...,)): weight 1/m on each of the m eigenvectors tied with lambda4, 0 elsewhere.
+    Averaging the gradient with these weights is basis independent (see active_sensing)."""
+    mask = tie_mask(w, tie_tol)
+    size = mask.sum(axis=-1)
+    return mask / size[..., None], size
