@@ -199,3 +199,23 @@ def test_progress_bar_reaches_the_total(tmp_path, capsys):
     assert rc == 0
     err = capsys.readouterr().err
     assert "100/100" in err.replace(" ", "") and seen == [50, 50]
+
+
+def test_figures_cli_redraws_from_saved_results(tiny_run, tmp_path):
+    out, _ = tiny_run
+    from bearing_as_sim import figures
+
+    assert figures.main([str(out), "--out", str(tmp_path / "figs"), "--graphs", "line,rbr"]) == 0
+    assert sorted(os.listdir(tmp_path / "figs")) == ["line.png", "rbr.png"]
+
+
+def test_run_figure_for_a_single_run(tiny_run, tmp_path):
+    out, _ = tiny_run
+    from bearing_as_sim import figures
+
+    ts = figures.load_timeseries(str(out / "timeseries.npz"))["cycle"]["as"]
+    one = {k: (v[0] if v.ndim == 2 else v) for k, v in ts.items() if k != "t"}
+    one["t"] = ts["t"]
+    path = tmp_path / "run.png"
+    figures.run_figure(one, str(path), title="cycle, run 0")
+    assert path.read_bytes()[:4] == b"\x89PNG"

@@ -149,3 +149,65 @@ def dt_study_figure(study: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=DPI, format="png")
     plt.close(fig)
+
+
+def load_timeseries(path: str) -> dict:
+    """timeseries.npz -> {graph: {method: {series: array}}} (keys GRAPH/METHOD/SERIES)."""
+    out: dict = {}
+    with np.load(path) as data:
+        for key in data.files:
+            parts = key.split("/")
+            if len(parts) == 3:
+                out.setdefault(parts[0], {}).setdefault(parts[1], {})[parts[2]] = data[key]
+    return out
+
+
+def main(argv=None) -> int:
+    """`python -m bearing_as_sim.figures RESULTS_DIR --out FIG_DIR`: redraw GRAPH.png (and dt_study.png if
+    RESULTS_DIR has dt_study.json) from saved results, without re-running anything."""
+    import argparse
+    import json
+    import os
+
+    from bearing_as_sim.cli_common import CliError, _Parser, run_cli
+
+    def _main(args_in):
+        p = _Parser(prog="python -m bearing_as_sim.figures", description=main.__doc__)
+        p.add_argument("results", help="folder holding timeseries.npz (and/or dt_study.json)")
+        p.add_argument("--out", default=None, help="folder for the PNGs (default: the results folder)")
+        p.add_argument("--graphs", default=None, help="only these graphs (comma-separated)")
+        args = p.parse_args(args_in)
+        out = args.out or args.results
+        npz = os.path.join(args.results, "timeseries.npz")
+        study = os.path.join(args.results, "dt_study.json")
+        if not os.path.exists(npz) and not os.path.exists(study):
+            raise CliError(f"{args.results!r} holds neither timeseries.npz nor dt_study.json")
+        os.makedirs(out, exist_ok=True)
+        written = []
+        if os.path.exists(npz):
+            series = load_timeseries(npz)
+            names = list(series) if args.graphs is None else [g.strip() for g in args.graphs.split(",")]
+            for g in names:
+                if g not in series:
+                    raise CliError(f"graph {g!r} is not in {npz}")
+                tmp = os.path.join(out, f".{g}.png.tmp")
+                experiment_figure(g, series[g], tmp)
+                os.replace(tmp, os.path.join(out, f"{g}.png"))
+                written.append(f"{g}.png")
+        if os.path.exists(study):
+            with open(study, encoding="utf-8") as fh:
+                data = json.load(fh)
+            tmp = os.path.join(out, ".dt_study.png.tmp")
+            dt_study_figure(data, tmp)
+            os.replace(tmp, os.path.join(out, "dt_study.png"))
+            written.append("dt_study.png")
+        print(f"wrote {', '.join(written)} in {out}")
+        return 0
+
+    return run_cli(_main, argv)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
