@@ -1,0 +1,169 @@
+"""Pairwise control-barrier-function safety filter (Wang, Ames & Egerstedt, T-RO 2017; method.md).
+
+h_ij = |p_i - p_j|^2 - D_s^2 and h_ij' >= -gamma_c h_ij, the responsibility split half-and-half: drone i
+alone must satisfy, for every drone j it senses (within r_prox, true relative position r_ij = p_j - p_i),
+
+    2 r_ij^T u_i <= gamma_c h_ij / 2          (one half-space per neighbour; j takes the other half).
+
+Each drone solves its own projection QP  min |u_i - u_nom_i|^2  s.t. A u_i <= b  (3 variables).
+Exact solver: the optimum is the projection of u_nom onto the affine set of its active constraints, and
+(Caratheodory) some linearly independent active set of size <= 3 gives it. So we enumerate: active sets of
+size 1 (only constraints u_nom violates: a single active constraint has a positive multiplier only then,
+and a feasible such candidate is optimal since its distance equals a lower bound), then all independent
+pairs and triples; the optimum is the feasible candidate closest to u_nom. All of it is vectorized over the
+batch (runs x drones) and only instances where u_nom violates a constraint are touched.
+Infeasible (e.g. a pair already closer than D_s, boxed in): least-violating input = minimize the largest
+normalized violation s (an LP over (u, s)), then the closest input to u_nom among those with violation <= s;
+counted by the `infeasible` flag.
+With gamma_c dt <= 1 an explicit Euler step keeps h >= 0: h(p + dt du) >= (1 - gamma_c dt) h.
+"""
+from __future__ import annotations
+
+import itertools
+from functools import lru_cache
+
+import numpy as np
+
+
+def constraints(rel: np.ndarray, d_safe: float, gamma_c: float):
+    """(A (..., K, 3), b (..., K)) of drone i's half-spaces A u_i <= b from rel = p_j - p_i (..., K, 3)."""
+    h = np.sum(rel * rel, axis=-1) - d_safe ** 2
+    return 2.0 * rel, 0.5 * gamma_c * h
+
+
+@lru_cache(maxsize=16)
+def _combos(K: int, s: int) -> np.ndarray:
+    return np.array(list(itertools.combinations(range(K), s)), dtype=int).reshape(-1, s)
+
+
+def _feasible(U, A, b, valid, tol):
+    """U (B, P, 3) candidates; A (B, K, 3); returns (B, P) feasibility."""
+    g = np.einsum("bpx,bkx->bpk", U, A) - b[:, None, :]
+    return np.all((g <= tol[:, None, :]) | ~valid[:, None, :], axis=-1)
+
+
+def _project(u0, A, b, valid, tol, viol):
+    """Exact projection of u0 (B,3) onto {A u <= b} for B instances that violate; returns (u, ok)."""
+    B, K = valid.shape
+    best = np.full(B, np.inf)
+    u_best = u0.copy()
+    # size 1 on violated constraints: feasible => optimal
+    aa = np.sum(A * A, axis=-1)
+    aa_safe = np.where(aa > 0, aa, 1.0)
+    r = np.einsum("bkx,bx->bk", A, u0) - b
+    U1 = u0[:, None, :] - (r / aa_safe)[..., None] * A
+    f1 = _feasible(U1, A, b, valid, tol) & viol
+    done = f1.any(axis=1)
+    if done.any():
+        k1 = np.argmax(f1, axis=1)
+        u_best[done] = U1[done, k1[done]]
+        best[done] = 0.0
+    rest = np.nonzero(~done)[0]
+    if rest.size and K >= 2:
+        u0r, Ar, br, vr, tr = u0[rest], A[rest], b[rest], valid[rest], tol[rest]
+        cands, oks = [], []
+        c2 = _combos(K, 2)
+        a1, a2 = Ar[:, c2[:, 0]], Ar[:, c2[:, 1]]                       # (Br, P, 3)
+        m11, m22, m12 = np.sum(a1 * a1, -1), np.sum(a2 * a2, -1), np.sum(a1 * a2, -1)
+        det = m11 * m22 - m12 ** 2
+        ok2 = vr[:, c2[:, 0]] & vr[:, c2[:, 1]] & (det > 1e-12 * m11 * m22)
+        det_s = np.where(ok2, det, 1.0)
+        r1 = np.einsum("bpx,bx->bp", a1, u0r) - br[:, c2[:, 0]]
+        r2 = np.einsum("bpx,bx->bp", a2, u0r) - br[:, c2[:, 1]]
+        l1 = (m22 * r1 - m12 * r2) / det_s
+        l2 = (m11 * r2 - m12 * r1) / det_s
+        cands.append(u0r[:, None, :] - l1[..., None] * a1 - l2[..., None] * a2)
+        oks.append(ok2)
+        if K >= 3:
+            c3 = _combos(K, 3)
+            a1, a2, a3 = Ar[:, c3[:, 0]], Ar[:, c3[:, 1]], Ar[:, c3[:, 2]]
+            x23, x31, x12 = np.cross(a2, a3), np.cross(a3, a1), np.cross(a1, a2)
+            det3 = np.sum(a1 * x23, -1)
+            scale = np.linalg.norm(a1, axis=-1) * np.linalg.norm(a2, axis=-1) * np.linalg.norm(a3, axis=-1)
+            ok3 = vr[:, c3[:, 0]] & vr[:, c3[:, 1]] & vr[:, c3[:, 2]] & (np.abs(det3) > 1e-9 * scale)
+            det3s = np.where(ok3, det3, 1.0)
+            U3 = (br[:, c3[:, 0], None] * x23 + br[:, c3[:, 1], None] * x31 + br[:, c3[:, 2], None] * x12) \
+                / det3s[..., None]
+            cands.append(U3)
+            oks.append(ok3)
+        U = np.concatenate(cands, axis=1)
+        ok = np.concatenate(oks, axis=1) & _feasible(U, Ar, br, vr, tr)
+        dist = np.where(ok, np.sum((U - u0r[:, None, :]) ** 2, -1), np.inf)
+        kbest = np.argmin(dist, axis=1)
+        dmin = dist[np.arange(rest.size), kbest]
+        good = np.isfinite(dmin)
+        idx = rest[good]
+        u_best[idx] = U[good, kbest[good]]
+        best[idx] = dmin[good]
+    return u_best, np.isfinite(best)
+
+
+def _least_violating(u0, A, b, valid):
+    """Smallest uniform relaxation s of the normalized constraints (LP), then the exact projection."""
+    from scipy.optimize import linprog
+    B, K = valid.shape
+    out = u0.copy()
+    for q in range(B):
+        rows = np.nonzero(valid[q])[0]
+        nrm = np.linalg.norm(A[q, rows], axis=-1)
+        An, bn = A[q, rows] / nrm[:, None], b[q, rows] / nrm
+        lp = linprog(c=[0, 0, 0, 1], A_ub=np.hstack([An, -np.ones((len(rows), 1))]), b_ub=bn,
+                     bounds=[(None, None)] * 4, method="highs")
+        s = lp.x[3] if lp.status == 0 else 0.0
+        b_rel = b[q].copy()
+        b_rel[rows] = (bn + s + 1e-9 * (1 + abs(s))) * nrm
+        tol = 1e-9 * (1.0 + np.abs(b_rel) + np.linalg.norm(A[q], axis=-1) * np.linalg.norm(u0[q]))
+        viol = valid[q] & (A[q] @ u0[q] > b_rel + tol)
+        u, ok = _project(u0[q:q + 1], A[q:q + 1], b_rel[None], valid[q:q + 1], tol[None], viol[None])
+        out[q] = u[0] if ok[0] else (lp.x[:3] if lp.status == 0 else u0[q])
+    return out
+
+
+def solve_halfspace_qp(u0: np.ndarray, A: np.ndarray, b: np.ndarray, valid: np.ndarray | None = None):
+    """min |u - u0|^2 s.t. A u <= b (rows where `valid`), batched: u0 (..., 3), A (..., K, 3), b (..., K).
+    Returns (u, active, infeasible): active = u0 violated a constraint (u != u0), infeasible = no u satisfies
+    all constraints (u is then the least-violating input)."""
+    batch = u0.shape[:-1]
+    K = A.shape[-2]
+    u0f = u0.reshape(-1, 3).astype(float)
+    Af = A.reshape(-1, K, 3)
+    bf = b.reshape(-1, K)
+    vf = np.ones(bf.shape, bool) if valid is None else np.broadcast_to(valid, b.shape).reshape(-1, K)
+    vf = vf & (np.sum(Af * Af, -1) > 0)
+    tol = 1e-9 * (1.0 + np.abs(bf) + np.linalg.norm(Af, axis=-1) * np.linalg.norm(u0f, axis=-1)[:, None])
+    viol = vf & (np.einsum("bkx,bx->bk", Af, u0f) > bf + tol)
+    active = viol.any(axis=-1)
+    u = u0f.copy()
+    infeasible = np.zeros(active.shape, bool)
+    ia = np.nonzero(active)[0]
+    if ia.size:
+        ua, ok = _project(u0f[ia], Af[ia], bf[ia], vf[ia], tol[ia], viol[ia])
+        u[ia] = ua
+        bad = ia[~ok]
+        if bad.size:
+            infeasible[bad] = True
+            u[bad] = _least_violating(u0f[bad], Af[bad], bf[bad], vf[bad])
+    return u.reshape(batch + (3,)), active.reshape(batch), infeasible.reshape(batch)
+
+
+def cbf_filter_i(u_nom_i: np.ndarray, rel: np.ndarray, d_safe: float, gamma_c: float,
+                 mask: np.ndarray | None = None):
+    """One drone's safety filter (per-drone form for the distributed agent): u_nom_i (..., 3), relative
+    positions rel = p_j - p_i (..., K, 3) of the drones it senses (mask (..., K) marks real entries)."""
+    A, b = constraints(rel, d_safe, gamma_c)
+    return solve_halfspace_qp(u_nom_i, A, b, mask)
+
+
+@lru_cache(maxsize=16)
+def _others(n: int) -> np.ndarray:
+    return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
+
+
+def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
+    """Batched filter for all drones: u_nom, p (..., N, 3) (true positions). Drone i takes a constraint for
+    each j with |p_j - p_i| < r_prox. Returns (u, active (..., N), infeasible (..., N))."""
+    n = p.shape[-2]
+    oth = _others(n)
+    rel = p[..., oth, :] - p[..., :, None, :]                      # (..., N, N-1, 3)
+    mask = np.sum(rel * rel, axis=-1) < r_prox ** 2
+    return cbf_filter_i(u_nom, rel, d_safe, gamma_c, mask)

@@ -1,0 +1,97 @@
+"""Formation task, the closed-form QP (23)-(28) with active sensing, and the CLF-only baseline.
+
+With estimated positions, e_i = p_hat_i - p^d_i,
+    a_i = sum_{j in N_i} (e_i - e_j),   b_i = 1/4 sum_{j in N_i} alpha(|e_i - e_j|^2),  alpha(x) = gamma x,
+so the CLF constraint of (23) reads sum_i (a_i^T u_i + b_i) <= 0.
+H_i = c_i c_i^T + eta (I - c_i c_i^T), applied in closed form: H_i^-1 x = (c.x) c + (x - (c.x) c)/eta
+(valid for |c_i| = 1 and for c_i = 0, where H_i = eta I).
+
+AS input (28):  u_i = k H_i^-1 c_i - max(0, S_num / S_den) H_i^-1 a_i,
+    S_num = sum_i (k a_i^T H_i^-1 c_i + b_i),  S_den = sum_i a_i^T H_i^-1 a_i.
+S_den = 0 means every a_i = 0 (H_i > 0), hence every b_i = 0: the constraint holds for any input and the QP's
+optimum is the unconstrained u_i = k H_i^-1 c_i (method.md; the paper sets the input to 0 there).
+CLF-only: minimum-norm input under the same constraint, u_i = -max(0, sum b / sum |a|^2) a_i.
+Distributed: the sums come from consensus estimates; divide by max(S_den_hat, eps).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .bearings import edge_vectors, incidence
+
+
+def formation_terms(p_hat: np.ndarray, p_des: np.ndarray, edges: np.ndarray, gamma: float,
+                    edge_weight: np.ndarray | None = None, E: np.ndarray | None = None):
+    """(a (..., N, 3), b (..., N)) from estimates (..., N, 3) and desired positions (N, 3) or (..., N, 3)."""
+    n = p_hat.shape[-2]
+    E = incidence(n, edges) if E is None else E
+    z = edge_vectors(p_hat - p_des, edges)                  # e_j - e_i
+    sq = np.sum(z * z, axis=-1)
+    if edge_weight is not None:
+        z = z * edge_weight[..., None]
+        sq = sq * edge_weight
+    a = np.matmul(E, z)                                     # a_i = sum_j (e_i - e_j) = (L e)_i
+    b = 0.25 * gamma * np.matmul(np.abs(E), sq[..., None])[..., 0]
+    return a, b
+
+
+def formation_terms_i(e_i: np.ndarray, e_nbrs: np.ndarray, gamma: float):
+    """One drone's (a_i (..., 3), b_i (...)) from its error e_i (..., 3) and neighbours' e_j (..., K, 3)."""
+    diff = e_i[..., None, :] - e_nbrs
+    return diff.sum(axis=-2), 0.25 * gamma * np.sum(diff * diff, axis=(-2, -1))
+
+
+def hinv_apply(c: np.ndarray, x: np.ndarray, eta: float) -> np.ndarray:
+    """H_i^-1 x with H_i = c c^T + eta (I - c c^T), |c| in {0, 1}; (..., 3)."""
+    cx = np.sum(c * x, axis=-1, keepdims=True) * c
+    return cx + (x - cx) / eta
+
+
+def as_terms(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
+    """Per-drone pieces of (28): (Hc = H^-1 c, Ha = H^-1 a, num_i = k a^T H^-1 c + b_i, den_i = a^T H^-1 a).
+    These are what each drone contributes to the consensus on S_num, S_den."""
+    Hc = hinv_apply(c, c, eta)
+    Ha = hinv_apply(c, a, eta)
+    num = k * np.sum(a * Hc, axis=-1) + b
+    den = np.sum(a * Ha, axis=-1)
+    return Hc, Ha, num, den
+
+
+def as_input_from_sums(Hc: np.ndarray, Ha: np.ndarray, S_num, S_den, k: float, eps: float = 0.0):
+    """u_i = k H^-1 c_i - max(0, S_num / S_den) H^-1 a_i. With eps > 0 (distributed), divides by
+    max(S_den, eps); with eps = 0 (exact sums), S_den = 0 gives the unconstrained optimum."""
+    S_num = np.asarray(S_num, dtype=float)
+    S_den = np.asarray(S_den, dtype=float)
+    if eps > 0.0:
+        lam = np.maximum(0.0, S_num) / np.maximum(S_den, eps)
+    else:
+        pos = S_den > 0.0
+        lam = np.where(pos, np.maximum(0.0, S_num) / np.where(pos, S_den, 1.0), 0.0)
+    return k * Hc - lam[..., None] * Ha
+
+
+def as_input(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
+    """Centralized AS input (28) for all drones: a, c (..., N, 3), b (..., N). Returns (u, lam) with
+    lam = max(0, S_num/S_den) the Lagrange multiplier (27)."""
+    Hc, Ha, num, den = as_terms(a, b, c, k, eta)
+    S_num, S_den = num.sum(axis=-1), den.sum(axis=-1)
+    pos = S_den > 0.0
+    lam = np.where(pos, np.maximum(0.0, S_num) / np.where(pos, S_den, 1.0), 0.0)
+    return k * Hc - lam[..., None, None] * Ha, lam
+
+
+def clf_input_from_sums(a_i: np.ndarray, S_b, S_aa, eps: float = 0.0):
+    """CLF-only u_i = -max(0, S_b / S_aa) a_i from (estimated) sums S_b = sum b_i, S_aa = sum |a_i|^2."""
+    S_b = np.asarray(S_b, dtype=float)
+    S_aa = np.asarray(S_aa, dtype=float)
+    if eps > 0.0:
+        lam = np.maximum(0.0, S_b) / np.maximum(S_aa, eps)
+    else:
+        pos = S_aa > 0.0
+        lam = np.where(pos, np.maximum(0.0, S_b) / np.where(pos, S_aa, 1.0), 0.0)
+    return -lam[..., None] * a_i
+
+
+def clf_input(a: np.ndarray, b: np.ndarray):
+    """Centralized CLF-only input for all drones: a (..., N, 3), b (..., N)."""
+    return clf_input_from_sums(a, b.sum(axis=-1)[..., None], np.sum(a * a, axis=(-2, -1))[..., None])
