@@ -1,0 +1,384 @@
+"""Batched centralized simulator (issue 3): exact global quantities, many runs advanced at once.
+
+Arrays have a leading run axis. Runs of different graphs and methods can share one batch
+(`simulate_many`): the batch then works on the union of the graphs' edges, and a per-run 0/1 edge mask
+removes the edges a run's graph does not have (absent edges keep W = 0 exactly, so G, the observer and the
+formation terms are those of the run's own graph).
+
+One explicit-Euler step of length dt from the state (p, p_hat, W) at t_k, in this order:
+  1. true bearings beta, distances d of the graph edges from p; measured bearings = beta, or with
+     `bearing_noise` > 0: normalize(beta + sigma * Pi_beta xi), xi ~ N(0, I3) (about sigma rad per axis);
+  2. rates that use the measurements: observer L_beta(measured) p_hat (8), Gramian W' = -rho W + Pi (9);
+  3. AS runs only: lambda4 and the tied cluster of G(t_k) (exact eigh, or the fast tracker below);
+  4. u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or CLF-only, both from
+     the estimates p_hat;
+  5. optional saturation |u_i| <= u_max (u_max > 0);
+  6. CBF filter on the *true* relative positions of drones within r_prox (core.cbf);
+  7. record (when due): lambda4, lambda5 of G(t_k) (exact eigh, all runs), errors at t_k, max_i |u_i(t_k)|;
+  8. integrate: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
+Step 7 is also evaluated at t = T (with the input the state at T would get), so `t` includes 0 and T.
+
+Fast eigen tracking (exact=False). G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per
+step per AS run is the cost that matters. Per AS run we keep a block X of b orthonormal Ritz vectors
+(default b = 5) in the complement of the translations and, each step, do one preconditioned-residual
+(Davidson-like) correction  Y = X - M^+ (G X - X Theta)  with M^+ the pseudo-inverse of G at the last exact
+refresh (its fixed point is the *current* G's eigenvectors; with M = G it is inverse iteration), then a
+Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh). Exact eigh is
+done every `refresh` steps, at every recording step, and for any run whose tied cluster would not fit the
+block (size >= b - 1). CLF-only runs need no spectrum to act: it is computed only when recording.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from bearing_as_agent.core import active_sensing as AS
+from bearing_as_agent.core import bearings as B
+from bearing_as_agent.core import cbf as CBF
+from bearing_as_agent.core import gramian as GR
+from bearing_as_agent.core import metrics as MET
+from bearing_as_agent.core import observer as OBS
+from bearing_as_agent.core import qp_clf as QP
+from bearing_as_agent.core.graphs import Graph
+from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_agent.core.scenario import batch_initial_conditions, circle_formation
+
+METHODS = ("as", "clf")
+DEFAULT_BLOCK = 5
+DEFAULT_REFRESH = 50
+_NOISE_CHUNK = 500
+
+
+def default_record_every(params: Params) -> int:
+    """Record once per simulated second (at least every step)."""
+    return max(1, int(round(1.0 / params.dt)))
+
+
+# --------------------------------------------------------------------------------------------------
+# eigen tracking
+
+class EigenTracker:
+    """Smallest `block` eigenpairs of G (translations deflated) for a batch of AS runs, tracked in time."""
+
+    def __init__(self, n: int, block: int = DEFAULT_BLOCK, refresh: int = DEFAULT_REFRESH, exact: bool = False):
+        if block < 3:
+            raise ParamError(f"eigen block must be at least 3, got {block}")
+        self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
+        self.X = None        # (R, 3N, b) Ritz vectors
+        self.Minv = None     # (R, 3N, 3N) pseudo-inverse of G at the last refresh
+        self.exact_count = 0
+
+    def _exact(self, G, idx=None):
+        w, V = GR.spectrum(G, self.n)
+        w = np.maximum(w, 1e-300)
+        Minv = np.matmul(V / w[..., None, :], np.swapaxes(V, -1, -2))
+        if idx is None:
+            self.X, self.Minv = V[..., : self.b].copy(), Minv
+        else:
+            self.X[idx], self.Minv[idx] = V[..., : self.b], Minv
+        self.exact_count += G.shape[0]
+        return w, V
+
+    def update(self, G: np.ndarray, step: int, force_exact: bool = False):
+        """Returns (w (R, K), V (R, 3N, K)) ascending; K = 3N-3 after an exact solve, else b."""
+        if self.exact or force_exact or self.X is None or step % self.refresh == 0:
+            return self._exact(G)
+        X = self.X
+        GX = np.matmul(G, X)
+        theta = np.sum(X * GX, axis=-2)                                   # Rayleigh quotients
+        Y = X - np.matmul(self.Minv, GX - X * theta[..., None, :])
+        Bm = np.matmul(np.swapaxes(Y, -1, -2), Y)
+        GY = np.matmul(G, Y)
+        Am = np.matmul(np.swapaxes(Y, -1, -2), GY)
+        try:
+            Li = np.linalg.inv(np.linalg.cholesky(Bm))
+        except np.linalg.LinAlgError:  # pragma: no cover - Y lost rank: start over exactly
+            return self._exact(G)
+        C = np.matmul(np.matmul(Li, Am), np.swapaxes(Li, -1, -2))
+        w, Z = np.linalg.eigh((C + np.swapaxes(C, -1, -2)) * 0.5)
+        Xn = np.matmul(Y, np.matmul(np.swapaxes(Li, -1, -2), Z))
+        self.X = Xn
+        return w, Xn
+
+    def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
+        """Runs whose tied cluster does not fit the block with a margin (size >= b - 1)."""
+        if w.shape[-1] > self.b:
+            return np.zeros(w.shape[0], bool)
+        return GR.tie_mask(w, tie_tol).sum(axis=-1) >= self.b - 1
+
+
+# --------------------------------------------------------------------------------------------------
+# the simulator
+
+@dataclass
+class _Job:
+    graph: Graph
+    method: str
+    seeds: list
+
+
+def _check(graph: Graph, params: Params, method: str, seeds) -> None:
+    if method not in METHODS:
+        raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if graph.n != params.n:
+        raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
+    if len(seeds) == 0:
+        raise ParamError("no runs: seeds is empty")
+
+
+def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
+             exact: bool = False, progress=None, workers: int = 1, **options) -> dict:
+    """Simulate len(seeds) runs of `method` ('as' | 'clf') on `graph`; run r starts from
+    core.scenario.initial_conditions(seeds[r], params). Returns the DESIGN.md result dict.
+    `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
+    number of steps just completed. `workers` > 1 splits the runs over processes.
+    Options: `block`, `refresh` (fast eigen tracking)."""
+    return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
+
+
+def simulate_many(jobs, params: Params, record_every: int | None = None, exact: bool = False,
+                  progress=None, workers: int = 1, **options) -> list[dict]:
+    """Several (graph, method, seeds) jobs advanced together in one batch (or split over `workers`
+    processes, each a batch with a balanced share of AS and CLF runs). Returns one result dict per job."""
+    params.validate()
+    jobs = [_Job(g, m, [int(s) for s in seeds]) for g, m, seeds in jobs]
+    for j in jobs:
+        _check(j.graph, params, j.method, j.seeds)
+    if len({j.graph.n for j in jobs}) != 1:
+        raise ParamError("all jobs of one batch must have the same number of drones")
+    record_every = default_record_every(params) if record_every is None else int(record_every)
+    if record_every < 1:
+        raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
+    runs = [(ji, r) for ji, j in enumerate(jobs) for r in range(len(j.seeds))]
+    workers = max(1, min(int(workers), len(runs)))
+    if workers == 1:
+        out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
+    else:
+        out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
+    return _split_results(jobs, runs, out)
+
+
+def _parallel(jobs, runs, params, record_every, exact, progress, options, workers):
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    # Balance: AS runs are the expensive ones, so deal AS and CLF runs round-robin to the workers.
+    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
+    parts = [order[w::workers] for w in range(workers)]
+    ctx = mp.get_context("spawn")
+    mgr = ctx.Manager() if progress is not None else None
+    queue = mgr.Queue() if mgr is not None else None
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        futs = [ex.submit(_worker, jobs, [runs[q] for q in part], params, record_every, exact, queue, options)
+                for part in parts]
+        while queue is not None and not all(f.done() for f in futs):
+            try:
+                progress(queue.get(timeout=0.2) / workers)
+            except Exception:
+                pass
+        results = [f.result() for f in futs]
+    if mgr is not None:
+        while not queue.empty():
+            progress(queue.get() / workers)
+        mgr.shutdown()
+    # reassemble in run order
+    out = {}
+    for part, res in zip(parts, results):
+        for key, val in res.items():
+            if key == "t" or np.ndim(val) == 0:
+                out[key] = val
+                continue
+            if key not in out:
+                out[key] = np.zeros((len(runs),) + np.shape(val)[1:], dtype=np.asarray(val).dtype)
+            out[key][part] = val
+    return out
+
+
+def _worker(jobs, runs, params, record_every, exact, queue, options):
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    prog = (lambda k: queue.put(k)) if queue is not None else None
+    return _simulate_runs(jobs, runs, params, record_every, exact, prog, options)
+
+
+def _split_results(jobs, runs, out) -> list[dict]:
+    res = []
+    for ji in range(len(jobs)):
+        sel = np.array([q for q, (j, _) in enumerate(runs) if j == ji])
+        d = {}
+        for key, val in out.items():
+            d[key] = val if (key == "t" or np.ndim(val) == 0) else val[sel]
+        res.append(d)
+    return res
+
+
+def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
+    P = params
+    n = P.n
+    R = len(runs)
+    graphs = [jobs[j].graph for j, _ in runs]
+    seeds = [jobs[j].seeds[r] for j, r in runs]
+    is_as = np.array([jobs[j].method == "as" for j, _ in runs])
+    ia, ic = np.nonzero(is_as)[0], np.nonzero(~is_as)[0]
+
+    # union of edges; per-run mask only when graphs differ
+    edge_sets = {tuple(map(tuple, g.edges.tolist())) for g in graphs}
+    if len(edge_sets) == 1:
+        edges, ew = graphs[0].edges, None
+    else:
+        edges = np.array(sorted(set().union(*edge_sets)), dtype=int)
+        index = {tuple(e): k for k, e in enumerate(edges.tolist())}
+        ew = np.zeros((R, len(edges)))
+        for r, g in enumerate(graphs):
+            ew[r, [index[tuple(e)] for e in g.edges.tolist()]] = 1.0
+    M = len(edges)
+    E = B.incidence(n, edges)
+    ew_as = None if ew is None else ew[ia]
+
+    p, p_hat = batch_initial_conditions(seeds, P)
+    p_des = circle_formation(n, P.formation_radius)
+    W = GR.initial_blocks(M, P.g0, (R,))
+    if ew is not None:
+        W *= ew[..., None, None]
+
+    steps = P.steps
+    dt = P.dt
+    rec_steps = list(range(0, steps + 1, record_every))
+    if rec_steps[-1] != steps:
+        rec_steps.append(steps)
+    rec_set = set(rec_steps)
+    T_rec = len(rec_steps)
+    rec = {k: np.zeros((R, T_rec)) for k in ("lambda4", "lambda5", "estimation_error", "formation_error",
+                                             "max_speed")}
+    peak = np.zeros(R)
+    cbf_active_steps = np.zeros(R)
+    cbf_infeasible = np.zeros(R, dtype=np.int64)
+    tie_steps = np.zeros(R)
+    spec_steps = np.zeros(R)
+
+    tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
+                           exact=exact)
+    noise = _Noise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
+    tie_tol = P.tie_tol
+    ri = 0
+    last_report = 0
+    for step in range(steps + 1):
+        recording = step in rec_set
+        # 1. bearings (true, then measured)
+        beta, d = B.bearings(p, edges)
+        beta_m = beta if noise is None else noise.apply(beta, step)
+        Pi_m = B.projectors(beta_m)
+
+        # 3. spectrum of G(t_k): AS runs every step, all runs when recording
+        u = np.empty_like(p)
+        lam45 = np.zeros((R, 2))
+        tied = np.zeros(R, bool)
+        if ia.size:
+            G_as = GR.assemble(W[ia], edges, n)
+            w, V = tracker.update(G_as, step, force_exact=recording)
+            redo = tracker.needs_exact(w, tie_tol)
+            if redo.any():
+                # the cluster may extend past the block: exact eigh for these runs; the other rows are
+                # padded with +inf eigenvalues (never tied) and zero vectors
+                w_r, V_r = tracker._exact(G_as[redo], np.nonzero(redo)[0])
+                K = w_r.shape[-1]
+                w_full = np.full((len(ia), K), np.inf)
+                V_full = np.zeros((len(ia), 3 * n, K))
+                w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
+                w_full[redo], V_full[redo] = w_r, V_r
+                w, V = w_full, V_full
+            weights, size = GR.cluster_weights(w, tie_tol)
+            kc = int(size.max())
+            lam45[ia] = w[:, :2]
+            tied[ia] = size > 1
+            tie_steps[ia] += size > 1
+            spec_steps[ia] += 1
+            # 4. AS input
+            d_hat = np.linalg.norm(B.edge_vectors(p_hat[ia], edges), axis=-1)
+            Vc = V[..., :kc].reshape(len(ia), n, 3, kc)
+            S = AS.edge_moments(Vc, weights[:, :kc], edges)
+            g, scale = AS.gradient_from_moments(S, beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
+            c = AS.direction(g, scale, P.grad_eps)
+            a, b = QP.formation_terms(p_hat[ia], p_des, edges, P.gamma, ew_as, E)
+            u[ia], _ = QP.as_input(a, b, c, P.k, P.eta)
+        if ic.size:
+            a, b = QP.formation_terms(p_hat[ic], p_des, edges, P.gamma, None if ew is None else ew[ic], E)
+            u[ic] = QP.clf_input(a, b)
+            if recording:
+                wc = np.linalg.eigvalsh(_deflate(GR.assemble(W[ic], edges, n), n))
+                lam45[ic] = wc[:, :2]
+                sz = GR.tie_mask(wc, tie_tol).sum(axis=-1)
+                tie_steps[ic] += sz > 1
+                spec_steps[ic] += 1
+        # 5. saturation
+        if P.u_max > 0:
+            sp = np.linalg.norm(u, axis=-1, keepdims=True)
+            u = u * np.minimum(1.0, P.u_max / np.maximum(sp, 1e-300))
+        # 6. CBF on true positions
+        if P.cbf:
+            u, active, infeas = CBF.cbf_filter(u, p, P.d_safe, P.gamma_c, P.r_prox)
+            cbf_active_steps += active.any(axis=-1)
+            cbf_infeasible += infeas.sum(axis=-1)
+        speed = np.linalg.norm(u, axis=-1).max(axis=-1)
+        peak = np.maximum(peak, speed)
+        # 7. record
+        if recording:
+            rec["lambda4"][:, ri] = lam45[:, 0]
+            rec["lambda5"][:, ri] = lam45[:, 1]
+            rec["estimation_error"][:, ri] = MET.estimation_error(p_hat, p)
+            rec["formation_error"][:, ri] = MET.formation_error(p, p_des)
+            rec["max_speed"][:, ri] = speed
+            ri += 1
+        if step == steps:
+            break
+        # 8. integrate (explicit Euler, all rates from the t_k values)
+        p_hat = p_hat + dt * OBS.observer_rate(p_hat, u, beta_m, edges, P.k_e, ew, E)
+        W = W + dt * GR.blocks_rate(W, Pi_m, P.rho, ew)
+        p = p + dt * u
+        if progress is not None and (step + 1 - last_report >= 200):
+            progress(step + 1 - last_report)
+            last_report = step + 1
+    if progress is not None and steps - last_report > 0:
+        progress(steps - last_report)
+
+    out = dict(rec)
+    out["t"] = np.array(rec_steps, dtype=float) * dt
+    out["lambda4_final"] = rec["lambda4"][:, -1].copy()
+    out["estimation_error_final"] = rec["estimation_error"][:, -1].copy()
+    out["formation_error_final"] = rec["formation_error"][:, -1].copy()
+    out["peak_speed"] = peak
+    out["cbf_active_fraction"] = cbf_active_steps / (steps + 1)
+    out["cbf_infeasible_count"] = cbf_infeasible
+    out["tie_fraction"] = tie_steps / np.maximum(spec_steps, 1)
+    out["p_final"] = p
+    out["p_hat_final"] = p_hat
+    return out
+
+
+def _deflate(G: np.ndarray, n: int) -> np.ndarray:
+    Q = GR.translation_complement(n)
+    return Q.T @ G @ Q
+
+
+class _Noise:
+    """Per-run Gaussian bearing noise, drawn from each run's own generator (so a run's noise does not depend
+    on the batch it is in), for all N(N-1)/2 pairs, in chunks of steps."""
+
+    def __init__(self, seeds, n, edges, sigma):
+        self.rngs = [np.random.default_rng([int(s), 0xBEA5]) for s in seeds]
+        pairs = {(i, j): k for k, (i, j) in enumerate((i, j) for i in range(n) for j in range(i + 1, n))}
+        self.cols = np.array([pairs[(int(i), int(j))] for i, j in edges])
+        self.P = len(pairs)
+        self.sigma = sigma
+        self.buf, self.start = None, -1
+
+    def apply(self, beta, step):
+        if self.buf is None or step >= self.start + _NOISE_CHUNK:
+            self.start = step
+            self.buf = np.stack([g.standard_normal((_NOISE_CHUNK, self.P, 3)) for g in self.rngs], axis=1)
+        xi = self.buf[step - self.start][:, self.cols]
+        xi = xi - beta * np.sum(beta * xi, axis=-1, keepdims=True)
+        bm = beta + self.sigma * xi
+        return bm / np.linalg.norm(bm, axis=-1, keepdims=True)
