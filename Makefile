@@ -26,10 +26,10 @@ run: setup
 	@$(IN_ENV) bash scripts/run.sh $(RUN_ARGS)
 
 test: setup
-	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python -m pytest tests $(PYTEST_ARGS)
+	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests $(PYTEST_ARGS)
 
 test-slow: setup
-	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python -m pytest tests -m slow $(PYTEST_ARGS)
+	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests -m slow $(PYTEST_ARGS)
 
 clean:
 	rm -rf .venv .setup .cache .pytest_cache ros_ws/build ros_ws/install ros_ws/log

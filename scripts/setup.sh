@@ -114,7 +114,11 @@ setup_venv() {
         rm -f "$STATE"/*.stamp
     fi
     local py pyver
-    if [[ -f "$STATE/venv.stamp" && -x "$VENV/bin/python" ]]; then
+    if [[ -n "${BEARING_AS_PYTHON:-}" ]]; then
+        # Explicit choice (e.g. BEARING_AS_PYTHON=/usr/bin/python3.11 make setup); must be CPython 3.11-3.13.
+        py=$("${BEARING_AS_PYTHON}" -c 'import sys, venv, ensurepip; ok = sys.implementation.name == "cpython" and (3, 11) <= sys.version_info[:2] <= (3, 13); print(sys.executable if ok else "")' 2>/dev/null || true)
+        [[ -n "$py" ]] || die "BEARING_AS_PYTHON=$BEARING_AS_PYTHON is not a CPython 3.11-3.13 with venv and ensurepip"
+    elif [[ -f "$STATE/venv.stamp" && -x "$VENV/bin/python" ]]; then
         py=$(sed -n 2p "$STATE/venv.stamp")
     else
         py=$(find_python)
