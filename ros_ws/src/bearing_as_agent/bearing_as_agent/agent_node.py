@@ -1,0 +1,256 @@
+"""ROS 2 node of one drone: wiring around `bearing_as_agent.distributed.agent.Agent` (no maths here).
+
+One OS process per drone, node `agent` in namespace `/drone_<id>`. It subscribes only to its own
+measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neighbours' /drone_<j>/state;
+it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
+simulator), /drone_<id>/cmd_vel and /drone_<id>/estimate (standard types).
+
+Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `neighbors`
+(default: from `graph`/`edges`), `formation` (3N numbers; default: the circle of `formation_radius`),
+`method` as|clf, `mode` lockstep|realtime, `rate`, and every field of core.params.Params and
+distributed.config.DistParams (gains, rounds, ...).
+
+lockstep: step t is computed when the measurements of step t are here; round r (0..R-1) when every
+neighbour's message of the previous round is here (round 0 of step t uses round R-1 of step t-1). Messages
+that arrive early are kept (reliable QoS), so the agent's inputs do not depend on arrival order.
+realtime: each measurement is answered at once with the neighbours' latest messages (one round per step).
+
+Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, (step, round)
+newer than the last one accepted from that sender); rejections are counted, logged, and reported to the
+simulator in each StepDone.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+
+from bearing_as_sim import ros_transport as rt
+
+
+class AgentNode(Node):
+    def __init__(self):
+        super().__init__("agent")
+        from rclpy.parameter import Parameter
+
+        from bearing_as_agent.core.graphs import make_graph, parse_edges
+        from bearing_as_agent.core.scenario import initial_conditions
+        from bearing_as_agent.distributed.agent import N_CONSENSUS, make_agent
+        from bearing_as_agent.distributed.messages import Inbox
+
+        params, dist = rt.declare_method_parameters(self)
+        self.id = int(rt.declare(self, "id", -1))
+        n = params.n
+        if not 0 <= self.id < n:
+            raise ValueError(f"parameter id must be in 0..{n - 1}, got {self.id}")
+        graph_name = str(rt.declare(self, "graph", "cycle"))
+        edges = str(rt.declare(self, "edges", ""))
+        self.method = str(rt.declare(self, "method", "as"))
+        self.mode = str(rt.declare(self, "mode", "lockstep"))
+        rate = float(rt.declare(self, "rate", 0.0))
+        nb = self.declare_parameter("neighbors", Parameter.Type.INTEGER_ARRAY).value
+        formation = self.declare_parameter("formation", Parameter.Type.DOUBLE_ARRAY).value
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
+        if self.method not in ("as", "clf"):
+            raise ValueError(f"method must be as or clf, got {self.method!r}")
+        if rate > 0:
+            params = params.replace(dt=1.0 / rate).validate()
+        graph = make_graph("custom", n, parse_edges(edges, n)) if edges else make_graph(graph_name, n)
+        self.neighbors = list(graph.neighbors[self.id])
+        if nb is not None and sorted(int(j) for j in nb) != self.neighbors:
+            raise ValueError(f"parameter neighbors {list(nb)} of drone {self.id} disagrees with graph "
+                             f"{graph.name} (neighbours {self.neighbors})")
+        p_des = None if formation is None else np.asarray(formation, dtype=float).reshape(n, 3)
+        _, p_hat0 = initial_conditions(params.seed, params)
+        self.rounds = dist.rounds if self.mode == "lockstep" else 1
+        # make_agent adds what the graph fixes (neighbours' degrees, the Laplacian bound) to the contract
+        self.agent = make_agent(graph, self.id, params, p_hat0[self.id], method=self.method,
+                                dist=dist.replace(rounds=self.rounds), seed=params.seed, p_des=p_des)
+        # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
+        # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
+        self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
+        self.dt = params.dt
+
+        from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
+        from geometry_msgs.msg import PointStamped, Vector3Stamped
+
+        qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
+        i = self.id
+        self.create_subscription(Bearings, rt.topic(i, "bearings"), self.on_bearings, qos)
+        self.create_subscription(Proximity, rt.topic(i, "proximity"), self.on_proximity, qos)
+        self.state_subs = [self.create_subscription(NeighborState, rt.topic(j, "state"),
+                                                    lambda msg, j=j: self.on_state(j, msg), qos)
+                           for j in self.neighbors]
+        self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
+        self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
+                                              rt.qos_lockstep() if self.mode == "lockstep" else qos)
+        self.pub_cmd = self.create_publisher(Vector3Stamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
+        self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
+        self.StepDone = StepDone
+
+        self.exit_code = None
+        self.bearings: dict[int, object] = {}                   # step -> Bearings (lockstep buffer)
+        self.proximity: dict[int, object] = {}                  # step -> Proximity (realtime: key 0 = newest)
+        self.buffer: dict[tuple, dict] = {}                     # (step, round) -> {j: NeighborMessage}
+        self.fresh: list = []                                   # realtime: accepted since the last step
+        self.step = 0                                           # lockstep: step being computed
+        self.round = 0
+        self.meas = None
+        self.initial_sent = False
+        self.started = False
+        self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
+        self.get_logger().info(f"drone {i}: neighbours {self.neighbors}, method {self.method}, mode "
+                               f"{self.mode}, rounds {self.rounds}")
+
+    @property
+    def rejected(self) -> int:
+        return self.gate.rejected_total + self.agent.inbox.rejected_total
+
+    # ----------------------------------------------------------------------------------- discovery
+    def links_matched(self) -> bool:
+        return (self.pub_state.get_subscription_count() >= len(self.neighbors)
+                and self.pub_done.get_subscription_count() >= 1
+                and all(s.get_publisher_count() >= 1 for s in self.state_subs))
+
+    def on_ready_timer(self) -> None:
+        """Once every link is matched: send the initial message (step 0, round 0) -- once with reliable QoS,
+        repeatedly with best effort -- and announce READY when every neighbour's initial message is here."""
+        if self.started:
+            self.ready_timer.cancel()
+            return
+        if not self.links_matched():
+            return
+        if not self.initial_sent or self.mode == "realtime":
+            msg = self.agent.initial_message() if not self.initial_sent else self.initial
+            self.initial = msg
+            self.initial_sent = True
+            self.pub_state.publish(rt.state_msg(msg, 0.0))
+        if all(j in self.gate.latest for j in self.neighbors):
+            done = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
+            done.lambda4_hat = float("nan")
+            self.pub_done.publish(done)
+
+    # ---------------------------------------------------------------------------------- reception
+    def reject(self, what: str) -> None:
+        self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
+        self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
+
+    def on_bearings(self, msg) -> None:
+        why = rt.check_measurement(msg, self.id, self.neighbors)
+        if why:
+            return self.reject(f"bearings: {why}")
+        self.started = True
+        if self.mode == "lockstep":
+            if int(msg.step) >= self.step:
+                self.bearings[int(msg.step)] = msg
+                self.advance()
+        else:
+            self.act_realtime(msg)
+
+    def on_proximity(self, msg) -> None:
+        why = rt.check_measurement(msg, self.id, self.neighbors)
+        if why:
+            return self.reject(f"proximity: {why}")
+        if self.mode == "lockstep":
+            if int(msg.step) >= self.step:
+                self.proximity[int(msg.step)] = msg
+                self.advance()
+        else:
+            self.proximity[0] = msg
+
+    def on_state(self, j: int, msg) -> None:
+        message = rt.message_from_state(msg)
+        if self.mode == "realtime" and message.tag == (0, 0) and j in self.gate.latest:
+            return  # the repeated initial message of a best-effort start-up, not a stale one
+        if message.sender != j:
+            why = "non_neighbor"
+        else:
+            why = self.gate.reason(message)
+        if why is not None:
+            self.gate.rejected[why] += 1
+            self.get_logger().warn(f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
+                                   f"step {msg.step}, round {msg.round}; total {self.rejected})",
+                                   throttle_duration_sec=1.0)
+            return
+        self.gate.latest[j] = message
+        if self.mode == "lockstep":
+            self.buffer.setdefault(message.tag, {})[j] = message
+            if self.started:
+                self.advance()
+        else:
+            self.fresh.append(message)
+
+    # ------------------------------------------------------------------------------------- lockstep
+    def needed_tag(self) -> tuple:
+        """Tag of the neighbour messages that round `self.round` of `self.step` consumes (messages.py:
+        (0, 0) is the initial message; round r of step t sends (t, r + 1))."""
+        if self.round > 0:
+            return (self.step, self.round)
+        return (self.step - 1, self.rounds) if self.step > 0 else (0, 0)
+
+    def advance(self) -> None:
+        """Run every round whose inputs are complete (several may be, if messages came early)."""
+        while True:
+            if self.meas is None:
+                b, p = self.bearings.get(self.step), self.proximity.get(self.step)
+                if b is None or p is None:
+                    return
+                self.meas = rt.measurements_from_msgs(b, p)
+            tag = self.needed_tag()
+            got = self.buffer.get(tag, {})
+            if len(got) < len(self.neighbors):
+                return
+            del self.buffer[tag]
+            u, message = self.agent.step(self.meas, [got[j] for j in self.neighbors])
+            t = self.step * self.dt
+            self.pub_state.publish(rt.state_msg(message, t))
+            if u is None:
+                self.round += 1
+                continue
+            self.publish_answer(self.step, t, u)
+            self.bearings.pop(self.step, None)
+            self.proximity.pop(self.step, None)
+            self.step += 1
+            self.round = 0
+            self.meas = None
+
+    # ------------------------------------------------------------------------------------- realtime
+    def act_realtime(self, msg) -> None:
+        prox = self.proximity.get(0)
+        if prox is not None and int(prox.step) + 1 < int(msg.step):
+            prox = None  # older than one step: better none than a wrong one (the CBF then sees nobody)
+        meas = rt.measurements_from_msgs(msg, prox)
+        step = int(msg.step)
+        fresh, self.fresh = self.fresh, []
+        u, message = self.agent.step(meas, fresh)
+        t = step * self.dt
+        self.pub_state.publish(rt.state_msg(message, t))
+        self.publish_answer(step, t, u)
+
+    def publish_answer(self, step: int, t: float, u) -> None:
+        from geometry_msgs.msg import PointStamped, Vector3Stamped
+
+        u = np.asarray(u, dtype=float)
+        p_hat = np.asarray(self.agent.p_hat, dtype=float)
+        done = self.StepDone(header=rt.header(t), id=self.id, step=int(step), status=self.StepDone.DONE)
+        done.velocity = u
+        done.p_hat = p_hat
+        done.lambda4_hat = float(self.agent.lambda4_hat)
+        done.rejected_messages = int(self.rejected)
+        self.pub_done.publish(done)
+        cmd = Vector3Stamped(header=done.header)
+        cmd.vector.x, cmd.vector.y, cmd.vector.z = (float(v) for v in u)
+        self.pub_cmd.publish(cmd)
+        est = PointStamped(header=done.header)
+        est.point.x, est.point.y, est.point.z = (float(v) for v in p_hat)
+        self.pub_est.publish(est)
+
+
+def main(args=None) -> int:
+    return rt.run_node(AgentNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

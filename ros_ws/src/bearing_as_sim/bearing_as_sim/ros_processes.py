@@ -1,0 +1,116 @@
+"""Child processes of the bringup: one process group for all of them, a parent-death signal, ordered stop,
+CPU accounting from /proc, and the Fast DDS shared-memory clean-up."""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from .ros_transport import set_parent_death_signal
+
+
+def ros_env(domain_id: int | None, log_dir: str | None = None) -> dict:
+    """Environment of every ROS child: localhost-only discovery unless the user chose otherwise, the domain,
+    the log folder, unbuffered output and the parent's pid (for the parent-death check)."""
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    if log_dir:
+        env["ROS_LOG_DIR"] = log_dir
+    env.setdefault("HOME", "/tmp")  # rclpy.init needs HOME or ROS_LOG_DIR
+    env["PYTHONUNBUFFERED"] = "1"
+    env["BEARING_AS_PARENT_PID"] = str(os.getpid())
+    return env
+
+
+class Group:
+    """Processes started into one process group (the first one leads it), each with PR_SET_PDEATHSIG so
+    that they die with the bringup even if it is SIGKILLed (the group alone would not: nobody signals it)."""
+
+    def __init__(self):
+        self.pgid: int | None = None
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, str] = {}
+
+    def spawn(self, name: str, cmd: list[str], env: dict, log_path: str) -> subprocess.Popen:
+        pgid = self.pgid
+
+        def child_setup():  # runs in the child between fork and exec (the bringup is single-threaded)
+            os.setpgid(0, pgid or 0)
+            set_parent_death_signal(signal.SIGTERM, check_parent=False)
+
+        log = open(log_path, "ab", buffering=0)
+        try:
+            proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                    preexec_fn=child_setup, close_fds=True)
+        finally:
+            log.close()
+        if self.pgid is None:
+            self.pgid = proc.pid
+        self.procs[name] = proc
+        self.logs[name] = log_path
+        return proc
+
+    def alive(self) -> list[str]:
+        return [k for k, p in self.procs.items() if p.poll() is None]
+
+    def send(self, names, sig) -> None:
+        for k in names:
+            p = self.procs[k]
+            if p.poll() is None:
+                try:
+                    p.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+
+    def wait(self, names, timeout: float) -> list[str]:
+        """Wait until `names` have exited or `timeout` passed; returns those still alive."""
+        end = time.monotonic() + timeout
+        left = [k for k in names if self.procs[k].poll() is None]
+        while left and time.monotonic() < end:
+            time.sleep(0.05)
+            left = [k for k in left if self.procs[k].poll() is None]
+        return left
+
+    def stop(self, names, sig=signal.SIGTERM, grace: float = 5.0) -> list[str]:
+        """Signal `names`, wait `grace` s, SIGKILL whatever is left; returns the names that were killed."""
+        self.send(names, sig)
+        left = self.wait(names, grace)
+        self.send(left, signal.SIGKILL)
+        self.wait(left, 2.0)
+        return left
+
+    def stop_all(self, grace: float = 5.0) -> list[str]:
+        killed = self.stop(list(self.procs), signal.SIGTERM, grace)
+        if self.pgid is not None:  # anything else that joined the group (none expected)
+            try:
+                os.killpg(self.pgid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        return killed
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a process from /proc/<pid>/stat, in seconds (None once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            data = fh.read().decode()
+    except OSError:
+        return None
+    fields = data.rsplit(")", 1)[1].split()  # the command name may contain spaces: split after ')'
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def fastdds_shm_clean() -> None:
+    """Remove stale Fast DDS shared-memory files (left by a SIGKILLed process); live ones stay."""
+    exe = shutil.which("fastdds") or os.path.join(os.path.dirname(sys.executable), "fastdds")
+    if os.path.exists(exe):
+        try:
+            subprocess.run([exe, "shm", "clean"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           timeout=20, check=False)
+        except (OSError, subprocess.SubprocessError):
+            pass

@@ -1,0 +1,303 @@
+"""The ROS 2 transport of bearing-as: topic names, QoS profiles, executor choice, process lifetime, and the
+conversions between bearing_as_msgs messages and the ROS-free dataclasses of the distributed Agent.
+
+The agent and simulator nodes are wiring around `Agent` and `World`; everything they share about *how*
+messages move lives here, so that both ends agree by construction.
+
+Topics (all drone topics under `/drone_<i>/`; see docs/readme/ros.md for the table):
+  /drone_<i>/bearings   Bearings        sim -> agent i
+  /drone_<i>/proximity  Proximity       sim -> agent i
+  /drone_<i>/state      NeighborState   agent i -> its graph neighbours (R per step in lockstep)
+  /drone_<i>/step_done  StepDone        agent i -> sim (command + estimate; READY before the first step)
+  /drone_<i>/cmd_vel    Vector3Stamped  agent i -> anyone (the command, standard type)
+  /drone_<i>/estimate   PointStamped    agent i -> anyone (p_hat_i, standard type)
+  /sim/metrics, /sim/ground_truth, /sim/estimates, /sim/markers, /clock    sim -> anyone
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import signal
+import sys
+from typing import Any, Callable
+
+import numpy as np
+
+WORLD_FRAME = "world"
+
+
+def topic(i: int, leaf: str) -> str:
+    """Name of drone i's topic `leaf` (bearings, proximity, state, step_done, cmd_vel, estimate)."""
+    return f"/drone_{int(i)}/{leaf}"
+
+
+# ------------------------------------------------------------------------------------------------ QoS
+def qos_lockstep(depth: int = 100):
+    """Reliable, keep-last `depth`, volatile: in lockstep no message may be lost (determinism), and a
+    receiver may hold up to R rounds of each neighbour while it waits for the slowest one."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=int(depth), durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_realtime():
+    """Best effort, depth 1: in realtime only the latest value matters and a late one is worthless."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
+                      depth=1, durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_for(mode: str, depth: int = 100):
+    return qos_lockstep(depth) if mode == "lockstep" else qos_realtime()
+
+
+def qos_visual():
+    """Visualisation and metrics topics: reliable depth 10 (RViz and `inspect` subscribe with defaults)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=10)
+
+
+# ------------------------------------------------------------------------------------------- executor
+def make_executor(context=None):
+    """The EventsExecutor where present (measured ~5x cheaper per message than the default one,
+    ../shared/ROS2_ON_PIP.md); the SingleThreadedExecutor otherwise. Returns (executor, name)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context), "EventsExecutor"
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context), "SingleThreadedExecutor"
+
+
+# ----------------------------------------------------------------------------------- process lifetime
+PR_SET_PDEATHSIG = 1
+
+
+def set_parent_death_signal(sig: int = signal.SIGTERM, check_parent: bool = True) -> bool:
+    """Ask Linux to send `sig` to this process when its parent dies (prctl PR_SET_PDEATHSIG), so that a
+    node whose bringup was SIGKILLed does not live on. The signal reaches rclpy's SIGTERM handler, which
+    shuts down cleanly (and removes the shared-memory files). Returns False where prctl is unavailable."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        return False
+    # If the parent died before prctl took effect we were re-parented already: honour it now.
+    expected = os.environ.get("BEARING_AS_PARENT_PID") if check_parent else None
+    if expected and expected.isdigit() and os.getppid() != int(expected):
+        os.kill(os.getpid(), sig)
+    return True
+
+
+def run_node(make_node: Callable[[], Any], args=None) -> int:
+    """Process lifetime of one node (STYLE.md): init, spin with the fastest executor, clean exit.
+
+    Exit codes: 0 after a normal end (the node called `request_exit(0)`), the node's own code if it set
+    one (e.g. the simulator after a dead agent), 0 on SIGINT/SIGTERM (an ordered stop by the bringup),
+    2 on bad parameters (one line on stderr). The node may define `finish()`, called once before shutdown
+    whatever the reason, to flush results."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    set_parent_death_signal()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except ValueError as exc:  # ParamError / GraphError / bad ROS parameter: one line, exit 2
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        executor, _ = make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and getattr(node, "exit_code", None) is None:
+            executor.spin_once(timeout_sec=0.2)
+        code = int(getattr(node, "exit_code", None) or 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = int(getattr(node, "exit_code", None) or 0) if node is not None else 0
+    finally:
+        if node is not None:
+            finish = getattr(node, "finish", None)
+            if finish is not None:
+                try:
+                    finish()
+                except Exception as exc:  # noqa: BLE001 - flushing must not hide the exit
+                    print(f"error: while flushing results: {exc}", file=sys.stderr)
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - context may already be shut down
+                pass
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+# --------------------------------------------------------------------------------------------- stamps
+def stamp_from_seconds(t: float):
+    from builtin_interfaces.msg import Time
+
+    sec = math.floor(t)
+    return Time(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def seconds_from_stamp(stamp) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def header(t: float):
+    from std_msgs.msg import Header
+
+    return Header(stamp=stamp_from_seconds(t), frame_id=WORLD_FRAME)
+
+
+# ------------------------------------------------------------------------- message <-> dataclass
+def finite(values) -> bool:
+    a = np.asarray(values, dtype=float)
+    return bool(np.all(np.isfinite(a)))
+
+
+def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity):
+    from bearing_as_msgs.msg import Bearings
+
+    m = Bearings()
+    m.header = header(t)
+    m.id = int(i)
+    m.step = int(step)
+    m.neighbor_ids = [int(j) for j in neighbor_ids]
+    m.bearings = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1)
+    m.applied_velocity = np.ascontiguousarray(applied_velocity, dtype=np.float64).reshape(3)
+    return m
+
+
+def proximity_msg(i: int, step: int, t: float, ids, rel_positions):
+    from bearing_as_msgs.msg import Proximity
+
+    m = Proximity()
+    m.header = header(t)
+    m.id = int(i)
+    m.step = int(step)
+    m.ids = [int(j) for j in ids]
+    m.rel_positions = np.ascontiguousarray(rel_positions, dtype=np.float64).reshape(-1)
+    return m
+
+
+def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
+    """Why a Bearings/Proximity message for drone `own_id` is unusable, or None. The simulator is trusted
+    less than it seems: a wrong id, wrong size or NaN must never reach the observer."""
+    if int(msg.id) != int(own_id):
+        return f"measurement for drone {msg.id} on drone {own_id}'s topic"
+    if hasattr(msg, "bearings"):
+        if list(msg.neighbor_ids) != list(neighbor_ids):
+            return f"bearings for neighbours {list(msg.neighbor_ids)}, expected {list(neighbor_ids)}"
+        if len(msg.bearings) != 3 * len(neighbor_ids):
+            return f"{len(msg.bearings)} bearing numbers for {len(neighbor_ids)} neighbours"
+        if not (finite(msg.bearings) and finite(msg.applied_velocity)):
+            return "non-finite bearing or velocity"
+    else:
+        if len(msg.rel_positions) != 3 * len(msg.ids):
+            return f"{len(msg.rel_positions)} proximity numbers for {len(msg.ids)} drones"
+        if not finite(msg.rel_positions):
+            return "non-finite proximity"
+    return None
+
+
+def state_msg(message, t: float):
+    """NeighborMessage (distributed.messages) -> NeighborState."""
+    from bearing_as_msgs.msg import NeighborState
+
+    m = NeighborState()
+    m.header = header(t)
+    m.sender_id = int(message.sender)
+    m.step = int(message.step)
+    m.round = int(message.round)
+    m.p_hat = np.ascontiguousarray(message.p_hat, dtype=np.float64).reshape(3)
+    m.x = np.ascontiguousarray(message.x, dtype=np.float64).reshape(3)
+    m.consensus = np.ascontiguousarray(message.consensus, dtype=np.float64).reshape(-1)
+    return m
+
+
+def message_from_state(msg):
+    """NeighborState -> NeighborMessage (copies: rclpy reuses the msg's arrays)."""
+    from bearing_as_agent.distributed.messages import NeighborMessage
+
+    return NeighborMessage(sender=int(msg.sender_id), step=int(msg.step), round=int(msg.round),
+                           p_hat=np.array(msg.p_hat, dtype=np.float64),
+                           x=np.array(msg.x, dtype=np.float64),
+                           consensus=np.array(msg.consensus, dtype=np.float64))
+
+
+def measurement_arrays(meas):
+    """Measurements (distributed.messages) -> (neighbor_ids, bearings (K,3), applied_velocity (3,),
+    prox_ids, prox_rel (P,3)): what Bearings and Proximity carry."""
+    return (meas.neighbor_ids, meas.bearings, meas.applied_velocity, meas.prox_ids, meas.prox_rel)
+
+
+def measurements_from_msgs(bearings, proximity):
+    """Bearings (+ Proximity of the same step, or None: nothing sensed) -> Measurements."""
+    from bearing_as_agent.distributed.messages import Measurements
+
+    if proximity is not None:
+        prox_ids = tuple(int(j) for j in proximity.ids)
+        prox_rel = np.array(proximity.rel_positions, dtype=np.float64).reshape(-1, 3)
+    else:
+        prox_ids, prox_rel = (), np.zeros((0, 3))
+    return Measurements(drone=int(bearings.id), step=int(bearings.step),
+                        neighbor_ids=tuple(int(j) for j in bearings.neighbor_ids),
+                        bearings=np.array(bearings.bearings, dtype=np.float64).reshape(-1, 3),
+                        applied_velocity=np.array(bearings.applied_velocity, dtype=np.float64),
+                        prox_ids=prox_ids, prox_rel=prox_rel)
+
+
+# ----------------------------------------------------------------------------- generic msg -> dict
+def msg_to_dict(msg) -> Any:
+    """Any ROS message -> plain Python (dicts, lists, numbers, strings), from its field types; what
+    rosidl_runtime_py.message_to_ordereddict would give (that package is not on PyPI)."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: msg_to_dict(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, np.ndarray):
+        return msg.tolist()
+    if isinstance(msg, (list, tuple)):
+        return [msg_to_dict(v) for v in msg]
+    if isinstance(msg, (bytes, bytearray)):
+        return list(msg)
+    if isinstance(msg, float) and not math.isfinite(msg):
+        return str(msg)
+    return msg
+
+
+# ------------------------------------------------------------------------------------- ROS parameters
+def declare_method_parameters(node) -> tuple:
+    """Declare one ROS parameter per `Params` and `DistParams` field (same names as the CLI flags and the
+    YAML keys) and return the validated (Params, DistParams). Raises ParamError (one line)."""
+    from dataclasses import fields
+
+    from bearing_as_agent.core.params import Params
+    from bearing_as_agent.distributed.config import DistParams
+
+    out = []
+    for cls in (Params, DistParams):
+        defaults = cls()
+        values = {}
+        for f in fields(cls):
+            values[f.name] = declare(node, f.name, getattr(defaults, f.name))
+        if cls is Params:
+            out.append(Params.from_mapping(values))
+        else:
+            out.append(DistParams(**values).validate())
+    return tuple(out)
+
+
+def declare(node, name: str, default):
+    """Declare a parameter that accepts any type (a YAML `60` for a float default is fine); the value is
+    checked by Params.from_mapping / the caller, which give one-line errors."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value

@@ -1,0 +1,36 @@
+"""Time series of one simulated run, as the simulator node records it (the layout of `simulate`'s result for
+one run, 1-D arrays): t, lambda4, lambda5, estimation_error, formation_error, max_speed, lambda4_hat."""
+from __future__ import annotations
+
+import numpy as np
+
+KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat")
+
+
+class Recorder:
+    def __init__(self, n: int, record_every: int = 1):
+        self.n = n
+        self.record_every = int(record_every)
+        self.rows: list[tuple] = []
+        self.peak_speed = 0.0      # max over drones and over every step (not only recorded ones)
+        self.last_speed = 0.0      # max_i |u_i| of the latest step
+
+    def wants(self, step: int, total: int) -> bool:
+        return step % self.record_every == 0 or step == total
+
+    def speed(self, cmds: np.ndarray) -> None:
+        self.last_speed = float(np.max(np.linalg.norm(cmds, axis=1))) if len(cmds) else 0.0
+        self.peak_speed = max(self.peak_speed, self.last_speed)
+
+    def add(self, t: float, metrics: dict, lambda4_hat: np.ndarray) -> None:
+        finite = lambda4_hat[np.isfinite(lambda4_hat)]
+        self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
+                          metrics["formation_error"], self.last_speed,
+                          float(finite.mean()) if finite.size else np.nan))
+
+    def arrays(self) -> dict:
+        a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))
+        return {k: a[:, c] for c, k in enumerate(KEYS)}
+
+    def save(self, path: str) -> None:
+        np.savez(path, **self.arrays())
