@@ -19,7 +19,6 @@
 from __future__ import annotations
 
 import fcntl
-import importlib.util
 import itertools
 import os
 import signal
@@ -40,16 +39,16 @@ SPAWN_GRACE_S = 5.0
 
 
 # ------------------------------------------------------------------------------------------- config
-def pytest_addoption(parser):
+def pytest_addoption(parser, pluginmanager):
     # pytest.ini sets `timeout`; without pytest-timeout (e.g. apt's pytest) accept the key silently.
-    if importlib.util.find_spec("pytest_timeout") is None:
+    if not pluginmanager.has_plugin("timeout"):
         parser.addini("timeout", "per-test timeout in seconds (used by pytest-timeout when installed)")
 
 
 def pytest_configure(config):
     # In-process ROS code in tests must never use the default discovery range either.
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if importlib.util.find_spec("pytest_timeout") is None:
+    if not config.pluginmanager.has_plugin("timeout"):
         config.addinivalue_line("markers", "timeout(seconds): per-test timeout (needs pytest-timeout)")
 
 
