@@ -29,7 +29,7 @@ def run_cli(*argv):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp") / "out"
-    proc = run_cli(*TINY, "--graphs", "line,cycle,rbr", "--out", str(out))
+    proc = run_cli(*TINY, "--graphs", "line,cycle,rbr", "--workers", "2", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     return out, proc
 
@@ -104,10 +104,11 @@ def test_figures_written_small(tiny_run):
 
 
 def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path):
-    """Run 1 of the 2-run batch (seed 4) equals a 1-run experiment with seed 4."""
+    """Run 1 of the 2-run batch (all graphs and methods in one batch split over 2 processes, seed 4)
+    equals a 1-run experiment with seed 4 simulated alone, job by job, in one process."""
     out, _ = tiny_run
     proc = run_cli("--runs", "1", "--duration", "2", "--seed", "4", "--no-progress", "--no-figures",
-                   "--graphs", "line,rbr", "--out", str(tmp_path / "one"))
+                   "--graphs", "line,rbr", "--workers", "1", "--no-batch-all", "--out", str(tmp_path / "one"))
     assert proc.returncode == 0, proc.stderr
     batch = np.load(out / "timeseries.npz")
     one = np.load(tmp_path / "one" / "timeseries.npz")
@@ -121,7 +122,7 @@ def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path):
 
 def test_dt_study_tiny(tmp_path):
     out = tmp_path / "dt"
-    proc = run_cli("--runs", "2", "--duration", "1", "--no-progress", "--graphs", "cycle",
+    proc = run_cli("--runs", "2", "--duration", "1", "--no-progress", "--graphs", "cycle", "--workers", "1",
                    "--dt-study", "0.02,0.01", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     study = json.loads((out / "dt_study.json").read_text())

@@ -62,6 +62,10 @@ def build_parser():
                         "dt_study.json/png instead of the single-step outputs")
     g.add_argument("--methods", default=None, metavar="as,clf",
                    help="methods to run (default: as,clf)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="processes the runs are split over (default: min(2, CPUs))")
+    g.add_argument("--no-batch-all", dest="no_batch_all", action="store_const", const=True, default=None,
+                   help="simulate graph by graph and method by method instead of one batch of all")
     g.add_argument("--no-progress", dest="no_progress", action="store_const", const=True, default=None,
                    help="hide the progress bar")
     g.add_argument("--no-figures", dest="no_figures", action="store_const", const=True, default=None,
@@ -98,7 +102,11 @@ def parse_experiment_args(argv):
                 raise CliError(f"--dt-study: {item!r} is not a number") from None
             params.replace(dt=h).validate()  # each step must be valid (positive, stable, <= duration)
             dts.append(h)
-    opts = dict(runs=runs, out=out, backend=ex.get("backend") or "centralized",
+    workers = min(2, os.cpu_count() or 1) if ex.get("workers") is None else ex["workers"]
+    if workers < 1:
+        raise CliError(f"--workers must be at least 1, got {workers}")
+    opts = dict(workers=workers, batch_all=not ex.get("no_batch_all"), runs=runs, out=out,
+                backend=ex.get("backend") or "centralized",
                 backend_options=_backend_options(ex.get("backend_option") or []),
                 exact=bool(ex.get("exact")), record_dt=record_dt, dts=dts, methods=methods,
                 progress=not ex.get("no_progress"), figures=not ex.get("no_figures"),
@@ -130,8 +138,8 @@ def _backend_options(items: Sequence[str]) -> dict:
 
 
 # ----------------------------------------------------------------------------------------- backend
-def load_simulate(backend: str) -> Callable:
-    """The backend's `simulate`; imported lazily so that a missing backend gives a one-line error."""
+def load_backend(backend: str):
+    """The backend module (lazily imported so that a missing backend gives a one-line error)."""
     module_name = BACKENDS[backend]
     try:
         module = importlib.import_module(module_name)
@@ -139,18 +147,26 @@ def load_simulate(backend: str) -> Callable:
         if exc.name is None or not module_name.startswith(exc.name):
             raise  # the backend exists but one of its own imports is missing: a real error
         raise CliError(f"--backend {backend}: module {module_name} is not available in this checkout") from None
-    simulate = getattr(module, "simulate", None)
-    if simulate is None:
+    if getattr(module, "simulate", None) is None:
         raise CliError(f"--backend {backend}: {module_name} has no simulate()")
-    return simulate
+    return module
 
 
-def _accepts(func: Callable, name: str) -> bool:
+def load_simulate(backend: str) -> Callable:
+    """The backend's `simulate(graph, params, seeds, method, record_every=..., **options)`."""
+    return load_backend(backend).simulate
+
+
+def _accepts(func: Callable, name: str, explicit: bool = False) -> bool:
+    """Does `func` take keyword `name`? With explicit=True a **kwargs catch-all does not count (a backend
+    that would silently ignore the option must reject it instead)."""
     try:
         sig = inspect.signature(func)
     except (TypeError, ValueError):
+        return not explicit
+    if name in sig.parameters:
         return True
-    return name in sig.parameters or any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+    return not explicit and any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
 
 
 def record_every_for(params: Params, record_dt: float) -> int:
@@ -161,16 +177,36 @@ def record_every_for(params: Params, record_dt: float) -> int:
 
 # --------------------------------------------------------------------------------------- running
 def run_all(simulate: Callable, params: Params, graphs, seeds, methods, record_every: int,
-            options: dict, bar=None) -> dict:
-    """{graph name: {method: result dict}} for every graph and method, from the same seeds."""
+            options: dict, bar=None, simulate_many: Callable | None = None, workers: int = 1) -> dict:
+    """{graph name: {method: result dict}} for every graph and method, from the same seeds.
+
+    With a backend `simulate_many(jobs, params, record_every, ..., workers=)` (the centralized one), every
+    (graph, method) job is advanced in one batch split over `workers` processes; otherwise job by job."""
     results: dict = {}
+    if simulate_many is not None:
+        jobs = [(g, m, list(seeds)) for g in graphs for m in methods]
+        kwargs = dict(options)
+        if bar is not None:
+            bar.set_description("all graphs/methods")
+            kwargs["progress"] = _progress_adapter(bar, len(jobs))
+        t0 = time.perf_counter()
+        out = simulate_many(jobs, params, record_every=record_every, workers=workers, **kwargs)
+        wall = time.perf_counter() - t0
+        for (g, m, _), res in zip(jobs, out):
+            res = {k: np.asarray(v) for k, v in res.items()}
+            res["_wall_s"] = np.asarray(wall)
+            check_result(res, len(seeds), g.name, m)
+            results.setdefault(g.name, {})[m] = res
+        return results
+    if workers > 1 and _accepts(simulate, "workers", explicit=True):
+        options = dict(options, workers=workers)
     for graph in graphs:
         results[graph.name] = {}
         for method in methods:
             kwargs = dict(options)
             if bar is not None and _accepts(simulate, "progress"):
                 bar.set_description(f"{graph.name}/{method}")
-                kwargs["progress"] = _progress_adapter(bar)
+                kwargs["progress"] = _progress_adapter(bar, 1)
             t0 = time.perf_counter()
             res = simulate(graph, params, list(seeds), method, record_every=record_every, **kwargs)
             res = {k: np.asarray(v) for k, v in res.items()}
@@ -180,10 +216,11 @@ def run_all(simulate: Callable, params: Params, graphs, seeds, methods, record_e
     return results
 
 
-def _progress_adapter(bar):
-    """simulate calls progress(k) with the number of steps just completed (an increment)."""
+def _progress_adapter(bar, jobs: int):
+    """simulate calls progress(k) with the number of steps just completed (an increment, possibly a
+    fraction when split over workers); one batch of `jobs` jobs advances them all at once."""
     def progress(k=1, *_):
-        bar.update(int(k))
+        bar.update(float(k) * jobs)
     return progress
 
 
@@ -264,6 +301,7 @@ def make_config(params: Params, graphs, seeds, opts: dict, record_every: int) ->
            "seeds": [int(s) for s in seeds], "backend": opts["backend"],
            "backend_options": opts["backend_options"], "exact": bool(opts["exact"]),
            "record_dt": opts["record_dt"], "record_every": int(record_every),
+           "workers": int(opts.get("workers", 1)), "batch_all": bool(opts.get("batch_all", False)),
            "formation": None if opts.get("formation") is None else np.asarray(opts["formation"]).tolist(),
            "initial": None if opts.get("initial") is None else np.asarray(opts["initial"]).tolist(),
            "config_file": opts.get("config_file")}
@@ -280,7 +318,7 @@ def backend_kwargs(simulate: Callable, opts: dict) -> dict:
         kwargs["exact"] = True
     for key, name in (("formation", "p_des"), ("initial", "p0")):
         if opts.get(key) is not None:
-            if not _accepts(simulate, name):
+            if not _accepts(simulate, name, explicit=True):
                 raise CliError(f"--{key} is not supported by the {opts['backend']} backend")
             kwargs[name] = np.asarray(opts[key])
     return kwargs
@@ -389,9 +427,18 @@ def _progress_bar(enabled: bool, total: int):
     return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
 
 
+def _backend_functions(opts: dict, simulate: Callable | None):
+    """(simulate, simulate_many or None). A simulate passed in (tests) is used job by job."""
+    if simulate is not None:
+        return simulate, None
+    module = load_backend(opts["backend"])
+    many = getattr(module, "simulate_many", None) if opts["workers"] >= 1 and opts["batch_all"] else None
+    return module.simulate, many
+
+
 def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Run the experiment and write its outputs; returns the summary dict."""
-    simulate = simulate or load_simulate(opts["backend"])
+    simulate, many = _backend_functions(opts, simulate)
     kwargs = backend_kwargs(simulate, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     record_every = record_every_for(params, opts["record_dt"])
@@ -399,7 +446,8 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
     bar = _progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
-        results = run_all(simulate, params, graphs, seeds, opts["methods"], record_every, kwargs, bar)
+        results = run_all(simulate, params, graphs, seeds, opts["methods"], record_every, kwargs, bar,
+                          many, opts["workers"])
     finally:
         if bar is not None:
             bar.close()
@@ -429,7 +477,7 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
 
 def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Repeat the experiment at each step in opts['dts']; write dt_study.json and dt_study.png."""
-    simulate = simulate or load_simulate(opts["backend"])
+    simulate, many = _backend_functions(opts, simulate)
     kwargs = backend_kwargs(simulate, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     total = sum(len(graphs) * len(opts["methods"]) * params.replace(dt=h).steps for h in opts["dts"])
@@ -440,7 +488,7 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
             p = params.replace(dt=h).validate()
             t0 = time.perf_counter()
             res = run_all(simulate, p, graphs, seeds, opts["methods"], record_every_for(p, opts["record_dt"]),
-                          kwargs, bar)
+                          kwargs, bar, many, opts["workers"])
             walls.append(round(time.perf_counter() - t0, 3))
             by_dt.append({g: {m: summarize(r) for m, r in by.items()} for g, by in res.items()})
     finally:
