@@ -220,3 +220,15 @@ def test_run_figure_for_a_single_run(tiny_run, tmp_path):
     path = tmp_path / "run.png"
     figures.run_figure(one, str(path), title="cycle, run 0")
     assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bench_experiment_smoke():
+    """`bench experiment` shortened: prints both timings and ends with the JSON line."""
+    proc = subprocess.run([sys.executable, "-m", "bearing_as_sim.bench", "experiment", "--duration", "0.5",
+                           "--runs", "2", "--one-runs", "1", "--workers", "1"], capture_output=True, text=True,
+                          timeout=300, env=dict(os.environ, PYTHONPATH=PYTHONPATH))
+    assert proc.returncode == 0, proc.stderr
+    last = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb"} <= set(last)
+    assert last["experiment_s"] > 0 and last["one_at_a_time_s"] > 0 and last["peak_memory_mb"] > 0
+    assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)

@@ -1,7 +1,8 @@
 """Benchmark of the experiment: `python -m bearing_as_sim.bench experiment [--duration T] [--runs R]`.
 
 Times (1) the full default experiment, graphs x runs x {AS, CLF-only} batched as the experiment CLI runs
-it (default 3 x 50 x 2, T = 200 s, dt = 0.01 s), and (2) the same work one run at a time, measured on the
+it (default 3 x 50 x 2, T = 200 s, dt = 0.01 s: one batch of every job via simulate_many, split over
+--workers processes), and (2) the same work one run at a time, measured on the
 graphs of --one-graphs (default: one graph's worth, cycle: every run of both methods, one call per run)
 and scaled to the whole experiment by the ratio of work (run-steps). Prints both and ends with one JSON
 line {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb", ...}. Targets (issue 3): experiment
@@ -40,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="runs per method timed one at a time (default: all --runs)")
     p.add_argument("--record-dt", dest="record_dt", type=float, default=0.1, help="recording interval [s]")
     p.add_argument("--backend", default="centralized", choices=["centralized", "distributed"])
+    p.add_argument("--workers", type=int, default=None, help="processes for the batched experiment "
+                                                              "(default: min(2, CPUs), as the experiment)")
     return p
 
 
@@ -48,7 +51,9 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    from bearing_as_sim.experiment import load_simulate, record_every_for
+    import os
+
+    from bearing_as_sim.experiment import load_backend, record_every_for
 
     args = build_parser().parse_args(argv)
     changes = {k: v for k, v in (("duration", args.duration), ("dt", args.dt)) if v is not None}
@@ -60,20 +65,29 @@ def _main(argv) -> int:
         raise CliError(f"--one-runs must be in 1..{args.runs}, got {one_runs}")
     graphs = cli_common.build_graphs([s.strip() for s in args.graphs.split(",")], params.n, None)
     one_graphs = cli_common.build_graphs([s.strip() for s in args.one_graphs.split(",")], params.n, None)
-    simulate = load_simulate(args.backend)
+    module = load_backend(args.backend)
+    simulate, many = module.simulate, getattr(module, "simulate_many", None)
+    workers = min(2, os.cpu_count() or 1) if args.workers is None else args.workers
+    if workers < 1:
+        raise CliError(f"--workers must be at least 1, got {workers}")
     rec = record_every_for(params, args.record_dt)
     seeds = [params.seed + r for r in range(args.runs)]
     methods = ("as", "clf")
     print(f"bench experiment: {len(graphs)} graphs x {args.runs} runs x {len(methods)} methods, "
-          f"T = {params.duration:g} s, dt = {params.dt:g} s ({params.steps} steps), backend {args.backend}",
+          f"T = {params.duration:g} s, dt = {params.dt:g} s ({params.steps} steps), backend {args.backend}, "
+          f"{workers} worker(s)",
           flush=True)
 
     t0 = time.perf_counter()
-    for g in graphs:
-        for m in methods:
-            t1 = time.perf_counter()
-            simulate(g, params, seeds, m, record_every=rec)
-            print(f"  batched {g.name:<6} {m:<3} {args.runs} runs: {time.perf_counter() - t1:8.2f} s", flush=True)
+    if many is not None:
+        many([(g, m, seeds) for g in graphs for m in methods], params, record_every=rec, workers=workers)
+    else:  # a backend without simulate_many: job by job, as the experiment CLI does then
+        for g in graphs:
+            for m in methods:
+                t1 = time.perf_counter()
+                simulate(g, params, seeds, m, record_every=rec)
+                print(f"  batched {g.name:<6} {m:<3} {args.runs} runs: {time.perf_counter() - t1:8.2f} s",
+                      flush=True)
     experiment_s = time.perf_counter() - t0
     print(f"full experiment (batched): {experiment_s:.2f} s", flush=True)
 
@@ -99,7 +113,8 @@ def _main(argv) -> int:
     print(json.dumps({"experiment_s": round(experiment_s, 3), "one_at_a_time_s": round(one_s, 3),
                       "speedup": round(speedup, 2), "peak_memory_mb": round(mem, 1),
                       "one_at_a_time_measured_s": round(measured, 3), "scale": scale,
-                      "graphs": len(graphs), "runs": args.runs, "duration": params.duration, "dt": params.dt}))
+                      "graphs": len(graphs), "runs": args.runs, "duration": params.duration, "dt": params.dt,
+                      "workers": workers}))
     return 0
 
 
