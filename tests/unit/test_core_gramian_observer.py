@@ -111,3 +111,19 @@ def test_observer_per_drone_form_matches():
         bij, _ = B.neighbor_bearings(p[i], p[nb])
         ri = observer.observer_rate_i(p_hat[i], p_hat[nb], bij, u[i], 0.1)
         np.testing.assert_allclose(ri, full[i], atol=1e-12)
+
+
+def test_assembly_of_nonsymmetric_blocks_matches_loop():
+    # the scatter must put W_k at (i, j) and W_k^T at (j, i), whatever W_k is
+    rng = np.random.default_rng(4)
+    g = graphs.rbr(7)
+    W = rng.standard_normal((2, g.m, 3, 3))
+    L = B.laplacian_from_blocks(W, g.edges, 7)
+    for r in range(2):
+        ref = np.zeros((21, 21))
+        for k, (i, j) in enumerate(g.edges):
+            ref[3 * i:3 * i + 3, 3 * j:3 * j + 3] -= W[r, k]
+            ref[3 * j:3 * j + 3, 3 * i:3 * i + 3] -= W[r, k].T
+            ref[3 * i:3 * i + 3, 3 * i:3 * i + 3] += W[r, k]
+            ref[3 * j:3 * j + 3, 3 * j:3 * j + 3] += W[r, k]
+        np.testing.assert_allclose(L[r], ref, atol=1e-14)

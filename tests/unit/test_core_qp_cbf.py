@@ -198,3 +198,13 @@ def test_metrics_translation_removed():
     ref = np.mean([np.linalg.norm(e[i] - e.mean(0)) for i in range(7)])
     np.testing.assert_allclose(metrics.estimation_error(p[0] + e, p[0]), ref)
     np.testing.assert_allclose(metrics.formation_error(p[0] + e + 3.0, p[0]), ref)
+
+
+def test_cbf_filter_fast_precheck_equals_reference():
+    rng = np.random.default_rng(27)
+    p = rng.uniform(0, 1.2, (6, 7, 3))
+    u_nom = rng.standard_normal((6, 7, 3))
+    u, a, f = cbf.cbf_filter(u_nom, p, 0.3, 10.0, 2.0)
+    ur, ar, fr = cbf.cbf_filter_reference(u_nom, p, 0.3, 10.0, 2.0)
+    np.testing.assert_allclose(u, ur, atol=1e-12)
+    assert (a == ar).all() and (f == fr).all() and a.any()

@@ -6,6 +6,8 @@ All functions accept arbitrary leading batch axes (runs).
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -37,25 +39,41 @@ def projectors(beta: np.ndarray) -> np.ndarray:
     return np.eye(3) - beta[..., :, None] * beta[..., None, :]
 
 
+@lru_cache(maxsize=64)
+def _scatter_plan(n: int, edges_key: bytes):
+    """Flat indices into a (3n*3n) matrix for the off-diagonal blocks (i, j), (j, i) of every edge, a
+    permutation that transposes a flattened 3x3 block, the diagonal-block indices, and |E|."""
+    edges = np.frombuffer(edges_key, dtype=np.int64).reshape(-1, 2)
+    x, y = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+    x, y = x.reshape(-1), y.reshape(-1)
+    i, j = edges[:, :1], edges[:, 1:]
+    off_ij = ((3 * i + x) * 3 * n + 3 * j + y).reshape(-1)
+    off_ji = ((3 * j + x) * 3 * n + 3 * i + y).reshape(-1)
+    tperm = (np.arange(len(edges))[:, None] * 9 + (3 * y + x)[None, :]).reshape(-1)
+    d = np.arange(n)[:, None]
+    diag = ((3 * d + x) * 3 * n + 3 * d + y).reshape(-1)
+    return off_ij, off_ji, tperm, diag, np.abs(incidence(n, edges))
+
+
 def laplacian_from_blocks(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
     """Dense matrix-weighted Laplacian (..., 3n, 3n) from per-edge blocks W (..., M, 3, 3):
-    [L]_ij = [L]_ji = -W_k for edge k = (i, j), [L]_ii = sum of W_k over the edges at i.
+    [L]_ij = -W_k, [L]_ji = -W_k^T for edge k = (i, j), [L]_ii = sum of W_k over the edges at i.
 
-    Vectorized by fancy assignment of whole 3x3 blocks (no Python loop over edges); each pair (i, j) appears
-    at most once in `edges`, so plain assignment is exact for the off-diagonal blocks.
+    Vectorized with cached flat scatter indices (no Python loop over edges; this runs every step of the
+    simulator). Each pair appears at most once in `edges`, so plain assignment is exact off the diagonal.
+    A direct block-by-block transcription is in the unit tests.
     """
-    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    edges = np.ascontiguousarray(np.asarray(edges, dtype=np.int64).reshape(-1, 2))
     W = np.asarray(W, dtype=float)
     batch = W.shape[:-3]
-    L4 = np.zeros(batch + (n, n, 3, 3))
-    i, j = edges[:, 0], edges[:, 1]
-    L4[..., i, j, :, :] = -W
-    L4[..., j, i, :, :] = -np.swapaxes(W, -1, -2)
-    absE = np.abs(incidence(n, edges))
-    diag = np.matmul(absE, W.reshape(batch + (len(edges), 9))).reshape(batch + (n, 3, 3))
-    idx = np.arange(n)
-    L4[..., idx, idx, :, :] = diag
-    return np.swapaxes(L4, -3, -2).reshape(batch + (3 * n, 3 * n))
+    m = edges.shape[0]
+    off_ij, off_ji, tperm, diag, absE = _scatter_plan(n, edges.tobytes())
+    Wf = W.reshape(batch + (9 * m,))
+    L = np.zeros(batch + (9 * n * n,))
+    L[..., off_ij] = -Wf
+    L[..., off_ji] = -Wf[..., tperm]
+    L[..., diag] = np.matmul(absE, Wf.reshape(batch + (m, 9))).reshape(batch + (9 * n,))
+    return L.reshape(batch + (3 * n, 3 * n))
 
 
 def bearing_laplacian(p: np.ndarray, edges: np.ndarray, n: int | None = None) -> np.ndarray:

@@ -159,9 +159,52 @@ def _others(n: int) -> np.ndarray:
     return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
 
 
+@lru_cache(maxsize=16)
+def _pairs(n: int):
+    I, J = np.triu_indices(n, 1)
+    SI = np.zeros((len(I), n))
+    SJ = np.zeros((len(I), n))
+    SI[np.arange(len(I)), I] = 1.0
+    SJ[np.arange(len(I)), J] = 1.0
+    return I, J, SI, SJ
+
+
 def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
     """Batched filter for all drones: u_nom, p (..., N, 3) (true positions). Drone i takes a constraint for
-    each j with |p_j - p_i| < r_prox. Returns (u, active (..., N), infeasible (..., N))."""
+    each j with |p_j - p_i| < r_prox. Returns (u, active (..., N), infeasible (..., N)).
+
+    Speed: the constraints are first checked on the N(N-1)/2 unordered pairs for the whole batch (a few
+    array operations); only the (run, drone) instances whose nominal input violates one of its constraints
+    are handed to the exact solver, which re-checks with its own tolerance."""
+    n = p.shape[-2]
+    batch = p.shape[:-2]
+    I, J, SI, SJ = _pairs(n)
+    rel = p[..., J, :] - p[..., I, :]                               # p_j - p_i per pair
+    dd = np.einsum("...kx,...kx->...k", rel, rel)
+    half = 0.25 * gamma_c * (dd - d_safe ** 2)                      # (gamma_c h / 2) / 2: rows are 2 rel
+    near = dd < r_prox ** 2
+    vi = near & (np.einsum("...kx,...kx->...k", rel, u_nom[..., I, :]) > half)      # i's row: 2 rel.u_i <= ..
+    vj = near & (-np.einsum("...kx,...kx->...k", rel, u_nom[..., J, :]) > half)     # j's row: -2 rel.u_j
+    cand = (np.matmul(vi.astype(float), SI) + np.matmul(vj.astype(float), SJ)) > 0   # (..., N)
+    u = np.array(u_nom, dtype=float, copy=True)
+    active = np.zeros(batch + (n,), bool)
+    infeasible = np.zeros(batch + (n,), bool)
+    if not cand.any():
+        return u, active, infeasible
+    pf, uf = p.reshape((-1, n, 3)), u.reshape((-1, n, 3))
+    cf = cand.reshape(-1, n)
+    rr, ii = np.nonzero(cf)
+    relc = pf[rr[:, None], _others(n)[ii], :] - pf[rr, ii, None, :]   # (B, N-1, 3)
+    mask = np.einsum("bkx,bkx->bk", relc, relc) < r_prox ** 2
+    uc, ac, fc = cbf_filter_i(uf[rr, ii], relc, d_safe, gamma_c, mask)
+    uf[rr, ii] = uc
+    af, ff = active.reshape(-1, n), infeasible.reshape(-1, n)
+    af[rr, ii], ff[rr, ii] = ac, fc
+    return u, active, infeasible
+
+
+def cbf_filter_reference(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
+    """Plain form of cbf_filter (every drone through the solver); kept to test the fast pre-check."""
     n = p.shape[-2]
     oth = _others(n)
     rel = p[..., oth, :] - p[..., :, None, :]                      # (..., N, N-1, 3)
