@@ -23,6 +23,7 @@ backends use them. Every range below is a stability condition derived in the mod
                  would be stable up to 0.5, but the normalisation feeds on consensus estimates whose
                  disagreement lags: measured, k3 = 0.2 diverges on the line and rbr graphs, 0.1 does not.
 - ``s_den_eps``  floor of the consensus estimate of avg(a^T H^-1 a) in the QP ratio (method.md).
+- ``qp_filter``  time constant (rounds) of a low-pass on each drone's own QP-sum inputs; 0 = none.
 - ``silent_steps`` a neighbour unheard for this many control steps is reported.
 """
 from __future__ import annotations
@@ -43,6 +44,7 @@ class DistParams:
     pi_k1: float = 0.1
     pi_k3: float = 0.05
     s_den_eps: float = 1e-9
+    qp_filter: float = 0.0
     silent_steps: int = 50
 
     def replace(self, **changes) -> "DistParams":
@@ -64,6 +66,7 @@ class DistParams:
         in_range("pi_k1", 0.01, 1.0, lo_open=False, hi_open=True)
         in_range("pi_k3", 0.0, 0.1)
         in_range("s_den_eps", 0.0, 1.0)
+        in_range("qp_filter", 0.0, 1000.0, lo_open=False)
         if not isinstance(self.silent_steps, int) or self.silent_steps < 1:
             raise ParamError(f"silent_steps must be a positive integer, got {self.silent_steps!r}")
         return self

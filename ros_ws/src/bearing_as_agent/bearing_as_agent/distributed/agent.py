@@ -1,0 +1,288 @@
+"""One drone's controller (issue 4): the paper's AS law (28) or CLF-only, as drone i can run it.
+
+The Agent holds only drone i's state -- its estimate p_hat_i, its Gramian edge blocks W_ij (from its measured
+bearings), its power-iteration vector x_i and lambda4 estimate, its consensus states, its last command --
+and sees other drones only through NeighborMessages. The ROS node (agent_node.py) wraps exactly this class.
+
+Control step t with R rounds (DistParams.rounds): the owner calls `step(measurements, inbox)` R times; each
+call is one communication round, consumes the neighbours' messages of the previous round and returns
+(command or None, message). The command comes with the last round. Round r of step t:
+  r = 0:  take the measurements (bearings beta_ij(t), proximity, applied u(t-1)); neighbours' p_hat_j(t).
+  every r: power-iteration round on G(t) (power_iteration.py) and a consensus round on all channels.
+  r = 0:  from v4_i, v4_j ~ (x_i - x_j) / sqrt(N q_c) (x of the same iterate; q_c the centred moment estimate)
+          and d_hat_ij = max(|p_hat_j - p_hat_i|, d_min): g_i, c_i (core.active_sensing); a_i, b_i from
+          the estimates (core.qp_clf); this drone's inputs to the QP-sum consensus.
+  r = R-1: u_i from (28) with the consensus estimates of the sums (ratio of averages = ratio of sums,
+          denominator floored at s_den_eps), the speed limit if any, the drone's own CBF filter over the drones
+          it senses (core.cbf); then the observer (8) and Gramian (9) Euler steps, so that the outgoing message
+          carries p_hat_i(t+1).
+Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
+number (the initial x_i) comes from numpy's generator seeded with (seed, i).
+
+CONSENSUS_LAYOUT (the flat `consensus` list of every message, 7 numbers):
+    [0:3] avg(x)  [3] avg|x|^2  [4] avg x_i^T (G x)_i   (power_iteration.py)
+    [5] avg num_i  [6] avg den_i   with AS:  num_i = k a_i^T H_i^-1 c_i + b_i,  den_i = a_i^T H_i^-1 a_i
+                                   with CLF: num_i = b_i,                     den_i = |a_i|^2
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from ..core import cbf
+from ..core.params import ParamError, Params
+from . import fastmath as fm
+from . import power_iteration as pi
+from .config import DistParams
+from .consensus import consensus_round, metropolis_weights
+from .messages import Inbox, Measurements, NeighborMessage
+
+CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den")
+N_CONSENSUS = len(CONSENSUS_LAYOUT)
+CH_NUM, CH_DEN = 5, 6
+METHODS = ("as", "clf")
+
+
+class Agent:
+    """Drone i's distributed controller; see the module docstring.
+
+    Agent(i, neighbors, params, p_des_i, p_des_neighbors, p_hat0_i, method, n, rounds, seed, dist,
+          neighbor_degrees, lap_bound)
+    neighbor_degrees ({j: deg_j}) and lap_bound (>= largest Laplacian eigenvalue) are fixed by the graph;
+    `make_agent(graph, i, ...)` computes them. Defaults: neighbours' degrees = own degree, lap_bound = 2(n-1).
+    """
+
+    def __init__(self, i: int, neighbors: Sequence[int], params: Params, p_des_i, p_des_neighbors: dict,
+                 p_hat0_i, method: str = "as", n: int | None = None, rounds: int | None = None, seed: int = 0,
+                 dist: DistParams | None = None, neighbor_degrees: dict | None = None,
+                 lap_bound: float | None = None):
+        if method not in METHODS:
+            raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        self.i = int(i)
+        self.nbrs = tuple(sorted(int(j) for j in neighbors))
+        if not self.nbrs or self.i in self.nbrs or len(set(self.nbrs)) != len(self.nbrs):
+            raise ParamError(f"drone {i}: neighbours must be distinct other drones, got {list(neighbors)}")
+        self.params = params
+        self.n = int(params.n if n is None else n)
+        dist = DistParams() if dist is None else dist
+        if rounds is not None:
+            dist = dist.replace(rounds=int(rounds))
+        self.dist = dist.validate()
+        self.method = method
+        self.R = self.dist.rounds
+        deg = len(self.nbrs)
+        ndeg = [deg if neighbor_degrees is None else int(neighbor_degrees[j]) for j in self.nbrs]
+        self.weights = metropolis_weights(deg, ndeg, self.dist.cons_eps)
+        self.lap_bound = float(2 * (self.n - 1) if lap_bound is None else lap_bound)
+        self.p_des_i = np.asarray(p_des_i, dtype=float).reshape(3).tolist()
+        self.p_des_nbrs = [np.asarray(p_des_neighbors[j], dtype=float).reshape(3).tolist() for j in self.nbrs]
+        self.p_hat = np.asarray(p_hat0_i, dtype=float).reshape(3).tolist()
+        # Gramian edge blocks W_ij (6 floats, sym6), W(0) = g0 I3, and the common bound w_bar >= |W_ij|.
+        g0 = float(params.g0)
+        self.W = [[g0, 0.0, 0.0, g0, 0.0, g0] for _ in self.nbrs]
+        self.w_bar = g0
+        rng = np.random.default_rng([int(seed), self.i])
+        self.pi = pi.PowerIterationState(rng.normal(size=3))
+        self.r_qp = [0.0, 0.0]
+        self.z_qp = [0.0, 0.0]
+        self._qp_raw = [0.0, 0.0]
+        self.inbox = Inbox(self.i, self.nbrs, N_CONSENSUS, self.dist.silent_steps)
+        self.t = 0                         # control step being processed
+        self.r = 0                         # next round within it
+        self.last_tag = (0, 0)             # tag of the last message this agent sent
+        self.u_cmd = [0.0, 0.0, 0.0]       # last command (what the agent believes it flew)
+        self.c = (0.0, 0.0, 0.0)
+        self._Hc = self._Ha = self._a = (0.0, 0.0, 0.0)
+        self._beta = None
+        self._p_hat_nbrs = None
+        self._prox = np.zeros((0, 3))
+        self.cbf_active_steps = 0
+        self.cbf_active_last = False
+        self.cbf_infeasible_steps = 0
+        self.speed_limited_steps = 0
+        self.started = False
+
+    # ----------------------------------------------------------------------------------------- messages
+    def _message(self, step: int, rnd: int) -> NeighborMessage:
+        self.last_tag = (step, rnd)
+        return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
+                               x=tuple(self.pi.x), consensus=tuple(self.pi.z) + tuple(self.z_qp))
+
+    def initial_message(self) -> NeighborMessage:
+        """The message sent once before step 0 (step 0, round 0): p_hat_i(0), x_i(0), consensus(0)."""
+        self.started = True
+        return self._message(0, 0)
+
+    def _neighbor_values(self):
+        """Latest accepted message per neighbour (held if nothing new arrived), in sorted-id order."""
+        out = []
+        latest = self.inbox.latest
+        for j in self.nbrs:
+            m = latest.get(j)
+            if m is None:
+                raise RuntimeError(f"drone {self.i}: no message from neighbour {j} yet "
+                                   f"(send initial_message() to every agent before step 0)")
+            if m.tag != self.last_tag:
+                self.inbox.stale_uses += 1
+            out.append(m)
+        return out
+
+    # ---------------------------------------------------------------------------------------- estimates
+    @property
+    def lambda4_hat(self) -> float:
+        return pi.rayleigh(self.pi.z)
+
+    @property
+    def v4_hat(self) -> list:
+        """This drone's block of the unit v4 estimate (for monitoring)."""
+        return pi.v4_estimate(self.pi.x_used, self.pi.z, self.n)
+
+    @property
+    def sums_hat(self) -> tuple:
+        """Consensus estimates of (S_num, S_den) = N * averages."""
+        return self.n * self.z_qp[0], self.n * self.z_qp[1]
+
+    def silent_neighbors(self) -> list:
+        return self.inbox.silent(self.t)
+
+    # --------------------------------------------------------------------------------------------- step
+    def step(self, measurements: Measurements | None, inbox) -> tuple:
+        """One communication round (see module docstring). `measurements` is required on the first round of
+        a control step and ignored on the others; `inbox` is an iterable of NeighborMessages (any order).
+        Returns (command (3,) ndarray on the last round else None, NeighborMessage)."""
+        if not self.started:
+            raise RuntimeError(f"drone {self.i}: initial_message() must be sent before the first step")
+        self.inbox.accept(inbox)
+        if self.r == 0:
+            self._begin(measurements)
+        nb = self._neighbor_values()
+        if self.r == 0:
+            self._p_hat_nbrs = [m.p_hat for m in nb]
+        K = pi.N_CHANNELS
+        self.pi.round([m.x for m in nb], [m.consensus[:K] for m in nb], self.W, self.weights,
+                      self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3,
+                      self.dist.pi_leak)
+        if self.r == 0:
+            self._qp_raw = self._qp_inputs(nb)
+        tau = self.dist.qp_filter
+        if tau > 0.0:
+            # low-pass this drone's own inputs (time constant tau rounds) so that a jump of den_i (c_i
+            # rotating relative to a_i swings it by 1/eta) reaches every drone's estimate at a similar time
+            f = 1.0 / (1.0 + tau)
+            r_new = [ro + f * (rw - ro) for ro, rw in zip(self.r_qp, self._qp_raw)]
+        else:
+            r_new = self._qp_raw
+        self.z_qp = consensus_round(self.z_qp, r_new, self.r_qp, [m.consensus[K:] for m in nb], self.weights,
+                                    self.dist.cons_leak)
+        self.r_qp = r_new
+        t, rnd = self.t, self.r
+        if rnd < self.R - 1:
+            self.r += 1
+            return None, self._message(t, rnd + 1)
+        u = self._command()
+        self._integrate(u)
+        self.r = 0
+        self.t += 1
+        return np.array(u), self._message(t, rnd + 1)
+
+    def _begin(self, m: Measurements) -> None:
+        if m is None:
+            raise ValueError(f"drone {self.i}: measurements are required on the first round of step {self.t}")
+        if tuple(int(j) for j in m.neighbor_ids) != self.nbrs:
+            raise ValueError(f"drone {self.i}: bearings for neighbours {list(m.neighbor_ids)}, "
+                             f"expected {list(self.nbrs)}")
+        beta = np.asarray(m.bearings, dtype=float).reshape(len(self.nbrs), 3).tolist()
+        u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
+        prox = np.asarray(m.prox_rel, dtype=float).reshape(-1, 3)
+        if not (all(map(math.isfinite, u_applied)) and all(math.isfinite(v) for b in beta for v in b)
+                and np.all(np.isfinite(prox))):
+            raise ValueError(f"drone {self.i}: non-finite measurement at step {self.t}")
+        # The observer step of t-1 used the command; correct it if the drone flew something else.
+        if self.t > 0:
+            dt = self.params.dt
+            self.p_hat = [self.p_hat[c] + dt * (u_applied[c] - self.u_cmd[c]) for c in range(3)]
+        self._beta = beta
+        self._prox = prox
+
+    def _qp_inputs(self, nb) -> list:
+        """c_i, a_i, b_i and this drone's inputs to the QP-sum consensus (channels 5, 6).
+        Same formulas as core.active_sensing.gradient_i/direction and core.qp_clf.formation_terms_i/as_terms,
+        in plain floats (fastmath.py says why; tests check them against the core)."""
+        p = self.params
+        a, b = fm.formation_terms(self.p_hat, self.p_des_i, self._p_hat_nbrs, self.p_des_nbrs, p.gamma)
+        self._a = a
+        if self.method == "clf":
+            return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
+        q = pi.centred_moment(self.pi.z)
+        if q > 0.0:
+            # v4_i - v4_j = (x_i - x_j) / sqrt(N q_c): one normalisation (this drone's) for both ends
+            self.c, _, _ = fm.gradient_direction(self.pi.x_used, [m.x for m in nb], 1.0 / math.sqrt(self.n * q),
+                                                 self._beta, self.p_hat, self._p_hat_nbrs, p.d_min, p.grad_eps)
+        else:
+            self.c = (0.0, 0.0, 0.0)
+        Hc, Ha, num, den = fm.as_terms(a, b, self.c, p.k, p.eta)
+        self._Hc, self._Ha = Hc, Ha
+        return [num, den]
+
+    def _command(self):
+        """u_i from (28) / CLF-only with the consensus sums (core.qp_clf.as_input_from_sums /
+        clf_input_from_sums with eps = s_den_eps), speed limit, then the drone's own CBF filter."""
+        p = self.params
+        num, den = self.z_qp
+        # avg(den) >= den_i / N since every den_j >= 0 (H_j^-1 > 0): a local, exact lower bound that keeps a
+        # lagging consensus estimate from dividing by ~0 while the inputs jump (measured: without it one round
+        # per step diverges under AS, whose den_i carry the 1/eta = 100 amplification).
+        den = max(den, self._qp_raw[1] / self.n, self.dist.s_den_eps)
+        lam = max(0.0, num) / den
+        if self.method == "clf":
+            a = self._a
+            u = [-lam * a[0], -lam * a[1], -lam * a[2]]
+        else:
+            Hc, Ha, k = self._Hc, self._Ha, p.k
+            u = [k * Hc[c] - lam * Ha[c] for c in range(3)]
+        if p.u_max > 0.0:
+            s = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            if s > p.u_max:
+                u = [v * (p.u_max / s) for v in u]
+                self.speed_limited_steps += 1
+        self.cbf_active_last = False
+        if p.cbf and len(self._prox) and fm.cbf_violated(u, self._prox.tolist(), p.d_safe, p.gamma_c):
+            uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox, p.d_safe, p.gamma_c)
+            u = np.asarray(uf, dtype=float).reshape(3).tolist()
+            self.cbf_active_last = bool(np.any(active))
+            self.cbf_active_steps += int(self.cbf_active_last)
+            self.cbf_infeasible_steps += int(np.any(infeasible))
+        return u
+
+    def _integrate(self, u) -> None:
+        """Observer (8) and Gramian (9) Euler steps for t -> t+1 with the measured bearings of step t."""
+        p = self.params
+        dt = p.dt
+        rate = fm.observer_rate(self.p_hat, self._p_hat_nbrs, self._beta, u, p.k_e)
+        self.p_hat = [self.p_hat[c] + dt * rate[c] for c in range(3)]
+        keep = 1.0 - p.rho * dt
+        for W, b in zip(self.W, self._beta):
+            bx, by, bz = b
+            W[0] = keep * W[0] + dt * (1.0 - bx * bx)
+            W[1] = keep * W[1] - dt * bx * by
+            W[2] = keep * W[2] - dt * bx * bz
+            W[3] = keep * W[3] + dt * (1.0 - by * by)
+            W[4] = keep * W[4] - dt * by * bz
+            W[5] = keep * W[5] + dt * (1.0 - bz * bz)
+        self.w_bar = pi.w_bar_next(self.w_bar, p.rho, dt)
+        self.u_cmd = u
+
+
+def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist: DistParams | None = None,
+               seed: int = 0, p_des=None) -> Agent:
+    """Drone i's Agent for a fixed graph: neighbours, their degrees and the Laplacian bound from the graph,
+    the desired formation from core.scenario (circle) unless `p_des` (N, 3) is given."""
+    from ..core.scenario import circle_formation
+    p_des = circle_formation(graph.n, params.formation_radius) if p_des is None else np.asarray(p_des, float)
+    nbrs = list(graph.neighbors[i])
+    deg = [len(nb) for nb in graph.neighbors]
+    return Agent(i, nbrs, params, p_des[i], {j: p_des[j] for j in nbrs}, p_hat0_i, method=method, n=graph.n,
+                 seed=seed, dist=dist, neighbor_degrees={j: deg[j] for j in nbrs},
+                 lap_bound=pi.lap_bound(deg, graph.edges))

@@ -1,0 +1,126 @@
+"""What a drone receives (Measurements, from its sensors / the simulator) and what drones exchange
+(NeighborMessage, mirrors bearing_as_msgs/NeighborState field for field), and the receiver's audit.
+
+NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x[3], consensus (flat float64).
+Round numbering: round 0 of step 0 is the initial message every agent sends once before the first control
+step; the r-th exchange (r = 1..R) of control step t carries (step=t, round=r). A receiver only accepts a
+message whose (step, round) is lexicographically newer than the last one it accepted from that sender.
+The `consensus` layout is documented in agent.py (CONSENSUS_LAYOUT).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+
+@dataclass
+class Measurements:
+    """Drone i's sensor data at control step `step` (taken at p(step)).
+
+    neighbor_ids: its graph neighbours, sorted; bearings: (K, 3) unit vectors beta_ij in that order;
+    applied_velocity: (3,) the velocity the drone actually flew during the previous step (0 at step 0);
+    prox_ids / prox_rel: the drones sensed within r_prox (any drone, not only neighbours), sorted by id,
+    with their relative positions p_j - p_i (P, 3)."""
+    drone: int
+    step: int
+    neighbor_ids: tuple
+    bearings: np.ndarray
+    applied_velocity: np.ndarray
+    prox_ids: tuple = ()
+    prox_rel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+@dataclass
+class NeighborMessage:
+    """One broadcast of drone `sender` to its graph neighbours (maps 1:1 onto NeighborState)."""
+    sender: int
+    step: int
+    round: int
+    p_hat: Sequence[float]
+    x: Sequence[float]
+    consensus: Sequence[float]
+
+    @property
+    def sender_id(self) -> int:
+        return self.sender
+
+    @property
+    def tag(self) -> tuple:
+        return (int(self.step), int(self.round))
+
+
+REJECT_REASONS = ("non_neighbor", "size", "non_finite", "not_newer")
+
+
+def _all_finite(values) -> bool:
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+class Inbox:
+    """The receiver side of one drone: validates incoming messages, keeps the latest accepted one per
+    neighbour (held when a round brings nothing new) and counts what it rejects and what it misses.
+
+    A message is rejected (counted by reason, never used) if its sender is not a graph neighbour, if a field
+    has the wrong size, if a number is not finite, or if its (step, round) is not newer than the last accepted
+    from that sender. A neighbour from which nothing was accepted for `silent_steps` control steps is
+    reported by `silent(step)`."""
+
+    def __init__(self, own_id: int, neighbors: Sequence[int], n_consensus: int, silent_steps: int):
+        self.own_id = int(own_id)
+        self.neighbors = tuple(sorted(int(j) for j in neighbors))
+        self._nbr_set = frozenset(self.neighbors)
+        self.n_consensus = int(n_consensus)
+        self.silent_steps = int(silent_steps)
+        self.latest: dict[int, NeighborMessage] = {}
+        self.last_step_heard = {j: 0 for j in self.neighbors}
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.stale_uses = 0          # a neighbour's value used that is not the previous round's (held)
+        self.received = 0            # messages offered to `accept` (for the audit)
+        self.senders_seen: set[int] = set()
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+    def reason(self, msg) -> str | None:
+        """Why `msg` must be rejected, or None if it is acceptable."""
+        try:
+            sender = int(msg.sender)
+        except (AttributeError, TypeError, ValueError):
+            return "non_neighbor"
+        if sender not in self._nbr_set:
+            return "non_neighbor"
+        try:
+            if len(msg.p_hat) != 3 or len(msg.x) != 3 or len(msg.consensus) != self.n_consensus:
+                return "size"
+            tag = (int(msg.step), int(msg.round))
+            if not (_all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)):
+                return "non_finite"
+        except (TypeError, ValueError, OverflowError):
+            return "size"
+        last = self.latest.get(sender)
+        if last is not None and not tag > last.tag:
+            return "not_newer"
+        return None
+
+    def accept(self, messages) -> None:
+        """Validate and store a batch of messages (any order; the newest valid one per sender wins)."""
+        for msg in messages:
+            self.received += 1
+            why = self.reason(msg)
+            if why is not None:
+                self.rejected[why] += 1
+                continue
+            self.senders_seen.add(int(msg.sender))
+            self.latest[int(msg.sender)] = msg
+            self.last_step_heard[int(msg.sender)] = int(msg.step)
+
+    def silent(self, step: int) -> list[int]:
+        """Neighbours unheard for more than `silent_steps` control steps at control step `step`."""
+        return [j for j in self.neighbors if step - self.last_step_heard[j] > self.silent_steps]

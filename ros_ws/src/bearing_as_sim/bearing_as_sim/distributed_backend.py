@@ -1,0 +1,195 @@
+"""In-process distributed backend (issue 4): N Agents and a World in lockstep, messages over a simulated
+network that delivers each message only to the sender's graph neighbours, optionally late or never.
+
+Timing. A control step has R rounds (DistParams.rounds); global round k = t R + r. The message an agent
+emits in round k is delivered (into the receiver's inbox) for round k + 1 + delay R, i.e. `delay` whole
+control steps late, or dropped with probability `drop`, independently per (round, directed link), from a
+generator seeded by the run's seed. The initial messages (step 0, round 0) are the handshake of the run and
+are always delivered at once. A receiver that gets nothing new from a neighbour holds the last value.
+
+`simulate` returns the DESIGN.md "Simulator result contract" plus the distributed estimates (below), so that
+`experiment --backend distributed` and the centralized backend can be compared run for run.
+Extra keys (R = runs, T_rec = recorded times):
+- lambda4_hat (R, T_rec)       mean over drones of the Rayleigh-quotient estimate lambda4_hat_i;
+- lambda4_hat_spread (R, T_rec) max_i - min_i of lambda4_hat_i;
+- v4_alignment (R, T_rec)      |<v_hat, v4>|, v_hat the stacked per-drone v4 estimates (centred, unit);
+- v4_cluster_alignment (R, T_rec) norm of v_hat's projection on the eigenvectors whose eigenvalue is within
+                                  10% of lambda4 (the estimate converges into a near-tied cluster, not to v4);
+- consensus_error (R, T_rec)   max over the two QP sums and the drones of |N z_i - S| / sum_i |input_i|;
+- rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
+  uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
+  drone reported a silent neighbour.
+"""
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from bearing_as_agent.core.graphs import Graph
+from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_agent.distributed.agent import make_agent
+from bearing_as_agent.distributed.config import DistParams
+
+from .world import World
+
+METHODS = ("as", "clf")
+
+
+def default_record_every(params: Params) -> int:
+    """Record once per simulated second, like the centralized backend."""
+    return max(1, int(round(1.0 / params.dt)))
+
+
+class Network:
+    """Lockstep message delivery between graph neighbours with delay (control steps) and drop probability."""
+
+    def __init__(self, graph: Graph, rounds: int, delay: int = 0, drop: float = 0.0, seed: int = 0):
+        if not (isinstance(delay, (int, np.integer)) and delay >= 0):
+            raise ParamError(f"delay must be a non-negative integer number of steps, got {delay!r}")
+        if not (0.0 <= drop < 1.0):
+            raise ParamError(f"drop must be a probability in [0, 1), got {drop!r}")
+        self.graph, self.R, self.delay, self.drop = graph, int(rounds), int(delay), float(drop)
+        self.links = [(i, j) for i in range(graph.n) for j in graph.neighbors[i]]   # sender i -> receiver j
+        self.rng = np.random.default_rng([int(seed), 0xD15]) if drop > 0 else None
+        self.pending = defaultdict(lambda: [[] for _ in range(graph.n)])            # round -> inboxes
+        self.dropped = 0
+        self.delivered = 0
+
+    def handshake(self, messages) -> None:
+        """Initial messages: delivered to every neighbour for round 0, never dropped."""
+        box = self.pending[0]
+        for i, msg in enumerate(messages):
+            for j in self.graph.neighbors[i]:
+                box[j].append(msg)
+
+    def send(self, k: int, messages) -> None:
+        """Messages emitted in global round k (one per agent, in id order)."""
+        target = k + 1 + self.delay * self.R
+        box = self.pending[target]
+        keep = None if self.rng is None else self.rng.random(len(self.links)) >= self.drop
+        for q, (i, j) in enumerate(self.links):
+            if keep is not None and not keep[q]:
+                self.dropped += 1
+                continue
+            box[j].append(messages[i])
+            self.delivered += 1
+
+    def inboxes(self, k: int) -> list:
+        return self.pending.pop(k, None) or [[] for _ in range(self.graph.n)]
+
+
+def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
+             rounds: int | None = None, delay: int = 0, drop: float = 0.0, dist: DistParams | None = None,
+             progress=None, **_ignored) -> dict:
+    """Run len(seeds) distributed runs of `method` on `graph` (run r from seed seeds[r]); see module doc."""
+    params.validate()
+    if method not in METHODS:
+        raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if graph.n != params.n:
+        raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
+    if len(seeds) == 0:
+        raise ParamError("no runs: seeds is empty")
+    dist = DistParams() if dist is None else dist
+    if rounds is not None:
+        dist = dist.replace(rounds=int(rounds))
+    dist.validate()
+    record_every = default_record_every(params) if record_every is None else int(record_every)
+    if record_every < 1:
+        raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
+    runs = [_run(graph, params, int(s), method, record_every, dist, delay, drop, progress) for s in seeds]
+    out = {}
+    for key in runs[0]:
+        if key == "t":
+            out[key] = runs[0][key]
+        else:
+            out[key] = np.stack([r[key] for r in runs])
+    return out
+
+
+def _run(graph, params, seed, method, record_every, dist, delay, drop, progress) -> dict:
+    n, steps, R = graph.n, params.steps, dist.rounds
+    world = World(graph, params, seed)
+    agents = [make_agent(graph, i, params, world.p_hat0[i], method=method, dist=dist, seed=seed)
+              for i in range(n)]
+    net = Network(graph, R, delay, drop, seed)
+    net.handshake([a.initial_message() for a in agents])
+    rec_steps = list(range(0, steps + 1, record_every))
+    if rec_steps[-1] != steps:
+        rec_steps.append(steps)
+    rec_set = set(rec_steps)
+    keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
+            "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
+    rec = {k: np.zeros(len(rec_steps)) for k in keys}
+    peak = 0.0
+    cbf_active = 0
+    ties = 0
+    silent_reports = 0
+    ri = 0
+    k = 0
+    last_report = 0
+    u = np.zeros((n, 3))
+    for step in range(steps + 1):
+        p_hat_t = np.array([a.p_hat for a in agents])
+        meas = [world.measurements(i) for i in range(n)]
+        for r in range(R):
+            boxes = net.inboxes(k)
+            outs = [agents[i].step(meas[i] if r == 0 else None, boxes[i]) for i in range(n)]
+            net.send(k, [m for _, m in outs])
+            k += 1
+        for i in range(n):
+            u[i] = outs[i][0]
+        cbf_active += any(a.cbf_active_last for a in agents)
+        speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
+        peak = max(peak, speed)
+        if any(a.silent_neighbors() for a in agents):
+            silent_reports += 1
+        if step in rec_set:
+            m = world.metrics(p_hat_t)
+            w, V = world.spectrum()
+            rec["lambda4"][ri], rec["lambda5"][ri] = m["lambda4"], m["lambda5"]
+            rec["estimation_error"][ri] = m["estimation_error"]
+            rec["formation_error"][ri] = m["formation_error"]
+            rec["max_speed"][ri] = speed
+            ties += int(m["tied"])
+            lam = np.array([a.lambda4_hat for a in agents])
+            rec["lambda4_hat"][ri] = float(np.mean(lam))
+            rec["lambda4_hat_spread"][ri] = float(np.max(lam) - np.min(lam))
+            vh = np.array([a.v4_hat for a in agents])
+            vh = (vh - vh.mean(axis=0)).reshape(-1)
+            nv = np.linalg.norm(vh)
+            if nv > 0:
+                vh /= nv
+                rec["v4_alignment"][ri] = abs(float(V[:, 0] @ vh))
+                cl = w <= w[0] + 0.1 * abs(w[0])
+                rec["v4_cluster_alignment"][ri] = float(np.linalg.norm(V[:, cl].T @ vh))
+            r_in = np.array([a.r_qp for a in agents])            # current inputs (N, 2)
+            z = np.array([a.z_qp for a in agents])
+            scale = np.maximum(np.sum(np.abs(r_in), axis=0), 1e-300)
+            rec["consensus_error"][ri] = float(np.max(np.abs(n * z - r_in.sum(axis=0)) / scale))
+            ri += 1
+        if step == steps:
+            break
+        world.step(u)
+        if progress is not None and step + 1 - last_report >= 200:
+            progress(step + 1 - last_report)
+            last_report = step + 1
+    if progress is not None and steps - last_report > 0:
+        progress(steps - last_report)
+    out = dict(rec)
+    out["t"] = np.array(rec_steps, dtype=float) * params.dt
+    out["lambda4_final"] = rec["lambda4"][-1]
+    out["estimation_error_final"] = rec["estimation_error"][-1]
+    out["formation_error_final"] = rec["formation_error"][-1]
+    out["peak_speed"] = peak
+    out["cbf_active_fraction"] = cbf_active / (steps + 1)
+    out["cbf_infeasible_count"] = sum(a.cbf_infeasible_steps for a in agents)
+    out["tie_fraction"] = ties / len(rec_steps)
+    out["p_final"] = world.p.copy()
+    out["p_hat_final"] = p_hat_t                       # p_hat(T), before the agents' last update
+    out["rejected_count"] = sum(a.inbox.rejected_total for a in agents)
+    out["stale_uses"] = sum(a.inbox.stale_uses for a in agents)
+    out["dropped_count"] = net.dropped
+    out["silent_reports"] = silent_reports
+    return out

@@ -1,0 +1,108 @@
+"""The physical world of the distributed backends: true positions, what each drone's sensors measure, and the
+exact metrics (DESIGN.md, "World contract"). The in-process network (distributed_backend.py) and the ROS
+simulator node (sim_node.py) both drive this class, so lockstep over DDS reproduces the in-process run.
+
+Conventions are those of the centralized simulator (centralized.py), step for step:
+- measurements at step t are taken at p(t): bearings beta_ij to the graph neighbours (sorted by id; with
+  `bearing_noise` > 0 the same noisy edge bearings as the centralized run of that seed, beta_ji = -beta_ij),
+  the relative positions p_j - p_i of every drone closer than r_prox, and the velocity applied in step t-1;
+- `step(u)` integrates p += dt u (explicit Euler) and the exact Gramian W += dt (-rho W + Pi(measured, t));
+- `metrics(p_hat)`: lambda4, lambda5 of that Gramian (exact eigh off the translations), the estimation error
+  for the agents' estimates and the formation error.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bearing_as_agent.core import bearings as B
+from bearing_as_agent.core import gramian as GR
+from bearing_as_agent.core import metrics as MET
+from bearing_as_agent.core.graphs import Graph
+from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_agent.core.scenario import circle_formation, initial_conditions
+from bearing_as_agent.distributed.messages import Measurements
+
+
+class World:
+    """World(graph, params, seed): run `seed`'s initial conditions (core.scenario), advanced by `step`."""
+
+    def __init__(self, graph: Graph, params: Params, seed: int, p_des=None):
+        params.validate()
+        if graph.n != params.n:
+            raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
+        self.graph, self.params, self.seed = graph, params, int(seed)
+        self.n = graph.n
+        self.p0, self.p_hat0 = initial_conditions(self.seed, params)
+        self.p = self.p0.copy()
+        self.p_des = circle_formation(self.n, params.formation_radius) if p_des is None else np.asarray(p_des)
+        self.edges = graph.edges
+        self.W = GR.initial_blocks(graph.m, params.g0)
+        self.u_applied = np.zeros((self.n, 3))
+        self.steps_done = 0
+        # (edge index, sign) of each drone's neighbours in sorted order: beta_ij = sign * beta_edge
+        index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.edges)}
+        self._nbr_edges = []
+        for i in range(self.n):
+            rows = [(index[(min(i, j), max(i, j))], 1.0 if i < j else -1.0) for j in graph.neighbors[i]]
+            self._nbr_edges.append((np.array([k for k, _ in rows]), np.array([s for _, s in rows])[:, None]))
+        self._noise = None
+        if params.bearing_noise > 0:
+            from .centralized import _Noise   # the centralized run's noise stream, so both backends see the same
+            self._noise = _Noise([self.seed], self.n, self.edges, params.bearing_noise)
+        self._cache_step = -1
+
+    # ------------------------------------------------------------------------------------ measurements
+    def _measure(self):
+        """Measured edge bearings and pairwise relative positions at the current step (computed once)."""
+        if self._cache_step != self.steps_done:
+            beta, _ = B.bearings(self.p, self.edges)
+            if self._noise is not None:
+                beta = self._noise.apply(beta[None], self.steps_done)[0]
+            self._beta_m = beta
+            rel = self.p[None, :, :] - self.p[:, None, :]            # rel[i, j] = p_j - p_i
+            self._rel = rel
+            d2 = np.einsum("ijx,ijx->ij", rel, rel)
+            near = d2 < self.params.r_prox ** 2
+            np.fill_diagonal(near, False)
+            self._near = near
+            self._cache_step = self.steps_done
+        return self._beta_m, self._rel, self._near
+
+    def measurements(self, i: int) -> Measurements:
+        beta, rel, near = self._measure()
+        k, sign = self._nbr_edges[i]
+        prox = np.nonzero(near[i])[0]
+        return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=tuple(self.graph.neighbors[i]),
+                            bearings=beta[k] * sign, applied_velocity=self.u_applied[i].copy(),
+                            prox_ids=tuple(int(j) for j in prox), prox_rel=rel[i, prox].copy())
+
+    # ------------------------------------------------------------------------------------------- step
+    def step(self, commands) -> None:
+        """Apply the velocities (N, 3) for one dt: p += dt u, W += dt (-rho W + Pi_measured)."""
+        u = np.asarray(commands, dtype=float).reshape(self.n, 3)
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"non-finite velocity command at step {self.steps_done}")
+        beta, _, _ = self._measure()
+        dt = self.params.dt
+        self.W = self.W + dt * GR.blocks_rate(self.W, B.projectors(beta), self.params.rho)
+        self.p = self.p + dt * u
+        self.u_applied = u.copy()
+        self.steps_done += 1
+
+    @property
+    def t(self) -> float:
+        return self.steps_done * self.params.dt
+
+    # ---------------------------------------------------------------------------------------- metrics
+    def spectrum(self):
+        """(eigenvalues ascending, eigenvectors (3N, 3N-3)) of the exact Gramian off the translations."""
+        return GR.spectrum(GR.assemble(self.W, self.edges, self.n), self.n)
+
+    def metrics(self, p_hat=None) -> dict:
+        """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error,
+        tied = lambda5 within tie_tol of lambda4."""
+        w, _ = self.spectrum()
+        est = float("nan") if p_hat is None else float(MET.estimation_error(np.asarray(p_hat, float), self.p))
+        return {"lambda4": float(w[0]), "lambda5": float(w[1]), "estimation_error": est,
+                "formation_error": float(MET.formation_error(self.p, self.p_des)),
+                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1)}
