@@ -74,7 +74,7 @@ EOF
     [[ -z "$missing" ]] || die "missing apt packages: $missing (run: rosdep install --from-paths ros_ws/src --ignore-src -y)"
     # colcon is incremental itself; no stamp. The same command as the README and docker/Dockerfile.
     run_step colcon-build bash -c 'cd ros_ws && colcon build --symlink-install'
-    say "done (apt ROS $ROS_DISTRO, overlay ros_ws/install; 'source env.sh' to use it)"
+    say "done in ${SECONDS} s (apt ROS $ROS_DISTRO, overlay ros_ws/install; 'source env.sh' to use it)"
 }
 
 # --------------------------------------------------------------------------------------------- venv path
@@ -204,7 +204,7 @@ EOF
     mv "$STATE/venv.env.tmp" "$STATE/venv.env"
     run_step check-imports "$VENV/bin/python" -c \
         'import rclpy, rclpy.experimental, bearing_as_msgs.msg, std_msgs.msg, geometry_msgs.msg, visualization_msgs.msg, rosgraph_msgs.msg, numpy, scipy, matplotlib, yaml, tqdm, pytest, bearing_as_agent.core.params, bearing_as_sim'
-    say "done (.venv, Python $("$VENV/bin/python" -c 'import platform; print(platform.python_version())'); 'source env.sh' to use it)"
+    say "done in ${SECONDS} s (.venv, Python $("$VENV/bin/python" -c 'import platform; print(platform.python_version())'); 'source env.sh' to use it)"
 }
 
 if apt_mode; then
