@@ -22,8 +22,8 @@ Extra keys (R = runs, T_rec = recorded times):
 """
 from __future__ import annotations
 
-import time
 from collections import defaultdict
+from dataclasses import fields
 
 import numpy as np
 
@@ -82,8 +82,10 @@ class Network:
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
              rounds: int | None = None, delay: int = 0, drop: float = 0.0, dist: DistParams | None = None,
-             progress=None, **_ignored) -> dict:
-    """Run len(seeds) distributed runs of `method` on `graph` (run r from seed seeds[r]); see module doc."""
+             progress=None, workers: int = 1, **dist_fields) -> dict:
+    """Run len(seeds) distributed runs of `method` on `graph` (run r from seed seeds[r]); see module doc.
+    `dist` (DistParams) and/or keyword overrides of its fields (e.g. qp_filter=10) set the estimator gains;
+    `rounds` overrides dist.rounds. `workers` > 1 splits the runs over processes (results identical)."""
     params.validate()
     if method not in METHODS:
         raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -92,19 +94,40 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     if len(seeds) == 0:
         raise ParamError("no runs: seeds is empty")
     dist = DistParams() if dist is None else dist
+    known = {f.name for f in fields(DistParams)}
+    unknown = sorted(set(dist_fields) - known)
+    if unknown:
+        raise ParamError(f"unknown distributed-backend option(s): {', '.join(unknown)}")
+    if dist_fields:
+        dist = dist.replace(**dist_fields)
     if rounds is not None:
         dist = dist.replace(rounds=int(rounds))
     dist.validate()
     record_every = default_record_every(params) if record_every is None else int(record_every)
     if record_every < 1:
         raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
-    runs = [_run(graph, params, int(s), method, record_every, dist, delay, drop, progress) for s in seeds]
+    Network(graph, dist.rounds, delay, drop)            # validates delay and drop before any work
+    seeds = [int(s) for s in seeds]
+    workers = max(1, min(int(workers), len(seeds)))
+    if workers == 1:
+        runs = [_run(graph, params, s, method, record_every, dist, delay, drop, progress) for s in seeds]
+    else:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            futs = [ex.submit(_run, graph, params, s, method, record_every, dist, delay, drop, None)
+                    for s in seeds]
+            runs = []
+            for f in futs:
+                runs.append(f.result())
+                if progress is not None:
+                    progress(params.steps)
     out = {}
     for key in runs[0]:
         if key == "t":
             out[key] = runs[0][key]
         else:
-            out[key] = np.stack([r[key] for r in runs])
+            out[key] = np.stack([np.asarray(r[key]) for r in runs])
     return out
 
 
@@ -164,7 +187,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
                 rec["v4_alignment"][ri] = abs(float(V[:, 0] @ vh))
                 cl = w <= w[0] + 0.1 * abs(w[0])
                 rec["v4_cluster_alignment"][ri] = float(np.linalg.norm(V[:, cl].T @ vh))
-            r_in = np.array([a.r_qp for a in agents])            # current inputs (N, 2)
+            r_in = np.array([a._qp_raw for a in agents])         # current raw inputs (N, 2)
             z = np.array([a.z_qp for a in agents])
             scale = np.maximum(np.sum(np.abs(r_in), axis=0), 1e-300)
             rec["consensus_error"][ri] = float(np.max(np.abs(n * z - r_in.sum(axis=0)) / scale))

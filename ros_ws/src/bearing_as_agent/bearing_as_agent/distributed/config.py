@@ -23,7 +23,13 @@ backends use them. Every range below is a stability condition derived in the mod
                  would be stable up to 0.5, but the normalisation feeds on consensus estimates whose
                  disagreement lags: measured, k3 = 0.2 diverges on the line and rbr graphs, 0.1 does not.
 - ``s_den_eps``  floor of the consensus estimate of avg(a^T H^-1 a) in the QP ratio (method.md).
-- ``qp_filter``  time constant (rounds) of a low-pass on each drone's own QP-sum inputs; 0 = none.
+- ``qp_filter``  time constant tau (rounds) of a first-order low-pass on each drone's own QP-sum inputs
+                 before they enter the consensus; 0 = none. Why: den_i = a_i^T H_i^-1 a_i jumps by up to
+                 1/eta = 100x when c_i turns relative to a_i; the other drones' estimates of the sum learn of
+                 the jump only after the consensus mixing time (~15 rounds on the 7-line), and meanwhile their
+                 ratio S_num/S_den is up to 100x too large. Measured with one round per step (line, AS,
+                 30 s, 2 seeds): tau = 0 -> peak speed 293 m/s, consensus error 3.4 (relative); tau = 10 ->
+                 5.7 m/s, 0.03 (centralized peak 3.2 m/s). Default 10.
 - ``silent_steps`` a neighbour unheard for this many control steps is reported.
 """
 from __future__ import annotations
@@ -44,7 +50,7 @@ class DistParams:
     pi_k1: float = 0.1
     pi_k3: float = 0.05
     s_den_eps: float = 1e-9
-    qp_filter: float = 0.0
+    qp_filter: float = 10.0
     silent_steps: int = 50
 
     def replace(self, **changes) -> "DistParams":
