@@ -89,6 +89,13 @@ class AgentNode(Node):
         self.pub_cmd = self.create_publisher(Vector3Stamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
         self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
         self.StepDone = StepDone
+        # one message object per publisher, refilled at every step (ros_transport: why)
+        self.msg_state = NeighborState()
+        self.msg_done = StepDone()
+        self.msg_cmd = Vector3Stamped()
+        self.msg_est = PointStamped()
+        for m in (self.msg_state, self.msg_done, self.msg_cmd, self.msg_est):
+            m.header.frame_id = rt.WORLD_FRAME
 
         self.exit_code = None
         self.bearings: dict[int, object] = {}                   # step -> Bearings (lockstep buffer)
@@ -96,6 +103,7 @@ class AgentNode(Node):
         self.buffer: dict[tuple, dict] = {}                     # (step, round) -> {j: NeighborMessage}
         self.fresh: list = []                                   # realtime: accepted since the last step
         self.step = 0                                           # lockstep: step being computed
+        self.acted_step = -1                                    # realtime: last step answered
         self.round = 0
         self.meas = None
         self.initial_sent = False
@@ -126,11 +134,11 @@ class AgentNode(Node):
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
-            self.pub_state.publish(rt.state_msg(msg, 0.0))
+            self.pub_state.publish(rt.state_msg(msg, 0.0, self.msg_state))
         if all(j in self.gate.latest for j in self.neighbors):
-            done = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
-            done.lambda4_hat = float("nan")
-            self.pub_done.publish(done)
+            ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
+            ready.lambda4_hat = float("nan")
+            self.pub_done.publish(ready)
 
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
@@ -147,7 +155,8 @@ class AgentNode(Node):
                 self.bearings[int(msg.step)] = msg
                 self.advance()
         else:
-            self.act_realtime(msg)
+            self.bearings[0] = msg
+            self.act_realtime()
 
     def on_proximity(self, msg) -> None:
         why = rt.check_measurement(msg, self.id, self.neighbors)
@@ -159,6 +168,7 @@ class AgentNode(Node):
                 self.advance()
         else:
             self.proximity[0] = msg
+            self.act_realtime()
 
     def on_state(self, j: int, msg) -> None:
         message = rt.message_from_state(msg)
@@ -205,7 +215,7 @@ class AgentNode(Node):
             del self.buffer[tag]
             u, message = self.agent.step(self.meas, [got[j] for j in self.neighbors])
             t = self.step * self.dt
-            self.pub_state.publish(rt.state_msg(message, t))
+            self.pub_state.publish(rt.state_msg(message, t, self.msg_state))
             if u is None:
                 self.round += 1
                 continue
@@ -217,34 +227,35 @@ class AgentNode(Node):
             self.meas = None
 
     # ------------------------------------------------------------------------------------- realtime
-    def act_realtime(self, msg) -> None:
-        prox = self.proximity.get(0)
-        if prox is not None and int(prox.step) + 1 < int(msg.step):
-            prox = None  # older than one step: better none than a wrong one (the CBF then sees nobody)
-        meas = rt.measurements_from_msgs(msg, prox)
-        step = int(msg.step)
+    def act_realtime(self) -> None:
+        """Answer step t as soon as its bearings and proximity are both here (best effort: if one of them
+        is lost, step t gets no answer -- a missed deadline -- and the drone holds its previous command)."""
+        b, p = self.bearings.get(0), self.proximity.get(0)
+        if b is None or p is None or b.step != p.step or int(b.step) <= self.acted_step:
+            return
+        step = self.acted_step = int(b.step)
         fresh, self.fresh = self.fresh, []
-        u, message = self.agent.step(meas, fresh)
+        u, message = self.agent.step(rt.measurements_from_msgs(b, p), fresh)
         t = step * self.dt
-        self.pub_state.publish(rt.state_msg(message, t))
+        self.pub_state.publish(rt.state_msg(message, t, self.msg_state))
         self.publish_answer(step, t, u)
 
     def publish_answer(self, step: int, t: float, u) -> None:
-        from geometry_msgs.msg import PointStamped, Vector3Stamped
-
         u = np.asarray(u, dtype=float)
-        p_hat = np.asarray(self.agent.p_hat, dtype=float)
-        done = self.StepDone(header=rt.header(t), id=self.id, step=int(step), status=self.StepDone.DONE)
-        done.velocity = u
-        done.p_hat = p_hat
+        p_hat = self.agent.p_hat
+        done = self.msg_done
+        rt.set_stamp(done.header.stamp, t)
+        done.id, done.step, done.status = self.id, int(step), self.StepDone.DONE
+        done.velocity[:] = u
+        done.p_hat[:] = p_hat
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
         self.pub_done.publish(done)
-        cmd = Vector3Stamped(header=done.header)
-        cmd.vector.x, cmd.vector.y, cmd.vector.z = (float(v) for v in u)
+        cmd, est = self.msg_cmd, self.msg_est
+        cmd.header.stamp = est.header.stamp = done.header.stamp
+        cmd.vector.x, cmd.vector.y, cmd.vector.z = float(u[0]), float(u[1]), float(u[2])
         self.pub_cmd.publish(cmd)
-        est = PointStamped(header=done.header)
-        est.point.x, est.point.y, est.point.z = (float(v) for v in p_hat)
+        est.point.x, est.point.y, est.point.z = float(p_hat[0]), float(p_hat[1]), float(p_hat[2])
         self.pub_est.publish(est)
 
 

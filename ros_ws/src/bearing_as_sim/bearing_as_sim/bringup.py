@@ -148,7 +148,7 @@ class Bringup:
         from . import ros_processes as rp
 
         os.makedirs(os.path.join(self.out, "logs", "ros"), exist_ok=True)
-        for stale in ("summary.json", "sim_result.json", "series.npz", "run.png"):
+        for stale in ("summary.json", "sim_result.json", "series.npz", "run.png", "processes.json"):
             if os.path.exists(os.path.join(self.out, stale)):
                 os.remove(os.path.join(self.out, stale))
         yaml_path = os.path.join(self.out, "params.yaml")
@@ -165,6 +165,9 @@ class Bringup:
                                             "-r", f"__ns:=/drone_{i}", "--params-file", yaml_path],
                              env, os.path.join(self.out, "logs", f"drone_{i}.log"))
         agents = [f"drone_{i}" for i in range(self.graph.n)]
+        with open(os.path.join(self.out, "processes.json"), "w", encoding="utf-8") as fh:
+            json.dump({"bringup": os.getpid(), "pgid": self.group.pgid,
+                       **{k: p.pid for k, p in self.group.procs.items()}}, fh)
         self.say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
                  f"{os.path.join(self.out, 'logs')}); waiting for discovery")
         tail = _Tail(sim_log)

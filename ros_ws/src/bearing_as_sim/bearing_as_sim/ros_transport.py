@@ -118,8 +118,20 @@ def run_node(make_node: Callable[[], Any], args=None) -> int:
             return 2
         executor, _ = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and getattr(node, "exit_code", None) is None:
-            executor.spin_once(timeout_sec=0.2)
+        prof_dir = os.environ.get("BEARING_AS_PROFILE_DIR")  # developer aid: cProfile of the spin loop
+        prof = None
+        if prof_dir:
+            import cProfile
+
+            prof = cProfile.Profile()
+            prof.enable()
+        try:
+            while rclpy.ok() and getattr(node, "exit_code", None) is None:
+                executor.spin_once(timeout_sec=0.2)
+        finally:
+            if prof is not None:
+                prof.disable()
+                prof.dump_stats(os.path.join(prof_dir, f"{node.get_name()}_{os.getpid()}.prof"))
         code = int(getattr(node, "exit_code", None) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, "exit_code", None) or 0) if node is not None else 0
@@ -144,8 +156,15 @@ def run_node(make_node: Callable[[], Any], args=None) -> int:
 def stamp_from_seconds(t: float):
     from builtin_interfaces.msg import Time
 
+    stamp = Time()
+    set_stamp(stamp, t)
+    return stamp
+
+
+def set_stamp(stamp, t: float) -> None:
     sec = math.floor(t)
-    return Time(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+    stamp.sec = int(sec)
+    stamp.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
 
 
 def seconds_from_stamp(stamp) -> float:
@@ -159,29 +178,44 @@ def header(t: float):
 
 
 # ------------------------------------------------------------------------- message <-> dataclass
+# Why the builders below fill a message object that the caller keeps and reuses: constructing a
+# rosidl-generated Python message costs 20-150 us (field validation, nested Header/Time objects), filling
+# an existing one 5-10 us (measured on these machines), and rclpy serializes synchronously in publish(), so
+# reuse is safe. At 100 lockstep steps/s and N = 7 this is the difference between ~15% and ~1% of a core.
 def finite(values) -> bool:
-    a = np.asarray(values, dtype=float)
-    return bool(np.all(np.isfinite(a)))
+    """All numbers finite (a plain loop: ~10x cheaper than np.all(np.isfinite) on 3-20 numbers)."""
+    isfinite = math.isfinite
+    for v in values:
+        if not isfinite(v):
+            return False
+    return True
 
 
-def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity):
+def _new(cls):
+    m = cls()
+    m.header.frame_id = WORLD_FRAME
+    return m
+
+
+def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, msg=None):
     from bearing_as_msgs.msg import Bearings
 
-    m = Bearings()
-    m.header = header(t)
+    m = msg if msg is not None else _new(Bearings)
+    set_stamp(m.header.stamp, t)
     m.id = int(i)
     m.step = int(step)
-    m.neighbor_ids = [int(j) for j in neighbor_ids]
+    if len(m.neighbor_ids) != len(neighbor_ids):  # fixed by the graph: set once on a reused message
+        m.neighbor_ids = [int(j) for j in neighbor_ids]
     m.bearings = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1)
     m.applied_velocity = np.ascontiguousarray(applied_velocity, dtype=np.float64).reshape(3)
     return m
 
 
-def proximity_msg(i: int, step: int, t: float, ids, rel_positions):
+def proximity_msg(i: int, step: int, t: float, ids, rel_positions, msg=None):
     from bearing_as_msgs.msg import Proximity
 
-    m = Proximity()
-    m.header = header(t)
+    m = msg if msg is not None else _new(Proximity)
+    set_stamp(m.header.stamp, t)
     m.id = int(i)
     m.step = int(step)
     m.ids = [int(j) for j in ids]
@@ -209,18 +243,18 @@ def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
     return None
 
 
-def state_msg(message, t: float):
-    """NeighborMessage (distributed.messages) -> NeighborState."""
+def state_msg(message, t: float, msg=None):
+    """NeighborMessage (distributed.messages) -> NeighborState (filled into `msg` if given)."""
     from bearing_as_msgs.msg import NeighborState
 
-    m = NeighborState()
-    m.header = header(t)
+    m = msg if msg is not None else _new(NeighborState)
+    set_stamp(m.header.stamp, t)
     m.sender_id = int(message.sender)
     m.step = int(message.step)
     m.round = int(message.round)
-    m.p_hat = np.ascontiguousarray(message.p_hat, dtype=np.float64).reshape(3)
-    m.x = np.ascontiguousarray(message.x, dtype=np.float64).reshape(3)
-    m.consensus = np.ascontiguousarray(message.consensus, dtype=np.float64).reshape(-1)
+    m.p_hat[:] = message.p_hat
+    m.x[:] = message.x
+    m.consensus = [float(v) for v in message.consensus]
     return m
 
 

@@ -84,6 +84,9 @@ class SimNode(Node):
             self.create_subscription(StepDone, rt.topic(i, "step_done"),
                                      lambda msg, i=i: self.on_step_done(i, msg),
                                      rt.qos_lockstep() if self.mode == "lockstep" else qos)
+        self.msg_b = [Bearings() for _ in range(self.n)]  # reused every step (ros_transport: why)
+        self.msg_p = [Proximity() for _ in range(self.n)]
+        self.msg_clock = Clock()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
         self.pub_truth = self.create_publisher(PoseArray, "/sim/ground_truth", rt.qos_visual())
@@ -123,12 +126,11 @@ class SimNode(Node):
         t = step * self.dt
         for i in range(self.n):
             ids, bearings, vel, prox_ids, prox_rel = rt.measurement_arrays(self.world.measurements(i))
-            self.pub_bearings[i].publish(rt.bearings_msg(i, step, t, ids, bearings, vel))
-            self.pub_prox[i].publish(rt.proximity_msg(i, step, t, prox_ids, prox_rel))
+            self.pub_bearings[i].publish(rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i]))
+            self.pub_prox[i].publish(rt.proximity_msg(i, step, t, prox_ids, prox_rel, self.msg_p[i]))
         self.pub_wall[step] = time.monotonic()
-        from rosgraph_msgs.msg import Clock
-
-        self.pub_clock.publish(Clock(clock=rt.stamp_from_seconds(t)))
+        rt.set_stamp(self.msg_clock.clock, t)
+        self.pub_clock.publish(self.msg_clock)
 
     def publish_visuals(self, step: int, m: dict) -> None:
         from bearing_as_msgs.msg import Metrics
@@ -208,7 +210,9 @@ class SimNode(Node):
         step = int(msg.step)
         self.rejected[i] = int(msg.rejected_messages)
         if step != self.step or self.answered[i]:
-            return  # realtime: an answer after its deadline (already counted as missed)
+            if self.mode == "realtime" and step < self.step and step in self.pub_wall:
+                self.latency.append(now - self.pub_wall[step])  # late (counted as missed): its latency counts
+            return
         self.answered[i] = True
         self.cmds[i] = msg.velocity
         self.p_hat_next[i] = msg.p_hat

@@ -23,10 +23,9 @@ class Recorder:
         self.peak_speed = max(self.peak_speed, self.last_speed)
 
     def add(self, t: float, metrics: dict, lambda4_hat: np.ndarray) -> None:
-        finite = lambda4_hat[np.isfinite(lambda4_hat)]
+        # plain mean over drones, as distributed_backend records it (NaN if a drone has no estimate)
         self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
-                          metrics["formation_error"], self.last_speed,
-                          float(finite.mean()) if finite.size else np.nan))
+                          metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat))))
 
     def arrays(self) -> dict:
         a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))

@@ -1,0 +1,84 @@
+"""Helpers of the ROS integration tests (test_ros_*.py): run the bringup as a real process tree and look at
+what it leaves behind (processes, Fast DDS shared-memory files)."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+BRINGUP = [sys.executable, "-m", "bearing_as_sim.bringup"]
+
+
+def bringup_cmd(out: Path, *args) -> list:
+    return BRINGUP + ["--out", str(out), "--quiet", *[str(a) for a in args]]
+
+
+def wait_for_text(proc, text: str, timeout: float) -> bool:
+    """Wait until `text` appears in the process's stdout (or it exits)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if text in proc.stdout_text():
+            return True
+        if proc.poll() is not None:
+            return text in proc.stdout_text()
+        time.sleep(0.1)
+    return False
+
+
+def read_json(path: Path, timeout: float = 10.0) -> dict:
+    end = time.monotonic() + timeout
+    while not path.exists() and time.monotonic() < end:
+        time.sleep(0.1)
+    return json.loads(path.read_text())
+
+
+def alive(pid: int) -> bool:
+    """True if `pid` runs (a zombie counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def wait_gone(pids, timeout: float) -> list:
+    end = time.monotonic() + timeout
+    left = [p for p in pids if alive(p)]
+    while left and time.monotonic() < end:
+        time.sleep(0.1)
+        left = [p for p in left if alive(p)]
+    return left
+
+
+def shm_snapshot() -> set:
+    """Fast DDS shared-memory entries in /dev/shm (segments, port queues, their locks and mutexes)."""
+    shm = Path("/dev/shm")
+    return {p.name for p in shm.iterdir() if "fastrtps" in p.name} if shm.exists() else set()
+
+
+def stale_shm(before: set) -> list:
+    """Fast DDS entries created since `before` that no live process holds open or mapped: what a process
+    that did not shut down cleanly leaves behind."""
+    new = shm_snapshot() - before
+    if not new:
+        return []
+    held = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            for fd in (d / "fd").iterdir():
+                try:
+                    held.add(os.path.basename(os.readlink(fd)))
+                except OSError:
+                    pass
+            for line in (d / "maps").read_text().splitlines():
+                parts = line.split(None, 5)
+                if len(parts) == 6:
+                    held.add(os.path.basename(parts[5].split(" (deleted)")[0]))
+        except OSError:
+            continue
+    # a mutex "sem.X_mutex" is held if its port X is
+    return sorted(n for n in new if n not in held and n.replace("sem.", "").replace("_mutex", "") not in held)

@@ -1,0 +1,65 @@
+"""Lockstep over Fast DDS is deterministic: the ROS system (1 simulator + N agent processes) gives the same
+run as the same agents in one process (`--transport inproc` = distributed_backend.simulate run 0).
+
+With R = 2 rounds per step the agents exchange two state messages per step, so the test also checks that
+the round protocol (messages buffered by (step, round), never by arrival order) matches the in-process one.
+"""
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from ros_bringup_helpers import bringup_cmd, shm_snapshot, stale_shm, wait_gone
+
+TOL = 1e-9
+FINALS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(150)
+def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path):
+    args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "lockstep", "--duration", 1.5,
+            "--seed", 3, "--rounds", 2, "--record-every", 5]
+    shm_before = shm_snapshot()
+    dds = spawn(bringup_cmd(tmp_path / "dds", *args), env=ros_env, name="dds")
+    inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
+    assert inproc.wait(timeout=60) == 0, inproc.stderr_text()
+    assert dds.wait(timeout=120) == 0, dds.stderr_text()
+    a = json.loads((tmp_path / "dds" / "summary.json").read_text())
+    b = json.loads((tmp_path / "inproc" / "summary.json").read_text())
+    assert a["transport"] == "dds" and b["transport"] == "inproc"
+    assert a["status"] == "completed" and a["steps"] == b["steps"] == 150
+    for key in FINALS:
+        assert abs(a[key] - b[key]) <= TOL * max(1.0, abs(b[key])), (key, a[key], b[key])
+    assert np.max(np.abs(np.array(a["p_final"]) - np.array(b["p_final"]))) <= TOL
+    assert np.max(np.abs(np.array(a["p_hat_final"]) - np.array(b["p_hat_final"]))) <= TOL
+    sa, sb = np.load(tmp_path / "dds" / "series.npz"), np.load(tmp_path / "inproc" / "series.npz")
+    for key in ("t", "lambda4", "estimation_error", "formation_error", "max_speed", "lambda4_hat"):
+        assert sa[key].shape == sb[key].shape == (31,), key
+        np.testing.assert_allclose(sa[key], sb[key], rtol=0, atol=TOL, err_msg=key)
+    # the run is not trivial: the drones moved and the estimate improved
+    assert a["estimation_error_final"] < sa["estimation_error"][0]
+    assert a["rejected_messages"] == 0
+    assert (tmp_path / "dds" / "run.png").stat().st_size > 1000
+    # every process has exited and left no Fast DDS shared memory behind
+    assert wait_gone([ag["pid"] for ag in a["agents"]] + [a["sim"]["pid"]], 5) == []
+    assert stale_shm(shm_before) == []
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(60)
+def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path):
+    """--transport inproc is run 0 of `experiment --backend distributed` (same simulate, same seed)."""
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.distributed_backend import simulate
+
+    p = spawn(bringup_cmd(tmp_path / "inproc", "--n", 4, "--duration", 0.5, "--seed", 7, "--transport",
+                          "inproc", "--rate", 50), env=ros_env, name="inproc")
+    assert p.wait(timeout=50) == 0, p.stderr_text()
+    s = json.loads((tmp_path / "inproc" / "summary.json").read_text())
+    ref = simulate(make_graph("cycle", 4), Params(n=4, duration=0.5, dt=0.02, seed=7), [7], "as")
+    for key in FINALS:
+        assert abs(s[key] - float(ref[key][0])) <= TOL, key
+    assert s["dt"] == 0.02 and s["steps"] == 25
