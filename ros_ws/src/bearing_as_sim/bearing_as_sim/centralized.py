@@ -20,10 +20,11 @@ Step 7 is also evaluated at t = T (with the input the state at T would get), so 
 
 Fast eigen tracking (exact=False). G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per
 step per AS run is the cost that matters. Per AS run we keep a block X of b orthonormal Ritz vectors
-(default b = 5) in the complement of the translations and, each step, do one preconditioned-residual
-(Davidson-like) correction  Y = X - M^+ (G X - X Theta)  with M^+ the pseudo-inverse of G at the last exact
-refresh (its fixed point is the *current* G's eigenvectors; with M = G it is inverse iteration), then a
-Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh). Exact eigh is
+(default b = 5) in the complement of the translations and, each step, do one shifted inverse iteration
+Y = (G - sigma I + s P_T)^-1 X, sigma = 0.99 * (Rayleigh quotient of v4), with the *current* G (a batched
+LU solve), then a Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh).
+(A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
+eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.) Exact eigh is
 done every `refresh` steps, at every recording step, and for any run whose tied cluster would not fit the
 block (size >= b - 1). CLF-only runs need no spectrum to act: it is computed only when recording.
 """
@@ -50,6 +51,8 @@ from bearing_as_agent.core.scenario import batch_initial_conditions, circle_form
 METHODS = ("as", "clf")
 DEFAULT_BLOCK = 5
 DEFAULT_REFRESH = 50
+DEFAULT_SHIFT = 0.99
+DEFAULT_ITERS = 1
 _NOISE_CHUNK = 500
 
 
@@ -62,24 +65,27 @@ def default_record_every(params: Params) -> int:
 # eigen tracking
 
 class EigenTracker:
-    """Smallest `block` eigenpairs of G (translations deflated) for a batch of AS runs, tracked in time."""
+    """Smallest `block` eigenpairs of G (translations deflated) for a batch of AS runs, tracked in time by
+    one shifted inverse iteration + Rayleigh-Ritz per step (warm start: last step's Ritz vectors)."""
 
-    def __init__(self, n: int, block: int = DEFAULT_BLOCK, refresh: int = DEFAULT_REFRESH, exact: bool = False):
+    def __init__(self, n: int, block: int = DEFAULT_BLOCK, refresh: int = DEFAULT_REFRESH, exact: bool = False,
+                 shift: float = DEFAULT_SHIFT, iters: int = DEFAULT_ITERS):
         if block < 3:
             raise ParamError(f"eigen block must be at least 3, got {block}")
         self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
-        self.X = None        # (R, 3N, b) Ritz vectors
-        self.Minv = None     # (R, 3N, 3N) pseudo-inverse of G at the last refresh
+        self.shift, self.iters = shift, max(1, iters)
+        self.X = None        # (R, 3N, b) Ritz vectors, orthonormal, orthogonal to the translations
         self.exact_count = 0
+        self.fallbacks = 0
+        self._PT = np.kron(np.full((n, n), 1.0 / n), np.eye(3))   # projector on the translations
+        self._I = np.eye(3 * n)
 
     def _exact(self, G, idx=None):
         w, V = GR.spectrum(G, self.n)
-        w = np.maximum(w, 1e-300)
-        Minv = np.matmul(V / w[..., None, :], np.swapaxes(V, -1, -2))
         if idx is None:
-            self.X, self.Minv = V[..., : self.b].copy(), Minv
+            self.X = V[..., : self.b].copy()
         else:
-            self.X[idx], self.Minv[idx] = V[..., : self.b], Minv
+            self.X[idx] = V[..., : self.b]
         self.exact_count += G.shape[0]
         return w, V
 
@@ -87,22 +93,32 @@ class EigenTracker:
         """Returns (w (R, K), V (R, 3N, K)) ascending; K = 3N-3 after an exact solve, else b."""
         if self.exact or force_exact or self.X is None or step % self.refresh == 0:
             return self._exact(G)
-        X = self.X
-        GX = np.matmul(G, X)
-        theta = np.sum(X * GX, axis=-2)                                   # Rayleigh quotients
-        Y = X - np.matmul(self.Minv, GX - X * theta[..., None, :])
-        Bm = np.matmul(np.swapaxes(Y, -1, -2), Y)
-        GY = np.matmul(G, Y)
-        Am = np.matmul(np.swapaxes(Y, -1, -2), GY)
+        for _ in range(self.iters):
+            w, X = self._iterate(G, self.X)
+            if w is None:  # pragma: no cover - Y lost rank: start over exactly
+                self.fallbacks += 1
+                return self._exact(G)
+            self.X = X
+        return w, self.X
+
+    def _iterate(self, G, X):
+        theta = np.sum(X * np.matmul(G, X), axis=-2)                      # Rayleigh quotients
+        # (G - sigma I + s P_T) Y = X with sigma = shift * theta_4 just below lambda4: amplifies the
+        # eigenvectors nearest lambda4 by (lambda_j - sigma)/(lambda4 - sigma); X has no translation part,
+        # so neither has Y (s only keeps the matrix nonsingular).
+        sigma = self.shift * theta[:, 0]
+        s_T = np.trace(G, axis1=-2, axis2=-1) / (3 * self.n - 3)
+        A = G + s_T[:, None, None] * self._PT - sigma[:, None, None] * self._I
         try:
-            Li = np.linalg.inv(np.linalg.cholesky(Bm))
-        except np.linalg.LinAlgError:  # pragma: no cover - Y lost rank: start over exactly
-            return self._exact(G)
-        C = np.matmul(np.matmul(Li, Am), np.swapaxes(Li, -1, -2))
+            Y = np.linalg.solve(A, X)
+            Bm = np.matmul(np.swapaxes(Y, -1, -2), Y)
+            Am = np.matmul(np.swapaxes(Y, -1, -2), np.matmul(G, Y))
+            Lt = np.swapaxes(np.linalg.inv(np.linalg.cholesky(Bm)), -1, -2)
+        except np.linalg.LinAlgError:  # pragma: no cover
+            return None, None
+        C = np.matmul(np.matmul(np.swapaxes(Lt, -1, -2), Am), Lt)
         w, Z = np.linalg.eigh((C + np.swapaxes(C, -1, -2)) * 0.5)
-        Xn = np.matmul(Y, np.matmul(np.swapaxes(Li, -1, -2), Z))
-        self.X = Xn
-        return w, Xn
+        return w, np.matmul(Y, np.matmul(Lt, Z))
 
     def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
         """Runs whose tied cluster does not fit the block with a margin (size >= b - 1)."""
@@ -215,13 +231,22 @@ def _split_results(jobs, runs, out) -> list[dict]:
 
 
 def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
+    # AS runs first, so that the AS and CLF subsets are slices (views) of the batch arrays
+    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
+    out = _simulate_sorted(jobs, [runs[q] for q in order], params, record_every, exact, progress, options)
+    inv = np.argsort(order)
+    return {k: (v if (k == "t" or np.ndim(v) == 0) else v[inv]) for k, v in out.items()}
+
+
+def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
     P = params
     n = P.n
     R = len(runs)
     graphs = [jobs[j].graph for j, _ in runs]
     seeds = [jobs[j].seeds[r] for j, r in runs]
     is_as = np.array([jobs[j].method == "as" for j, _ in runs])
-    ia, ic = np.nonzero(is_as)[0], np.nonzero(~is_as)[0]
+    Ra = int(is_as.sum())
+    ia, ic = slice(0, Ra), slice(Ra, R)           # runs are sorted: AS first
 
     # union of edges; per-run mask only when graphs differ
     edge_sets = {tuple(map(tuple, g.edges.tolist())) for g in graphs}
@@ -236,9 +261,13 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
     M = len(edges)
     E = B.incidence(n, edges)
     ew_as = None if ew is None else ew[ia]
+    ew_c = None if ew is None else ew[ic]
+    if ew is not None:
+        eye_ew = np.eye(3) * ew[..., None, None]
 
     p, p_hat = batch_initial_conditions(seeds, P)
     p_des = circle_formation(n, P.formation_radius)
+    z_des = B.edge_vectors(p_des, edges)
     W = GR.initial_blocks(M, P.g0, (R,))
     if ew is not None:
         W *= ew[..., None, None]
@@ -259,7 +288,8 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
     spec_steps = np.zeros(R)
 
     tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
-                           exact=exact)
+                           exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
+                           iters=options.get("iters", DEFAULT_ITERS))
     noise = _Noise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
     tie_tol = P.tie_tol
     ri = 0
@@ -269,13 +299,15 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
         # 1. bearings (true, then measured)
         beta, d = B.bearings(p, edges)
         beta_m = beta if noise is None else noise.apply(beta, step)
-        Pi_m = B.projectors(beta_m)
+        # per-edge estimate differences, shared by the formation terms, the distances and the observer
+        z_hat = B.edge_vectors(p_hat, edges)
+        a_all, b_all = QP.formation_terms_from_edges(z_hat - z_des, E, P.gamma, ew)
 
         # 3. spectrum of G(t_k): AS runs every step, all runs when recording
         u = np.empty_like(p)
         lam45 = np.zeros((R, 2))
         tied = np.zeros(R, bool)
-        if ia.size:
+        if Ra:
             G_as = GR.assemble(W[ia], edges, n)
             w, V = tracker.update(G_as, step, force_exact=recording)
             redo = tracker.needs_exact(w, tie_tol)
@@ -284,8 +316,8 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
                 # padded with +inf eigenvalues (never tied) and zero vectors
                 w_r, V_r = tracker._exact(G_as[redo], np.nonzero(redo)[0])
                 K = w_r.shape[-1]
-                w_full = np.full((len(ia), K), np.inf)
-                V_full = np.zeros((len(ia), 3 * n, K))
+                w_full = np.full((Ra, K), np.inf)
+                V_full = np.zeros((Ra, 3 * n, K))
                 w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
                 w_full[redo], V_full[redo] = w_r, V_r
                 w, V = w_full, V_full
@@ -296,16 +328,14 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
             tie_steps[ia] += size > 1
             spec_steps[ia] += 1
             # 4. AS input
-            d_hat = np.linalg.norm(B.edge_vectors(p_hat[ia], edges), axis=-1)
-            Vc = V[..., :kc].reshape(len(ia), n, 3, kc)
+            d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z_hat[ia], z_hat[ia]))
+            Vc = V[..., :kc].reshape(Ra, n, 3, kc)
             S = AS.edge_moments(Vc, weights[:, :kc], edges)
             g, scale = AS.gradient_from_moments(S, beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
             c = AS.direction(g, scale, P.grad_eps)
-            a, b = QP.formation_terms(p_hat[ia], p_des, edges, P.gamma, ew_as, E)
-            u[ia], _ = QP.as_input(a, b, c, P.k, P.eta)
-        if ic.size:
-            a, b = QP.formation_terms(p_hat[ic], p_des, edges, P.gamma, None if ew is None else ew[ic], E)
-            u[ic] = QP.clf_input(a, b)
+            u[ia], _ = QP.as_input(a_all[ia], b_all[ia], c, P.k, P.eta)
+        if Ra < R:
+            u[ic] = QP.clf_input(a_all[ic], b_all[ic])
             if recording:
                 wc = np.linalg.eigvalsh(_deflate(GR.assemble(W[ic], edges, n), n))
                 lam45[ic] = wc[:, :2]
@@ -334,8 +364,13 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
         if step == steps:
             break
         # 8. integrate (explicit Euler, all rates from the t_k values)
-        p_hat = p_hat + dt * OBS.observer_rate(p_hat, u, beta_m, edges, P.k_e, ew, E)
-        W = W + dt * GR.blocks_rate(W, Pi_m, P.rho, ew)
+        p_hat = p_hat + dt * OBS.observer_rate_from_edges(z_hat, u, beta_m, E, P.k_e, ew)
+        # W += dt (-rho W + Pi) (9), fused: Pi = I - beta beta^T (masked for absent edges)
+        bb = beta_m[..., :, None] * beta_m[..., None, :]
+        if ew is None:
+            W = W * (1.0 - dt * P.rho) + dt * (np.eye(3) - bb)
+        else:
+            W = W * (1.0 - dt * P.rho) + dt * (eye_ew - bb * ew[..., None, None])
         p = p + dt * u
         if progress is not None and (step + 1 - last_report >= 200):
             progress(step + 1 - last_report)

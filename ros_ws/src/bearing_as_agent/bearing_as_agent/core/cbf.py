@@ -9,8 +9,9 @@ Each drone solves its own projection QP  min |u_i - u_nom_i|^2  s.t. A u_i <= b 
 Exact solver: the optimum is the projection of u_nom onto the affine set of its active constraints, and
 (Caratheodory) some linearly independent active set of size <= 3 gives it. So we enumerate: active sets of
 size 1 (only constraints u_nom violates: a single active constraint has a positive multiplier only then,
-and a feasible such candidate is optimal since its distance equals a lower bound), then all independent
-pairs and triples; the optimum is the feasible candidate closest to u_nom. All of it is vectorized over the
+and a feasible such candidate is optimal since its distance equals a lower bound), then independent pairs
+(a feasible pair with non-negative multipliers satisfies KKT, hence is optimal), then triples (the closest
+feasible one). All of it is vectorized over the
 batch (runs x drones) and only instances where u_nom violates a constraint are touched.
 Infeasible (e.g. a pair already closer than D_s, boxed in): least-violating input = minimize the largest
 normalized violation s (an LP over (u, s)), then the closest input to u_nom among those with violation <= s;
@@ -34,6 +35,12 @@ def constraints(rel: np.ndarray, d_safe: float, gamma_c: float):
 @lru_cache(maxsize=16)
 def _combos(K: int, s: int) -> np.ndarray:
     return np.array(list(itertools.combinations(range(K), s)), dtype=int).reshape(-1, s)
+
+
+def _cross(a, b):
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
 def _feasible(U, A, b, valid, tol):
@@ -60,8 +67,8 @@ def _project(u0, A, b, valid, tol, viol):
         best[done] = 0.0
     rest = np.nonzero(~done)[0]
     if rest.size and K >= 2:
+        # size 2: a feasible candidate with both multipliers >= 0 satisfies KKT, hence is optimal
         u0r, Ar, br, vr, tr = u0[rest], A[rest], b[rest], valid[rest], tol[rest]
-        cands, oks = [], []
         c2 = _combos(K, 2)
         a1, a2 = Ar[:, c2[:, 0]], Ar[:, c2[:, 1]]                       # (Br, P, 3)
         m11, m22, m12 = np.sum(a1 * a1, -1), np.sum(a2 * a2, -1), np.sum(a1 * a2, -1)
@@ -72,28 +79,35 @@ def _project(u0, A, b, valid, tol, viol):
         r2 = np.einsum("bpx,bx->bp", a2, u0r) - br[:, c2[:, 1]]
         l1 = (m22 * r1 - m12 * r2) / det_s
         l2 = (m11 * r2 - m12 * r1) / det_s
-        cands.append(u0r[:, None, :] - l1[..., None] * a1 - l2[..., None] * a2)
-        oks.append(ok2)
-        if K >= 3:
-            c3 = _combos(K, 3)
-            a1, a2, a3 = Ar[:, c3[:, 0]], Ar[:, c3[:, 1]], Ar[:, c3[:, 2]]
-            x23, x31, x12 = np.cross(a2, a3), np.cross(a3, a1), np.cross(a1, a2)
-            det3 = np.sum(a1 * x23, -1)
-            scale = np.linalg.norm(a1, axis=-1) * np.linalg.norm(a2, axis=-1) * np.linalg.norm(a3, axis=-1)
-            ok3 = vr[:, c3[:, 0]] & vr[:, c3[:, 1]] & vr[:, c3[:, 2]] & (np.abs(det3) > 1e-9 * scale)
-            det3s = np.where(ok3, det3, 1.0)
-            U3 = (br[:, c3[:, 0], None] * x23 + br[:, c3[:, 1], None] * x31 + br[:, c3[:, 2], None] * x12) \
-                / det3s[..., None]
-            cands.append(U3)
-            oks.append(ok3)
-        U = np.concatenate(cands, axis=1)
-        ok = np.concatenate(oks, axis=1) & _feasible(U, Ar, br, vr, tr)
-        dist = np.where(ok, np.sum((U - u0r[:, None, :]) ** 2, -1), np.inf)
+        U2 = u0r[:, None, :] - l1[..., None] * a1 - l2[..., None] * a2
+        ok2 = ok2 & (l1 >= 0) & (l2 >= 0) & _feasible(U2, Ar, br, vr, tr)
+        d2 = ok2.any(axis=1)
+        if d2.any():
+            k2 = np.argmax(ok2, axis=1)
+            idx = rest[d2]
+            u_best[idx] = U2[d2, k2[d2]]
+            best[idx] = 0.0
+        rest = rest[~d2]
+    if rest.size and K >= 3:
+        # size 3: the unique point of three independent planes; optimal if its multipliers are >= 0, but
+        # we keep the closest feasible candidate (robust to round-off in the multipliers)
+        u0r, Ar, br, vr, tr = u0[rest], A[rest], b[rest], valid[rest], tol[rest]
+        c3 = _combos(K, 3)
+        a1, a2, a3 = Ar[:, c3[:, 0]], Ar[:, c3[:, 1]], Ar[:, c3[:, 2]]
+        x23, x31, x12 = _cross(a2, a3), _cross(a3, a1), _cross(a1, a2)
+        det3 = np.sum(a1 * x23, -1)
+        scale = np.sqrt(np.sum(a1 * a1, -1) * np.sum(a2 * a2, -1) * np.sum(a3 * a3, -1))
+        ok3 = vr[:, c3[:, 0]] & vr[:, c3[:, 1]] & vr[:, c3[:, 2]] & (np.abs(det3) > 1e-9 * scale)
+        det3s = np.where(ok3, det3, 1.0)
+        U3 = (br[:, c3[:, 0], None] * x23 + br[:, c3[:, 1], None] * x31 + br[:, c3[:, 2], None] * x12) \
+            / det3s[..., None]
+        ok = ok3 & _feasible(U3, Ar, br, vr, tr)
+        dist = np.where(ok, np.sum((U3 - u0r[:, None, :]) ** 2, -1), np.inf)
         kbest = np.argmin(dist, axis=1)
         dmin = dist[np.arange(rest.size), kbest]
         good = np.isfinite(dmin)
         idx = rest[good]
-        u_best[idx] = U[good, kbest[good]]
+        u_best[idx] = U3[good, kbest[good]]
         best[idx] = dmin[good]
     return u_best, np.isfinite(best)
 

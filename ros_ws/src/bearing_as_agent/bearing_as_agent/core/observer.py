@@ -18,7 +18,12 @@ def observer_rate(p_hat: np.ndarray, u: np.ndarray, beta: np.ndarray, edges: np.
     graphs share one batch over all pairs); `E` is the cached incidence matrix."""
     n = p_hat.shape[-2]
     E = incidence(n, edges) if E is None else E
-    z = edge_vectors(p_hat, edges)                       # p_hat_j - p_hat_i
+    return observer_rate_from_edges(edge_vectors(p_hat, edges), u, beta, E, k_e, edge_weight)
+
+
+def observer_rate_from_edges(z: np.ndarray, u: np.ndarray, beta: np.ndarray, E: np.ndarray, k_e: float,
+                             edge_weight: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (8) from the per-edge estimate differences z_k = p_hat_j - p_hat_i (..., M, 3)."""
     Pz = z - beta * np.einsum("...kx,...kx->...k", beta, z)[..., None]   # Pi_k z_k without forming Pi
     if edge_weight is not None:
         Pz = Pz * edge_weight[..., None]

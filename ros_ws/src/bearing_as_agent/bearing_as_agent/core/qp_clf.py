@@ -25,8 +25,12 @@ def formation_terms(p_hat: np.ndarray, p_des: np.ndarray, edges: np.ndarray, gam
     """(a (..., N, 3), b (..., N)) from estimates (..., N, 3) and desired positions (N, 3) or (..., N, 3)."""
     n = p_hat.shape[-2]
     E = incidence(n, edges) if E is None else E
-    z = edge_vectors(p_hat - p_des, edges)                  # e_j - e_i
-    sq = np.sum(z * z, axis=-1)
+    return formation_terms_from_edges(edge_vectors(p_hat - p_des, edges), E, gamma, edge_weight)
+
+
+def formation_terms_from_edges(z: np.ndarray, E: np.ndarray, gamma: float, edge_weight=None):
+    """(a, b) from the per-edge error differences z_k = e_j - e_i (..., M, 3) and the incidence matrix."""
+    sq = np.einsum("...kx,...kx->...k", z, z)
     if edge_weight is not None:
         z = z * edge_weight[..., None]
         sq = sq * edge_weight
