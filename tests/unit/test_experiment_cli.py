@@ -232,3 +232,16 @@ def test_bench_experiment_smoke():
     assert {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb"} <= set(last)
     assert last["experiment_s"] > 0 and last["one_at_a_time_s"] > 0 and last["peak_memory_mb"] > 0
     assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)
+
+
+def test_paired_table_counts_and_differences():
+    res = {"g": {"as": {"lambda4_final": np.array([2.0, 4.0]), "estimation_error_final": np.array([0.1, 0.5]),
+                        "formation_error_final": np.array([0.2, 0.2])},
+                 "clf": {"lambda4_final": np.array([1.0, 1.0]), "estimation_error_final": np.array([0.3, 0.4]),
+                         "formation_error_final": np.array([0.3, 0.3])}}}
+    text = experiment.format_paired(res)
+    row = text.splitlines()[-1].split()
+    assert row[0] == "g" and row[1] == "3"                 # mean 3 / mean 1
+    assert row[2] == "-0.050" and row[5] == "1/2"          # d = (-0.2, +0.1): mean -0.05, one AS win
+    assert row[4] == "0.150"                               # se = std([-0.2, 0.1], ddof=1) / sqrt(2) = 0.15
+    assert row[9] == "2/2"

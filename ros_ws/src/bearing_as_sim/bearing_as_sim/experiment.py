@@ -350,6 +350,33 @@ def format_table(summaries: dict, title: str = "") -> str:
     return "\n".join(out)
 
 
+def format_paired(results: dict) -> str:
+    """AS against CLF-only run by run (same seeds): ratio of mean final lambda4, mean paired difference of
+    the final errors (AS - CLF-only, ± its standard error) and in how many runs AS has the lower error."""
+    header = ["graph", "lambda4(T) AS/CLF", "est. err AS-CLF [m]", "AS lower est.", "form. err AS-CLF [m]",
+              "AS lower form."]
+    rows = []
+    for graph, by in results.items():
+        if not {"as", "clf"} <= set(by):
+            continue
+        a, c = by["as"], by["clf"]
+        row = [graph]
+        lam_c = float(np.mean(c["lambda4_final"]))
+        row.append(f"{float(np.mean(a['lambda4_final'])) / lam_c:.3g}" if lam_c > 0 else "-")
+        for key in ("estimation_error_final", "formation_error_final"):
+            d = np.asarray(a[key], float) - np.asarray(c[key], float)
+            se = d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else float("nan")
+            row.append(f"{d.mean():+.3f} ± {se:.3f}")
+            row.append(f"{int(np.sum(d < 0))}/{d.size}")
+        rows.append(row)
+    if not rows:
+        return ""
+    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
+    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
+    return "\n".join(["AS vs CLF-only, paired by seed (difference ± standard error)", line(header),
+                      "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
+
+
 def format_dt_table(dts, by_dt: list[dict]) -> str:
     """dt-study table: for each graph and method, the final metrics (mean ± std) at each step."""
     cols = [("lambda4_final", "lambda4(T)", "{:.4g}"), ("estimation_error_final", "est. err(T)", "{:.3g}"),
@@ -470,6 +497,9 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
     print(format_table(summary["results"], f"results ({opts['runs']} runs, T = {params.duration:g} s, "
                                             f"dt = {params.dt:g} s, backend {opts['backend']}, "
                                             f"{wall:.1f} s wall)"))
+    paired = format_paired(results)
+    if paired:
+        print(paired)
     print(f"wrote {os.path.join(opts['out'], 'summary.json')}, timeseries.npz"
           + (", " + ", ".join(f"{g.name}.png" for g in graphs) if opts["figures"] else ""))
     return summary
