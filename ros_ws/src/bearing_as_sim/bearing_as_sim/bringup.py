@@ -276,7 +276,7 @@ class Bringup:
         for k in keys_from_res:
             s[k] = res.get(k)
         s["agents"] = agents
-        s.update(status=status, error=error, exit_code=code, edges=self.graph.edge_list(),
+        s.update(status=status, error=error, fault=res.get("fault"), exit_code=code, edges=self.graph.edge_list(),
                  seed=self.params.seed, rate_hz=self.opts["rate"], dt=self.params.dt,
                  rounds=self.dist.rounds, steps_planned=self.params.steps,
                  steps_per_s=res.get("steps_per_s"), lambda5_final=res.get("lambda5_final"),

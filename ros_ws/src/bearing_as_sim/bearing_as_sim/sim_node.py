@@ -70,6 +70,7 @@ class SimNode(Node):
         self.world = World(graph, p, p.seed)
         self.record = sim_record.Recorder(self.n, self.record_every)
         self.p_final = self.p_hat_final = None
+        self.fault = None
 
         qos = rt.qos_for(self.mode)
         from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
@@ -252,15 +253,23 @@ class SimNode(Node):
         if self.mode == "lockstep":
             if self.deadline is not None and now > self.deadline:
                 missing = [i for i in range(self.n) if not self.answered[i]]
+                self.note_fault(missing, now)
                 self.end("agent_dead", EXIT_AGENT_DEAD,
                          f"drone(s) {_ids(missing)} did not answer step {self.step} within "
                          f"{self.step_timeout:g} s (agent dead?)")
         else:
             silent = [i for i in range(self.n) if now - self.last_heard[i] > self.liveness_timeout]
             if silent:
+                self.note_fault(silent, now)
                 self.end("agent_dead", EXIT_AGENT_DEAD,
                          f"drone(s) {_ids(silent)} silent for more than {self.liveness_timeout:g} s "
                          f"(agent dead?)")
+
+    def note_fault(self, drones, now: float) -> None:
+        """Which drones and how long since the simulator last heard any of them (the detection delay's
+        upper bound: a dead agent died after its last message)."""
+        self.fault = {"drones": [int(i) for i in drones],
+                      "silent_s": float(now - max(self.last_heard[i] for i in drones))}
 
     # ---------------------------------------------------------------------------------- the end
     def end(self, status: str, code: int, error: str = "") -> None:
@@ -292,7 +301,8 @@ class SimNode(Node):
         lat = np.asarray(self.latency) * 1e3
         late = np.asarray(self.tick_late) * 1e3
         result = {
-            "status": self.status, "error": self.error, "mode": self.mode, "method": self.method,
+            "status": self.status, "error": self.error, "fault": self.fault, "mode": self.mode,
+            "method": self.method,
             "n": self.n, "graph": self.graph.name, "edges": self.graph.edge_list(),
             "rate_hz": self.rate, "dt": self.dt, "rounds": self.dist.rounds,
             "steps": int(self.step), "steps_planned": int(self.steps_total),

@@ -1,0 +1,96 @@
+"""Faults: an agent process dies mid-run (noticed within 2 s by the simulator, drone named, everything
+stopped, results flushed, exit non-zero), the bringup is SIGKILLed (its children still die: parent-death
+signal), bad parameters (one line, exit 2, before any process starts)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ros_bringup_helpers import alive, bringup_cmd, read_json, wait_for_text, wait_gone
+
+DETECT_S = 2.0
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_agent_death_is_detected_and_named(mode, ros_env, spawn, tmp_path):
+    out = tmp_path / "run"
+    bringup = spawn(bringup_cmd(out, "--n", 4, "--mode", mode, "--duration", 600), env=ros_env,
+                    name="bringup")
+    assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
+    procs = read_json(out / "processes.json")
+    time.sleep(1.0)
+    os.kill(procs["drone_2"], signal.SIGKILL)
+    t_kill = time.monotonic()
+    rc = bringup.wait(timeout=30)
+    elapsed = time.monotonic() - t_kill
+    assert rc == 1, bringup.stderr_text()
+    err = bringup.stderr_text()
+    assert "drone(s) 2 " in err, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "agent_dead" and "drone(s) 2 " in s["error"]
+    assert s["steps"] > 0 and s["lambda4_final"] is not None  # results so far
+    assert (out / "series.npz").exists() and (out / "logs" / "sim.log").exists()
+    # noticed within 2 s: the simulator reports how long it had not heard from the drone when it gave up
+    # (the agent died after its last message, so this bounds the detection delay); from outside we bound
+    # the whole stop (detection + orderly shutdown of the other processes + summary)
+    assert s["fault"]["drones"] == [2] and s["fault"]["silent_s"] < DETECT_S, s["fault"]
+    assert elapsed < DETECT_S + 8.0, elapsed
+    assert wait_gone([v for k, v in procs.items() if k not in ("bringup", "pgid")], 5) == []
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(90)
+def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
+    out = tmp_path / "run"
+    bringup = spawn(bringup_cmd(out, "--n", 3, "--mode", "realtime", "--duration", 600), env=ros_env,
+                    name="bringup")
+    assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
+    procs = read_json(out / "processes.json")
+    children = [v for k, v in procs.items() if k not in ("bringup", "pgid")]
+    assert all(alive(p) for p in children)
+    bringup.send_signal(signal.SIGKILL)
+    bringup.wait(timeout=10)
+    assert wait_gone(children, 10) == [], "children survived the bringup's SIGKILL"
+
+
+def run_bringup(args, env, tmp_path):
+    return subprocess.run([sys.executable, "-m", "bearing_as_sim.bringup", "--out", str(tmp_path / "o"),
+                           *args], env=env, capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--k", "-1"], "k must be"),
+    (["--n", "1"], "n must be"),
+    (["--graph", "star"], "unknown graph"),
+    (["--edges", "0-1,1-9", "--n", "4"], "9"),
+    (["--rate", "0"], "rate"),
+    (["--rounds", "0"], "rounds"),
+    (["--mode", "fast"], "invalid choice"),
+    (["--domain-id", "999"], "domain-id"),
+    (["--params", "/nonexistent.yaml"], "cannot read"),
+])
+def test_bad_params_exit_2_before_any_process(args, words, tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID="0")
+    r = run_bringup(args, env, tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()  # nothing started, nothing written
+
+
+def test_bad_ros_yaml_exit_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    k_e: [1, 2\n")
+    r = run_bringup(["--params", str(bad)], dict(os.environ), tmp_path)
+    assert r.returncode == 2 and "not valid YAML" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    unknown = tmp_path / "unknown.yaml"
+    unknown.write_text("/**:\n  ros__parameters:\n    warp_speed: 9\n")
+    r = run_bringup(["--params", str(unknown)], dict(os.environ), tmp_path)
+    assert r.returncode == 2 and "warp_speed" in r.stderr
