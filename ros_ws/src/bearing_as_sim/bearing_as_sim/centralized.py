@@ -53,6 +53,7 @@ DEFAULT_BLOCK = 5
 DEFAULT_REFRESH = 50
 DEFAULT_SHIFT = 0.99
 DEFAULT_ITERS = 1
+DEFAULT_BLOCK_GAP = 0.01   # relative gap required after the block's last eigenvalue
 _NOISE_CHUNK = 500
 
 
@@ -74,6 +75,8 @@ class EigenTracker:
             raise ParamError(f"eigen block must be at least 3, got {block}")
         self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
         self.shift, self.iters = shift, max(1, iters)
+        self.block_gap = DEFAULT_BLOCK_GAP
+        self.sticky = None   # (R,) runs that must be solved exactly at the next step
         self.X = None        # (R, 3N, b) Ritz vectors, orthonormal, orthogonal to the translations
         self.exact_count = 0
         self.fallbacks = 0
@@ -82,10 +85,18 @@ class EigenTracker:
 
     def _exact(self, G, idx=None):
         w, V = GR.spectrum(G, self.n)
+        # a block is only trackable if it ends at a gap: otherwise the eigenvector just outside it is as
+        # close to lambda4 as those inside, and the next steps would miss it (e.g. the six-fold tie of
+        # G(0) on a cycle). Such runs stay on the exact solve until the gap opens.
+        b = self.b
+        sticky = (w[:, b] - w[:, b - 1]) <= self.block_gap * np.abs(w[:, b - 1]) if w.shape[-1] > b \
+            else np.ones(w.shape[0], bool)
         if idx is None:
-            self.X = V[..., : self.b].copy()
+            self.X = V[..., :b].copy()
+            self.sticky = sticky
         else:
-            self.X[idx] = V[..., : self.b]
+            self.X[idx] = V[..., :b]
+            self.sticky[idx] = sticky
         self.exact_count += G.shape[0]
         return w, V
 
@@ -121,10 +132,11 @@ class EigenTracker:
         return w, np.matmul(Y, np.matmul(Lt, Z))
 
     def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
-        """Runs whose tied cluster does not fit the block with a margin (size >= b - 1)."""
+        """Runs to solve exactly at this step: the tied cluster does not fit the block with a margin
+        (size >= b - 1), or the block did not end at a gap at the last exact solve."""
         if w.shape[-1] > self.b:
             return np.zeros(w.shape[0], bool)
-        return GR.tie_mask(w, tie_tol).sum(axis=-1) >= self.b - 1
+        return (GR.tie_mask(w, tie_tol).sum(axis=-1) >= self.b - 1) | self.sticky
 
 
 # --------------------------------------------------------------------------------------------------
@@ -184,7 +196,8 @@ def _parallel(jobs, runs, params, record_every, exact, progress, options, worker
     # Balance: AS runs are the expensive ones, so deal AS and CLF runs round-robin to the workers.
     order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
     parts = [order[w::workers] for w in range(workers)]
-    ctx = mp.get_context("spawn")
+    # fork where available: no `if __name__ == "__main__"` guard needed in user scripts, no re-import cost
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     mgr = ctx.Manager() if progress is not None else None
     queue = mgr.Queue() if mgr is not None else None
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
