@@ -34,13 +34,15 @@ flock 9
 # run_step NAME CMD...: run CMD with its output in .setup/logs/NAME.log; on failure name the step and log.
 run_step() {
     local name=$1; shift
-    local log="$LOGS/$name.log"
-    say "$name ..."
+    local log="$LOGS/$name.log" t0=$SECONDS
+    printf 'setup: %s ... ' "$name"
     if ! "$@" >"$log" 2>&1; then
+        echo "failed"
         echo "setup: step '$name' failed; log: $log" >&2
         tail -n 12 "$log" | sed 's/^/  | /' >&2
         exit 1
     fi
+    echo "$((SECONDS - t0)) s"
 }
 
 # hash_of FILE...: one sha256 over the names and contents of the given files (missing ones count too).
@@ -74,7 +76,7 @@ EOF
     [[ -z "$missing" ]] || die "missing apt packages: $missing (run: rosdep install --from-paths ros_ws/src --ignore-src -y)"
     # colcon is incremental itself; no stamp. The same command as the README and docker/Dockerfile.
     run_step colcon-build bash -c 'cd ros_ws && colcon build --symlink-install'
-    say "done in ${SECONDS} s (apt ROS $ROS_DISTRO, overlay ros_ws/install; 'source env.sh' to use it)"
+    say "done in ${SECONDS} s (apt ROS ${ROS_DISTRO:-?}, overlay ros_ws/install; 'source env.sh' to use it)"
 }
 
 # --------------------------------------------------------------------------------------------- venv path
