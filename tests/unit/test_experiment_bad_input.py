@@ -39,6 +39,8 @@ CASES = {
     "negative horizon": (["--duration", "-5"], "duration"),
     "step too large": (["--dt", "0.5"], "dt"),
     "dt study step too large": (["--dt-study", "0.01,0.5"], "dt"),
+    "horizon not whole steps": (["--duration", "1", "--dt", "0.03"], "whole number"),
+    "dt study not whole steps": (["--duration", "1", "--dt-study", "0.01,0.03"], "whole number"),
     "dt study not a number": (["--dt-study", "0.01,x"], "dt-study"),
     "coincident initial": (["--initial", COINCIDENT], "coincide"),
     "unreadable config": (["--params", "/nonexistent/p.yaml"], "cannot read"),

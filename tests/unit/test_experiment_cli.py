@@ -245,3 +245,15 @@ def test_paired_table_counts_and_differences():
     assert row[2] == "-0.050" and row[5] == "1/2"          # d = (-0.2, +0.1): mean -0.05, one AS win
     assert row[4] == "0.150"                               # se = std([-0.2, 0.1], ddof=1) / sqrt(2) = 0.15
     assert row[9] == "2/2"
+
+
+def test_distributed_backend_adds_its_series(tmp_path):
+    pytest.importorskip("bearing_as_sim.distributed_backend")
+    out = tmp_path / "dist"
+    assert experiment.main(["--backend", "distributed", "--runs", "1", "--duration", "0.1", "--graphs", "line",
+                            "--methods", "as", "--workers", "1", "--no-progress", "--no-figures",
+                            "--out", str(out)]) == 0
+    ts = np.load(out / "timeseries.npz")
+    assert "line/as/lambda4_hat" in ts.files and ts["line/as/lambda4_hat"].shape == ts["line/as/lambda4"].shape
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["backend"] == "distributed" and set(summary["results"]["line"]) == {"as"}

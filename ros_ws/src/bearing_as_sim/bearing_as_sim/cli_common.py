@@ -233,6 +233,12 @@ def check_separated(points: np.ndarray, min_dist: float, what: str) -> None:
                        f"(distance {d[i, j]:.3g} m)")
 
 
+def check_whole_steps(params: Params) -> None:
+    """The horizon must be a whole number of steps, so that the 'final' values are those at t = T."""
+    if abs(params.steps * params.dt - params.duration) > 1e-9 * max(1.0, params.duration):
+        raise CliError(f"duration ({params.duration:g} s) is not a whole number of steps dt = {params.dt:g} s")
+
+
 def _graph_names(spec: str) -> list[str]:
     names = [s.strip() for s in str(spec).split(",")]
     if any(not s for s in names):
@@ -282,6 +288,7 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
     pnames = param_names()
     given = {k: values[k] for k in pnames if values.get(k) is not None}
     params = Params.from_mapping(given)  # validates: positive gains/step/horizon, stable step, ...
+    check_whole_steps(params)
 
     multi = values.get("_multi_graph", True)
     spec = values.get("graphs")

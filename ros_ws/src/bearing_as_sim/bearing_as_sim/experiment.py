@@ -100,7 +100,7 @@ def parse_experiment_args(argv):
                 h = float(item)
             except ValueError:
                 raise CliError(f"--dt-study: {item!r} is not a number") from None
-            params.replace(dt=h).validate()  # each step must be valid (positive, stable, <= duration)
+            cli_common.check_whole_steps(params.replace(dt=h).validate())  # positive, stable, T/h whole
             dts.append(h)
     workers = min(2, os.cpu_count() or 1) if ex.get("workers") is None else ex["workers"]
     if workers < 1:
