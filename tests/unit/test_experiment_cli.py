@@ -257,3 +257,26 @@ def test_distributed_backend_adds_its_series(tmp_path):
     assert "line/as/lambda4_hat" in ts.files and ts["line/as/lambda4_hat"].shape == ts["line/as/lambda4"].shape
     summary = json.loads((out / "summary.json").read_text())
     assert summary["config"]["backend"] == "distributed" and set(summary["results"]["line"]) == {"as"}
+
+
+def test_exact_and_backend_options_reach_simulate(tmp_path):
+    seen = {}
+
+    def recording(graph, params, seeds, method, record_every=1, exact=False, **kw):
+        seen.update(exact=exact, **kw)
+        return _fake_result(graph, params, seeds, method, record_every=record_every)
+
+    assert experiment.main(["--runs", "1", "--duration", "0.5", "--graphs", "line", "--exact", "--no-progress",
+                            "--no-figures", "--backend-option", "refresh=7", "--out", str(tmp_path / "o")],
+                           simulate=recording) == 0
+    assert seen["exact"] is True and seen["refresh"] == 7
+
+
+def test_options_a_backend_would_ignore_are_rejected(tmp_path, capsys):
+    def no_formation(graph, params, seeds, method, record_every=1, **kw):  # a **kwargs catch-all
+        return _fake_result(graph, params, seeds, method, record_every=record_every)
+
+    pts = ";".join(f"{i},0,0" for i in range(7))
+    rc = cli_common.run_cli(lambda a: experiment.main(a, simulate=no_formation),
+                            ["--runs", "1", "--duration", "0.5", "--formation", pts, "--out", str(tmp_path / "o")])
+    assert rc == 2 and "--formation is not supported" in capsys.readouterr().err
