@@ -1,18 +1,22 @@
-"""Dynamic average consensus (distributed/consensus.py): tracking, conservation, drift under drops."""
+"""Dynamic average consensus (distributed/consensus.py): tracking of slowly varying averages (sums crossing
+zero), exact conservation, and drift under message loss -- the Agent's EdgeFlowConsensus against the plain
+first-order law with hold-last-value."""
 import numpy as np
 import pytest
 
 from bearing_as_agent.core import graphs
-from bearing_as_agent.distributed.config import DistParams
-from bearing_as_agent.distributed.consensus import consensus_round, metropolis_weights
+from bearing_as_agent.distributed.consensus import EdgeFlowConsensus, consensus_round, metropolis_weights
 
 
-def _run(graph, inputs, leak, drop=0.0, seed=0):
-    """inputs: (T, N, K) input sequence, one consensus round per row. Returns estimates (T, N, K).
-    A dropped message is replaced by the last value received from that sender (hold)."""
-    T, n, K = inputs.shape
+def _weights(graph):
     deg = [len(nb) for nb in graph.neighbors]
-    wts = [metropolis_weights(deg[i], [deg[j] for j in graph.neighbors[i]]) for i in range(n)]
+    return [metropolis_weights(deg[i], [deg[j] for j in graph.neighbors[i]]) for i in range(graph.n)]
+
+
+def _run_plain(graph, inputs, leak, drop=0.0, seed=0):
+    """Plain first-order law; a dropped message is replaced by the last value received (hold)."""
+    T, n, K = inputs.shape
+    wts = _weights(graph)
     rng = np.random.default_rng(seed)
     z = [list(inputs[0, i]) for i in range(n)]
     held = {(i, j): list(z[j]) for i in range(n) for j in graph.neighbors[i]}
@@ -26,6 +30,33 @@ def _run(graph, inputs, leak, drop=0.0, seed=0):
                              wts[i], leak) for i in range(n)]
         out[t] = z
     return out
+
+
+def _run_flow(graph, inputs, drop=0.0, seed=0):
+    """EdgeFlowConsensus as the Agent runs it; returns (estimates (T, N, K), in-flight-corrected sums (T, K))."""
+    T, n, K = inputs.shape
+    wts = _weights(graph)
+    ag = [EdgeFlowConsensus(i, graph.neighbors[i], wts[i], inputs[0, i]) for i in range(n)]
+    rng = np.random.default_rng(seed)
+    held = {(i, j): ag[j].payload() for i in range(n) for j in graph.neighbors[i]}
+    out = np.empty_like(inputs)
+    total = np.empty((T, K))
+    out[0], total[0] = inputs[0], inputs[0].sum(axis=0)
+    for t in range(1, T):
+        pays = [a.payload() for a in ag]
+        for (i, j) in held:
+            if rng.random() >= drop:
+                held[(i, j)] = pays[j]
+        for i in range(n):
+            ag[i].round(inputs[t, i], {j: held[(i, j)] for j in graph.neighbors[i]})
+        out[t] = [a.z for a in ag]
+        # flows computed by the owner but not yet applied by the other end (in flight)
+        flight = np.zeros(K)
+        for i in range(n):
+            for j in ag[i].up:
+                flight += np.array(ag[i].F[j]) - np.array(ag[j].applied[i])
+        total[t] = out[t].sum(axis=0) - flight
+    return out, total
 
 
 def _inputs(n, T, seed=0, period=10000.0):
@@ -43,31 +74,37 @@ def _inputs(n, T, seed=0, period=10000.0):
 def test_tracks_slowly_varying_average(name):
     g = graphs.make_graph(name, 7)
     r = _inputs(7, 6000)
-    z = _run(g, r, leak=DistParams().cons_leak)
+    z, _ = _run_flow(g, r)
     avg = r.mean(axis=1, keepdims=True)
     assert np.any(avg[:, 0, 0] > 0) and np.any(avg[:, 0, 0] < 0)      # the average crosses zero
     scale = np.abs(r).max()
     err = np.abs(z - avg)[300:]                                          # after the initial transient
-    assert err.max() < 0.01 * scale
+    assert err.max() < 0.01 * scale                                      # measured: 0.34% on the line
 
 
-def test_sum_conserved_without_leak_or_drops():
+def test_sum_conserved_exactly_even_with_losses():
     g = graphs.make_graph("line", 7)
-    r = _inputs(7, 500, period=50.0)                                   # fast inputs: big disagreement
-    z = _run(g, r, leak=0.0)
+    r = _inputs(7, 400, period=50.0)                                   # fast inputs: big disagreement
+    for drop in (0.0, 0.3):
+        _, total = _run_flow(g, r, drop=drop, seed=1)
+        np.testing.assert_allclose(total, r.sum(axis=1), atol=1e-11)
+    z = _run_plain(g, r, leak=0.0)
     np.testing.assert_allclose(z.sum(axis=1), r.sum(axis=1), atol=1e-11)
+    z = _run_plain(g, r, leak=0.0, drop=0.3, seed=1)
+    assert np.abs(z.sum(axis=1) - r.sum(axis=1)).max() > 1e-3          # the plain law loses it
 
 
-def test_drift_under_drops_is_bounded_by_leak():
+def test_drift_under_drops():
     g = graphs.make_graph("line", 7)
     r = _inputs(7, 6000, period=2000.0)
     avg = r.mean(axis=1)
-    drift = {}
-    for leak in (0.0, 1e-3, 1e-2):
-        z = _run(g, r, leak=leak, drop=0.1, seed=5)
-        drift[leak] = np.abs(z.mean(axis=1) - avg)[1000:].max()          # error of the network mean
-    # Measured with this seed (inputs' scale ~3): max error of the network mean 0.139 with no leakage
-    # (it never recovers), 0.057 with leak 1e-3, 0.019 with leak 1e-2; most of it is picked up while the
-    # initial disagreement is large.
-    assert drift[1e-3] < 0.1 and drift[1e-2] < 0.03
-    assert drift[1e-2] < drift[0.0] / 3
+    z, _ = _run_flow(g, r, drop=0.1, seed=5)
+    flow_err = np.abs(z.mean(axis=1) - avg)[1000:].max()
+    plain = {leak: np.abs(_run_plain(g, r, leak, drop=0.1, seed=5).mean(axis=1) - avg)[1000:].max()
+             for leak in (0.0, 1e-2)}
+    # Measured with this seed (inputs' scale ~3.4): error of the network mean of the estimates over
+    # rounds 1000-6000: edge flows 0.0099 (in-flight flows only, no accumulation; 0.0052 without drops),
+    # plain law with hold 0.139 without leakage (never recovers), 0.019 with leakage 1e-2 (which biases
+    # every estimate by ~15% of the inputs' spread instead).
+    assert flow_err < 0.02
+    assert plain[0.0] > 5 * flow_err

@@ -51,13 +51,13 @@ def test_converges_with_clear_gap(seed, sign):
     assert (w[1] - w[0]) / w[0] > 0.3                      # the clear gap this test is about
     rounds = int(20.0 / (h * (w[1] - w[0])))                 # e^-20 of the initial misalignment
     x0 = sign * np.random.default_rng(100 + seed).normal(size=(7, 3))
-    states = pi.run_fixed(W, g.edges, 7, x0, rounds, h, D.pi_k1, D.pi_k3)
-    lam_hat = np.array([pi.rayleigh(s.z) for s in states])
+    states, cons = pi.run_fixed(W, g.edges, 7, x0, rounds, h, D.pi_k1, D.pi_k3)
+    lam_hat = np.array([pi.rayleigh(c.z) for c in cons])
     assert np.all(np.abs(lam_hat - w[0]) <= 0.02 * w[0])
     x = np.array([s.x_used for s in states])
     assert _outside(x, V[:, :1]) < 0.05
     # the per-drone v4 estimate matches v4 up to sign
-    v = np.array([pi.v4_estimate(s.x_used, s.z, 7) for s in states]).reshape(-1)
+    v = np.array([pi.v4_estimate(s.x_used, c.z, 7) for s, c in zip(states, cons)]).reshape(-1)
     assert min(np.linalg.norm(v - V[:, 0]), np.linalg.norm(v + V[:, 0])) < 0.05
 
 
@@ -66,7 +66,7 @@ def test_not_converged_early_is_detected():
     g = graphs.make_graph("line", 7)
     W = _gramian_from_configs(g, np.random.default_rng(1).uniform(0, 4, (3, 7, 3)))
     w, V = gramian.spectrum(gramian.assemble(W, g.edges, 7))
-    states = pi.run_fixed(W, g.edges, 7, np.random.default_rng(7).normal(size=(7, 3)), 20, _h(g),
+    states, _ = pi.run_fixed(W, g.edges, 7, np.random.default_rng(7).normal(size=(7, 3)), 20, _h(g),
                           D.pi_k1, D.pi_k3)
     assert _outside(np.array([s.x_used for s in states]), V[:, :1]) > 0.05
 
@@ -86,11 +86,11 @@ def test_tie_converges_into_tied_eigenspace():
     rounds = int(12.0 / (h * (w[2] - w[0])))
     for seed in (0, 1, 2):
         x0 = np.random.default_rng(seed).normal(size=(7, 3))
-        states = pi.run_fixed(W, g.edges, 7, x0, rounds, h, D.pi_k1, D.pi_k3)
+        states, cons = pi.run_fixed(W, g.edges, 7, x0, rounds, h, D.pi_k1, D.pi_k3)
         x = np.array([s.x_used for s in states])
         xc = (x - x.mean(axis=0)).reshape(-1, 1)
         assert subspace_angles(xc, V[:, :2])[0] < 0.02            # inside the tied eigenspace
-        lam_hat = pi.rayleigh(states[0].z)
+        lam_hat = pi.rayleigh(cons[0].z)
         assert abs(lam_hat - w[0]) <= 0.02 * w[0]
 
 

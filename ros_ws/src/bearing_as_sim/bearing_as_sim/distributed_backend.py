@@ -15,7 +15,8 @@ Extra keys (R = runs, T_rec = recorded times):
 - v4_alignment (R, T_rec)      |<v_hat, v4>|, v_hat the stacked per-drone v4 estimates (centred, unit);
 - v4_cluster_alignment (R, T_rec) norm of v_hat's projection on the eigenvectors whose eigenvalue is within
                                   10% of lambda4 (the estimate converges into a near-tied cluster, not to v4);
-- consensus_error (R, T_rec)   max over the two QP sums and the drones of |N z_i - S| / sum_i |input_i|;
+- consensus_error (R, T_rec)   max over the two QP sums and the drones of |N z_i - S| / sum_i |input_i|
+                               (S the exact sum of the raw inputs; the scale floored at 1% of its running max);
 - rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
   uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
   drone reported a silent neighbour.
@@ -153,6 +154,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     k = 0
     last_report = 0
     u = np.zeros((n, 3))
+    scale_max = np.zeros(2)
     for step in range(steps + 1):
         p_hat_t = np.array([a.p_hat for a in agents])
         meas = [world.measurements(i) for i in range(n)]
@@ -189,7 +191,11 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
                 rec["v4_cluster_alignment"][ri] = float(np.linalg.norm(V[:, cl].T @ vh))
             r_in = np.array([a._qp_raw for a in agents])         # current raw inputs (N, 2)
             z = np.array([a.z_qp for a in agents])
-            scale = np.maximum(np.sum(np.abs(r_in), axis=0), 1e-300)
+            # relative to the sum of |inputs|, floored at 1% of its running maximum so that the error stays
+            # meaningful once the formation is reached and every input tends to 0
+            scale_now = np.sum(np.abs(r_in), axis=0)
+            scale_max = np.maximum(scale_max, scale_now)
+            scale = np.maximum(np.maximum(scale_now, 0.01 * scale_max), 1e-300)
             rec["consensus_error"][ri] = float(np.max(np.abs(n * z - r_in.sum(axis=0)) / scale))
             ri += 1
         if step == steps:

@@ -19,10 +19,12 @@ call is one communication round, consumes the neighbours' messages of the previo
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
-CONSENSUS_LAYOUT (the flat `consensus` list of every message, 7 numbers):
+CONSENSUS_LAYOUT (the first 7 numbers of the flat `consensus` list of every message: the sender's estimates)
     [0:3] avg(x)  [3] avg|x|^2  [4] avg x_i^T (G x)_i   (power_iteration.py)
     [5] avg num_i  [6] avg den_i   with AS:  num_i = k a_i^T H_i^-1 c_i + b_i,  den_i = a_i^T H_i^-1 a_i
                                    with CLF: num_i = b_i,                     den_i = |a_i|^2
+followed, for each neighbour j of the sender with j > sender (sorted), by the block [j, F_sender,j (7)]: the
+cumulative edge flows of consensus.EdgeFlowConsensus (length 7 + 8 * #higher-id neighbours).
 """
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ from ..core.params import ParamError, Params
 from . import fastmath as fm
 from . import power_iteration as pi
 from .config import DistParams
-from .consensus import consensus_round, metropolis_weights
+from .consensus import EdgeFlowConsensus, metropolis_weights
 from .messages import Inbox, Measurements, NeighborMessage
 
 CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den")
@@ -88,6 +90,7 @@ class Agent:
         self.r_qp = [0.0, 0.0]
         self.z_qp = [0.0, 0.0]
         self._qp_raw = [0.0, 0.0]
+        self.cons = EdgeFlowConsensus(self.i, self.nbrs, self.weights, self.pi.initial_inputs() + self.r_qp)
         self.inbox = Inbox(self.i, self.nbrs, N_CONSENSUS, self.dist.silent_steps)
         self.t = 0                         # control step being processed
         self.r = 0                         # next round within it
@@ -108,7 +111,7 @@ class Agent:
     def _message(self, step: int, rnd: int) -> NeighborMessage:
         self.last_tag = (step, rnd)
         return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
-                               x=tuple(self.pi.x), consensus=tuple(self.pi.z) + tuple(self.z_qp))
+                               x=tuple(self.pi.x), consensus=tuple(self.cons.payload()))
 
     def initial_message(self) -> NeighborMessage:
         """The message sent once before step 0 (step 0, round 0): p_hat_i(0), x_i(0), consensus(0)."""
@@ -131,13 +134,18 @@ class Agent:
 
     # ---------------------------------------------------------------------------------------- estimates
     @property
+    def z(self) -> list:
+        """This drone's consensus estimates (CONSENSUS_LAYOUT)."""
+        return self.cons.z
+
+    @property
     def lambda4_hat(self) -> float:
-        return pi.rayleigh(self.pi.z)
+        return pi.rayleigh(self.cons.z)
 
     @property
     def v4_hat(self) -> list:
         """This drone's block of the unit v4 estimate (for monitoring)."""
-        return pi.v4_estimate(self.pi.x_used, self.pi.z, self.n)
+        return pi.v4_estimate(self.pi.x_used, self.cons.z, self.n)
 
     @property
     def sums_hat(self) -> tuple:
@@ -160,10 +168,7 @@ class Agent:
         nb = self._neighbor_values()
         if self.r == 0:
             self._p_hat_nbrs = [m.p_hat for m in nb]
-        K = pi.N_CHANNELS
-        self.pi.round([m.x for m in nb], [m.consensus[:K] for m in nb], self.W, self.weights,
-                      self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3,
-                      self.dist.pi_leak)
+        r_pi = self.pi.inputs([m.x for m in nb], self.W)
         if self.r == 0:
             self._qp_raw = self._qp_inputs(nb)
         tau = self.dist.qp_filter
@@ -171,12 +176,13 @@ class Agent:
             # low-pass this drone's own inputs (time constant tau rounds) so that a jump of den_i (c_i
             # rotating relative to a_i swings it by 1/eta) reaches every drone's estimate at a similar time
             f = 1.0 / (1.0 + tau)
-            r_new = [ro + f * (rw - ro) for ro, rw in zip(self.r_qp, self._qp_raw)]
+            r_qp = [ro + f * (rw - ro) for ro, rw in zip(self.r_qp, self._qp_raw)]
         else:
-            r_new = self._qp_raw
-        self.z_qp = consensus_round(self.z_qp, r_new, self.r_qp, [m.consensus[K:] for m in nb], self.weights,
-                                    self.dist.cons_leak)
-        self.r_qp = r_new
+            r_qp = self._qp_raw
+        self.r_qp = r_qp
+        z = self.cons.round(r_pi + r_qp, {m.sender: m.consensus for m in nb}, self.dist.cons_leak)
+        self.z_qp = z[CH_NUM:CH_DEN + 1]
+        self.pi.update(z, self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3)
         t, rnd = self.t, self.r
         if rnd < self.R - 1:
             self.r += 1
@@ -215,7 +221,7 @@ class Agent:
         self._a = a
         if self.method == "clf":
             return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
-        q = pi.centred_moment(self.pi.z)
+        q = pi.centred_moment(self.cons.z)
         if q > 0.0:
             # v4_i - v4_j = (x_i - x_j) / sqrt(N q_c): one normalisation (this drone's) for both ends
             self.c, _, _ = fm.gradient_direction(self.pi.x_used, [m.x for m in nb], 1.0 / math.sqrt(self.n * q),

@@ -7,13 +7,11 @@ backends use them. Every range below is a stability condition derived in the mod
 - ``rounds``     communication rounds per control step (round r uses the neighbours' round r-1 values).
 - ``cons_eps``   consensus mixing gain in (0, 1]: edge weight cons_eps / (1 + max(deg_i, deg_j))
                  (Metropolis weights; consensus.py shows cons_eps <= 1 keeps the iteration a contraction).
-- ``cons_leak``  leakage alpha in [0, 0.1] of the QP-sum channels towards the drone's own input: makes the
-                 estimates forget lost messages (conservation errors decay like (1 - alpha)^rounds) at the
-                 price of a bias of about alpha / (cons_eps * mu2(L)) times the spread of the inputs.
-- ``pi_leak``    the same for the power-iteration channels (avg x, avg |x|^2, Rayleigh); default 0 because
-                 there the bias feeds back into the iteration as a perturbation k1*alpha*L^+ that competes
-                 with h*lambda4 ~ 1e-4 (power_iteration.py); lost messages cost little there since the
-                 held value differs from the fresh one by one round's change.
+- ``cons_leak``  leakage alpha in [0, 0.1] of the consensus estimates towards the drone's own input. The
+                 Agent's consensus (consensus.EdgeFlowConsensus) conserves sum z = sum r under any message
+                 loss, so none is needed (default 0); alpha > 0 would add a bias of about
+                 alpha / (cons_eps * mu2(L)) times the spread of the inputs, which feeds back into the power
+                 iteration as a perturbation k1*alpha*L^+ competing with h*lambda4 ~ 1e-4.
 - ``pi_step``    h * lambda_bar in (0, 1]: the power-iteration step h relative to the a-priori bound
                  lambda_bar(t) >= lambda_max(G) (power_iteration.py).
 - ``pi_k1``      translation deflation gain in [0.01, 1) (the paper's k1 in iteration time); it must beat
@@ -44,8 +42,7 @@ from ..core.params import ParamError
 class DistParams:
     rounds: int = 1
     cons_eps: float = 1.0
-    cons_leak: float = 1e-3
-    pi_leak: float = 0.0
+    cons_leak: float = 0.0
     pi_step: float = 1.0
     pi_k1: float = 0.1
     pi_k3: float = 0.05
@@ -67,7 +64,6 @@ class DistParams:
             raise ParamError(f"rounds must be an integer in [1, 1000], got {self.rounds!r}")
         in_range("cons_eps", 0.0, 1.0)
         in_range("cons_leak", 0.0, 0.1, lo_open=False)
-        in_range("pi_leak", 0.0, 0.1, lo_open=False)
         in_range("pi_step", 0.0, 1.0)
         in_range("pi_k1", 0.01, 1.0, lo_open=False, hi_open=True)
         in_range("pi_k3", 0.0, 0.1)

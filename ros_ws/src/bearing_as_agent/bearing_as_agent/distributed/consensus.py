@@ -23,6 +23,10 @@ Why this law:
   diagonal >= 1/(1 + deg_i) > 0, hence its spectrum lies in (-1, 1]: the mixing is a contraction on the
   disagreement for any graph. eps > 1 may diverge and is refused (DistParams.validate).
 
+The Agent runs this law through EdgeFlowConsensus (below), which computes the same mixing as edge flows
+with cumulative totals so that lost or late messages cannot break sum z = sum r; `consensus_round` is the
+textbook form, kept as the reference the tests compare against.
+
 Plain float lists, no numpy: these are vectors of 2..7 numbers updated thousands of times per second, where
 numpy's per-call overhead dominates (bench_distributed.py measures it).
 """
@@ -55,3 +59,82 @@ def consensus_round(z_i: Sequence[float], r_new: Sequence[float], r_old: Sequenc
         y = zc + (r_new[c] - r_old[c]) + mix
         out.append(keep * y + leak * r_new[c])
     return out
+
+
+class EdgeFlowConsensus:
+    """The same consensus law with loss-proof conservation (the default of the Agent): edge flows with
+    cumulative sums, after the "running sums" idea of Hadjicostis, Vaidya & Dominguez-Garcia (IEEE TAC 2016).
+
+    The mixing term sum_j w_ij (z_j - z_i) is a set of flows along edges that cancel pairwise. With the plain
+    law both ends compute their half from what they heard, so a lost or late message makes the two halves
+    differ and sum z = sum r drifts for good. Here each edge (i, j), i < j, is *owned* by its lower-id end i:
+    i alone computes the flow f = w_ij (z_j - z_i) (with the last z_j it heard), applies it, and adds it to a
+    cumulative total F_ij that it broadcasts. The higher end j applies -(F_ij received - F_ij already
+    applied). A message that is lost only postpones j's share until the next one arrives (the totals are
+    cumulative), so sum_i z_i + (flows in flight) = sum_i r_i holds exactly under any loss or delay, and no
+    leakage is needed (leak = 0: no bias either). The price: j applies its half one round later, so a
+    disagreement contracts like the roots of s^2 - (1 - w) s + w (|s| = sqrt(w) ~ 0.58 per round for
+    w = 1/3) instead of (1 - 2w); measured tracking errors in tests/unit/test_distributed_consensus.py.
+
+    Payload (the part of a message's `consensus` list this drone writes): its estimates z (K), then for each
+    higher-id neighbour j in sorted order the block [j, F_ij (K)].
+    """
+
+    __slots__ = ("i", "K", "up", "down", "w_up", "z", "r", "F", "applied")
+
+    def __init__(self, i: int, neighbors: Sequence[int], weights: Sequence[float], r0: Sequence[float]):
+        self.i = int(i)
+        self.K = len(r0)
+        pairs = sorted(zip((int(j) for j in neighbors), weights))
+        self.up = [j for j, _ in pairs if j > self.i]          # edges this drone owns
+        self.w_up = [w for j, w in pairs if j > self.i]
+        self.down = [j for j, _ in pairs if j < self.i]        # edges owned by the neighbour
+        self.z = [float(v) for v in r0]
+        self.r = list(self.z)
+        self.F = {j: [0.0] * self.K for j in self.up}
+        self.applied = {j: [0.0] * self.K for j in self.down}
+
+    @staticmethod
+    def payload_size(K: int, n_up: int) -> int:
+        return K + n_up * (K + 1)
+
+    def payload(self) -> list:
+        out = list(self.z)
+        for j in self.up:
+            out.append(float(j))
+            out.extend(self.F[j])
+        return out
+
+    def flow_from(self, payload: Sequence[float], sender: int):
+        """The cumulative flow F_{sender, i} that a lower-id neighbour's payload carries for this drone."""
+        K = self.K
+        k = K
+        while k + K < len(payload) + 0:
+            if int(payload[k]) == self.i:
+                return payload[k + 1:k + 1 + K]
+            k += K + 1
+        raise ValueError(f"drone {sender}'s message carries no flow for drone {self.i}")
+
+    def round(self, r_new: Sequence[float], payloads: dict, leak: float = 0.0) -> list:
+        """One round with this drone's new input and the latest payload of each neighbour ({j: payload})."""
+        K = self.K
+        z = self.z
+        y = [z[c] + (r_new[c] - self.r[c]) for c in range(K)]
+        for j, w in zip(self.up, self.w_up):
+            zj = payloads[j]
+            F = self.F[j]
+            for c in range(K):
+                f = w * (zj[c] - z[c])
+                F[c] += f
+                y[c] += f
+        for j in self.down:
+            Fj = self.flow_from(payloads[j], j)
+            A = self.applied[j]
+            for c in range(K):
+                y[c] -= Fj[c] - A[c]
+                A[c] = Fj[c]
+        if leak:
+            y = [(1.0 - leak) * y[c] + leak * r_new[c] for c in range(K)]
+        self.z = y
+        self.r = list(r_new)
+        return y

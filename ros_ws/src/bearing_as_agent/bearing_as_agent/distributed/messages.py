@@ -97,7 +97,7 @@ class Inbox:
         if sender not in self._nbr_set:
             return "non_neighbor"
         try:
-            if len(msg.p_hat) != 3 or len(msg.x) != 3 or len(msg.consensus) != self.n_consensus:
+            if len(msg.p_hat) != 3 or len(msg.x) != 3 or not self._consensus_shape_ok(sender, msg.consensus):
                 return "size"
             tag = (int(msg.step), int(msg.round))
             if not (_all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)):
@@ -108,6 +108,18 @@ class Inbox:
         if last is not None and not tag > last.tag:
             return "not_newer"
         return None
+
+    def _consensus_shape_ok(self, sender: int, cons) -> bool:
+        """K estimates, then blocks [j, F (K)] for the sender's higher-id neighbours (consensus.py); a lower-id
+        sender must carry a block for this drone."""
+        K = self.n_consensus
+        extra = len(cons) - K
+        if extra < 0 or extra % (K + 1):
+            return False
+        ids = [cons[k] for k in range(K, len(cons), K + 1)]
+        if any(not (float(v).is_integer() and v > sender) for v in ids):
+            return False
+        return sender > self.own_id or float(self.own_id) in ids
 
     def accept(self, messages) -> None:
         """Validate and store a batch of messages (any order; the newest valid one per sender wins)."""

@@ -49,8 +49,6 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .consensus import consensus_round
-
 N_CHANNELS = 5
 CH_MEAN, CH_SQ, CH_RAY = 0, 3, 4
 
@@ -120,39 +118,39 @@ def v4_estimate(x_i: Sequence[float], z: Sequence[float], n: int) -> list[float]
 
 
 class PowerIterationState:
-    """One drone's power-iteration state: x_i, its consensus estimates z (N_CHANNELS) and last inputs.
+    """One drone's power-iteration state: x_i and (G x)_i of the current iterate.
 
-    `round(...)` performs one communication round given the neighbours' previous-round x_j and z_j:
-    (1) (G x)_i with the x_j received, (2) consensus on [x, |x|^2, x^T G x] with the inputs of the current
-    iterate, (3) the power-iteration update of x_i. The iterate the estimates refer to is kept in `x_used`
-    (it is the one consistent with the neighbours' x_j for the gradient)."""
+    A communication round is (1) `inputs(x_j received, W)`: (G x)_i for the current iterate and this drone's
+    inputs [x, |x|^2, x^T G x] to the consensus; (2) the consensus round (run by the owner, e.g. the Agent,
+    together with its other channels); (3) `update(z)`: the power-iteration step with the fresh estimates.
+    `x_used` is the iterate the estimates refer to (the one consistent with the neighbours' x_j)."""
 
-    __slots__ = ("x", "x_used", "z", "r", "gx")
+    __slots__ = ("x", "x_used", "gx")
 
     def __init__(self, x0: Sequence[float]):
         self.x = [float(v) for v in x0]
         self.x_used = list(self.x)
-        # z(0) = r(0) with the Rayleigh input 0 until (G x)_i is known (first round): sum z = sum r holds.
-        self.r = pi_inputs(self.x, [0.0, 0.0, 0.0])
-        self.z = list(self.r)
         self.gx = [0.0, 0.0, 0.0]
 
-    def round(self, x_neighbors, z_neighbors, W_blocks, weights, h: float, k1: float, k3: float,
-              leak: float) -> None:
-        gx = g_times_x(self.x, x_neighbors, W_blocks)
-        r_new = pi_inputs(self.x, gx)
-        self.z = consensus_round(self.z, r_new, self.r, z_neighbors, weights, leak)
-        self.r = r_new
+    def initial_inputs(self) -> list[float]:
+        """Inputs before (G x)_i is known: the Rayleigh input is 0 (z(0) = r(0) keeps sum z = sum r)."""
+        return pi_inputs(self.x, [0.0, 0.0, 0.0])
+
+    def inputs(self, x_neighbors, W_blocks) -> list[float]:
+        self.gx = g_times_x(self.x, x_neighbors, W_blocks)
         self.x_used = self.x
-        self.gx = gx
-        self.x = pi_update(self.x, gx, self.z, h, k1, k3)
+        return pi_inputs(self.x, self.gx)
+
+    def update(self, z: Sequence[float], h: float, k1: float, k3: float) -> None:
+        self.x = pi_update(self.x_used, self.gx, z, h, k1, k3)
 
 
 def run_fixed(W, edges, n: int, x0, rounds: int, h: float, k1: float, k3: float, eps: float = 1.0,
               leak: float = 0.0):
     """Reference network loop on a *fixed* Gramian (tests, docs): all N drones in lockstep, each using only
-    its neighbours' previous-round values. W: per-edge blocks (M, 3, 3) in `edges` order; x0 (N, 3).
-    Returns the list of PowerIterationState (one per drone)."""
+    its neighbours' previous-round values, with the Agent's consensus (EdgeFlowConsensus). W: per-edge blocks
+    (M, 3, 3) in `edges` order; x0 (N, 3). Returns (states, consensus) lists, one entry per drone."""
+    from .consensus import EdgeFlowConsensus, metropolis_weights
     nbrs = [[] for _ in range(n)]
     for k, (i, j) in enumerate(edges):
         i, j = int(i), int(j)
@@ -163,12 +161,14 @@ def run_fixed(W, edges, n: int, x0, rounds: int, h: float, k1: float, k3: float,
     ids = [[j for j, _ in nbrs[i]] for i in range(n)]
     blk = [[b for _, b in nbrs[i]] for i in range(n)]
     deg = [len(ids[i]) for i in range(n)]
-    from .consensus import metropolis_weights
     wts = [metropolis_weights(deg[i], [deg[j] for j in ids[i]], eps) for i in range(n)]
     states = [PowerIterationState(x0[i]) for i in range(n)]
+    cons = [EdgeFlowConsensus(i, ids[i], wts[i], states[i].initial_inputs()) for i in range(n)]
     for _ in range(rounds):
         xs = [s.x for s in states]
-        zs = [s.z for s in states]
+        pays = [c.payload() for c in cons]
         for i in range(n):
-            states[i].round([xs[j] for j in ids[i]], [zs[j] for j in ids[i]], blk[i], wts[i], h, k1, k3, leak)
-    return states
+            r = states[i].inputs([xs[j] for j in ids[i]], blk[i])
+            z = cons[i].round(r, {j: pays[j] for j in ids[i]}, leak)
+            states[i].update(z, h, k1, k3)
+    return states, cons
