@@ -1,7 +1,9 @@
 # The simulator and N = 7 agents of bearing-as, one container each, on one network (the ROS 2 system of
 # `make run`, split over containers). From the repository root:
-#   docker compose -f docker/compose.yaml up --build        (results in ./results/compose/)
-# Each service runs its node from the image of docker/Dockerfile (apt ROS 2 Jazzy + the colcon overlay).
+#   docker compose -f docker/compose.yaml up --build --abort-on-container-exit   (results in ./results/compose/)
+# The simulator exits when the run is done; --abort-on-container-exit then stops the agents too.
+# Each service runs its node from the image of docker/Dockerfile (apt ROS 2 Jazzy + the colcon overlay), with
+# the parameters the bringup gives (python -m bearing_as_sim.bringup): agents in namespace /drone_<i>.
 #
 # Why the two DDS settings below:
 # - ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET: LOCALHOST (the project's default everywhere else) only discovers
@@ -34,7 +36,7 @@ services:
       - ../results:/ws/results
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_sim sim_node --ros-args -r __node:=sim
+      exec ros2 run bearing_as_sim sim_node --ros-args
       -p n:=7 -p graph:=cycle -p mode:=lockstep -p out_dir:=/ws/results/compose"
 
   drone_0:
@@ -42,7 +44,7 @@ services:
     container_name: bearing_as_drone_0
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_0
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_0
       -p id:=0 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_1:
@@ -50,7 +52,7 @@ services:
     container_name: bearing_as_drone_1
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_1
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_1
       -p id:=1 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_2:
@@ -58,7 +60,7 @@ services:
     container_name: bearing_as_drone_2
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_2
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_2
       -p id:=2 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_3:
@@ -66,7 +68,7 @@ services:
     container_name: bearing_as_drone_3
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_3
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_3
       -p id:=3 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_4:
@@ -74,7 +76,7 @@ services:
     container_name: bearing_as_drone_4
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_4
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_4
       -p id:=4 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_5:
@@ -82,7 +84,7 @@ services:
     container_name: bearing_as_drone_5
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_5
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_5
       -p id:=5 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
   drone_6:
@@ -90,7 +92,7 @@ services:
     container_name: bearing_as_drone_6
     command: >-
       bash -c ". /opt/ros/jazzy/setup.bash && . ros_ws/install/setup.bash &&
-      exec ros2 run bearing_as_agent agent_node --ros-args -r __node:=drone_6
+      exec ros2 run bearing_as_agent agent_node --ros-args -r __ns:=/drone_6
       -p id:=6 -p n:=7 -p graph:=cycle -p mode:=lockstep"
 
 networks:
