@@ -50,7 +50,7 @@ from bearing_as_agent.core.scenario import batch_initial_conditions, circle_form
 
 METHODS = ("as", "clf")
 DEFAULT_BLOCK = 5
-DEFAULT_REFRESH = 50
+DEFAULT_REFRESH = 100   # = record_every at the defaults, so refreshes and records coincide
 DEFAULT_SHIFT = 0.99
 DEFAULT_ITERS = 1
 DEFAULT_BLOCK_GAP = 0.01   # relative gap required after the block's last eigenvalue
