@@ -45,6 +45,8 @@ class World:
         for i in range(self.n):
             rows = [(index[(min(i, j), max(i, j))], 1.0 if i < j else -1.0) for j in graph.neighbors[i]]
             self._nbr_edges.append((np.array([k for k, _ in rows]), np.array([s for _, s in rows])[:, None]))
+        self._nbr_edges_list = [(k.tolist(), s[:, 0].tolist()) for k, s in self._nbr_edges]
+        self._nbr_ids = [tuple(int(j) for j in graph.neighbors[i]) for i in range(self.n)]
         self._noise = None
         if params.bearing_noise > 0:
             from .centralized import _Noise   # the centralized run's noise stream, so both backends see the same
@@ -53,28 +55,35 @@ class World:
 
     # ------------------------------------------------------------------------------------ measurements
     def _measure(self):
-        """Measured edge bearings and pairwise relative positions at the current step (computed once)."""
+        """Measured edge bearings and every drone's measurement lists at the current step (computed once per
+        step for all drones, as plain lists: this runs every step of every distributed run)."""
         if self._cache_step != self.steps_done:
             beta, _ = B.bearings(self.p, self.edges)
             if self._noise is not None:
                 beta = self._noise.apply(beta[None], self.steps_done)[0]
             self._beta_m = beta
             rel = self.p[None, :, :] - self.p[:, None, :]            # rel[i, j] = p_j - p_i
-            self._rel = rel
             d2 = np.einsum("ijx,ijx->ij", rel, rel)
             near = d2 < self.params.r_prox ** 2
             np.fill_diagonal(near, False)
-            self._near = near
+            bl = beta.tolist()
+            rl = rel.tolist()
+            nl = near.tolist()
+            self._per_drone = []
+            for i in range(self.n):
+                k, sign = self._nbr_edges_list[i]
+                b_i = [bl[q] if s > 0 else [-bl[q][0], -bl[q][1], -bl[q][2]] for q, s in zip(k, sign)]
+                ids = [j for j in range(self.n) if nl[i][j]]
+                self._per_drone.append((b_i, tuple(ids), [rl[i][j] for j in ids]))
             self._cache_step = self.steps_done
-        return self._beta_m, self._rel, self._near
+        return self._beta_m
 
     def measurements(self, i: int) -> Measurements:
-        beta, rel, near = self._measure()
-        k, sign = self._nbr_edges[i]
-        prox = np.nonzero(near[i])[0]
-        return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=tuple(self.graph.neighbors[i]),
-                            bearings=beta[k] * sign, applied_velocity=self.u_applied[i].copy(),
-                            prox_ids=tuple(int(j) for j in prox), prox_rel=rel[i, prox].copy())
+        self._measure()
+        b_i, ids, rel_i = self._per_drone[i]
+        return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=self._nbr_ids[i],
+                            bearings=np.array(b_i), applied_velocity=self.u_applied[i].copy(),
+                            prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3))
 
     # ------------------------------------------------------------------------------------------- step
     def step(self, commands) -> None:
@@ -82,7 +91,7 @@ class World:
         u = np.asarray(commands, dtype=float).reshape(self.n, 3)
         if not np.all(np.isfinite(u)):
             raise ValueError(f"non-finite velocity command at step {self.steps_done}")
-        beta, _, _ = self._measure()
+        beta = self._measure()
         dt = self.params.dt
         self.W = self.W + dt * GR.blocks_rate(self.W, B.projectors(beta), self.params.rho)
         self.p = self.p + dt * u

@@ -127,7 +127,7 @@ class Agent:
             if m is None:
                 raise RuntimeError(f"drone {self.i}: no message from neighbour {j} yet "
                                    f"(send initial_message() to every agent before step 0)")
-            if m.tag != self.last_tag:
+            if (m.step, m.round) != self.last_tag:
                 self.inbox.stale_uses += 1
             out.append(m)
         return out
@@ -202,8 +202,8 @@ class Agent:
         beta = np.asarray(m.bearings, dtype=float).reshape(len(self.nbrs), 3).tolist()
         u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
         prox = np.asarray(m.prox_rel, dtype=float).reshape(-1, 3)
-        if not (all(map(math.isfinite, u_applied)) and all(math.isfinite(v) for b in beta for v in b)
-                and np.all(np.isfinite(prox))):
+        if not (math.isfinite(sum(u_applied)) and math.isfinite(sum(map(sum, beta)))
+                and np.all(np.isfinite(prox))):   # sums: a NaN/inf anywhere makes them non-finite
             raise ValueError(f"drone {self.i}: non-finite measurement at step {self.t}")
         # The observer step of t-1 used the command; correct it if the drone flew something else.
         if self.t > 0:

@@ -56,10 +56,11 @@ REJECT_REASONS = ("non_neighbor", "size", "non_finite", "not_newer")
 
 
 def _all_finite(values) -> bool:
-    for v in values:
-        if not math.isfinite(v):
-            return False
-    return True
+    # A NaN or inf anywhere makes the sum non-finite; a finite sum therefore proves all are finite (one C
+    # loop instead of a Python loop: this check runs on every message). A non-finite sum may also be an
+    # overflow of finite numbers, so only then is every value checked.
+    s = sum(values)
+    return math.isfinite(s) or all(map(math.isfinite, values))
 
 
 class Inbox:
@@ -105,7 +106,7 @@ class Inbox:
         except (TypeError, ValueError, OverflowError):
             return "size"
         last = self.latest.get(sender)
-        if last is not None and not tag > last.tag:
+        if last is not None and not tag > (last.step, last.round):
             return "not_newer"
         return None
 
@@ -116,10 +117,13 @@ class Inbox:
         extra = len(cons) - K
         if extra < 0 or extra % (K + 1):
             return False
-        ids = [cons[k] for k in range(K, len(cons), K + 1)]
-        if any(not (float(v).is_integer() and v > sender) for v in ids):
-            return False
-        return sender > self.own_id or float(self.own_id) in ids
+        if extra == 0:
+            return sender > self.own_id
+        ids = list(cons[K::K + 1])
+        for v in ids:
+            if not (v > sender and float(v).is_integer()):
+                return False
+        return sender > self.own_id or self.own_id in ids
 
     def accept(self, messages) -> None:
         """Validate and store a batch of messages (any order; the newest valid one per sender wins)."""
