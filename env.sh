@@ -15,6 +15,8 @@ else
     _ba_src="$0"
 fi
 _ba_root="$(cd "$(dirname "$_ba_src")" && pwd)"
+# ROS's and colcon's setup scripts read unset variables: run this file without `set -u`, restore it after.
+case $- in *u*) _ba_nounset=1; set +u ;; *) _ba_nounset=0 ;; esac
 _ba_quiet=0
 [ "${1:-}" = "--quiet" ] && _ba_quiet=1
 
@@ -53,5 +55,6 @@ else
     _ba_status=1
 fi
 
-unset _ba_src _ba_root _ba_quiet _ba_apt
+[ "$_ba_nounset" = 1 ] && set -u
+unset _ba_src _ba_root _ba_quiet _ba_apt _ba_nounset
 return $_ba_status 2>/dev/null || true

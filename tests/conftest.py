@@ -116,14 +116,22 @@ _counter = itertools.count()
 
 def _acquire_domain() -> tuple[int, object]:
     """Lock a free ROS_DOMAIN_ID; returns (id, open lock file). Start point spread by xdist worker."""
-    DOMAIN_LOCK_DIR.mkdir(mode=0o777, exist_ok=True)
+    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+    try:
+        DOMAIN_LOCK_DIR.chmod(0o1777)  # shared by every user's tests on the machine
+    except PermissionError:
+        pass
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     start = (zlib.crc32(worker.encode()) + 7 * next(_counter)) % len(DOMAIN_ORDER)
     deadline = time.monotonic() + 60.0
     while True:
         for k in range(len(DOMAIN_ORDER)):
             dom = DOMAIN_ORDER[(start + k) % len(DOMAIN_ORDER)]
-            fh = open(DOMAIN_LOCK_DIR / f"{dom}.lock", "a+")
+            path = DOMAIN_LOCK_DIR / f"{dom}.lock"
+            try:
+                fh = open(path, "a+")
+            except PermissionError:
+                fh = open(path)  # another user's lock file: flock works on a read-only descriptor too
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 return dom, fh
