@@ -25,8 +25,12 @@ Y = (G - sigma I + s P_T)^-1 X, sigma = 0.99 * (Rayleigh quotient of v4), with t
 LU solve), then a Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh).
 (A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
 eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.) Exact eigh is
-done every `refresh` steps, at every recording step, and for any run whose tied cluster would not fit the
-block (size >= b - 1). CLF-only runs need no spectrum to act: it is computed only when recording.
+done every `refresh` steps (100), at every recording step, for any run whose tied cluster would not fit
+the block (size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve.
+Stated tolerance (tests/unit/test_core_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
+the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see docs/readme/core.md:
+the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
+trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed only when recording.
 """
 from __future__ import annotations
 
@@ -77,6 +81,7 @@ class EigenTracker:
         self.shift, self.iters = shift, max(1, iters)
         self.block_gap = DEFAULT_BLOCK_GAP
         self.sticky = None   # (R,) runs that must be solved exactly at the next step
+        self.theta4 = None   # (R,) lambda4 of the last step (exact or Ritz)
         self.X = None        # (R, 3N, b) Ritz vectors, orthonormal, orthogonal to the translations
         self.exact_count = 0
         self.fallbacks = 0
@@ -94,9 +99,11 @@ class EigenTracker:
         if idx is None:
             self.X = V[..., :b].copy()
             self.sticky = sticky
+            self.theta4 = w[:, 0].copy()
         else:
             self.X[idx] = V[..., :b]
             self.sticky[idx] = sticky
+            self.theta4[idx] = w[:, 0]
         self.exact_count += G.shape[0]
         return w, V
 
@@ -113,22 +120,26 @@ class EigenTracker:
         return w, self.X
 
     def _iterate(self, G, X):
-        theta = np.sum(X * np.matmul(G, X), axis=-2)                      # Rayleigh quotients
-        # (G - sigma I + s P_T) Y = X with sigma = shift * theta_4 just below lambda4: amplifies the
-        # eigenvectors nearest lambda4 by (lambda_j - sigma)/(lambda4 - sigma); X has no translation part,
-        # so neither has Y (s only keeps the matrix nonsingular).
-        sigma = self.shift * theta[:, 0]
-        s_T = np.trace(G, axis1=-2, axis2=-1) / (3 * self.n - 3)
-        A = G + s_T[:, None, None] * self._PT - sigma[:, None, None] * self._I
+        # Shift just below lambda4: sigma = shift * (lambda4 of the last step's Ritz values); lambda4 moves
+        # by O(dt) per step, so this is as good as the current Rayleigh quotient and saves a product.
+        # (G - sigma I + c P_T) Y = X amplifies the eigenvectors nearest lambda4 by
+        # (lambda_j - sigma)/(lambda4 - sigma); X has no translation part, so neither has Y (c, a scalar
+        # of the size of G's eigenvalues, only keeps the matrix nonsingular).
+        sigma = self.shift * self.theta4
+        c = float(np.mean(np.trace(G, axis1=-2, axis2=-1))) / (3 * self.n - 3)
+        A = G + c * self._PT
+        A.reshape(A.shape[0], -1)[:, :: 3 * self.n + 1] -= sigma[:, None]
         try:
             Y = np.linalg.solve(A, X)
-            Bm = np.matmul(np.swapaxes(Y, -1, -2), Y)
-            Am = np.matmul(np.swapaxes(Y, -1, -2), np.matmul(G, Y))
+            Yt = np.swapaxes(Y, -1, -2)
+            Bm = np.matmul(Yt, Y)
+            Am = np.matmul(Yt, np.matmul(G, Y))
             Lt = np.swapaxes(np.linalg.inv(np.linalg.cholesky(Bm)), -1, -2)
         except np.linalg.LinAlgError:  # pragma: no cover
             return None, None
         C = np.matmul(np.matmul(np.swapaxes(Lt, -1, -2), Am), Lt)
         w, Z = np.linalg.eigh((C + np.swapaxes(C, -1, -2)) * 0.5)
+        self.theta4 = w[:, 0].copy()
         return w, np.matmul(Y, np.matmul(Lt, Z))
 
     def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
