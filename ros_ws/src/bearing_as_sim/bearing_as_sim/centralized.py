@@ -390,11 +390,16 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
         # 8. integrate (explicit Euler, all rates from the t_k values)
         p_hat = p_hat + dt * OBS.observer_rate_from_edges(z_hat, u, beta_m, E, P.k_e, ew)
         # W += dt (-rho W + Pi) (9), fused: Pi = I - beta beta^T (masked for absent edges)
+        # (in place: W is not referenced elsewhere; bb is a fresh temporary)
         bb = beta_m[..., :, None] * beta_m[..., None, :]
+        bb *= -dt
         if ew is None:
-            W = W * (1.0 - dt * P.rho) + dt * (np.eye(3) - bb)
+            bb += dt * np.eye(3)
         else:
-            W = W * (1.0 - dt * P.rho) + dt * (eye_ew - bb * ew[..., None, None])
+            bb *= ew[..., None, None]
+            bb += dt * eye_ew
+        W *= 1.0 - dt * P.rho
+        W += bb
         p = p + dt * u
         if progress is not None and (step + 1 - last_report >= 200):
             progress(step + 1 - last_report)

@@ -37,6 +37,16 @@ def _combos(K: int, s: int) -> np.ndarray:
     return np.array(list(itertools.combinations(range(K), s)), dtype=int).reshape(-1, s)
 
 
+@lru_cache(maxsize=16)
+def _triple_pairs(K: int):
+    """For each triple (i, j, l), i < j < l, the indices of the pairs (j, l), (i, l), (i, j) in _combos(K, 2);
+    cross(a_l, a_i) = -cross(a_i, a_l)."""
+    index = {tuple(c): q for q, c in enumerate(_combos(K, 2).tolist())}
+    t = _combos(K, 3).tolist()
+    return (np.array([index[(j, l)] for i, j, l in t]), np.array([index[(i, l)] for i, j, l in t]),
+            np.array([index[(i, j)] for i, j, l in t]))
+
+
 def _cross(a, b):
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
@@ -93,10 +103,16 @@ def _project(u0, A, b, valid, tol, viol):
         # we keep the closest feasible candidate (robust to round-off in the multipliers)
         u0r, Ar, br, vr, tr = u0[rest], A[rest], b[rest], valid[rest], tol[rest]
         c3 = _combos(K, 3)
-        a1, a2, a3 = Ar[:, c3[:, 0]], Ar[:, c3[:, 1]], Ar[:, c3[:, 2]]
-        x23, x31, x12 = _cross(a2, a3), _cross(a3, a1), _cross(a1, a2)
+        a1 = Ar[:, c3[:, 0]]
+        # the three cross products of every triple, read from the cross products of all pairs (one call)
+        c2 = _combos(K, 2)
+        Xp = _cross(Ar[:, c2[:, 0]], Ar[:, c2[:, 1]])                  # (Br, P2, 3)
+        i23, i31, i12 = _triple_pairs(K)
+        x23, x12 = Xp[:, i23], Xp[:, i12]
+        x31 = -Xp[:, i31]                                               # pairs are stored as (low, high)
         det3 = np.sum(a1 * x23, -1)
-        scale = np.sqrt(np.sum(a1 * a1, -1) * np.sum(a2 * a2, -1) * np.sum(a3 * a3, -1))
+        nrm = np.einsum("bkx,bkx->bk", Ar, Ar)
+        scale = np.sqrt(nrm[:, c3[:, 0]] * nrm[:, c3[:, 1]] * nrm[:, c3[:, 2]])
         ok3 = vr[:, c3[:, 0]] & vr[:, c3[:, 1]] & vr[:, c3[:, 2]] & (np.abs(det3) > 1e-9 * scale)
         det3s = np.where(ok3, det3, 1.0)
         U3 = (br[:, c3[:, 0], None] * x23 + br[:, c3[:, 1], None] * x31 + br[:, c3[:, 2], None] * x12) \
