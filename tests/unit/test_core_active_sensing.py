@@ -120,3 +120,18 @@ def test_direction():
     g = np.array([[3.0, 4.0, 0.0], [1e-15, 0, 0], [0, 0, 0]])
     c = AS.direction(g, np.array([1.0, 1.0, 0.0]), 1e-9)
     np.testing.assert_allclose(c, [[0.6, 0.8, 0], [0, 0, 0], [0, 0, 0]])
+
+
+def test_gradient_cluster_fast_form_equals_plain_form():
+    rng = np.random.default_rng(14)
+    g = graphs.rbr(7)
+    V = rng.standard_normal((3, 7, 3, 4))
+    wts = np.array([[0.5, 0.5, 0, 0], [1, 0, 0, 0], [1 / 3, 1 / 3, 1 / 3, 0]])
+    p = rng.standard_normal((3, 7, 3))
+    beta, d = B.bearings(p, g.edges)
+    ew = (rng.uniform(size=(3, g.m)) > 0.3).astype(float)
+    S = AS.edge_moments(V, wts, g.edges)
+    ref = AS.gradient_from_moments(S, beta, d, g.edges, 7, 0.1, ew)
+    fast = AS.gradient_cluster(V, wts, beta, d, g.edges, 7, 0.1, ew)
+    np.testing.assert_allclose(fast[0], ref[0], atol=1e-12)
+    np.testing.assert_allclose(fast[1], ref[1], atol=1e-12)

@@ -354,8 +354,7 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
             # 4. AS input
             d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z_hat[ia], z_hat[ia]))
             Vc = V[..., :kc].reshape(Ra, n, 3, kc)
-            S = AS.edge_moments(Vc, weights[:, :kc], edges)
-            g, scale = AS.gradient_from_moments(S, beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
+            g, scale = AS.gradient_cluster(Vc, weights[:, :kc], beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
             c = AS.direction(g, scale, P.grad_eps)
             u[ia], _ = QP.as_input(a_all[ia], b_all[ia], c, P.k, P.eta)
         if Ra < R:

@@ -61,6 +61,27 @@ def gradient_from_moments(S: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, ed
     return g, scale
 
 
+def gradient_cluster(V: np.ndarray, weights: np.ndarray, beta: np.ndarray, d_hat: np.ndarray,
+                     edges: np.ndarray, n: int, d_min: float, edge_weight: np.ndarray | None = None,
+                     E: np.ndarray | None = None):
+    """Same as gradient_from_moments(edge_moments(V, weights, edges), ...) without forming S_k:
+    S_k beta_k = sum_a weights_a w_k^a (w_k^a . beta_k) and tr S_k = sum_a weights_a |w_k^a|^2.
+    V (..., N, 3, K), weights (..., K). (The simulator's hot path; tested against the plain form.)"""
+    E = incidence(n, edges) if E is None else E
+    edges = np.asarray(edges, dtype=int)
+    Wd = V[..., edges[:, 1], :, :] - V[..., edges[:, 0], :, :]            # (..., M, 3, K)
+    proj = np.einsum("...mxa,...mx->...ma", Wd, beta) * weights[..., None, :]
+    Sb = np.einsum("...mxa,...ma->...mx", Wd, proj)
+    trS = np.einsum("...mxa,...mxa,...a->...m", Wd, Wd, weights)
+    inv = 2.0 / np.maximum(d_hat, d_min)
+    if edge_weight is not None:
+        inv = inv * edge_weight
+    q = (Sb - beta * np.einsum("...mx,...mx->...m", beta, Sb)[..., None]) * inv[..., None]
+    g = -np.matmul(E, q)
+    scale = np.matmul(np.abs(E), (trS * inv)[..., None])[..., 0]
+    return g, scale
+
+
 def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, edges: np.ndarray, d_min: float,
              weights: np.ndarray | None = None, edge_weight: np.ndarray | None = None):
     """Active-sensing gradient for all drones: V = v4 (..., N, 3), or a basis of the tied cluster
