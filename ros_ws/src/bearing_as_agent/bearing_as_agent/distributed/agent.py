@@ -106,6 +106,7 @@ class Agent:
         self.cbf_infeasible_steps = 0
         self.speed_limited_steps = 0
         self.started = False
+        self.p_hat_used = list(self.p_hat)
 
     # ----------------------------------------------------------------------------------------- messages
     def _message(self, step: int, rnd: int) -> NeighborMessage:
@@ -211,6 +212,7 @@ class Agent:
             self.p_hat = [self.p_hat[c] + dt * (u_applied[c] - self.u_cmd[c]) for c in range(3)]
         self._beta = beta
         self._prox = prox
+        self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
 
     def _qp_inputs(self, nb) -> list:
         """c_i, a_i, b_i and this drone's inputs to the QP-sum consensus (channels 5, 6).
