@@ -131,16 +131,15 @@ class EigenTracker:
         A.reshape(A.shape[0], -1)[:, :: 3 * self.n + 1] -= sigma[:, None]
         try:
             Y = np.linalg.solve(A, X)
-            Yt = np.swapaxes(Y, -1, -2)
-            Bm = np.matmul(Yt, Y)
-            Am = np.matmul(Yt, np.matmul(G, Y))
-            Lt = np.swapaxes(np.linalg.inv(np.linalg.cholesky(Bm)), -1, -2)
+            # orthonormal basis of span(Y) by Cholesky QR: Q = Y L^-T with Y^T Y = L L^T
+            Lt = np.swapaxes(np.linalg.inv(np.linalg.cholesky(np.matmul(np.swapaxes(Y, -1, -2), Y))), -1, -2)
         except np.linalg.LinAlgError:  # pragma: no cover
             return None, None
-        C = np.matmul(np.matmul(np.swapaxes(Lt, -1, -2), Am), Lt)
+        Qb = np.matmul(Y, Lt)
+        C = np.matmul(np.swapaxes(Qb, -1, -2), np.matmul(G, Qb))           # Rayleigh-Ritz matrix
         w, Z = np.linalg.eigh((C + np.swapaxes(C, -1, -2)) * 0.5)
         self.theta4 = w[:, 0].copy()
-        return w, np.matmul(Y, np.matmul(Lt, Z))
+        return w, np.matmul(Qb, Z)
 
     def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
         """Runs to solve exactly at this step: the tied cluster does not fit the block with a margin
