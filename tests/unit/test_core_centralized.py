@@ -35,14 +35,14 @@ def test_result_contract():
     np.testing.assert_allclose(r["lambda4"][:, 0], 0.5 * (2 - 2 * np.cos(2 * np.pi / 7)), rtol=1e-12)
 
 
-@pytest.mark.parametrize("method", ["as", "clf"])
-def test_batched_equals_one_at_a_time(method):
+@pytest.mark.parametrize("method,exact", [("as", True), ("clf", True), ("as", False)])
+def test_batched_equals_one_at_a_time(method, exact):
     P = short(duration=3.0)
     g = make_graph("line", 7)
     seeds = [3, 4, 5]
-    batch = simulate(g, P, seeds, method, record_every=50, exact=True)
+    batch = simulate(g, P, seeds, method, record_every=50, exact=exact)
     for r, s in enumerate(seeds):
-        one = simulate(g, P, [s], method, record_every=50, exact=True)
+        one = simulate(g, P, [s], method, record_every=50, exact=exact)
         for k in KEYS_RT + KEYS_R:
             np.testing.assert_allclose(batch[k][r], one[k][0], rtol=1e-9, atol=1e-12, err_msg=k)
         np.testing.assert_allclose(batch["p_final"][r], one["p_final"][0], rtol=1e-9, atol=1e-12)

@@ -123,11 +123,11 @@ class EigenTracker:
         # Shift just below lambda4: sigma = shift * (lambda4 of the last step's Ritz values); lambda4 moves
         # by O(dt) per step, so this is as good as the current Rayleigh quotient and saves a product.
         # (G - sigma I + c P_T) Y = X amplifies the eigenvectors nearest lambda4 by
-        # (lambda_j - sigma)/(lambda4 - sigma); X has no translation part, so neither has Y (c, a scalar
-        # of the size of G's eigenvalues, only keeps the matrix nonsingular).
+        # (lambda_j - sigma)/(lambda4 - sigma); X has no translation part, so neither has Y (c, the mean
+        # eigenvalue of G, only keeps the matrix nonsingular).
         sigma = self.shift * self.theta4
-        c = float(np.mean(np.trace(G, axis1=-2, axis2=-1))) / (3 * self.n - 3)
-        A = G + c * self._PT
+        c = np.trace(G, axis1=-2, axis2=-1) / (3 * self.n - 3)      # per run: a run never depends on its batch
+        A = G + c[:, None, None] * self._PT
         A.reshape(A.shape[0], -1)[:, :: 3 * self.n + 1] -= sigma[:, None]
         try:
             Y = np.linalg.solve(A, X)
