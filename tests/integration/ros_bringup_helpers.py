@@ -58,10 +58,23 @@ def shm_snapshot() -> set:
     return {p.name for p in shm.iterdir() if "fastrtps" in p.name} if shm.exists() else set()
 
 
-def stale_shm(before: set) -> list:
-    """Fast DDS entries created since `before` that no live process holds open or mapped: what a process
-    that did not shut down cleanly leaves behind."""
-    new = shm_snapshot() - before
+def domain_ports(domain: int) -> range:
+    """RTPS ports of a domain (PB 7400 + DG 250 * domain + offsets < 250): Fast DDS names its shared-memory
+    port queues fastrtps_port<port>, so these entries can be told apart from other tests' on other domains
+    (the segment files fastrtps_<random> cannot)."""
+    return range(7400 + 250 * domain, 7400 + 250 * domain + 250)
+
+
+def _port_of(name: str):
+    base = name.replace("sem.", "").replace("_mutex", "").replace("_el", "")
+    return int(base[len("fastrtps_port"):]) if base.startswith("fastrtps_port") and base[13:].isdigit() else None
+
+
+def stale_shm(before: set, domain: int) -> list:
+    """Fast DDS port entries of `domain` created since `before` that no live process holds open or mapped:
+    what a process of this test that did not shut down cleanly leaves behind."""
+    ports = domain_ports(int(domain))
+    new = {n for n in shm_snapshot() - before if _port_of(n) in ports}
     if not new:
         return []
     held = set()

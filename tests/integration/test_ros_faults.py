@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from ros_bringup_helpers import alive, bringup_cmd, read_json, wait_for_text, wait_gone
+from ros_bringup_helpers import alive, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text, wait_gone
 
 DETECT_S = 2.0
 
@@ -20,6 +20,7 @@ DETECT_S = 2.0
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_agent_death_is_detected_and_named(mode, ros_env, spawn, tmp_path):
     out = tmp_path / "run"
+    shm_before = shm_snapshot()
     bringup = spawn(bringup_cmd(out, "--n", 4, "--mode", mode, "--duration", 600), env=ros_env,
                     name="bringup")
     assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
@@ -42,12 +43,15 @@ def test_agent_death_is_detected_and_named(mode, ros_env, spawn, tmp_path):
     assert s["fault"]["drones"] == [2] and s["fault"]["silent_s"] < DETECT_S, s["fault"]
     assert elapsed < DETECT_S + 8.0, elapsed
     assert wait_gone([v for k, v in procs.items() if k not in ("bringup", "pgid")], 5) == []
+    # the SIGKILLed agent's shared memory was cleaned up by the bringup
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
 
 
 @pytest.mark.ros
 @pytest.mark.timeout(90)
 def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
     out = tmp_path / "run"
+    shm_before = shm_snapshot()
     bringup = spawn(bringup_cmd(out, "--n", 3, "--mode", "realtime", "--duration", 600), env=ros_env,
                     name="bringup")
     assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
@@ -57,6 +61,8 @@ def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
     bringup.send_signal(signal.SIGKILL)
     bringup.wait(timeout=10)
     assert wait_gone(children, 10) == [], "children survived the bringup's SIGKILL"
+    # the parent-death signal is SIGTERM: the children shut down cleanly and free their shared memory
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
 
 
 def run_bringup(args, env, tmp_path):

@@ -119,4 +119,4 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
     assert s["rejected_messages"] >= 2 * 3, s["agents"]
     assert {a["id"] for a in s["agents"] if a["rejected_messages"]} <= set(cycle_neighbors(0))
     assert wait_gone([procs[k] for k in procs if k not in ("bringup", "pgid")], 5) == []
-    assert stale_shm(shm_before) == []
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []

@@ -44,7 +44,7 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path):
     assert (tmp_path / "dds" / "run.png").stat().st_size > 1000
     # every process has exited and left no Fast DDS shared memory behind
     assert wait_gone([ag["pid"] for ag in a["agents"]] + [a["sim"]["pid"]], 5) == []
-    assert stale_shm(shm_before) == []
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
 
 
 @pytest.mark.ros

@@ -49,6 +49,9 @@ class AgentNode(Node):
         self.method = str(rt.declare(self, "method", "as"))
         self.mode = str(rt.declare(self, "mode", "lockstep"))
         rate = float(rt.declare(self, "rate", 0.0))
+        # cmd_vel and estimate are for people and tools (the simulator gets both in step_done): publish
+        # them at ~10 Hz of steps, not at every step (each publish costs ~30-50 us of CPU in rclpy)
+        monitor_every = int(rt.declare(self, "monitor_every", 0))
         nb = self.declare_parameter("neighbors", Parameter.Type.INTEGER_ARRAY).value
         formation = self.declare_parameter("formation", Parameter.Type.DOUBLE_ARRAY).value
         if self.mode not in ("lockstep", "realtime"):
@@ -72,6 +75,7 @@ class AgentNode(Node):
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
         self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
         self.dt = params.dt
+        self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
         from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
         from geometry_msgs.msg import PointStamped, Vector3Stamped
@@ -251,6 +255,8 @@ class AgentNode(Node):
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
         self.pub_done.publish(done)
+        if step % self.monitor_every:
+            return
         cmd, est = self.msg_cmd, self.msg_est
         cmd.header.stamp = est.header.stamp = done.header.stamp
         cmd.vector.x, cmd.vector.y, cmd.vector.z = float(u[0]), float(u[1]), float(u[2])

@@ -197,8 +197,11 @@ class Bringup:
         for line in tail.lines():
             self.relay(line)
         killed = self.group.stop_all(grace=5.0)
-        if killed:
+        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
+            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
+            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
             rp.fastdds_shm_clean()
+            rp.remove_stale_domain_ports(self.opts["domain_id"])
         wall = time.monotonic() - t0
         return self.write_summary(wall, killed, sig)
 

@@ -84,10 +84,19 @@ def graph_of(node) -> dict:
     return out
 
 
-def _spin_for(executor, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+def _discover(node, executor, wait: float, settle: float = 1.5, longest: float = 15.0) -> None:
+    """Spin at least `wait` s, then until the set of topics has not grown for `settle` s (discovery of
+    many processes on a loaded machine takes several seconds), at most `longest` s."""
+    start = time.monotonic()
+    seen, changed = set(), start
+    while True:
+        executor.spin_once(timeout_sec=0.1)
+        now = time.monotonic()
+        names = {n for n, _ in node.get_topic_names_and_types()}
+        if names != seen:
+            seen, changed = names, now
+        if now - start >= wait and now - changed >= settle or now - start >= longest:
+            return
 
 
 def _find_type(node, executor, topic: str, wait: float) -> str | None:
@@ -115,12 +124,12 @@ def run(args) -> int:
     me = node.get_fully_qualified_name()
     try:
         if args.cmd == "list":
-            _spin_for(executor, args.wait)
+            _discover(node, executor, args.wait)
             for name, types in sorted(node.get_topic_names_and_types()):
                 print(f"{name} [{', '.join(types)}]" if args.show_types else name)
             return 0
         if args.cmd == "nodes":
-            _spin_for(executor, args.wait)
+            _discover(node, executor, args.wait)
             g = {k: v for k, v in graph_of(node).items() if k != me}
             if args.json:
                 print(json.dumps(g, sort_keys=True))

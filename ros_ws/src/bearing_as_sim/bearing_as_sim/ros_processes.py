@@ -105,6 +105,55 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _held_shm_names() -> set:
+    """Basenames of /dev/shm entries any process has open or mapped."""
+    held = set()
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            for fd in os.listdir(f"/proc/{d}/fd"):
+                try:
+                    target = os.readlink(f"/proc/{d}/fd/{fd}")
+                except OSError:
+                    continue
+                if target.startswith("/dev/shm/"):
+                    held.add(os.path.basename(target))
+            with open(f"/proc/{d}/maps", encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    if "/dev/shm/" in line:
+                        held.add(os.path.basename(line.split("/dev/shm/", 1)[1].split(" (deleted)")[0].strip()))
+        except OSError:
+            continue
+    return held
+
+
+def remove_stale_domain_ports(domain: int) -> list:
+    """Remove the Fast DDS port queues of `domain` (fastrtps_port<P>, its _el lock and sem mutex, with P an
+    RTPS port of that domain: 7400 + 250 * domain + 0..249) that no process holds.
+
+    Why: when one participant is SIGKILLed, the survivors that had opened its peers' ports do not unlink
+    them at their own clean exit (the dead one still counts as a user), and `fastdds shm clean` ignores a
+    port whose _el lock file is gone -- measured: 3 ports + mutexes left per killed agent."""
+    lo = 7400 + 250 * int(domain)
+    try:
+        names = [n for n in os.listdir("/dev/shm") if "fastrtps_port" in n]
+    except OSError:
+        return []
+    held = _held_shm_names()
+    removed = []
+    for name in names:
+        digits = name.replace("sem.", "").replace("_mutex", "").replace("_el", "")[len("fastrtps_port"):]
+        if not digits.isdigit() or not lo <= int(digits) < lo + 250 or name in held:
+            continue
+        try:
+            os.unlink(os.path.join("/dev/shm", name))
+            removed.append(name)
+        except OSError:
+            pass
+    return removed
+
+
 def fastdds_shm_clean() -> None:
     """Remove stale Fast DDS shared-memory files (left by a SIGKILLed process); live ones stay."""
     exe = shutil.which("fastdds") or os.path.join(os.path.dirname(sys.executable), "fastdds")

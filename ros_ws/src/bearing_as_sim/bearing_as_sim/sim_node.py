@@ -71,6 +71,9 @@ class SimNode(Node):
         self.record = sim_record.Recorder(self.n, self.record_every)
         self.p_final = self.p_hat_final = None
         self.fault = None
+        self.tick_grace = False
+        self.sim_overruns = 0               # realtime: ticks at which the simulator itself was late
+        self.missed_steps: list[int] = []  # realtime: steps with at least one missed answer
 
         qos = rt.qos_for(self.mode)
         from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
@@ -165,8 +168,11 @@ class SimNode(Node):
         self.last_heard[:] = time.monotonic()
         self.begin_step(0)
         if self.mode == "realtime":
+            # A fine timer polls an absolute schedule instead of a timer at dt: rcl timers fire a late
+            # period's callback immediately after the late one, which would close the next step before any
+            # agent could answer it (measured: bursts of missed deadlines with all latencies < 20 ms).
             self.next_tick = time.monotonic() + self.dt
-            self.create_timer(self.dt, self.on_tick)
+            self.create_timer(self.dt / 5.0, self.on_tick)
 
     def begin_step(self, step: int) -> None:
         self.step = step
@@ -225,15 +231,30 @@ class SimNode(Node):
 
     def on_tick(self) -> None:
         """Realtime: the period of step t is over. A drone that has not answered step t missed its deadline:
-        its previous command is held (and its previous estimate kept)."""
+        its previous command is held (and its previous estimate kept). Every step gets at least half a
+        period to be answered; if the simulator itself fell behind, the schedule is re-synchronised and the
+        overrun counted."""
         if self.finished:
             return
         now = time.monotonic()
+        if now < self.next_tick:
+            return
+        if now - self.next_tick > 0.5 * self.dt and not self.tick_grace:
+            # The simulator itself stalled: answers that came meanwhile may still be queued behind this
+            # timer event. Judge at the next poll, after they are processed (counted as a sim overrun).
+            self.tick_grace = True
+            self.sim_overruns += 1
+            return
+        self.tick_grace = False
         self.tick_late.append(now - self.next_tick)
-        self.next_tick += self.dt
         self.missed += ~self.answered
+        if not self.answered.all():
+            self.missed_steps.append(self.step)
         self.pub_wall = {k: v for k, v in self.pub_wall.items() if k >= self.step - 5}
         self.close_step()
+        self.next_tick += self.dt
+        if self.next_tick < now + 0.5 * self.dt:
+            self.next_tick = now + self.dt
 
     def all_matched(self) -> bool:
         return all(pub.get_subscription_count() >= 1 for pub in self.pub_bearings + self.pub_prox)
@@ -317,7 +338,8 @@ class SimNode(Node):
             "missed_deadlines": int(self.missed.sum()),
             "missed_by_drone": [int(v) for v in self.missed],
             "missed_deadline_rate": float(self.missed.sum() / max(1, self.n * self.step)),
-            "latency_ms": _stats(lat), "tick_lateness_ms": _stats(late),
+            "missed_steps_histogram_s": _histogram(self.missed_steps, self.dt),
+            "latency_ms": _stats(lat), "tick_lateness_ms": _stats(late), "sim_overruns": self.sim_overruns,
             "lambda4_hat_final": [None if not np.isfinite(v) else float(v) for v in self.lambda4_hat],
             "p_final": np.asarray(self.world.p if self.p_final is None else self.p_final).tolist(),
             "p_hat_final": np.asarray(self.p_hat if self.p_hat_final is None else self.p_hat_final).tolist(),
@@ -331,6 +353,15 @@ class SimNode(Node):
 
 def _ids(ids) -> str:
     return ", ".join(str(i) for i in ids)
+
+
+def _histogram(steps, dt: float) -> dict:
+    """{second of sim time: number of steps with a missed answer} (where in the run deadlines slip)."""
+    out: dict = {}
+    for k in steps:
+        sec = int(k * dt)
+        out[sec] = out.get(sec, 0) + 1
+    return out
 
 
 def _stats(ms: np.ndarray) -> dict:

@@ -1,0 +1,169 @@
+"""`python -m bearing_as_sim.bench ros`: what the ROS 2 system costs on this machine, measured in one run.
+
+1. lockstep steps per second, N = 7, cycle, over Fast DDS and with --transport inproc (same agents, one
+   process, no ROS);
+2. realtime at 50 Hz, N = 7: mean CPU share of an agent process (utime + stime from /proc/<pid>/stat over
+   the running phase, fraction of one core) and the missed-deadline rate; beside it, the CPU share of a bare
+   rclpy node that only spins, and of one that publishes and receives one small message at 50 Hz -- the
+   floor that rclpy itself sets;
+3. the largest N among 7, 10, 15, 20, 30, ... that holds 50 Hz realtime with under 1% missed deadlines.
+
+Ends with one JSON line: lockstep_steps_per_s_dds, lockstep_steps_per_s_inproc, agent_cpu_fraction_50hz,
+missed_deadline_rate_50hz, max_n_realtime_50hz (+ the bare-node figures). Targets are printed, not asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+TARGETS = {"lockstep_steps_per_s_dds": ">= 100", "agent_cpu_fraction_50hz": "<= 0.05",
+           "max_n_realtime_50hz": ">= 20"}
+
+
+def bringup(out: str, domain: int, *args, timeout: float = 600) -> dict:
+    cmd = [sys.executable, "-m", "bearing_as_sim.bringup", "--out", out, "--quiet", "--domain-id", str(domain),
+           *[str(a) for a in args]]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    path = os.path.join(out, "summary.json")
+    if not os.path.exists(path):
+        raise RuntimeError(f"bringup wrote no summary (exit {r.returncode}): {r.stderr.strip()[-300:]}")
+    with open(path, encoding="utf-8") as fh:
+        s = json.load(fh)
+    s["_exit"] = r.returncode
+    return s
+
+
+def mean_agent_cpu(s: dict) -> float | None:
+    v = [a["cpu_fraction"] for a in s["agents"] if a.get("cpu_fraction") is not None]
+    return sum(v) / len(v) if v else None
+
+
+# ------------------------------------------------------------------------------------- bare nodes
+def bare_node(kind: str, seconds: float) -> int:
+    """A bare rclpy node (EventsExecutor): 'idle' only spins; '50hz' publishes a Vector3Stamped at 50 Hz
+    and receives it on its own subscription (one small message each way per period)."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+
+    from .ros_transport import make_executor, qos_realtime, set_parent_death_signal
+
+    set_parent_death_signal()
+    rclpy.init()
+    node = rclpy.create_node(f"bare_{kind}")
+    if kind == "50hz":
+        pub = node.create_publisher(Vector3Stamped, "/bench/bare", qos_realtime())
+        node.create_subscription(Vector3Stamped, "/bench/bare", lambda _m: None, qos_realtime())
+        msg = Vector3Stamped()
+        node.create_timer(0.02, lambda: pub.publish(msg))
+    ex, _ = make_executor()
+    ex.add_node(node)
+    end = time.monotonic() + seconds
+    try:
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    node.destroy_node()
+    rclpy.shutdown()
+    return 0
+
+
+def start_bare(kind: str, seconds: float, domain: int) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return subprocess.Popen([sys.executable, "-m", "bearing_as_sim.bench_ros", "--bare", kind, "--seconds",
+                             str(seconds)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+# --------------------------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bearing_as_sim.bench ros", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0) or 57)
+    ap.add_argument("--lockstep-duration", type=float, default=10.0, help="simulated seconds (100 Hz)")
+    ap.add_argument("--realtime-duration", type=float, default=20.0, help="seconds at 50 Hz, N = 7")
+    ap.add_argument("--maxn-duration", type=float, default=10.0, help="seconds at 50 Hz per N tried")
+    ap.add_argument("--ns", default="7,10,15,20,30,40", help="N tried for the 50 Hz limit, in order")
+    ap.add_argument("--out", default=None, help="keep the runs' folders here (default: a temp dir)")
+    ap.add_argument("--bare", choices=("idle", "50hz"), default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.bare:
+        return bare_node(args.bare, args.seconds)
+    from .ros_processes import cpu_seconds, fastdds_shm_clean
+
+    root = args.out or tempfile.mkdtemp(prefix="bench_ros_")
+    dom = args.domain_id
+    res: dict = {}
+    print(f"bench ros: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores", flush=True)
+
+    # 1. lockstep throughput
+    s = bringup(os.path.join(root, "lockstep_dds"), dom, "--n", 7, "--mode", "lockstep", "--duration",
+                args.lockstep_duration)
+    res["lockstep_steps_per_s_dds"] = s["steps_per_s"]
+    lat = s["latency_ms"] or {}
+    print(f"lockstep N=7 dds:    {s['steps_per_s']:.1f} steps/s ({s['steps']} steps, step latency p50 "
+          f"{lat.get('p50', float('nan')):.2f} ms p99 {lat.get('p99', float('nan')):.2f} ms, agent CPU "
+          f"{mean_agent_cpu(s):.3f} of a core)", flush=True)
+    s = bringup(os.path.join(root, "lockstep_inproc"), dom, "--n", 7, "--mode", "lockstep", "--duration",
+                args.lockstep_duration, "--transport", "inproc")
+    res["lockstep_steps_per_s_inproc"] = s["steps_per_s"]
+    print(f"lockstep N=7 inproc: {s['steps_per_s']:.1f} steps/s", flush=True)
+
+    # 2. realtime 50 Hz, N = 7, with two bare nodes beside it
+    span = args.realtime_duration + 40.0
+    bares = {k: start_bare(k, span, dom) for k in ("idle", "50hz")}
+    time.sleep(3.0)  # let the bare nodes finish their start-up before sampling
+    c0 = {k: (cpu_seconds(p.pid), time.monotonic()) for k, p in bares.items()}
+    s = bringup(os.path.join(root, "realtime_n7"), dom, "--n", 7, "--mode", "realtime", "--duration",
+                args.realtime_duration)
+    c1 = {k: (cpu_seconds(p.pid), time.monotonic()) for k, p in bares.items()}
+    for k, p in bares.items():
+        p.terminate()
+        p.wait(timeout=10)
+        a, b = c0[k], c1[k]
+        res[f"bare_node_cpu_fraction_{k}"] = ((b[0] - a[0]) / (b[1] - a[1])) if None not in (a[0], b[0]) else None
+    res["agent_cpu_fraction_50hz"] = mean_agent_cpu(s)
+    res["missed_deadline_rate_50hz"] = s["missed_deadline_rate"]
+    lat = s["latency_ms"] or {}
+    print(f"realtime N=7 50 Hz:  agent CPU {res['agent_cpu_fraction_50hz']:.3f} of a core, missed "
+          f"{100 * s['missed_deadline_rate']:.2f}% of answers, loop latency p50 {lat.get('p50', 0):.2f} ms p99 "
+          f"{lat.get('p99', 0):.2f} ms; bare rclpy node beside it: idle "
+          f"{res['bare_node_cpu_fraction_idle']:.3f}, 50 Hz ping {res['bare_node_cpu_fraction_50hz']:.3f}",
+          flush=True)
+
+    # 3. the largest N holding 50 Hz with < 1% missed deadlines
+    best = None
+    res["realtime_by_n"] = {}
+    for n in [int(v) for v in args.ns.split(",") if v.strip()]:
+        if n == 7:
+            rate, cpu, ok = s["missed_deadline_rate"], res["agent_cpu_fraction_50hz"], s["_exit"] == 0
+        else:
+            t = bringup(os.path.join(root, f"realtime_n{n}"), dom, "--n", n, "--mode", "realtime", "--duration",
+                        args.maxn_duration, "--discovery-timeout", 120)
+            rate, cpu, ok = t["missed_deadline_rate"], mean_agent_cpu(t), t["_exit"] == 0
+        holds = bool(ok and rate is not None and rate < 0.01)
+        res["realtime_by_n"][n] = {"missed_deadline_rate": rate, "agent_cpu_fraction": cpu, "completed": ok}
+        print(f"realtime N={n:<3d} 50 Hz: missed {100 * (rate or 0):.2f}%, agent CPU "
+              f"{(cpu or float('nan')):.3f} -> {'holds' if holds else 'does not hold'}", flush=True)
+        if not holds:
+            break
+        best = n
+    res["max_n_realtime_50hz"] = best
+    fastdds_shm_clean()
+    for k, target in TARGETS.items():
+        print(f"target {k} {target}: measured {res[k]}")
+    print(json.dumps({k: res[k] for k in ("lockstep_steps_per_s_dds", "lockstep_steps_per_s_inproc",
+                                          "agent_cpu_fraction_50hz", "missed_deadline_rate_50hz",
+                                          "max_n_realtime_50hz", "bare_node_cpu_fraction_idle",
+                                          "bare_node_cpu_fraction_50hz")}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
