@@ -41,6 +41,8 @@ def build_parser():
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--rounds-table", dest="rounds_table", default="", metavar="R1,R2,...")
     p.add_argument("--table-runs", dest="table_runs", type=int, default=3)
+    p.add_argument("--table-only", dest="table_only", action="store_true",
+                   help="only the rounds table (on the first graph)")
     p.add_argument("--out", default="results/fidelity")
     return p
 
@@ -76,9 +78,9 @@ def _main(argv) -> int:
     os.makedirs(a.out, exist_ok=True)
     report = {"params": params.to_dict(), "dist": dist.__dict__, "seeds": seeds, "drop": a.drop,
               "delay": a.delay, "results": {}}
-    jobs = [(g, m, seeds) for g in graphs for m in methods]
+    jobs = [] if a.table_only else [(g, m, seeds) for g in graphs for m in methods]
     t0 = time.perf_counter()
-    cent = centralized.simulate_many(jobs, params, workers=a.workers)
+    cent = centralized.simulate_many(jobs, params, workers=a.workers) if jobs else []
     print(f"centralized: {time.perf_counter() - t0:.1f} s for {len(jobs) * len(seeds)} runs", flush=True)
     lines = ["| graph | method | lambda4(T) cent | dist | gap | est.err(T) cent | dist | gap | "
              "form.err(T) cent | dist | gap | peak speed cent | dist |",
@@ -110,7 +112,7 @@ def _main(argv) -> int:
     lines.append("| graph | AS beats CLF-only? (centralized) | (distributed) |")
     lines.append("|---|---|---|")
     for g in graphs:
-        if {"as", "clf"} <= set(methods):
+        if {"as", "clf"} <= set(methods) and not a.table_only:
             verdict = []
             for side in (0, 1):
                 s = [means[(g.name, "as", "lambda4_final")][side] > means[(g.name, "clf", "lambda4_final")][side],
