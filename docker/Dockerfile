@@ -17,6 +17,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends make python3-nu
 
 WORKDIR /ws
 COPY . /ws
+# (docker/Dockerfile.dockerignore keeps local build state out of the context; this covers older builders.)
 RUN rm -rf .venv .setup .cache ros_ws/build ros_ws/install ros_ws/log
 
 # Dependencies declared in the packages' package.xml files.
