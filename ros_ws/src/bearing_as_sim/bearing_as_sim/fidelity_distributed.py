@@ -64,6 +64,14 @@ def _accuracy(d, t):
     return out
 
 
+def _write(out, report, lines):
+    """Write what is done so far (a long run can be stopped and still leave its results)."""
+    with open(os.path.join(out, "fidelity.json"), "w") as f:
+        json.dump(report, f, indent=1, default=float)
+    with open(os.path.join(out, "fidelity.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 def _main(argv) -> int:
     from bearing_as_sim import centralized, distributed_backend
 
@@ -108,6 +116,7 @@ def _main(argv) -> int:
         report["results"].setdefault(g.name, {})[m] = row
         lines.append("| " + " | ".join(cells) + " |")
         print(lines[-1], f"({wall:.0f} s)", flush=True)
+        _write(a.out, report, lines)
     lines.append("")
     lines.append("| graph | AS beats CLF-only? (centralized) | (distributed) |")
     lines.append("|---|---|---|")
@@ -140,12 +149,14 @@ def _main(argv) -> int:
             wall = (time.perf_counter() - t0) / len(tseeds) * min(a.workers, len(tseeds))
             entry = {"rounds": R, "wall_s_per_run": wall,
                      **{k: float(np.mean(d[k])) for k in KEYS},
-                     "v4_cluster_alignment": float(np.median(d["v4_cluster_alignment"]))}
+                     "v4_cluster_alignment": float(np.median(d["v4_cluster_alignment"])),
+                     "accuracy": _accuracy(d, d["t"])}
             report["rounds_table"].append(entry)
             lines.append(f"| {R} | {entry['lambda4_final']:.4g} | {entry['estimation_error_final']:.4g} | "
                          f"{entry['formation_error_final']:.4g} | {entry['peak_speed']:.3g} | "
                          f"{entry['v4_cluster_alignment']:.3f} | {wall:.1f} | {R / params.dt:.0f} |")
             print(lines[-1], flush=True)
+            _write(a.out, report, lines)
     text = "\n".join(lines)
     print(text)
     with open(os.path.join(a.out, "fidelity.json"), "w") as f:
