@@ -100,7 +100,8 @@ def main(argv=None) -> int:
     root = args.out or tempfile.mkdtemp(prefix="bench_ros_")
     dom = args.domain_id
     res: dict = {}
-    print(f"bench ros: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores", flush=True)
+    print(f"bench ros: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.2f} (other work on the machine competes for the cores)", flush=True)
 
     # 1. lockstep throughput
     s = bringup(os.path.join(root, "lockstep_dds"), dom, "--n", 7, "--mode", "lockstep", "--duration",
@@ -137,8 +138,9 @@ def main(argv=None) -> int:
           f"{res['bare_node_cpu_fraction_idle']:.3f}, 50 Hz ping {res['bare_node_cpu_fraction_50hz']:.3f}",
           flush=True)
 
-    # 3. the largest N holding 50 Hz with < 1% missed deadlines
-    best = None
+    # 3. the largest N holding 50 Hz with < 1% missed deadlines (N and every smaller N tried); the runs go
+    #    on past a failure (the trend is informative) and stop after two failures in a row
+    best, failures, broken = None, 0, False
     res["realtime_by_n"] = {}
     for n in [int(v) for v in args.ns.split(",") if v.strip()]:
         if n == 7:
@@ -151,11 +153,19 @@ def main(argv=None) -> int:
         res["realtime_by_n"][n] = {"missed_deadline_rate": rate, "agent_cpu_fraction": cpu, "completed": ok}
         print(f"realtime N={n:<3d} 50 Hz: missed {100 * (rate or 0):.2f}%, agent CPU "
               f"{(cpu or float('nan')):.3f} -> {'holds' if holds else 'does not hold'}", flush=True)
+        if holds and not broken:
+            best = n
         if not holds:
-            break
-        best = n
+            broken = True
+            failures += 1
+            if failures >= 2:
+                break
+        else:
+            failures = 0
     res["max_n_realtime_50hz"] = best
     fastdds_shm_clean()
+    res["load_average_end"] = os.getloadavg()[0]
+    print(f"load average at the end: {res['load_average_end']:.2f}")
     for k, target in TARGETS.items():
         print(f"target {k} {target}: measured {res[k]}")
     print(json.dumps({k: res[k] for k in ("lockstep_steps_per_s_dds", "lockstep_steps_per_s_inproc",

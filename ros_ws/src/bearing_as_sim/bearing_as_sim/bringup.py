@@ -25,6 +25,7 @@ from bearing_as_sim import cli_common
 from bearing_as_sim.cli_common import CliError
 
 SCHEMA = 1
+DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
 DIST_HELP = "distributed-estimator gain (bearing_as_agent.distributed.config)"
 
 
@@ -67,13 +68,18 @@ def parse_args(argv):
     graph = graphs[0]
     mode = ex.get("mode") or "lockstep"
     rate = ex.get("rate")
-    dt_given = "--dt" in (argv or sys.argv[1:]) or _in_file(ex.get("config_file"), "dt")
+    dt_given = any(a == "--dt" or a.startswith("--dt=") for a in (argv if argv is not None else sys.argv[1:])) \
+        or _in_file(ex.get("config_file"), "dt")
     if rate is None:
         rate = 1.0 / params.dt if (mode == "lockstep" or dt_given) else 50.0
     if not (rate > 0 and np.isfinite(rate)):
         raise CliError(f"--rate must be a positive number, got {rate!r}")
     if dt_given and abs(1.0 / rate - params.dt) > 1e-12 and ex.get("rate") is not None:
         raise CliError(f"--rate {rate:g} and --dt {params.dt:g} disagree (the control period is dt = 1/rate)")
+    argv_list = list(argv if argv is not None else sys.argv[1:])
+    if not any(a == "--duration" or a.startswith("--duration=") for a in argv_list) \
+            and not _in_file(ex.get("config_file"), "duration"):
+        params = params.replace(duration=DEFAULT_DURATION)  # a bringup is a demo: 60 s, not the paper's 200 s
     params = params.replace(dt=1.0 / rate).validate()
     dist = DistParams(**{f.name: ex[f.name] for f in fields(DistParams) if ex.get(f.name) is not None})
     dist.validate()
@@ -284,12 +290,13 @@ class Bringup:
                  rounds=self.dist.rounds, steps_planned=self.params.steps,
                  steps_per_s=res.get("steps_per_s"), lambda5_final=res.get("lambda5_final"),
                  missed_deadline_rate=res.get("missed_deadline_rate"),
-                 tick_lateness_ms=res.get("tick_lateness_ms"), p_final=res.get("p_final"),
+                 tick_lateness_ms=res.get("tick_lateness_ms"), sim_overruns=res.get("sim_overruns"),
+                 missed_steps_histogram_s=res.get("missed_steps_histogram_s"), p_final=res.get("p_final"),
                  p_hat_final=res.get("p_hat_final"), lambda4_hat_final=res.get("lambda4_hat_final"),
                  params=self.params.to_dict(), dist_params={f.name: getattr(self.dist, f.name)
                                                             for f in fields(self.dist)},
                  files={"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml",
-                        "logs": "logs/"})
+                        "processes": "processes.json", "logs": "logs/"})
         return s
 
     def finish(self, summary: dict) -> None:

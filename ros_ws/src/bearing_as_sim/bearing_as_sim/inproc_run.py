@@ -40,5 +40,6 @@ def run(params, graph, dist, opts, bringup_cls) -> int:
     summary = b.summary_dict(sim, "completed", "", wall, agents, 0)
     summary["files"].pop("logs", None)
     summary["files"].pop("ros_params", None)
+    summary["files"].pop("processes", None)
     b.finish(summary)
     return 0

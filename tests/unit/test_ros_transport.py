@@ -1,0 +1,110 @@
+"""ROS transport pieces that need no running DDS: message <-> dataclass conversions are exact and reusable,
+measurement checks reject what must never reach an estimator, msg_to_dict matches the message's fields, the
+bringup's ROS parameter file parses back to the same values."""
+import math
+
+import numpy as np
+import pytest
+
+rt = pytest.importorskip("bearing_as_sim.ros_transport")
+pytest.importorskip("bearing_as_msgs.msg")
+
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage  # noqa: E402
+
+
+def test_state_roundtrip_is_bit_exact_and_message_reuse_is_safe():
+    rng = np.random.default_rng(1)
+    reused = None
+    for step in range(3):
+        m = NeighborMessage(sender=4, step=step, round=2, p_hat=tuple(rng.normal(size=3)),
+                            x=tuple(rng.normal(size=3)), consensus=tuple(rng.normal(size=7)))
+        reused = rt.state_msg(m, 0.37 * step, reused)
+        back = rt.message_from_state(reused)
+        assert back.tag == (step, 2) and back.sender == 4
+        for f in ("p_hat", "x", "consensus"):
+            assert np.array_equal(np.asarray(getattr(back, f)), np.asarray(getattr(m, f))), f
+        # the returned arrays are copies: refilling the message must not change an accepted message
+        before = np.array(back.consensus)
+        rt.state_msg(NeighborMessage(4, 9, 9, (0.0,) * 3, (0.0,) * 3, (0.0,) * 7), 0.0, reused)
+        assert np.array_equal(np.asarray(back.consensus), before)
+
+
+def test_measurements_roundtrip_exact():
+    rng = np.random.default_rng(2)
+    beta = rng.normal(size=(2, 3))
+    beta /= np.linalg.norm(beta, axis=1, keepdims=True)
+    meas = Measurements(drone=3, step=11, neighbor_ids=(2, 4), bearings=beta, applied_velocity=rng.normal(size=3),
+                        prox_ids=(1, 4), prox_rel=rng.normal(size=(2, 3)))
+    ids, b, v, pids, prel = rt.measurement_arrays(meas)
+    bm = rt.bearings_msg(3, 11, 0.11, ids, b, v)
+    pm = rt.proximity_msg(3, 11, 0.11, pids, prel)
+    assert rt.check_measurement(bm, 3, [2, 4]) is None and rt.check_measurement(pm, 3, [2, 4]) is None
+    back = rt.measurements_from_msgs(bm, pm)
+    assert back.drone == 3 and back.step == 11 and back.neighbor_ids == (2, 4) and back.prox_ids == (1, 4)
+    assert np.array_equal(back.bearings, beta) and np.array_equal(back.prox_rel, meas.prox_rel)
+    assert np.array_equal(back.applied_velocity, meas.applied_velocity)
+    assert bm.header.frame_id == "world" and bm.header.stamp.sec == 0 and bm.header.stamp.nanosec == 110_000_000
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda m: setattr(m, "id", 5), "drone 5"),
+    (lambda m: setattr(m, "neighbor_ids", [2, 5]), "neighbours"),
+    (lambda m: setattr(m, "bearings", [1.0, 0.0, 0.0]), "bearing numbers"),
+    (lambda m: m.bearings.__setitem__(1, math.nan), "non-finite"),
+    (lambda m: m.applied_velocity.__setitem__(0, math.inf), "non-finite"),
+])
+def test_bad_bearings_are_rejected(edit, words):
+    m = rt.bearings_msg(3, 0, 0.0, (2, 4), np.tile([1.0, 0.0, 0.0], (2, 1)), np.zeros(3))
+    edit(m)
+    why = rt.check_measurement(m, 3, [2, 4])
+    assert why is not None and words in why
+
+
+def test_bad_proximity_is_rejected():
+    m = rt.proximity_msg(3, 0, 0.0, (1,), np.zeros((1, 3)))
+    m.rel_positions = [0.0, 0.0]
+    assert "proximity numbers" in rt.check_measurement(m, 3, [2, 4])
+    m = rt.proximity_msg(3, 0, 0.0, (1,), np.array([[0.0, math.nan, 0.0]]))
+    assert "non-finite" in rt.check_measurement(m, 3, [2, 4])
+
+
+def test_msg_to_dict_follows_the_fields():
+    from bearing_as_msgs.msg import StepDone
+
+    m = StepDone(id=2, step=7, status=StepDone.DONE)
+    m.velocity[:] = [1.0, 2.0, 3.0]
+    m.lambda4_hat = math.nan
+    d = rt.msg_to_dict(m)
+    assert list(d) == list(StepDone.get_fields_and_field_types())
+    assert d["velocity"] == [1.0, 2.0, 3.0] and d["lambda4_hat"] == "nan"
+    assert d["header"] == {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}
+
+
+def test_stamp_rounding():
+    for t in (0.0, 0.01, 0.3, 12.345678901, 1e5 + 0.99):
+        s = rt.stamp_from_seconds(t)
+        assert 0 <= s.nanosec < 1_000_000_000
+        assert abs(rt.seconds_from_stamp(s) - t) < 1e-9
+
+
+def test_bringup_ros_params_yaml_parses_back(tmp_path):
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_agent.distributed.config import DistParams
+    from bearing_as_sim import bringup, cli_common
+
+    params, graph, dist = Params(n=5, k=0.3), make_graph("cycle", 5), DistParams(rounds=3)
+    opts = dict(method="clf", mode="realtime", rate=50.0, out=str(tmp_path), step_timeout=1.5,
+                discovery_timeout=60.0, record_every=5, quiet=True)
+    path = tmp_path / "p.yaml"
+    path.write_text(bringup.ros_params_yaml(params, graph, dist, opts))
+    import yaml
+
+    doc = yaml.safe_load(path.read_text())
+    shared = doc["/**"]["ros__parameters"]
+    assert shared["k"] == 0.3 and shared["rounds"] == 3 and shared["method"] == "clf" and shared["n"] == 5
+    assert doc["/drone_2/agent"]["ros__parameters"] == {"id": 2, "neighbors": [1, 3]}
+    assert doc["/sim"]["ros__parameters"]["out_dir"] == str(tmp_path)
+    # the shared section is also a valid --params file for the experiment / bringup (same keys)
+    flat = cli_common.load_config_file(str(path))
+    assert flat["k"] == 0.3
