@@ -278,6 +278,8 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
     config_path = values.get("params")
     if config_path is not None:
         file_values = load_config_file(config_path)
+        if "graph" in file_values and "graphs" not in file_values:  # the ROS nodes' parameter name
+            file_values["graphs"] = file_values.pop("graph")
         unknown = sorted(k for k in file_values if k not in actions or k.startswith("_") or k == "params")
         if unknown:
             raise CliError(f"config file {config_path!r}: unknown key(s): {', '.join(unknown)}")
