@@ -108,3 +108,15 @@ def test_bringup_ros_params_yaml_parses_back(tmp_path):
     # the shared section is also a valid --params file for the experiment / bringup (same keys)
     flat = cli_common.load_config_file(str(path))
     assert flat["k"] == 0.3
+
+
+def test_example_ros_params_file_is_accepted_by_the_bringup():
+    from pathlib import Path
+
+    from bearing_as_sim import bringup
+
+    example = Path(__file__).resolve().parents[2] / "ros_ws/src/bearing_as_sim/config/example_params.yaml"
+    params, graph, dist, opts = bringup.parse_args(["--params", str(example), "--k", "0.25"])
+    assert graph.name == "cycle" and params.n == 7 and params.duration == 20.0 and dist.rounds == 1
+    assert opts["method"] == "as" and opts["mode"] == "lockstep" and params.dt == 0.01
+    assert params.k == 0.25  # the command line wins over the file

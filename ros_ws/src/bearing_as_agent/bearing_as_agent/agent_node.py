@@ -5,10 +5,13 @@ measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neig
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel and /drone_<id>/estimate (standard types).
 
-Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `neighbors`
-(default: from `graph`/`edges`), `formation` (3N numbers; default: the circle of `formation_radius`),
-`method` as|clf, `mode` lockstep|realtime, `rate`, and every field of core.params.Params and
-distributed.config.DistParams (gains, rounds, ...).
+Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
+`edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
+(optional; checked against the graph), `formation` (3N numbers; default: the circle of `formation_radius`),
+`method` as|clf, `mode` lockstep|realtime, `rate` (dt = 1/rate), `monitor_every` (steps between cmd_vel /
+estimate publications; default ~10 Hz), and every field of core.params.Params and
+distributed.config.DistParams (gains, rounds, ...). The initial estimate is drone id's share of
+core.scenario.initial_conditions(seed), as in every other backend.
 
 lockstep: step t is computed when the measurements of step t are here; round r (0..R-1) when every
 neighbour's message of the previous round is here (round 0 of step t uses round R-1 of step t-1). Messages
