@@ -141,12 +141,13 @@ class EigenTracker:
         self.theta4 = w[:, 0].copy()
         return w, np.matmul(Qb, Z)
 
-    def needs_exact(self, w: np.ndarray, tie_tol: float) -> np.ndarray:
+    def needs_exact(self, w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None) -> np.ndarray:
         """Runs to solve exactly at this step: the tied cluster does not fit the block with a margin
         (size >= b - 1), or the block did not end at a gap at the last exact solve."""
         if w.shape[-1] > self.b:
             return np.zeros(w.shape[0], bool)
-        return (GR.tie_mask(w, tie_tol).sum(axis=-1) >= self.b - 1) | self.sticky
+        mask = GR.tie_mask(w, tie_tol) if mask is None else mask
+        return (mask.sum(axis=-1) >= self.b - 1) | self.sticky
 
 
 # --------------------------------------------------------------------------------------------------
@@ -329,11 +330,11 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
         # 3. spectrum of G(t_k): AS runs every step, all runs when recording
         u = np.empty_like(p)
         lam45 = np.zeros((R, 2))
-        tied = np.zeros(R, bool)
         if Ra:
             G_as = GR.assemble(W[ia], edges, n)
             w, V = tracker.update(G_as, step, force_exact=recording)
-            redo = tracker.needs_exact(w, tie_tol)
+            mask = GR.tie_mask(w, tie_tol)
+            redo = tracker.needs_exact(w, tie_tol, mask)
             if redo.any():
                 # the cluster may extend past the block: exact eigh for these runs; the other rows are
                 # padded with +inf eigenvalues (never tied) and zero vectors
@@ -344,10 +345,10 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
                 w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
                 w_full[redo], V_full[redo] = w_r, V_r
                 w, V = w_full, V_full
-            weights, size = GR.cluster_weights(w, tie_tol)
+                mask = GR.tie_mask(w, tie_tol)
+            weights, size = GR.cluster_weights(w, tie_tol, mask)
             kc = int(size.max())
             lam45[ia] = w[:, :2]
-            tied[ia] = size > 1
             tie_steps[ia] += size > 1
             spec_steps[ia] += 1
             # 4. AS input
@@ -373,7 +374,7 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
             u, active, infeas = CBF.cbf_filter(u, p, P.d_safe, P.gamma_c, P.r_prox)
             cbf_active_steps += active.any(axis=-1)
             cbf_infeasible += infeas.sum(axis=-1)
-        speed = np.linalg.norm(u, axis=-1).max(axis=-1)
+        speed = np.sqrt(np.einsum("rix,rix->ri", u, u)).max(axis=-1)
         peak = np.maximum(peak, speed)
         # 7. record
         if recording:

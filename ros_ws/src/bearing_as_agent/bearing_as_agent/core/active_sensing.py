@@ -111,7 +111,7 @@ def gradient_i(v_diff: np.ndarray, beta_nbrs: np.ndarray, d_hat_nbrs: np.ndarray
 
 def direction(g: np.ndarray, scale: np.ndarray, grad_eps: float) -> np.ndarray:
     """c_i = g_i/|g_i|, or 0 where |g_i| <= grad_eps * scale_i (or scale_i = 0)."""
-    norm = np.linalg.norm(g, axis=-1)
+    norm = np.sqrt(np.einsum("...x,...x->...", g, g))
     ok = (norm > grad_eps * scale) & (norm > 0.0)
     safe = np.where(ok, norm, 1.0)
     return np.where(ok[..., None], g / safe[..., None], 0.0)

@@ -53,11 +53,12 @@ def hinv_apply(c: np.ndarray, x: np.ndarray, eta: float) -> np.ndarray:
 
 def as_terms(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
     """Per-drone pieces of (28): (Hc = H^-1 c, Ha = H^-1 a, num_i = k a^T H^-1 c + b_i, den_i = a^T H^-1 a).
-    These are what each drone contributes to the consensus on S_num, S_den."""
-    Hc = hinv_apply(c, c, eta)
+    These are what each drone contributes to the consensus on S_num, S_den.
+    H^-1 c = c exactly, for |c| = 1 (c is an eigenvector of H with eigenvalue 1) and for c = 0."""
+    Hc = c
     Ha = hinv_apply(c, a, eta)
-    num = k * np.sum(a * Hc, axis=-1) + b
-    den = np.sum(a * Ha, axis=-1)
+    num = k * np.einsum("...x,...x->...", a, c) + b
+    den = np.einsum("...x,...x->...", a, Ha)
     return Hc, Ha, num, den
 
 
