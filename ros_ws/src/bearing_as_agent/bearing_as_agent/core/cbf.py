@@ -192,12 +192,13 @@ def _others(n: int) -> np.ndarray:
 
 @lru_cache(maxsize=16)
 def _pairs(n: int):
+    """Unordered pairs (I, J), I < J, the stacked index [I, J] and the (2P, N) 0/1 matrix that sends each
+    stacked row to its drone."""
     I, J = np.triu_indices(n, 1)
-    SI = np.zeros((len(I), n))
-    SJ = np.zeros((len(I), n))
-    SI[np.arange(len(I)), I] = 1.0
-    SJ[np.arange(len(I)), J] = 1.0
-    return I, J, SI, SJ
+    IJ = np.concatenate([I, J])
+    S2 = np.zeros((len(IJ), n))
+    S2[np.arange(len(IJ)), IJ] = 1.0
+    return I, J, IJ, S2
 
 
 def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
@@ -209,14 +210,16 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
     are handed to the exact solver, which re-checks with its own tolerance."""
     n = p.shape[-2]
     batch = p.shape[:-2]
-    I, J, SI, SJ = _pairs(n)
-    rel = p[..., J, :] - p[..., I, :]                               # p_j - p_i per pair
+    I, J, IJ, S2 = _pairs(n)
+    pij = p[..., IJ, :]                                             # (..., 2P, 3): all i then all j
+    P2 = len(I)
+    rel = pij[..., P2:, :] - pij[..., :P2, :]                       # p_j - p_i per pair
     dd = np.einsum("...kx,...kx->...k", rel, rel)
     half = 0.25 * gamma_c * (dd - d_safe ** 2)                      # (gamma_c h / 2) / 2: rows are 2 rel
-    near = dd < r_prox ** 2
-    vi = near & (np.einsum("...kx,...kx->...k", rel, u_nom[..., I, :]) > half)      # i's row: 2 rel.u_i <= ..
-    vj = near & (-np.einsum("...kx,...kx->...k", rel, u_nom[..., J, :]) > half)     # j's row: -2 rel.u_j
-    cand = (np.matmul(vi.astype(float), SI) + np.matmul(vj.astype(float), SJ)) > 0   # (..., N)
+    # i's row 2 rel.u_i <= 2 half, j's row -2 rel.u_j <= 2 half; violated and within r_prox:
+    s = np.einsum("...kx,...kx->...k", np.concatenate([rel, -rel], axis=-2), u_nom[..., IJ, :])
+    viol = (s > np.concatenate([half, half], axis=-1)) & (np.concatenate([dd, dd], axis=-1) < r_prox ** 2)
+    cand = np.matmul(viol.astype(float), S2) > 0                    # (..., N): drone has a violated row
     u = np.array(u_nom, dtype=float, copy=True)
     active = np.zeros(batch + (n,), bool)
     infeasible = np.zeros(batch + (n,), bool)
