@@ -118,6 +118,14 @@ def run_node(make_node: Callable[[], Any], args=None) -> int:
             return 2
         executor, _ = make_executor()
         executor.add_node(node)
+        if not os.environ.get("BEARING_AS_NO_GC_FREEZE"):
+            # Everything allocated so far (rclpy, numpy, the node) lives as long as the process: move it out
+            # of the collector's reach so that a full collection during the run is short (a long pause is
+            # a missed deadline in realtime mode).
+            import gc
+
+            gc.collect()
+            gc.freeze()
         prof_dir = os.environ.get("BEARING_AS_PROFILE_DIR")  # developer aid: cProfile of the spin loop
         prof = None
         if prof_dir:
