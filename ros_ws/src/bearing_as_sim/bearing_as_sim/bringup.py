@@ -146,6 +146,7 @@ class Bringup:
         self.cpu_start: dict[str, float] = {}
         self.cpu_end: dict[str, float] = {}
         self.t_run = None
+        self.backstop_error = ""
 
     def on_signal(self, signum, _frame):
         self.signal = signum
@@ -188,8 +189,10 @@ class Bringup:
                 agent_death_seen = time.monotonic()
             if agent_death_seen is not None and time.monotonic() - agent_death_seen > 5.0:
                 # backstop: the simulator should have named the drone by now (it watches the messages)
-                self.say(f"error: {', '.join(dead)} exited and the simulator did not stop; stopping",
-                         err=True)
+                self.backstop_error = (f"{', '.join(dead)} exited (code "
+                                       f"{', '.join(str(self.group.procs[a].returncode) for a in dead)}) and "
+                                       f"the simulator did not notice within 5 s")
+                self.say(f"error: {self.backstop_error}; stopping", err=True)
                 self.group.stop(["sim"], signal.SIGINT)
                 break
             time.sleep(0.05)
@@ -244,6 +247,8 @@ class Bringup:
         sim_code = self.group.procs["sim"].returncode
         status = res.get("status", "no_result")
         error = res.get("error", "") or ("" if res else "the simulator wrote no result (see logs/sim.log)")
+        if self.backstop_error and sig is None:
+            status, error = "agent_dead", self.backstop_error
         agents = []
         run_wall = (self.cpu_end.get("_t", 0) - self.cpu_start.get("_t", 0)) if self.cpu_start else 0.0
         for i in range(self.graph.n):
