@@ -166,3 +166,12 @@ def test_cbf_keeps_safety_distance_in_a_crowded_start():
     d = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1) + np.eye(7) * 9
     assert d.min() >= 0.3 - 1e-9
     assert r["cbf_active_fraction"].max() > 0
+
+
+def test_saturation_and_progress_with_workers():
+    P = short(duration=0.5, u_max=0.05, cbf=False)
+    calls = []
+    r = simulate(make_graph("cycle", 7), P, [0, 1, 2], "as", record_every=10, workers=2, progress=calls.append)
+    assert r["peak_speed"].max() <= 0.05 + 1e-12
+    assert abs(sum(calls) - P.steps) < 1e-9
+    assert r["cbf_active_fraction"].max() == 0.0
