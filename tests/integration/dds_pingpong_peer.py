@@ -4,7 +4,7 @@
                   every 0.1 s until it receives the matching StepDone on /pingpong/step_done; exit 0.
   pong --token T: waits for that Bearings, checks every field, answers each ping with StepDone(id, step,
                   velocity = 2 * applied_velocity + sum of the bearings); exit 0 once the ping side has
-                  matched its reply writer and left again.
+                  matched its reply writer and left again (or stopped pinging for 5 s).
 Both exit 1 with a one-line reason after --timeout seconds without the expected message (e.g. across
 different ROS_DOMAIN_IDs) or on wrong content; SIGINT exits 130 after a clean rclpy shutdown.
 """
@@ -25,6 +25,7 @@ DRONE = 3
 NEIGHBORS = [1, 4]
 BEARINGS = [0.6, 0.8, 0.0, 0.0, -0.6, 0.8]  # two unit vectors
 APPLIED = [0.1, -0.2, 0.3]
+PING_SILENCE_S = 5.0  # pings stopped this long after answering = the ping side is gone (it pings every 0.1 s)
 
 
 def expected_velocity(bearings, applied):
@@ -95,15 +96,19 @@ def main(argv=None) -> int:
             if state["answers"] == 0:
                 print(f"pong: received Bearings id={msg.id} step={msg.step}", flush=True)
             state["answers"] += 1
+            state["last_ping"] = time.monotonic()
 
         node.create_subscription(Bearings, "/pingpong/bearings", on_bearings, qos)
 
         # Keep answering every ping until the ping side, having matched our reply writer, leaves again
         # (it leaves once it got a reply): exiting after the first answer could drop it before delivery.
+        # Its leaving shows as the subscription count dropping to 0, or -- when the endpoint-removal
+        # announcement is lost and Fast DDS would wait for the 20 s participant lease -- as pings stopping.
         def watch_peer():
             count = pub.get_subscription_count()
             state["matched"] = state.get("matched", False) or count > 0
-            if state["answers"] and state["matched"] and count == 0:
+            silent = time.monotonic() - state.get("last_ping", time.monotonic())
+            if state["answers"] and state["matched"] and (count == 0 or silent > PING_SILENCE_S):
                 state["done"] = True
 
         node.create_timer(0.05, watch_peer)

@@ -20,7 +20,7 @@ def test_bearings_ping_stepdone_pong(ros_env, spawn):
     pong = spawn([sys.executable, PEER, "pong", "--token", token, "--timeout", "40"], env=ros_env, name="pong")
     ping = spawn([sys.executable, PEER, "ping", "--token", token, "--timeout", "40"], env=ros_env, name="ping")
     assert ping.wait(timeout=60) == 0, ping.stderr_text()
-    assert pong.wait(timeout=20) == 0, pong.stderr_text()
+    assert pong.wait(timeout=30) == 0, pong.stderr_text()
     assert f"received Bearings id=3 step={token}" in pong.stdout_text()
     assert "ping: ok" in ping.stdout_text()
 
