@@ -55,7 +55,7 @@ def as_terms(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
     """Per-drone pieces of (28): (Hc = H^-1 c, Ha = H^-1 a, num_i = k a^T H^-1 c + b_i, den_i = a^T H^-1 a).
     These are what each drone contributes to the consensus on S_num, S_den.
     H^-1 c = c exactly, for |c| = 1 (c is an eigenvector of H with eigenvalue 1) and for c = 0."""
-    Hc = c
+    Hc = np.array(c, dtype=float, copy=True)   # a copy: callers may modify it
     Ha = hinv_apply(c, a, eta)
     num = k * np.einsum("...x,...x->...", a, c) + b
     den = np.einsum("...x,...x->...", a, Ha)
