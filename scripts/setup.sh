@@ -24,6 +24,10 @@ export PIP_DISABLE_PIP_VERSION_CHECK=1
 # pip's wheel cache inside the project, not ~/.cache (nothing persistent outside the tree and /tmp).
 export PIP_CACHE_DIR="${PIP_CACHE_DIR:-$ROOT/.cache/pip}"
 
+# --check: only say whether everything is up to date (exit 0) or what would be redone (exit 1).
+CHECK_ONLY=0
+[[ "${1:-}" == --check ]] && CHECK_ONLY=1
+
 say() { echo "setup: $*"; }
 die() { echo "setup: $*" >&2; exit 1; }
 
@@ -143,6 +147,14 @@ setup_venv() {
         say "up to date (.venv, Python $("$VENV/bin/python" -c 'import platform; print(platform.python_version())'))"
         return 0
     fi
+    if ((CHECK_ONLY)); then
+        local stale=() s
+        stamp_ok venv "$k_venv" || stale+=(venv)
+        stamp_ok pip "$k_pip" || stale+=(pip)
+        stamp_ok msgs "$k_msgs" || stale+=(msgs)
+        stamp_ok develop "$k_dev" || stale+=(develop)
+        die "not up to date: ${stale[*]:-env} (run 'make setup')"
+    fi
 
     check_tools
 
@@ -210,6 +222,7 @@ EOF
 }
 
 if apt_mode; then
+    ((CHECK_ONLY)) && die "--check is for the venv path (colcon decides itself on the apt path)"
     setup_apt
 else
     setup_venv
