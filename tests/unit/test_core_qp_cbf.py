@@ -1,6 +1,5 @@
 """Closed-form QP (28), CLF-only input and the CBF filter against scipy's SLSQP (independent solver)."""
 import numpy as np
-import pytest
 from scipy.optimize import minimize
 
 from bearing_as_agent.core import cbf, graphs, metrics, qp_clf

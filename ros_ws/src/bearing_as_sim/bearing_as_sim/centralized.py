@@ -21,22 +21,21 @@ Step 7 is also evaluated at t = T (with the input the state at T would get), so 
 Fast eigen tracking (exact=False). G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per
 step per AS run is the cost that matters. Per AS run we keep a block X of b orthonormal Ritz vectors
 (default b = 5) in the complement of the translations and, each step, do one shifted inverse iteration
-Y = (G - sigma I + s P_T)^-1 X, sigma = 0.99 * (Rayleigh quotient of v4), with the *current* G (a batched
-LU solve), then a Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh).
+Y = (G - sigma I + c P_T)^-1 X, sigma = 0.99 * (last step's lambda4), with the *current* G (a batched LU
+solve), then a Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh).
 (A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
-eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.) Exact eigh is
-done every `refresh` steps (100), at every recording step, for any run whose tied cluster would not fit
+eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.)
+Exact eigh is done every `refresh` steps (100), at every recording step, for any run whose tied cluster would not fit
 the block (size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve.
 Stated tolerance (tests/unit/test_core_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
 the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see docs/readme/core.md:
 the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
-trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed only when recording.
+trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed only
+when recording.
 """
 from __future__ import annotations
 
-import math
 import os
-import time
 from dataclasses import dataclass
 
 import numpy as np
