@@ -6,10 +6,11 @@ import math
 import numpy as np
 import pytest
 
-rt = pytest.importorskip("bearing_as_sim.ros_transport")
-pytest.importorskip("bearing_as_msgs.msg")
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
+from bearing_as_sim import ros_transport as rt  # imports rclpy / the messages lazily
 
-from bearing_as_agent.distributed.messages import Measurements, NeighborMessage  # noqa: E402
+# the message types need the built bearing_as_msgs: skipped (or failed under BEARING_AS_REQUIRE_ROS=1) without
+pytestmark = pytest.mark.ros
 
 
 def test_state_roundtrip_is_bit_exact_and_message_reuse_is_safe():
