@@ -65,6 +65,24 @@ def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
     assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
 
 
+@pytest.mark.ros
+@pytest.mark.timeout(90)
+def test_sigint_of_bringup_exits_130_and_stops_everything(ros_env, spawn, tmp_path):
+    out = tmp_path / "run"
+    shm_before = shm_snapshot()
+    bringup = spawn(bringup_cmd(out, "--n", 3, "--mode", "realtime", "--duration", 600), env=ros_env,
+                    name="bringup")
+    assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
+    procs = read_json(out / "processes.json")
+    time.sleep(1.0)
+    bringup.send_signal(signal.SIGINT)
+    assert bringup.wait(timeout=30) == 130, bringup.stderr_text()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["exit_code"] == 130 and s["steps"] > 0
+    assert wait_gone([v for k, v in procs.items() if k not in ("bringup", "pgid")], 5) == []
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
+
+
 def run_bringup(args, env, tmp_path):
     return subprocess.run([sys.executable, "-m", "bearing_as_sim.bringup", "--out", str(tmp_path / "o"),
                            *args], env=env, capture_output=True, text=True, timeout=60)

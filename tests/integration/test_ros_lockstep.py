@@ -63,3 +63,11 @@ def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path):
     for key in FINALS:
         assert abs(s[key] - float(ref[key][0])) <= TOL, key
     assert s["dt"] == 0.02 and s["steps"] == 25
+    # and the experiment CLI itself: `experiment --backend distributed --seed S --dt 1/RATE`, run 0
+    exp = spawn([sys.executable, "-m", "bearing_as_sim.experiment", "--backend", "distributed", "--graphs", "cycle",
+                 "--runs", 1, "--n", 4, "--duration", 0.5, "--seed", 7, "--dt", 0.02, "--out", tmp_path / "exp"],
+                env=ros_env, name="experiment")
+    assert exp.wait(timeout=50) == 0, exp.stderr_text()
+    e = json.loads((tmp_path / "exp" / "summary.json").read_text())["results"]["cycle"]["as"]
+    for key in FINALS:
+        assert abs(s[key] - e[key]["mean"]) <= TOL, key
