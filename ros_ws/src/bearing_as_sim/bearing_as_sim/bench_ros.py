@@ -25,16 +25,31 @@ TARGETS = {"lockstep_steps_per_s_dds": ">= 100", "agent_cpu_fraction_50hz": "<= 
            "max_n_realtime_50hz": ">= 20"}
 
 
-def bringup(out: str, domain: int, *args, timeout: float = 600) -> dict:
-    cmd = [sys.executable, "-m", "bearing_as_sim.bringup", "--out", out, "--quiet", "--domain-id", str(domain),
+def bringup(out: str, domain: int, *args, timeout: float = 600, sampler=None) -> dict:
+    """Run one bringup to its end; with `sampler`, call it when the run starts (discovery done) and at each
+    progress line (once a second while it runs), and return the first and the last in s["_samples"]."""
+    cmd = [sys.executable, "-m", "bearing_as_sim.bringup", "--out", out, "--domain-id", str(domain),
            *[str(a) for a in args]]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if "--quiet" not in cmd and sampler is None:
+        cmd.append("--quiet")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    samples = []
+    end = time.monotonic() + timeout
+    for line in proc.stdout:  # progress lines arrive once per second: the loop is cheap
+        if sampler is not None and (line.startswith("discovery done") or (samples and line.startswith("t="))):
+            samples.append(sampler())
+        if time.monotonic() > end:
+            proc.kill()
+            break
+    err = proc.stderr.read()
+    rc = proc.wait()
     path = os.path.join(out, "summary.json")
     if not os.path.exists(path):
-        raise RuntimeError(f"bringup wrote no summary (exit {r.returncode}): {r.stderr.strip()[-300:]}")
+        raise RuntimeError(f"bringup wrote no summary (exit {rc}): {err.strip()[-300:]}")
     with open(path, encoding="utf-8") as fh:
         s = json.load(fh)
-    s["_exit"] = r.returncode
+    s["_exit"] = rc
+    s["_samples"] = [samples[0], samples[-1]] if len(samples) >= 2 else None
     return s
 
 
@@ -46,7 +61,10 @@ def mean_agent_cpu(s: dict) -> float | None:
 # ------------------------------------------------------------------------------------- bare nodes
 def bare_node(kind: str, seconds: float) -> int:
     """A bare rclpy node (EventsExecutor): 'idle' only spins; '50hz' publishes a Vector3Stamped at 50 Hz
-    and receives it on its own subscription (one small message each way per period)."""
+    and receives it on its own subscription (one small message each way per period); 'shadow' receives what
+    drone 0 of a running cycle receives (its bearings, proximity and its two neighbours' states) and, on each
+    bearings message, publishes a NeighborState and a StepDone (on /bench topics): an agent's messaging
+    without its maths."""
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
 
@@ -60,6 +78,24 @@ def bare_node(kind: str, seconds: float) -> int:
         node.create_subscription(Vector3Stamped, "/bench/bare", lambda _m: None, qos_realtime())
         msg = Vector3Stamped()
         node.create_timer(0.02, lambda: pub.publish(msg))
+    elif kind == "shadow":
+        from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
+
+        q = qos_realtime()
+        st, done = NeighborState(), StepDone()
+        st.consensus = [0.0] * 7
+        p_st = node.create_publisher(NeighborState, "/bench/shadow_state", q)
+        p_done = node.create_publisher(StepDone, "/bench/shadow_done", q)
+
+        def on_bearings(m):
+            st.step = done.step = m.step
+            p_st.publish(st)
+            p_done.publish(done)
+
+        node.create_subscription(Bearings, "/drone_0/bearings", on_bearings, q)
+        node.create_subscription(Proximity, "/drone_0/proximity", lambda _m: None, q)
+        node.create_subscription(NeighborState, "/drone_1/state", lambda _m: None, q)
+        node.create_subscription(NeighborState, "/drone_6/state", lambda _m: None, q)
     ex, _ = make_executor()
     ex.add_node(node)
     end = time.monotonic() + seconds
@@ -90,7 +126,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maxn-duration", type=float, default=10.0, help="seconds at 50 Hz per N tried")
     ap.add_argument("--ns", default="7,10,15,20,30,40", help="N tried for the 50 Hz limit, in order")
     ap.add_argument("--out", default=None, help="keep the runs' folders here (default: a temp dir)")
-    ap.add_argument("--bare", choices=("idle", "50hz"), default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--bare", choices=("idle", "50hz", "shadow"), default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.bare:
@@ -118,25 +154,26 @@ def main(argv=None) -> int:
 
     # 2. realtime 50 Hz, N = 7, with two bare nodes beside it
     span = args.realtime_duration + 40.0
-    bares = {k: start_bare(k, span, dom) for k in ("idle", "50hz")}
-    time.sleep(3.0)  # let the bare nodes finish their start-up before sampling
-    c0 = {k: (cpu_seconds(p.pid), time.monotonic()) for k, p in bares.items()}
+    bares = {k: start_bare(k, span, dom) for k in ("idle", "50hz", "shadow")}
+    # sampled over the bringup's running phase (its summary says when that was, in this clock)
     s = bringup(os.path.join(root, "realtime_n7"), dom, "--n", 7, "--mode", "realtime", "--duration",
-                args.realtime_duration)
-    c1 = {k: (cpu_seconds(p.pid), time.monotonic()) for k, p in bares.items()}
+                args.realtime_duration, sampler=lambda: {k: (cpu_seconds(p.pid), time.monotonic())
+                                                         for k, p in bares.items()})
+    c0, c1 = s["_samples"] or ({}, {})
     for k, p in bares.items():
         p.terminate()
         p.wait(timeout=10)
-        a, b = c0[k], c1[k]
-        res[f"bare_node_cpu_fraction_{k}"] = ((b[0] - a[0]) / (b[1] - a[1])) if None not in (a[0], b[0]) else None
+        a, b = c0.get(k, (None, 0.0)), c1.get(k, (None, 0.0))
+        ok = None not in (a[0], b[0]) and b[1] > a[1]
+        res[f"bare_node_cpu_fraction_{k}"] = (b[0] - a[0]) / (b[1] - a[1]) if ok else float("nan")
     res["agent_cpu_fraction_50hz"] = mean_agent_cpu(s)
     res["missed_deadline_rate_50hz"] = s["missed_deadline_rate"]
     lat = s["latency_ms"] or {}
     print(f"realtime N=7 50 Hz:  agent CPU {res['agent_cpu_fraction_50hz']:.3f} of a core, missed "
           f"{100 * s['missed_deadline_rate']:.2f}% of answers, loop latency p50 {lat.get('p50', 0):.2f} ms p99 "
           f"{lat.get('p99', 0):.2f} ms; bare rclpy node beside it: idle "
-          f"{res['bare_node_cpu_fraction_idle']:.3f}, 50 Hz ping {res['bare_node_cpu_fraction_50hz']:.3f}",
-          flush=True)
+          f"{res['bare_node_cpu_fraction_idle']:.3f}, 50 Hz ping {res['bare_node_cpu_fraction_50hz']:.3f}, "
+          f"an agent's messages without its maths {res['bare_node_cpu_fraction_shadow']:.3f}", flush=True)
 
     # 3. the largest N holding 50 Hz with < 1% missed deadlines (N and every smaller N tried); the runs go
     #    on past a failure (the trend is informative) and stop after two failures in a row
@@ -171,7 +208,7 @@ def main(argv=None) -> int:
     print(json.dumps({k: res[k] for k in ("lockstep_steps_per_s_dds", "lockstep_steps_per_s_inproc",
                                           "agent_cpu_fraction_50hz", "missed_deadline_rate_50hz",
                                           "max_n_realtime_50hz", "bare_node_cpu_fraction_idle",
-                                          "bare_node_cpu_fraction_50hz")}))
+                                          "bare_node_cpu_fraction_50hz", "bare_node_cpu_fraction_shadow")}))
     return 0
 
 
