@@ -97,18 +97,20 @@ def main(argv=None) -> int:
                 print(f"pong: received Bearings id={msg.id} step={msg.step}", flush=True)
             state["answers"] += 1
             state["last_ping"] = time.monotonic()
+            state["matched"] = state.get("matched", False) or pub.get_subscription_count() > 0
 
         node.create_subscription(Bearings, "/pingpong/bearings", on_bearings, qos)
 
-        # Keep answering every ping until the ping side, having matched our reply writer, leaves again
-        # (it leaves once it got a reply): exiting after the first answer could drop it before delivery.
-        # Its leaving shows as the subscription count dropping to 0, or -- when the endpoint-removal
-        # announcement is lost and Fast DDS would wait for the 20 s participant lease -- as pings stopping.
+        # Keep answering every ping until the ping side leaves (it leaves once it got a reply): exiting
+        # after the first answer could drop the reply before delivery. Leaving shows as our reply writer's
+        # subscription count dropping back to 0 after a match, or -- if that match/unmatch was too short to
+        # be seen, or the endpoint-removal announcement is lost and Fast DDS waits for the 20 s participant
+        # lease -- as the pings stopping (the ping side pings every 0.1 s until it has its reply).
         def watch_peer():
             count = pub.get_subscription_count()
             state["matched"] = state.get("matched", False) or count > 0
             silent = time.monotonic() - state.get("last_ping", time.monotonic())
-            if state["answers"] and state["matched"] and (count == 0 or silent > PING_SILENCE_S):
+            if state["answers"] and ((state["matched"] and count == 0) or silent > PING_SILENCE_S):
                 state["done"] = True
 
         node.create_timer(0.05, watch_peer)
