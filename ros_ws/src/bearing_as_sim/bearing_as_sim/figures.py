@@ -131,10 +131,14 @@ def dt_study_figure(study: dict, path: str) -> None:
             for k, (m, ms) in enumerate(study["results"][g].items()):
                 mean = np.array([np.nan if x[key]["mean"] is None else x[key]["mean"] for x in ms])
                 std = np.array([0.0 if x[key]["std"] is None else x[key]["std"] for x in ms])
+                if key == "lambda4_final":  # on a log axis show ± std as a band clipped above zero
+                    std = np.minimum(std, 0.9 * mean)
                 # offset the two methods slightly on the log axis so their error bars do not overlap
                 ax.errorbar(dts * (1.0 + 0.04 * (k - 0.5)), mean, yerr=std, marker="o", ms=3, capsize=2,
                             color=COLORS.get(m), label=LABELS.get(m, m))
             ax.set_xscale("log")
+            if key == "lambda4_final":  # lambda4(T) of AS changes by orders of magnitude with the step
+                ax.set_yscale("log")
             ax.set_xticks(dts)
             ax.set_xticklabels([f"{h:g}" for h in dts], fontsize=7)
             ax.minorticks_off()
