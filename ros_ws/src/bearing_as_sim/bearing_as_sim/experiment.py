@@ -260,6 +260,7 @@ def summarize(res: dict) -> dict:
 
 
 def provenance(wall_s: float | None = None) -> dict:
+    """Git commit (and whether tracked files differ from it), package versions, machine, command line."""
     here = os.path.dirname(os.path.abspath(__file__))
 
     def git(*args):
@@ -469,6 +470,7 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
     kwargs = backend_kwargs(simulate, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     record_every = record_every_for(params, opts["record_dt"])
+    prov = provenance()  # at the start: the code that runs is the code loaded now
     total = len(graphs) * len(opts["methods"]) * params.steps
     bar = _progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
@@ -479,7 +481,8 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    summary = {"schema": SCHEMA, "provenance": provenance(wall),
+    prov["wall_time_s"] = round(wall, 3)
+    summary = {"schema": SCHEMA, "provenance": prov,
                "config": make_config(params, graphs, seeds, opts, record_every),
                "results": {g: {m: summarize(r) for m, r in by.items()} for g, by in results.items()}}
     stage = Staging(opts["out"], "summary.json")
@@ -510,6 +513,7 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
     simulate, many = _backend_functions(opts, simulate)
     kwargs = backend_kwargs(simulate, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
+    prov = provenance()  # at the start: the code that runs is the code loaded now
     total = sum(len(graphs) * len(opts["methods"]) * params.replace(dt=h).steps for h in opts["dts"])
     bar = _progress_bar(opts["progress"], total)
     by_dt, walls = [], []
@@ -524,7 +528,8 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
     finally:
         if bar is not None:
             bar.close()
-    study = {"schema": SCHEMA, "provenance": provenance(sum(walls)),
+    prov["wall_time_s"] = round(sum(walls), 3)
+    study = {"schema": SCHEMA, "provenance": prov,
              "config": make_config(params, graphs, seeds, opts, record_every_for(params, opts["record_dt"])),
              "dt": list(opts["dts"]), "wall_time_s": walls,
              "results": {g.name: {m: [summ[g.name][m] for summ in by_dt] for m in opts["methods"]}
