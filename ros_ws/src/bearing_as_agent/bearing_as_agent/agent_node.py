@@ -85,10 +85,11 @@ class AgentNode(Node):
 
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
-        self.create_subscription(Bearings, rt.topic(i, "bearings"), self.on_bearings, qos)
-        self.create_subscription(Proximity, rt.topic(i, "proximity"), self.on_proximity, qos)
-        self.state_subs = [self.create_subscription(NeighborState, rt.topic(j, "state"),
-                                                    lambda msg, j=j: self.on_state(j, msg), qos)
+        raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
+        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject)
+        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject)
+        self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
+                                        lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject)
                            for j in self.neighbors]
         self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),

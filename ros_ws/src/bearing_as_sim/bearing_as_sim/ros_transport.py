@@ -20,6 +20,7 @@ import math
 import os
 import signal
 import sys
+from struct import error as struct_error
 from typing import Any, Callable
 
 import numpy as np
@@ -296,6 +297,28 @@ def measurements_from_msgs(bearings, proximity):
                         bearings=np.array(bearings.bearings, dtype=np.float64).reshape(-1, 3),
                         applied_velocity=np.array(bearings.applied_velocity, dtype=np.float64),
                         prox_ids=prox_ids, prox_rel=prox_rel)
+
+
+def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_malformed=None):
+    """create_subscription for the hot-path types; with `raw`, the message arrives serialized and is read by
+    ros_cdr (3x cheaper than rclpy's conversion to a Python message; same field names). A buffer that does
+    not decode goes to `on_malformed(reason)` instead of `callback`."""
+    from . import ros_cdr
+
+    if not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0":  # env: developer aid for A/B measurements
+        return node.create_subscription(cls, topic_name, callback, qos)
+    decode = ros_cdr.DECODERS[cls.__name__]
+
+    def on_raw(buf):
+        try:
+            msg = decode(buf)
+        except (ValueError, struct_error) as exc:
+            if on_malformed is not None:
+                on_malformed(f"undecodable {cls.__name__}: {exc}")
+            return
+        callback(msg)
+
+    return node.create_subscription(cls, topic_name, on_raw, qos, raw=True)
 
 
 # ----------------------------------------------------------------------------- generic msg -> dict

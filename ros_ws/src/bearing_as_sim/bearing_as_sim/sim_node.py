@@ -83,11 +83,12 @@ class SimNode(Node):
 
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
+        raw = bool(rt.declare(self, "raw_decode", True))
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
-            self.create_subscription(StepDone, rt.topic(i, "step_done"),
-                                     lambda msg, i=i: self.on_step_done(i, msg),
-                                     rt.qos_lockstep() if self.mode == "lockstep" else qos)
+            rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
+                         rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
+                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0))
         self.msg_b = [Bearings() for _ in range(self.n)]  # reused every step (ros_transport: why)
         self.msg_p = [Proximity() for _ in range(self.n)]
         self.msg_clock = Clock()

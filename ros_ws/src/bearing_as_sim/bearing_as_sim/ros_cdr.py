@@ -1,0 +1,242 @@
+"""Hand decoders of the serialized (CDR) form of the four hot-path messages: Bearings, Proximity,
+NeighborState, StepDone.
+
+Why: turning a received message into a rosidl Python object costs 60-80 us in rclpy (measured:
+`deserialize_message` of a Bearings 78 us, of a NeighborState 59 us), and an agent receives 4 messages per step,
+the simulator N. Subscribing with `raw=True` and reading the few numbers with struct/numpy costs ~5-10 us.
+tests/unit/test_ros_cdr.py checks every decoder against rclpy's own deserialization on random messages
+(sequence lengths and frame ids of every alignment).
+
+Format (what rmw_fastrtps_cpp writes): a 4-byte encapsulation header (0x00 0x01 = plain CDR, little endian;
+0x00 0x00 = big endian), then the fields in order, each aligned to its own size (8 for 64-bit numbers)
+relative to the end of the header; strings and sequences are a uint32 length followed by the elements.
+A malformed buffer raises ValueError (the receiver rejects and counts it).
+"""
+from __future__ import annotations
+
+import struct
+from types import SimpleNamespace
+
+import numpy as np
+
+_HDR = 4
+
+
+class _Reader:
+    __slots__ = ("buf", "pos", "end", "le")
+
+    def __init__(self, buf: bytes):
+        if len(buf) < _HDR + 12 or buf[0] != 0 or buf[1] not in (0, 1):
+            raise ValueError("not a plain-CDR message")
+        self.buf, self.pos, self.le = buf, _HDR, buf[1] == 1
+
+    def _align(self, n: int) -> None:
+        r = (self.pos - _HDR) % n
+        if r:
+            self.pos += n - r
+
+    def _take(self, fmt: str, size: int):
+        self._align(size)
+        p = self.pos
+        self.pos = p + size
+        if self.pos > len(self.buf):
+            raise ValueError("message truncated")
+        return struct.unpack_from(("<" if self.le else ">") + fmt, self.buf, p)[0]
+
+    def u8(self) -> int:
+        return self._take("B", 1)
+
+    def u32(self) -> int:
+        return self._take("I", 4)
+
+    def i32(self) -> int:
+        return self._take("i", 4)
+
+    def u64(self) -> int:
+        return self._take("Q", 8)
+
+    def f64(self) -> float:
+        return self._take("d", 8)
+
+    def string(self) -> str:
+        n = self.u32()
+        p = self.pos
+        self.pos = p + n
+        if n == 0 or self.pos > len(self.buf):
+            raise ValueError("bad string")
+        return self.buf[p:p + n - 1].decode("utf-8", errors="replace")
+
+    def f64_array(self, n: int) -> np.ndarray:
+        if n:
+            self._align(8)
+        p = self.pos
+        self.pos = p + 8 * n
+        if self.pos > len(self.buf):
+            raise ValueError("message truncated")
+        return np.frombuffer(self.buf, dtype="<f8" if self.le else ">f8", count=n, offset=p).astype(np.float64)
+
+    def f64_seq(self) -> np.ndarray:
+        n = self.u32()
+        if n > (len(self.buf) - self.pos) // 8:
+            raise ValueError("sequence longer than the message")
+        return self.f64_array(n)
+
+    def u32_seq(self) -> list:
+        n = self.u32()
+        if n > (len(self.buf) - self.pos) // 4:
+            raise ValueError("sequence longer than the message")
+        p = self.pos
+        self.pos = p + 4 * n
+        return list(struct.unpack_from(("<" if self.le else ">") + f"{n}I", self.buf, p))
+
+    def header(self) -> SimpleNamespace:
+        sec, nanosec = self.i32(), self.u32()
+        return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=self.string())
+
+
+def _bytes(raw) -> bytes:
+    return raw if isinstance(raw, (bytes, bytearray)) else bytes(raw)
+
+
+# --- fast paths (little endian, the only byte order rmw_fastrtps writes here): arithmetic offsets, one
+# unpack per group of fields; anything unusual falls back to the general _Reader above.
+_U32 = struct.Struct("<I")
+_Q = struct.Struct("<Q")
+_F8 = np.dtype("<f8")
+
+
+def _al(p: int, n: int) -> int:
+    return p + (-(p - _HDR)) % n
+
+
+def _fast_header(buf: bytes):
+    """(header, position after it) or raise ValueError."""
+    if len(buf) < 20 or buf[0] != 0 or buf[1] != 1:
+        raise ValueError("not little-endian plain CDR")
+    sec, nanosec, n = struct.unpack_from("<iII", buf, 4)
+    p = 16 + n
+    if n == 0 or p > len(buf):
+        raise ValueError("bad header")
+    frame = buf[16:p - 1].decode("utf-8", errors="replace")
+    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame), p
+
+
+def _f8(buf: bytes, p: int, n: int) -> tuple:
+    """n float64 at the 8-aligned position >= p -> (array copy, position after)."""
+    if n:
+        p = _al(p, 8)
+    q = p + 8 * n
+    if q > len(buf):
+        raise ValueError("message truncated")
+    return np.frombuffer(buf, dtype=_F8, count=n, offset=p).copy(), q
+
+
+def _u32(buf: bytes, p: int) -> tuple:
+    p = _al(p, 4)
+    if p + 4 > len(buf):
+        raise ValueError("message truncated")
+    return _U32.unpack_from(buf, p)[0], p + 4
+
+
+def _id_step(buf: bytes, p: int) -> tuple:
+    i, p = _u32(buf, p)
+    p = _al(p, 8)
+    if p + 8 > len(buf):
+        raise ValueError("message truncated")
+    return i, _Q.unpack_from(buf, p)[0], p + 8
+
+
+def _seq_len(buf: bytes, p: int, elem: int) -> tuple:
+    n, p = _u32(buf, p)
+    if n > (len(buf) - p) // elem:
+        raise ValueError("sequence longer than the message")
+    return n, p
+
+
+def bearings(raw) -> SimpleNamespace:
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    i, step, p = _id_step(buf, p)
+    n, p = _seq_len(buf, p, 4)
+    ids = list(struct.unpack_from(f"<{n}I", buf, p))
+    p += 4 * n
+    m, p = _seq_len(buf, p, 8)
+    b, p = _f8(buf, p, m)
+    v, p = _f8(buf, p, 3)
+    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, applied_velocity=v)
+
+
+def proximity(raw) -> SimpleNamespace:
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    i, step, p = _id_step(buf, p)
+    n, p = _seq_len(buf, p, 4)
+    ids = list(struct.unpack_from(f"<{n}I", buf, p))
+    p += 4 * n
+    m, p = _seq_len(buf, p, 8)
+    rel, p = _f8(buf, p, m)
+    return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel)
+
+
+def neighbor_state(raw) -> SimpleNamespace:
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    sender, step, p = _id_step(buf, p)
+    rnd, p = _u32(buf, p)
+    px, p = _f8(buf, p, 6)
+    m, p = _seq_len(buf, p, 8)
+    cons, p = _f8(buf, p, m)
+    return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=px[:3], x=px[3:],
+                           consensus=cons)
+
+
+READY, DONE = 0, 1
+
+
+def step_done(raw) -> SimpleNamespace:
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    i, step, p = _id_step(buf, p)
+    if p + 1 > len(buf):
+        raise ValueError("message truncated")
+    status = buf[p]
+    vals, p = _f8(buf, p + 1, 7)
+    rej, p = _u32(buf, p)
+    return SimpleNamespace(header=h, id=i, step=step, status=status, velocity=vals[:3], p_hat=vals[3:6],
+                           lambda4_hat=float(vals[6]), rejected_messages=rej, READY=READY, DONE=DONE)
+
+
+def _general(kind):
+    def decode(raw):
+        buf = _bytes(raw)
+        r = _Reader(buf)
+        h = r.header()
+        if kind == "Bearings":
+            return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), neighbor_ids=r.u32_seq(),
+                                   bearings=r.f64_seq(), applied_velocity=r.f64_array(3))
+        if kind == "Proximity":
+            return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), ids=r.u32_seq(), rel_positions=r.f64_seq())
+        if kind == "NeighborState":
+            return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
+                                   x=r.f64_array(3), consensus=r.f64_seq())
+        return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), status=r.u8(), velocity=r.f64_array(3),
+                               p_hat=r.f64_array(3), lambda4_hat=r.f64(), rejected_messages=r.u32(),
+                               READY=READY, DONE=DONE)
+    return decode
+
+
+FAST = {"Bearings": bearings, "Proximity": proximity, "NeighborState": neighbor_state, "StepDone": step_done}
+GENERAL = {k: _general(k) for k in FAST}
+
+
+def decoder(kind: str):
+    """The decoder of `kind`: the fast path for little-endian buffers, the general reader otherwise."""
+    fast, general = FAST[kind], GENERAL[kind]
+
+    def decode(raw):
+        buf = _bytes(raw)
+        return fast(buf) if len(buf) > 1 and buf[1] == 1 else general(buf)
+    return decode
+
+
+DECODERS = {k: decoder(k) for k in FAST}

@@ -1,0 +1,82 @@
+"""The hand CDR decoders (ros_cdr) against rclpy's own deserialization, on random messages whose sequence
+lengths and frame ids shift every alignment; malformed buffers raise ValueError."""
+import math
+
+import numpy as np
+import pytest
+
+from bearing_as_sim import ros_cdr
+
+pytestmark = pytest.mark.ros
+
+
+def _same(a, b, path=""):
+    if hasattr(b, "get_fields_and_field_types"):
+        for name in b.get_fields_and_field_types():
+            _same(getattr(a, name), getattr(b, name), f"{path}.{name}")
+        return
+    if isinstance(b, (float, int, str)) and not isinstance(b, bool):
+        if isinstance(b, float) and math.isnan(b):
+            assert math.isnan(a), path
+        else:
+            assert a == b and type(a) is type(b) or (isinstance(b, int) and a == b), (path, a, b)
+        return
+    assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True), (path, a, b)
+
+
+def _random_messages(rng):
+    from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
+
+    for k in range(40):
+        frame = "w" * int(rng.integers(0, 9))
+        nb = int(rng.integers(0, 5))
+        b = Bearings(id=int(rng.integers(0, 2**32)), step=int(rng.integers(0, 2**63)))
+        b.header.frame_id = frame
+        b.header.stamp.sec, b.header.stamp.nanosec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
+        b.neighbor_ids = [int(v) for v in rng.integers(0, 2**32, size=nb)]
+        b.bearings = rng.normal(size=3 * nb)
+        b.applied_velocity = rng.normal(size=3)
+        yield "Bearings", b
+        p = Proximity(id=int(rng.integers(0, 100)), step=k)
+        p.header.frame_id = frame
+        p.ids = [int(v) for v in rng.integers(0, 100, size=nb)]
+        p.rel_positions = rng.normal(size=3 * nb)
+        yield "Proximity", p
+        s = NeighborState(sender_id=k, step=k * 7, round=int(rng.integers(0, 2**32)))
+        s.header.frame_id = frame
+        s.p_hat, s.x = rng.normal(size=3), rng.normal(size=3)
+        s.consensus = rng.normal(size=int(rng.integers(0, 9)))
+        if k % 5 == 0:
+            s.p_hat[1] = math.nan
+        yield "NeighborState", s
+        d = StepDone(id=k, step=k, status=int(rng.integers(0, 2)))
+        d.header.frame_id = frame
+        d.velocity, d.p_hat = rng.normal(size=3), rng.normal(size=3)
+        d.lambda4_hat = math.nan if k % 3 == 0 else float(rng.normal())
+        d.rejected_messages = int(rng.integers(0, 2**32))
+        yield "StepDone", d
+
+
+def test_decoders_equal_rclpy_deserialization():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    for kind, msg in _random_messages(np.random.default_rng(0)):
+        raw = serialize_message(msg)
+        ref = deserialize_message(raw, type(msg))
+        _same(ros_cdr.DECODERS[kind](raw), ref, kind)      # the fast path (little endian)
+        _same(ros_cdr.GENERAL[kind](raw), ref, kind)       # the general reader, against the same truth
+
+
+def test_malformed_buffers_raise_value_error():
+    from bearing_as_msgs.msg import Bearings
+    from rclpy.serialization import serialize_message
+
+    b = Bearings(id=1, step=2)
+    b.neighbor_ids = [1, 2]
+    b.bearings = np.zeros(6)
+    raw = serialize_message(b)
+    for bad in (raw[:-5], raw[:20], b"\x07\x01\x00\x00" + raw[4:], b"", raw[:36] + b"\xff\xff\xff\x7f" + raw[40:]):
+        with pytest.raises(ValueError):
+            ros_cdr.DECODERS["Bearings"](bad)
+        with pytest.raises(ValueError):
+            ros_cdr.GENERAL["Bearings"](bad)
