@@ -108,3 +108,36 @@ def test_drift_under_drops():
     # every estimate by ~15% of the inputs' spread instead).
     assert flow_err < 0.02
     assert plain[0.0] > 5 * flow_err
+
+
+def _run_flow_delayed(graph, inputs, delay, scale_by_age=True):
+    """EdgeFlowConsensus with every message `delay` rounds late (the owner scales by 1/(1 + age))."""
+    T, n, K = inputs.shape
+    wts = _weights(graph)
+    ag = [EdgeFlowConsensus(i, graph.neighbors[i], wts[i], inputs[0, i]) for i in range(n)]
+    hist = [[a.payload() for a in ag]]
+    out = np.empty_like(inputs)
+    out[0] = inputs[0]
+    for t in range(1, T):
+        pays = hist[max(0, len(hist) - 1 - delay)]
+        age = min(delay, len(hist) - 1)
+        for i in range(n):
+            ages = {j: age for j in graph.neighbors[i]} if (scale_by_age and age) else None
+            ag[i].round(inputs[t, i], {j: pays[j] for j in graph.neighbors[i]}, ages=ages)
+        hist.append([a.payload() for a in ag])
+        out[t] = [a.z for a in ag]
+    return out
+
+
+@pytest.mark.parametrize("delay", [1, 2, 5])
+def test_late_messages_stay_stable_with_age_scaling(delay):
+    g = graphs.make_graph("cycle", 7)
+    r = _inputs(7, 2500, period=2000.0)
+    avg = r.mean(axis=1, keepdims=True)
+    err = np.abs(_run_flow_delayed(g, r, delay) - avg)[1000:].max()
+    # measured max error (inputs' scale ~3.4): 0.031, 0.047, 0.096 for 1, 2, 5 rounds late
+    assert err < 0.05 * (1 + delay) / 2
+    if delay == 1:
+        with np.errstate(all="ignore"):
+            bad = np.abs(_run_flow_delayed(g, r[:600], delay, scale_by_age=False) - avg[:600])[-1].max()
+        assert not bad < 1.0                                              # unscaled: diverges

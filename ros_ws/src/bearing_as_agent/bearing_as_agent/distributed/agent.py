@@ -120,9 +120,11 @@ class Agent:
         return self._message(0, 0)
 
     def _neighbor_values(self):
-        """Latest accepted message per neighbour (held if nothing new arrived), in sorted-id order."""
+        """Latest accepted message per neighbour (held if nothing new arrived), in sorted-id order; sets
+        self._ages ({j: rounds older than the previous round}, empty when all are fresh)."""
         out = []
         latest = self.inbox.latest
+        ages = {}
         for j in self.nbrs:
             m = latest.get(j)
             if m is None:
@@ -130,7 +132,11 @@ class Agent:
                                    f"(send initial_message() to every agent before step 0)")
             if (m.step, m.round) != self.last_tag:
                 self.inbox.stale_uses += 1
+                age = (self.last_tag[0] - int(m.step)) * self.R + self.last_tag[1] - int(m.round)
+                if age > 0:
+                    ages[j] = age
             out.append(m)
+        self._ages = ages
         return out
 
     # ---------------------------------------------------------------------------------------- estimates
@@ -181,7 +187,7 @@ class Agent:
         else:
             r_qp = self._qp_raw
         self.r_qp = r_qp
-        z = self.cons.round(r_pi + r_qp, {m.sender: m.consensus for m in nb}, self.dist.cons_leak)
+        z = self.cons.round(r_pi + r_qp, {m.sender: m.consensus for m in nb}, self.dist.cons_leak, self._ages)
         self.z_qp = z[CH_NUM:CH_DEN + 1]
         self.pi.update(z, self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3)
         t, rnd = self.t, self.r

@@ -115,13 +115,20 @@ class EdgeFlowConsensus:
             k += K + 1
         raise ValueError(f"drone {sender}'s message carries no flow for drone {self.i}")
 
-    def round(self, r_new: Sequence[float], payloads: dict, leak: float = 0.0) -> list:
-        """One round with this drone's new input and the latest payload of each neighbour ({j: payload})."""
+    def round(self, r_new: Sequence[float], payloads: dict, leak: float = 0.0, ages: dict | None = None) -> list:
+        """One round with this drone's new input and the latest payload of each neighbour ({j: payload}).
+        `ages` ({j: rounds}) says how much older than the previous round each payload is (0 in lockstep);
+        the owner then scales its flow by 1/(1 + age). Why: with late messages the two halves of a flow act
+        at different times, and the delayed loop diverges for w = 1/3 as soon as messages are one round late
+        (measured: errors 1e31 on the 7-line); 1/(1 + delay) keeps it stable (measured up to 10 rounds late,
+        test_distributed_consensus.py). The owner may choose any flow: the other end applies exactly it."""
         K = self.K
         z = self.z
         y = [z[c] + (r_new[c] - self.r[c]) for c in range(K)]
         for j, w in zip(self.up, self.w_up):
             zj = payloads[j]
+            if ages:
+                w = w / (1.0 + ages.get(j, 0))
             F = self.F[j]
             for c in range(K):
                 f = w * (zj[c] - z[c])
