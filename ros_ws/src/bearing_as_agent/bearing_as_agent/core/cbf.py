@@ -191,49 +191,88 @@ def _others(n: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _pairs(n: int):
-    """Unordered pairs (I, J), I < J, the stacked index [I, J] and the (2P, N) 0/1 matrix that sends each
-    stacked row to its drone."""
+def _pair_plan(n: int):
+    """Matrices and tables of the pre-check, per number of drones n (P = n(n-1)/2 pairs (I, J), I < J):
+    D (3n, 3P) with p.flat @ D = p_J - p_I per pair; U (3n, 6P) with u.flat @ U = [u_I, u_J] per pair
+    (0/1 matrices: one matmul gathers exactly, no rounding); SI, SJ (P, n) send a pair to drone I / J;
+    pidx (n, n-1), sgn (n, n-1): drone i's rows in `_others(n)` order are sgn * (p_J - p_I) of pair pidx."""
     I, J = np.triu_indices(n, 1)
-    IJ = np.concatenate([I, J])
-    S2 = np.zeros((len(IJ), n))
-    S2[np.arange(len(IJ)), IJ] = 1.0
-    return I, J, IJ, S2
+    P = len(I)
+    D = np.zeros((n, 3, P, 3))
+    U = np.zeros((n, 3, 2, P, 3))
+    for k, (i, j) in enumerate(zip(I, J)):
+        for x in range(3):
+            D[j, x, k, x], D[i, x, k, x] = 1.0, -1.0
+            U[i, x, 0, k, x], U[j, x, 1, k, x] = 1.0, 1.0
+    SI, SJ = np.zeros((P, n)), np.zeros((P, n))
+    SI[np.arange(P), I], SJ[np.arange(P), J] = 1.0, 1.0
+    index = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(I, J))}
+    oth = _others(n)
+    pidx = np.array([[index[(min(i, j), max(i, j))] for j in oth[i]] for i in range(n)], dtype=int)
+    sgn = np.array([[1.0 if j > i else -1.0 for j in oth[i]] for i in range(n)])
+    return D.reshape(3 * n, 3 * P), U.reshape(3 * n, 6 * P), SI, SJ, pidx, sgn
 
 
 def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
     """Batched filter for all drones: u_nom, p (..., N, 3) (true positions). Drone i takes a constraint for
     each j with |p_j - p_i| < r_prox. Returns (u, active (..., N), infeasible (..., N)).
 
-    Speed: the constraints are first checked on the N(N-1)/2 unordered pairs for the whole batch (a few
-    array operations); only the (run, drone) instances whose nominal input violates one of its constraints
-    are handed to the exact solver, which re-checks with its own tolerance."""
+    Speed: the constraints are first checked on the N(N-1)/2 unordered pairs for the whole batch (relative
+    positions and the inputs of both ends gathered by one 0/1 matmul each); only the (run, drone) instances
+    whose nominal input violates one of its constraints are handed to the exact solver, which re-checks
+    with its own tolerance (so the pre-check only has to be conservative; cbf_filter_reference is the plain
+    form, tested equal)."""
     n = p.shape[-2]
     batch = p.shape[:-2]
-    I, J, IJ, S2 = _pairs(n)
-    pij = p[..., IJ, :]                                             # (..., 2P, 3): all i then all j
-    P2 = len(I)
-    rel = pij[..., P2:, :] - pij[..., :P2, :]                       # p_j - p_i per pair
-    dd = np.einsum("...kx,...kx->...k", rel, rel)
-    half = 0.25 * gamma_c * (dd - d_safe ** 2)                      # (gamma_c h / 2) / 2: rows are 2 rel
-    # i's row 2 rel.u_i <= 2 half, j's row -2 rel.u_j <= 2 half; violated and within r_prox:
-    s = np.einsum("...kx,...kx->...k", np.concatenate([rel, -rel], axis=-2), u_nom[..., IJ, :])
-    viol = (s > np.concatenate([half, half], axis=-1)) & (np.concatenate([dd, dd], axis=-1) < r_prox ** 2)
-    cand = np.matmul(viol.astype(float), S2) > 0                    # (..., N): drone has a violated row
+    D, Usel, SI, SJ, pidx, sgn = _pair_plan(n)
+    P = D.shape[1] // 3
+    pf = p.reshape(-1, 3 * n)
+    Rb = pf.shape[0]
+    rel = np.matmul(pf, D).reshape(Rb, P, 3)                        # p_J - p_I per pair (exact)
+    uIJ = np.matmul(u_nom.reshape(-1, 3 * n), Usel).reshape(Rb, 2, P, 3)
+    dd = np.einsum("rkx,rkx->rk", rel, rel)
+    s = np.einsum("rkx,rskx->rsk", rel, uIJ)                        # rel.u_I, rel.u_J
+    thr = 0.25 * gamma_c * (dd - d_safe ** 2)                       # (gamma_c h / 2) / 2: rows are 2 rel
+    near = dd < r_prox ** 2
+    # I's row 2 rel.u_I <= 2 thr, J's row -2 rel.u_J <= 2 thr; violated and within r_prox:
+    vi = (s[:, 0] > thr) & near
+    vj = (s[:, 1] < -thr) & near
     u = np.array(u_nom, dtype=float, copy=True)
     active = np.zeros(batch + (n,), bool)
     infeasible = np.zeros(batch + (n,), bool)
-    if not cand.any():
+    if not (vi.any() or vj.any()):
         return u, active, infeasible
-    pf, uf = p.reshape((-1, n, 3)), u.reshape((-1, n, 3))
-    cf = cand.reshape(-1, n)
+    cf = (np.matmul(vi.astype(float), SI) + np.matmul(vj.astype(float), SJ)) > 0   # (Rb, N)
+    uf = u.reshape(-1, n, 3)
     rr, ii = np.nonzero(cf)
-    relc = pf[rr[:, None], _others(n)[ii], :] - pf[rr, ii, None, :]   # (B, N-1, 3)
-    mask = np.einsum("bkx,bkx->bk", relc, relc) < r_prox ** 2
-    uc, ac, fc = cbf_filter_i(uf[rr, ii], relc, d_safe, gamma_c, mask)
-    uf[rr, ii] = uc
+    pk = pidx[ii]                                                   # (B, N-1) pairs of each candidate
+    relc = sgn[ii][..., None] * rel[rr[:, None], pk]               # p_j - p_i, _others order (exact)
+    mask = near[rr[:, None], pk]
+    u0 = uf[rr, ii]
+    # Most instances violate one constraint and its projection satisfies the others: that is the exact
+    # solver's first stage (same formulas, same tolerances as solve_halfspace_qp), done here in a few
+    # array operations; the others go through the solver.
+    A, b = constraints(relc, d_safe, gamma_c)
+    aa = np.einsum("bkx,bkx->bk", A, A)
+    valid = mask & (aa > 0)
+    tol = 1e-9 * (1.0 + np.abs(b) + np.sqrt(aa * np.einsum("bx,bx->b", u0, u0)[:, None]))
+    Au = np.einsum("bkx,bx->bk", A, u0)
+    viol = valid & (Au > b + tol)
+    nv = viol.sum(axis=-1)
+    ar = np.arange(len(rr))
+    k = np.argmax(viol, axis=-1)
+    r_k = Au[ar, k] - b[ar, k]
+    U1 = u0 - (r_k / np.where(valid[ar, k], aa[ar, k], 1.0))[:, None] * A[ar, k]
+    g = np.einsum("bkx,bx->bk", A, U1) - b
+    ok1 = (nv == 1) & np.all((g <= tol) | ~valid, axis=-1)
     af, ff = active.reshape(-1, n), infeasible.reshape(-1, n)
-    af[rr, ii], ff[rr, ii] = ac, fc
+    uf[rr[ok1], ii[ok1]] = U1[ok1]
+    af[rr, ii] = nv > 0
+    rest = np.nonzero((nv > 0) & ~ok1)[0]
+    if rest.size:
+        uc, ac, fc = solve_halfspace_qp(u0[rest], A[rest], b[rest], mask[rest])
+        uf[rr[rest], ii[rest]] = uc
+        af[rr[rest], ii[rest]], ff[rr[rest], ii[rest]] = ac, fc
     return u, active, infeasible
 
 
