@@ -74,3 +74,14 @@ def test_ten_percent_drops_still_reach_the_formation():
     late = d["consensus_error"][:, 3:]
     assert np.all(np.median(late, axis=1) < 0.1) and np.all(late.max(axis=1) < 0.5)
     assert np.all(np.isfinite(d["lambda4_hat"][:, -1]))
+
+
+def test_one_step_delay_stays_stable():
+    # Without the age scaling of the edge flows a delay of one step diverged (formation error 1e29 after
+    # 60 s). Measured with it (cycle, AS, 60 s, seeds 0, 1): formation error 0.42, 0.84 (0.44, 0.85 without
+    # delay), median consensus error 0.024.
+    g = make_graph("cycle", P.n)
+    d = DB.simulate(g, P.replace(duration=5.0), [0], "as", delay=1)
+    assert np.all(d["stale_uses"] > 0)
+    assert np.all(d["formation_error_final"] < 0.8 * d["formation_error"][:, 0])
+    assert np.all(d["consensus_error"][:, 2:].max(axis=1) < 0.5)
