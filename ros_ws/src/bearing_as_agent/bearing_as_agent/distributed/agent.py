@@ -130,11 +130,10 @@ class Agent:
             if m is None:
                 raise RuntimeError(f"drone {self.i}: no message from neighbour {j} yet "
                                    f"(send initial_message() to every agent before step 0)")
-            if (m.step, m.round) != self.last_tag:
+            age = (self.last_tag[0] - int(m.step)) * self.R + self.last_tag[1] - int(m.round)
+            if age > 0:                      # older than the previous round (held or late); < 0: ahead
                 self.inbox.stale_uses += 1
-                age = (self.last_tag[0] - int(m.step)) * self.R + self.last_tag[1] - int(m.round)
-                if age > 0:
-                    ages[j] = age
+                ages[j] = age
             out.append(m)
         self._ages = ages
         return out
