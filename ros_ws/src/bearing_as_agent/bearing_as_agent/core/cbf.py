@@ -192,46 +192,44 @@ def _others(n: int) -> np.ndarray:
 
 @lru_cache(maxsize=16)
 def _pair_plan(n: int):
-    """Matrices and tables of the pre-check, per number of drones n (P = n(n-1)/2 pairs (I, J), I < J):
-    D (3n, 3P) with p.flat @ D = p_J - p_I per pair; U (3n, 6P) with u.flat @ U = [u_I, u_J] per pair
-    (0/1 matrices: one matmul gathers exactly, no rounding); SI, SJ (P, n) send a pair to drone I / J;
-    pidx (n, n-1), sgn (n, n-1): drone i's rows in `_others(n)` order are sgn * (p_J - p_I) of pair pidx."""
+    """Tables of the pre-check, per number of drones n (P = n(n-1)/2 pairs (I, J), I < J): IJx (6P,) flat
+    indices of [x_I, x_J] per pair into a (3n,) row (one fancy-index gathers both ends for the whole batch);
+    SI, SJ (P, n) send a pair to drone I / J; pidx (n, n-1), sgn (n, n-1): drone i's rows in `_others(n)`
+    order are sgn * (p_J - p_I) of pair pidx."""
     I, J = np.triu_indices(n, 1)
     P = len(I)
-    D = np.zeros((n, 3, P, 3))
-    U = np.zeros((n, 3, 2, P, 3))
-    for k, (i, j) in enumerate(zip(I, J)):
-        for x in range(3):
-            D[j, x, k, x], D[i, x, k, x] = 1.0, -1.0
-            U[i, x, 0, k, x], U[j, x, 1, k, x] = 1.0, 1.0
+    x = np.arange(3)
+    IJx = np.concatenate([(3 * I[:, None] + x).reshape(-1), (3 * J[:, None] + x).reshape(-1)])
     SI, SJ = np.zeros((P, n)), np.zeros((P, n))
     SI[np.arange(P), I], SJ[np.arange(P), J] = 1.0, 1.0
     index = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(I, J))}
     oth = _others(n)
     pidx = np.array([[index[(min(i, j), max(i, j))] for j in oth[i]] for i in range(n)], dtype=int)
     sgn = np.array([[1.0 if j > i else -1.0 for j in oth[i]] for i in range(n)])
-    return D.reshape(3 * n, 3 * P), U.reshape(3 * n, 6 * P), SI, SJ, pidx, sgn
+    return IJx, SI, SJ, pidx, sgn
 
 
 def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
     """Batched filter for all drones: u_nom, p (..., N, 3) (true positions). Drone i takes a constraint for
     each j with |p_j - p_i| < r_prox. Returns (u, active (..., N), infeasible (..., N)).
 
-    Speed: the constraints are first checked on the N(N-1)/2 unordered pairs for the whole batch (relative
-    positions and the inputs of both ends gathered by one 0/1 matmul each); only the (run, drone) instances
+    Speed: the constraints are first checked on the N(N-1)/2 unordered pairs for the whole batch (both ends
+    of every pair gathered by one flat fancy-index); only the (run, drone) instances
     whose nominal input violates one of its constraints are handed to the exact solver, which re-checks
     with its own tolerance (so the pre-check only has to be conservative; cbf_filter_reference is the plain
     form, tested equal)."""
     n = p.shape[-2]
     batch = p.shape[:-2]
-    D, Usel, SI, SJ, pidx, sgn = _pair_plan(n)
-    P = D.shape[1] // 3
-    pf = p.reshape(-1, 3 * n)
-    Rb = pf.shape[0]
-    rel = np.matmul(pf, D).reshape(Rb, P, 3)                        # p_J - p_I per pair (exact)
-    uIJ = np.matmul(u_nom.reshape(-1, 3 * n), Usel).reshape(Rb, 2, P, 3)
-    dd = np.einsum("rkx,rkx->rk", rel, rel)
-    s = np.einsum("rkx,rskx->rsk", rel, uIJ)                        # rel.u_I, rel.u_J
+    IJx, SI, SJ, pidx, sgn = _pair_plan(n)
+    P = len(IJx) // 6
+    pg = p.reshape(-1, 3 * n)[:, IJx].reshape(-1, 2, P, 3)
+    Rb = pg.shape[0]
+    rel = pg[:, 1] - pg[:, 0]                                       # p_J - p_I per pair
+    ug = u_nom.reshape(-1, 3 * n)[:, IJx].reshape(Rb, 2, P, 3)
+    m = rel * rel
+    dd = m[..., 0] + m[..., 1] + m[..., 2]                          # (sums over an axis of 3 are slow)
+    m = rel[:, None] * ug
+    s = m[..., 0] + m[..., 1] + m[..., 2]                           # rel.u_I, rel.u_J
     thr = 0.25 * gamma_c * (dd - d_safe ** 2)                       # (gamma_c h / 2) / 2: rows are 2 rel
     near = dd < r_prox ** 2
     # I's row 2 rel.u_I <= 2 thr, J's row -2 rel.u_J <= 2 thr; violated and within r_prox:
