@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from bearing_as_sim import ros_cdr
+from bearing_as_agent import ros_cdr
 
 pytestmark = pytest.mark.ros
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
-from bearing_as_sim import ros_transport as rt  # imports rclpy / the messages lazily
+from bearing_as_agent import ros_transport as rt  # imports rclpy / the messages lazily
 
 # the message types need the built bearing_as_msgs: skipped (or failed under BEARING_AS_REQUIRE_ROS=1) without
 pytestmark = pytest.mark.ros

@@ -29,7 +29,7 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from bearing_as_sim import ros_transport as rt
+from bearing_as_agent import ros_transport as rt
 
 
 class AgentNode(Node):

@@ -68,7 +68,7 @@ def bare_node(kind: str, seconds: float) -> int:
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
 
-    from .ros_transport import make_executor, qos_realtime, set_parent_death_signal
+    from bearing_as_agent.ros_transport import make_executor, qos_realtime, set_parent_death_signal
 
     set_parent_death_signal()
     rclpy.init()

@@ -17,7 +17,7 @@ import os
 import sys
 import time
 
-from . import ros_transport as rt
+from bearing_as_agent import ros_transport as rt
 
 
 def _parser():

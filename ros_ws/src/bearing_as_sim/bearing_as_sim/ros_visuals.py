@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import ros_transport as rt
+from bearing_as_agent import ros_transport as rt
 
 
 def pose_array(points: np.ndarray, t: float):

@@ -25,7 +25,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from . import ros_transport as rt
+from bearing_as_agent import ros_transport as rt
 from . import sim_record
 
 EXIT_AGENT_DEAD = 3
