@@ -1,0 +1,57 @@
+"""CPU-time benchmark of the centralized simulator on the full experiment's job list (core owner):
+`python -m bearing_as_sim.bench_cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]`.
+
+Runs graphs line, cycle, rbr x --runs seeds x methods as, clf through `simulate_many(..., workers=)` on a
+reduced horizon and prints the CPU time summed over the main process and the (waited-for) workers, and
+its linear extrapolation to T = 200 s. CPU time, not wall time, because the machine is shared: at load
+the wall time measures the other processes. `wall on 2 idle cores` = extrapolated CPU / 2 (the two
+workers get equal shares of AS and CLF runs). Reported, never asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+
+
+def _cpu_children() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bearing_as_sim.bench_cpu", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--duration", type=float, default=20.0, help="simulated horizon [s] (default 20)")
+    p.add_argument("--runs", type=int, default=50, help="runs per graph and method (default 50)")
+    p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    p.add_argument("--record-every", dest="record_every", type=int, default=10,
+                   help="steps between records (default 10 = the experiment's 0.1 s)")
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as e:
+        return int(e.code or 0)
+    if not (args.duration > 0) or args.runs < 1 or args.workers < 1 or args.record_every < 1:
+        print("error: --duration must be > 0 and --runs, --workers, --record-every >= 1", file=sys.stderr)
+        return 2
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.centralized import simulate_many
+
+    params = Params(duration=args.duration)
+    seeds = list(range(args.runs))
+    jobs = [(make_graph(g, params.n), m, seeds) for g in ("line", "cycle", "rbr") for m in ("as", "clf")]
+    c_child0, c0, t0 = _cpu_children(), time.process_time(), time.time()
+    simulate_many(jobs, params, record_every=args.record_every, workers=args.workers)
+    wall = time.time() - t0
+    cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
+    full = cpu * 200.0 / args.duration
+    print(f"bench_cpu: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
+          f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
+          f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
