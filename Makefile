@@ -3,6 +3,7 @@
 #   make run        setup, then the main job (ROS bringup of N drones) writing results/run-<timestamp>/
 #   make test       setup, then the whole (fast) test suite
 #   make test-slow  setup, then the long statistical checks (pytest -m slow)
+#   make figures    setup, then the 50-run experiment and the README figures in docs/figures/
 #   make clean      remove the venv, build outputs and caches (results/ is kept)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -14,10 +15,10 @@ PYTEST_ARGS ?=
 # Every recipe works in the environment env.sh gives (venv or colcon overlay, LOCALHOST discovery, ...).
 IN_ENV := source ./env.sh --quiet &&
 
-.PHONY: help setup run test test-slow clean
+.PHONY: help setup run test test-slow figures clean
 
 help:
-	@sed -n '2,6p' Makefile | sed 's/^# //'
+	@sed -n '2,7p' Makefile | sed 's/^# //'
 
 setup:
 	@bash scripts/setup.sh
@@ -30,6 +31,11 @@ test: setup
 
 test-slow: setup
 	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests -m slow $(PYTEST_ARGS)
+
+# The README figures: the 50-run experiment (about 2 min on 2 idle cores), then small PNGs in docs/figures/.
+figures: setup
+	@$(IN_ENV) python3 -m bearing_as_sim.experiment --graphs line,cycle,rbr --runs 50 --seed 0 --out results/paper
+	@$(IN_ENV) python3 -m bearing_as_sim.figures results/paper --out docs/figures
 
 clean:
 	rm -rf .venv .setup .cache .pytest_cache ros_ws/build ros_ws/install ros_ws/log
