@@ -21,9 +21,12 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("suite", choices=sorted(SUITES),
                         help="; ".join(f"{k}: {v[1]}" for k, v in SUITES.items()))
-    args, rest = parser.parse_known_args(argv)
+    parser.add_argument("args", nargs=argparse.REMAINDER, help="options of the suite (SUITE --help lists them)")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # Only the first word is ours: `bench SUITE --help` must reach the suite's own parser.
+    args = parser.parse_args(argv[:1] if argv and not argv[0].startswith("-") else argv)
     module = importlib.import_module(SUITES[args.suite][0])
-    return int(module.main(rest) or 0)
+    return int(module.main(argv[1:]) or 0)
 
 
 if __name__ == "__main__":
