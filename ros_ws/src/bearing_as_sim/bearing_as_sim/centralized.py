@@ -159,7 +159,8 @@ class _Job:
     seeds: list
 
 
-def _check(graph: Graph, params: Params, method: str, seeds) -> None:
+def check_job(graph: Graph, params: Params, method: str, seeds) -> None:
+    """One-line ParamError for a job no backend can run (shared with the distributed backend)."""
     if method not in METHODS:
         raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if graph.n != params.n:
@@ -185,7 +186,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     params.validate()
     jobs = [_Job(g, m, [int(s) for s in seeds]) for g, m, seeds in jobs]
     for j in jobs:
-        _check(j.graph, params, j.method, j.seeds)
+        check_job(j.graph, params, j.method, j.seeds)
     if len({j.graph.n for j in jobs}) != 1:
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = default_record_every(params) if record_every is None else int(record_every)

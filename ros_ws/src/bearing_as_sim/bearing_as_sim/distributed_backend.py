@@ -33,6 +33,7 @@ from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.config import DistParams
 
+from .centralized import check_job
 from .world import World
 
 METHODS = ("as", "clf")
@@ -88,12 +89,7 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     `dist` (DistParams) and/or keyword overrides of its fields (e.g. qp_filter=10) set the estimator gains;
     `rounds` overrides dist.rounds. `workers` > 1 splits the runs over processes (results identical)."""
     params.validate()
-    if method not in METHODS:
-        raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    if graph.n != params.n:
-        raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
-    if len(seeds) == 0:
-        raise ParamError("no runs: seeds is empty")
+    check_job(graph, params, method, seeds)
     dist = DistParams() if dist is None else dist
     known = {f.name for f in fields(DistParams)}
     unknown = sorted(set(dist_fields) - known)
