@@ -103,11 +103,24 @@ def fastdds_shm_clean() -> None:
         pass
 
 
+def _fastdds_shm_entries() -> set:
+    shm = Path("/dev/shm")
+    return {p.name for p in shm.iterdir() if "fastrtps" in p.name} if shm.is_dir() else set()
+
+
 @pytest.fixture(scope="session")
 def _dds_session():
     fastdds_shm_clean()
+    before = _fastdds_shm_entries()
     yield
     fastdds_shm_clean()
+    # `fastdds shm clean` misses some entries of SIGKILLed participants: remove what this session created
+    # and no process holds any more (entries of other live sessions are held, so they stay).
+    try:
+        from bearing_as_sim.ros_processes import remove_unheld_shm
+    except ImportError:
+        return
+    remove_unheld_shm(_fastdds_shm_entries() - before)
 
 
 # ------------------------------------------------------------------------------------- domain ids

@@ -128,6 +128,25 @@ def _held_shm_names() -> set:
     return held
 
 
+def remove_unheld_shm(names) -> list:
+    """Unlink the Fast DDS /dev/shm entries among `names` that no process has open or mapped.
+
+    Why: besides a domain's RTPS ports, a SIGKILLed participant can leave port queues outside the domain's
+    range (measured: one fastrtps_port70xx + its mutex per fault test), which `fastdds shm clean` does not
+    treat as zombies either. Whoever knows which entries it created (a test session) removes them here."""
+    held = _held_shm_names()
+    removed = []
+    for name in sorted(names):
+        if "fastrtps" not in name or name in held:
+            continue
+        try:
+            os.unlink(os.path.join("/dev/shm", name))
+            removed.append(name)
+        except OSError:
+            pass
+    return removed
+
+
 def remove_stale_domain_ports(domain: int) -> list:
     """Remove the Fast DDS port queues of `domain` (fastrtps_port<P>, its _el lock and sem mutex, with P an
     RTPS port of that domain: 7400 + 250 * domain + 0..249) that no process holds.
