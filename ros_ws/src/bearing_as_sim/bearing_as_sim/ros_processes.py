@@ -159,18 +159,12 @@ def remove_stale_domain_ports(domain: int) -> list:
         names = [n for n in os.listdir("/dev/shm") if "fastrtps_port" in n]
     except OSError:
         return []
-    held = _held_shm_names()
-    removed = []
-    for name in names:
+
+    def in_domain(name: str) -> bool:
         digits = name.replace("sem.", "").replace("_mutex", "").replace("_el", "")[len("fastrtps_port"):]
-        if not digits.isdigit() or not lo <= int(digits) < lo + 250 or name in held:
-            continue
-        try:
-            os.unlink(os.path.join("/dev/shm", name))
-            removed.append(name)
-        except OSError:
-            pass
-    return removed
+        return digits.isdigit() and lo <= int(digits) < lo + 250
+
+    return remove_unheld_shm(n for n in names if in_domain(n))
 
 
 def fastdds_shm_clean() -> None:
