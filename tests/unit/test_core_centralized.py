@@ -71,7 +71,7 @@ def test_same_seed_same_start_for_both_methods():
 
 
 def _capture_gramians(name, duration, seeds):
-    """The AS runs' G(t_k) at every step of an exact simulation."""
+    """The AS runs' deflated Gramians Q^T G(t_k) Q at every step of an exact simulation."""
     import bearing_as_sim.centralized as C
     Gs, orig = [], C.EigenTracker.update
 
@@ -96,11 +96,13 @@ def test_eigen_tracker_per_step_accuracy(name):
     from bearing_as_sim.centralized import EigenTracker
     Gs = _capture_gramians(name, 3.0, [0, 1, 2, 3])
     tr = EigenTracker(7)
+    Q = GR.translation_complement(7)
     lam_err, proj_err, mismatches = [], [], 0
-    for step, G in enumerate(Gs):
+    for step, G in enumerate(Gs):                # G: the deflated Gramian Q^T G Q the simulator tracks
         w, V = tr.update(G, step)
+        V = Q @ V
         redo = tr.needs_exact(w, 1e-3)
-        we, Ve = GR.spectrum(G)
+        we, Ve = GR.spectrum(Q @ G @ Q.T)
         K = w.shape[-1]
         wt, st = GR.cluster_weights(w, 1e-3)
         wx, sx = GR.cluster_weights(we, 1e-3)

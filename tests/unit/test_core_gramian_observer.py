@@ -3,6 +3,7 @@ over edges with Kronecker products, numpy.linalg.eigh of the full matrix."""
 import numpy as np
 
 from bearing_as_agent.core import bearings as B, gramian as Gr, graphs, observer
+from bearing_as_agent.core.graphs import make_graph
 
 
 def loop_laplacian(p, edges, n):
@@ -127,3 +128,21 @@ def test_assembly_of_nonsymmetric_blocks_matches_loop():
             ref[3 * i:3 * i + 3, 3 * i:3 * i + 3] += W[r, k]
             ref[3 * j:3 * j + 3, 3 * j:3 * j + 3] += W[r, k]
         np.testing.assert_allclose(L[r], ref, atol=1e-14)
+
+
+def test_deflated_assembly_equals_projected_laplacian():
+    """assemble_deflated(W) == Q^T assemble(W) Q (Q: the translation complement), batched and with masked
+    (zero) edge blocks; its eigenvalues are spectrum(G)'s."""
+    rng = np.random.default_rng(4)
+    for name in ("line", "rbr", "complete"):
+        g = make_graph(name, 7)
+        A = rng.standard_normal((3, len(g.edges), 3, 3))
+        W = A @ np.swapaxes(A, -1, -2)                        # symmetric PSD blocks, as (9) keeps them
+        W[1, 0] = 0.0                                         # an absent (masked) edge
+        G = Gr.assemble(W, g.edges, 7)
+        Q = Gr.translation_complement(7)
+        Gd = Gr.assemble_deflated(W, g.edges, 7)
+        np.testing.assert_allclose(Gd, Q.T @ G @ Q, atol=1e-12 * np.abs(G).max())
+        np.testing.assert_allclose(np.linalg.eigvalsh(Gd), Gr.spectrum(G)[0], atol=1e-10)
+        w, V = Gr.spectrum_deflated(Gd, 7)
+        np.testing.assert_allclose(np.einsum("rik,rij,rjk->rk", V, G, V), w, atol=1e-10)

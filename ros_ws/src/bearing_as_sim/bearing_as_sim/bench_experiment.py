@@ -111,7 +111,7 @@ def _main(argv) -> int:
     print(f"speedup {speedup:.1f}x, peak memory {mem:.0f} MB (targets: experiment <= 60 s, speedup >= 10, "
           f"memory < 2048 MB)")
     print(json.dumps({"experiment_s": round(experiment_s, 3), "one_at_a_time_s": round(one_s, 3),
-                      "speedup": round(speedup, 2), "peak_memory_mb": round(mem, 1),
+                      "speedup": float(f"{speedup:.4g}"), "peak_memory_mb": round(mem, 1),
                       "one_at_a_time_measured_s": round(measured, 3), "scale": scale,
                       "graphs": len(graphs), "runs": args.runs, "duration": params.duration, "dt": params.dt,
                       "workers": workers}))

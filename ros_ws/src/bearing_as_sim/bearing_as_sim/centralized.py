@@ -14,24 +14,29 @@ One explicit-Euler step of length dt from the state (p, p_hat, W) at t_k, in thi
      the estimates p_hat;
   5. optional saturation |u_i| <= u_max (u_max > 0);
   6. CBF filter on the *true* relative positions of drones within r_prox (core.cbf);
-  7. record (when due): lambda4, lambda5 of G(t_k) (exact eigh, all runs), errors at t_k, max_i |u_i(t_k)|;
+  7. record (when due): lambda4, lambda5 of G(t_k) (AS: as in 3; CLF: exact), errors at t_k, max_i |u_i(t_k)|;
   8. integrate: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
 Step 7 is also evaluated at t = T (with the input the state at T would get), so `t` includes 0 and T.
 
 Fast eigen tracking (exact=False). G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per
-step per AS run is the cost that matters. Per AS run we keep a block X of b orthonormal Ritz vectors
-(default b = 5) in the complement of the translations and, each step, do one shifted inverse iteration
-Y = (G - sigma I + c P_T)^-1 X, sigma = 0.99 * (last step's lambda4), with the *current* G (a batched LU
-solve), then a Rayleigh-Ritz step of the current G on span(Y) (Cholesky-orthonormalized, one b x b eigh).
+step per AS run is the cost that matters. Every eigen-solve works on Gd = Q^T G Q (3N-3 square, assembled
+straight from the edge blocks, gramian.assemble_deflated), so the translations never enter. Per AS run we
+keep a block X of b orthonormal Ritz vectors of Gd (default b = 5) and, each step, do one shifted inverse
+iteration Y = (Gd - sigma I)^-1 X, sigma = 0.99 * (last step's lambda4), with the *current* Gd (an LU
+solve), then a Rayleigh-Ritz step of the current Gd on span(Y) (Cholesky-orthonormalized, one b x b
+eigenproblem). With numba installed this step runs compiled (tracker_kernel: the same algorithm run by run,
+about 2x faster than numpy's batched LAPACK calls, whose cost at these sizes is per-matrix overhead), and so
+does the first stage of the CBF filter (cbf_kernel); `compiled=False` or BEARING_AS_NUMBA=0 keeps numpy.
 (A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
 eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.)
-Exact eigh is done every `refresh` steps (100), at every recording step, for any run whose tied cluster would not fit
-the block (size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve.
+Exact eigh is done every `refresh` steps (100), for any run whose tied cluster would not fit the block
+(size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve. At recording
+steps the AS runs' lambda4, lambda5 are the tracked ones.
 Stated tolerance (tests/unit/test_core_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
 the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see docs/readme/core.md:
 the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
-trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed only
-when recording.
+trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed (exact
+eigvalsh of Gd) only when recording.
 """
 from __future__ import annotations
 
@@ -51,9 +56,12 @@ from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import batch_initial_conditions, circle_formation
 
+from . import cbf_kernel as CK
+from . import tracker_kernel as TK
+
 METHODS = ("as", "clf")
 DEFAULT_BLOCK = 5
-DEFAULT_REFRESH = 100   # = record_every at the defaults, so refreshes and records coincide
+DEFAULT_REFRESH = 100   # steps between exact solves of every AS run
 DEFAULT_SHIFT = 0.99
 DEFAULT_ITERS = 1
 DEFAULT_BLOCK_GAP = 0.01   # relative gap required after the block's last eigenvalue
@@ -69,26 +77,28 @@ def default_record_every(params: Params) -> int:
 # eigen tracking
 
 class EigenTracker:
-    """Smallest `block` eigenpairs of G (translations deflated) for a batch of AS runs, tracked in time by
-    one shifted inverse iteration + Rayleigh-Ritz per step (warm start: last step's Ritz vectors)."""
+    """Smallest `block` eigenpairs of Gd = Q^T G Q (G with the translations deflated,
+    gramian.assemble_deflated) for a batch of AS runs, tracked in time by one shifted inverse iteration +
+    Rayleigh-Ritz per step (warm start: last step's Ritz vectors). Vectors are in the 3N-3 coordinates of
+    Gd; lift them with gramian.translation_complement(n)."""
 
     def __init__(self, n: int, block: int = DEFAULT_BLOCK, refresh: int = DEFAULT_REFRESH, exact: bool = False,
-                 shift: float = DEFAULT_SHIFT, iters: int = DEFAULT_ITERS):
+                 shift: float = DEFAULT_SHIFT, iters: int = DEFAULT_ITERS, compiled: bool | None = None):
         if block < 3:
             raise ParamError(f"eigen block must be at least 3, got {block}")
         self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
         self.shift, self.iters = shift, max(1, iters)
         self.block_gap = DEFAULT_BLOCK_GAP
+        # compiled: the same step in numba (tracker_kernel), ~2x faster; None = whenever numba is installed
+        self.compiled = TK.available() if compiled is None else bool(compiled) and TK.available()
         self.sticky = None   # (R,) runs that must be solved exactly at the next step
         self.theta4 = None   # (R,) lambda4 of the last step (exact or Ritz)
-        self.X = None        # (R, 3N, b) Ritz vectors, orthonormal, orthogonal to the translations
+        self.X = None        # (R, 3N-3, b) Ritz vectors of Gd, orthonormal
         self.exact_count = 0
         self.fallbacks = 0
-        self._PT = np.kron(np.full((n, n), 1.0 / n), np.eye(3))   # projector on the translations
-        self._I = np.eye(3 * n)
 
     def _exact(self, G, idx=None):
-        w, V = GR.spectrum(G, self.n)
+        w, V = np.linalg.eigh(G)
         # a block is only trackable if it ends at a gap: otherwise the eigenvector just outside it is as
         # close to lambda4 as those inside, and the next steps would miss it (e.g. the six-fold tie of
         # G(0) on a cycle). Such runs stay on the exact solve until the gap opens.
@@ -107,7 +117,8 @@ class EigenTracker:
         return w, V
 
     def update(self, G: np.ndarray, step: int, force_exact: bool = False):
-        """Returns (w (R, K), V (R, 3N, K)) ascending; K = 3N-3 after an exact solve, else b."""
+        """G: Gd (R, 3N-3, 3N-3). Returns (w (R, K), V (R, 3N-3, K)) ascending; K = 3N-3 after an exact
+        solve, else b."""
         if self.exact or force_exact or self.X is None or step % self.refresh == 0:
             return self._exact(G)
         for _ in range(self.iters):
@@ -121,13 +132,16 @@ class EigenTracker:
     def _iterate(self, G, X):
         # Shift just below lambda4: sigma = shift * (lambda4 of the last step's Ritz values); lambda4 moves
         # by O(dt) per step, so this is as good as the current Rayleigh quotient and saves a product.
-        # (G - sigma I + c P_T) Y = X amplifies the eigenvectors nearest lambda4 by
-        # (lambda_j - sigma)/(lambda4 - sigma); X has no translation part, so neither has Y (c, the mean
-        # eigenvalue of G, only keeps the matrix nonsingular).
+        # (Gd - sigma I) Y = X amplifies the eigenvectors nearest lambda4 by (lambda_j - sigma)/(lambda4 - sigma).
         sigma = self.shift * self.theta4
-        c = np.trace(G, axis1=-2, axis2=-1) / (3 * self.n - 3)      # per run: a run never depends on its batch
-        A = G + c[:, None, None] * self._PT
-        A.reshape(A.shape[0], -1)[:, :: 3 * self.n + 1] -= sigma[:, None]
+        if self.compiled:
+            w, V, ok = TK.iterate(G, X, sigma)
+            if not ok.all():  # pragma: no cover - Y lost rank
+                return None, None
+            self.theta4 = w[:, 0].copy()
+            return w, V
+        A = G.copy()
+        A.reshape(A.shape[0], -1)[:, :: G.shape[-1] + 1] -= sigma[:, None]
         try:
             Y = np.linalg.solve(A, X)
             # orthonormal basis of span(Y) by Cholesky QR: Q = Y L^-T with Y^T Y = L L^T
@@ -175,7 +189,8 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     core.scenario.initial_conditions(seeds[r], params). Returns the DESIGN.md result dict.
     `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
     number of steps just completed. `workers` > 1 splits the runs over processes.
-    Options: `block`, `refresh` (fast eigen tracking)."""
+    Options: `block`, `refresh`, `compiled` (fast eigen tracking; compiled=False forces the numpy form of
+    the tracker step even when numba is installed)."""
     return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
 
 
@@ -194,6 +209,9 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
         raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
     runs = [(ji, r) for ji, j in enumerate(jobs) for r in range(len(j.seeds))]
     workers = max(1, min(int(workers), len(runs)))
+    if options.get("compiled") is not False:
+        TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
+        CK.warm_up()
     if workers == 1:
         out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
     else:
@@ -313,9 +331,12 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
 
     tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
                            exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
-                           iters=options.get("iters", DEFAULT_ITERS))
+                           iters=options.get("iters", DEFAULT_ITERS), compiled=options.get("compiled"))
     noise = _Noise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
     tie_tol = P.tie_tol
+    Q = GR.translation_complement(n)
+    # compiled CBF first stage when numba is there (same results, tests/unit/test_sim_kernels.py)
+    cbf = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
     ri = 0
     last_report = 0
     for step in range(steps + 1):
@@ -331,8 +352,8 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
         u = np.empty_like(p)
         lam45 = np.zeros((R, 2))
         if Ra:
-            G_as = GR.assemble(W[ia], edges, n)
-            w, V = tracker.update(G_as, step, force_exact=recording)
+            G_as = GR.assemble_deflated(W[ia], edges, n)
+            w, V = tracker.update(G_as, step)
             mask = GR.tie_mask(w, tie_tol)
             redo = tracker.needs_exact(w, tie_tol, mask)
             if redo.any():
@@ -341,7 +362,7 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
                 w_r, V_r = tracker._exact(G_as[redo], np.nonzero(redo)[0])
                 K = w_r.shape[-1]
                 w_full = np.full((Ra, K), np.inf)
-                V_full = np.zeros((Ra, 3 * n, K))
+                V_full = np.zeros((Ra, 3 * n - 3, K))
                 w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
                 w_full[redo], V_full[redo] = w_r, V_r
                 w, V = w_full, V_full
@@ -353,14 +374,14 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
             spec_steps[ia] += 1
             # 4. AS input
             d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z_hat[ia], z_hat[ia]))
-            Vc = V[..., :kc].reshape(Ra, n, 3, kc)
+            Vc = np.matmul(Q, V[..., :kc]).reshape(Ra, n, 3, kc)
             g, scale = AS.gradient_cluster(Vc, weights[:, :kc], beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
             c = AS.direction(g, scale, P.grad_eps)
             u[ia], _ = QP.as_input(a_all[ia], b_all[ia], c, P.k, P.eta)
         if Ra < R:
             u[ic] = QP.clf_input(a_all[ic], b_all[ic])
             if recording:
-                wc = np.linalg.eigvalsh(_deflate(GR.assemble(W[ic], edges, n), n))
+                wc = np.linalg.eigvalsh(GR.assemble_deflated(W[ic], edges, n))
                 lam45[ic] = wc[:, :2]
                 sz = GR.tie_mask(wc, tie_tol).sum(axis=-1)
                 tie_steps[ic] += sz > 1
@@ -371,7 +392,7 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
             u = u * np.minimum(1.0, P.u_max / np.maximum(sp, 1e-300))
         # 6. CBF on true positions
         if P.cbf:
-            u, active, infeas = CBF.cbf_filter(u, p, P.d_safe, P.gamma_c, P.r_prox)
+            u, active, infeas = cbf(u, p, P.d_safe, P.gamma_c, P.r_prox)
             cbf_active_steps += active.any(axis=-1)
             cbf_infeasible += infeas.sum(axis=-1)
         speed = np.sqrt(np.einsum("rix,rix->ri", u, u)).max(axis=-1)
@@ -418,11 +439,6 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
     out["p_final"] = p
     out["p_hat_final"] = p_hat
     return out
-
-
-def _deflate(G: np.ndarray, n: int) -> np.ndarray:
-    Q = GR.translation_complement(n)
-    return Q.T @ G @ Q
 
 
 class _Noise:

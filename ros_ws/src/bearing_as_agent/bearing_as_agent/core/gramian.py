@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .bearings import laplacian_from_blocks
+from .bearings import incidence, laplacian_from_blocks
 
 
 def initial_blocks(m: int, g0: float, batch: tuple = ()) -> np.ndarray:
@@ -39,6 +39,33 @@ def _complement_basis(n: int) -> np.ndarray:
     A = np.concatenate([np.ones((n, 1)), np.eye(n)[:, : n - 1]], axis=1)
     Qn, _ = np.linalg.qr(A)
     return np.kron(Qn[:, 1:], np.eye(3))
+
+
+@lru_cache(maxsize=32)
+def _deflated_plan(n: int, edges_key: bytes) -> np.ndarray:
+    # S_k = q_k q_k^T, q_k = Qn^T (e_j - e_i): the edge's rank-one Laplacian seen in the complement basis
+    edges = np.frombuffer(edges_key, dtype=np.int64).reshape(-1, 2)
+    q = _complement_basis(n)[0::3, 0::3].T @ incidence(n, edges)          # (n-1, M)
+    return np.einsum("ak,bk->kab", q, q).reshape(len(edges), (n - 1) ** 2)
+
+
+def assemble_deflated(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
+    """Q^T G Q (..., 3n-3, 3n-3) straight from the (symmetric) per-edge blocks, Q = translation_complement(n):
+    sum_k S_k (x) W_k with S_k = Qn^T d_k d_k^T Qn. Cheaper than assembling G and projecting it, and what
+    every eigen-solve needs (the translations are never formed, so they cannot mix with lambda4)."""
+    edges = np.ascontiguousarray(np.asarray(edges, dtype=np.int64).reshape(-1, 2))
+    W = np.asarray(W, dtype=float)
+    batch, m, k = W.shape[:-3], edges.shape[0], n - 1
+    S = _deflated_plan(n, edges.tobytes())
+    Kx = np.matmul(np.swapaxes(W.reshape(batch + (m, 9)), -1, -2), S)   # (..., 9 = (x, y), k*k = (a, b))
+    Kx = Kx.reshape(batch + (3, 3, k, k))
+    return np.moveaxis(Kx, (-4, -3), (-3, -1)).reshape(batch + (3 * k, 3 * k))
+
+
+def spectrum_deflated(Gd: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """spectrum() from Gd = assemble_deflated(...): eigenvalues ascending and eigenvectors lifted to R^3N."""
+    w, Vc = np.linalg.eigh(Gd)
+    return w, _complement_basis(n) @ Vc
 
 
 def translation_complement(n: int) -> np.ndarray:

@@ -1,0 +1,94 @@
+"""The simulator's compiled kernels (numba) against the numpy forms they replace: the CBF filter's first
+stage against cbf_filter_reference, the eigen-tracker step against EigenTracker's numpy step."""
+import numpy as np
+import pytest
+
+from bearing_as_agent.core import cbf
+from bearing_as_agent.core import gramian as GR
+from bearing_as_agent.core.graphs import make_graph
+from bearing_as_sim import _numba, cbf_kernel, tracker_kernel
+from bearing_as_sim.centralized import EigenTracker
+
+pytestmark = pytest.mark.skipif(not _numba.available(), reason="numba not available: not installed, or BEARING_AS_NUMBA=0 (the numpy forms run)")
+
+
+@pytest.mark.parametrize("spread", [0.8, 1.2, 3.0])
+def test_compiled_cbf_filter_equals_reference(spread):
+    """Crowded batches where one, two and three constraints are active and some instances are infeasible."""
+    rng = np.random.default_rng(31)
+    p = rng.uniform(0, spread, (40, 7, 3))
+    u_nom = 2.0 * rng.standard_normal((40, 7, 3))
+    u, a, f = cbf_kernel.cbf_filter(u_nom, p, 0.3, 10.0, 2.0)
+    ur, ar, fr = cbf.cbf_filter_reference(u_nom, p, 0.3, 10.0, 2.0)
+    np.testing.assert_allclose(u, ur, atol=1e-12)
+    assert (a == ar).all() and (f == fr).all() and a.any()
+    if spread == 0.8:
+        assert f.any()                          # the infeasible branch is exercised
+    if spread == 3.0:
+        assert not a.all()                      # and the untouched one
+
+
+def _tracked_pair(name, seed, runs=12):
+    """(Gd(t), Gd(t + dt)-like perturbation, last Ritz vectors and lambda4) on random Gramians."""
+    g = make_graph(name, 7)
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((runs, len(g.edges), 3, 3))
+    W = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(3)
+    G0 = GR.assemble_deflated(W, g.edges, 7)
+    beta = rng.standard_normal((runs, len(g.edges), 3))
+    beta /= np.linalg.norm(beta, axis=-1, keepdims=True)
+    W1 = 0.99 * W + 0.01 * (np.eye(3) - beta[..., :, None] * beta[..., None, :])
+    w0, V0 = np.linalg.eigh(G0)
+    return GR.assemble_deflated(W1, g.edges, 7), V0[..., :5].copy(), w0[:, 0].copy()
+
+
+@pytest.mark.parametrize("name", ["line", "cycle", "rbr", "complete"])
+def test_compiled_tracker_step_equals_numpy_step(name):
+    G1, X, lam4 = _tracked_pair(name, 5)
+    num, comp = EigenTracker(7, compiled=False), EigenTracker(7, compiled=True)
+    for tr in (num, comp):
+        tr.X, tr.theta4 = X.copy(), lam4.copy()
+    wn, Vn = num._iterate(G1, X)
+    wc, Vc = comp._iterate(G1, X)
+    np.testing.assert_allclose(wc, wn, rtol=1e-10)
+    # same Ritz vectors up to sign (compare the spanned projectors vector by vector)
+    np.testing.assert_allclose(np.abs(np.einsum("rik,rik->rk", Vc, Vn)), 1.0, atol=1e-8)
+    np.testing.assert_allclose(np.swapaxes(Vc, -1, -2) @ Vc, np.broadcast_to(np.eye(5), (12, 5, 5)), atol=1e-12)
+    # and a Ritz pair is close to the exact one: one step from the old eigenvectors
+    we = np.linalg.eigvalsh(G1)
+    assert np.max(np.abs(wc[:, 0] - we[:, 0]) / we[:, 0]) < 1e-4
+
+
+def test_compiled_tracker_handles_ties():
+    """Exactly tied eigenvalues (a cycle's G(0) = g0 L (x) I3: lambda4 is six-fold): Jacobi returns the
+    tied Ritz values and an orthonormal basis of the same subspace as the numpy step (eigh)."""
+    g = make_graph("cycle", 7)
+    W = np.broadcast_to(0.5 * np.eye(3), (1, len(g.edges), 3, 3)).copy()
+    G = GR.assemble_deflated(W, g.edges, 7)
+    w, V = np.linalg.eigh(G)
+    rng = np.random.default_rng(2)
+    X = np.linalg.qr(V[..., :5] + 1e-3 * rng.standard_normal(V[..., :5].shape))[0]
+    wk, Vk, ok = tracker_kernel.iterate(G, X, 0.99 * w[:, 0])
+    num = EigenTracker(7, compiled=False)
+    num.theta4 = w[:, 0].copy()
+    wn, Vn = num._iterate(G, X)
+    assert ok.all()
+    np.testing.assert_allclose(wk, wn, rtol=1e-12)
+    np.testing.assert_allclose(wk[0], w[0, :5], rtol=1e-9)          # all five inside the six-fold tie
+    np.testing.assert_allclose(Vk @ np.swapaxes(Vk, -1, -2), Vn @ np.swapaxes(Vn, -1, -2), atol=1e-12)
+    np.testing.assert_allclose(np.swapaxes(Vk, -1, -2) @ Vk, np.eye(5)[None], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["line", "rbr"])
+def test_simulator_compiled_equals_numpy_forms(name):
+    """The whole simulator with the kernels and with compiled=False, 0.3 s with collisions avoided: equal up
+    to round-off (1e-8; over long horizons the AS law's switching amplifies round-off, docs/readme/core.md)."""
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.centralized import simulate
+    P = Params(duration=0.3, dt=0.01, d_safe=0.7)       # a large safety distance: the filter acts
+    g = make_graph(name, 7)
+    a = simulate(g, P, [0, 1, 2], "as", record_every=5)
+    b = simulate(g, P, [0, 1, 2], "as", record_every=5, compiled=False)
+    assert a["cbf_active_fraction"].max() > 0
+    for k in ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed"):
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-8, err_msg=k)
