@@ -126,7 +126,7 @@ def test_fast_path_matches_exact_path_short_horizon(name):
     """Trajectories, fast vs exact, over 0.3 s (30 steps): 1e-4 relative. Beyond that, trajectory-level
     agreement is not a meaningful target: the AS law switches discontinuously (tie status, eigenvalue
     order, QP/CBF activity), and even the exact path turns a 1e-9 perturbation of p_hat(0) into
-    differences of 1e-3..0.25 relative within 5 s (docs/readme/core.md)."""
+    differences of 1e-3..0.25 relative within 5 s (README, "Centralized simulator")."""
     P = short(duration=0.3)
     g = make_graph(name, 7)
     seeds = [0, 1, 2, 3]
@@ -177,3 +177,23 @@ def test_saturation_and_progress_with_workers():
     assert r["peak_speed"].max() <= 0.05 + 1e-12
     assert abs(sum(calls) - P.steps) < 1e-9
     assert r["cbf_active_fraction"].max() == 0.0
+
+
+def test_kernel_that_fails_to_compile_falls_back_to_numpy(monkeypatch, capsys):
+    """A numba that imports but cannot compile (e.g. a distribution's numba/llvmlite mismatch): one line on
+    stderr, then the numpy forms, same results."""
+    from bearing_as_sim import _numba
+
+    def broken(fn):
+        def call(*a, **k):
+            raise RuntimeError("LLVM ERROR: simulated")
+        return call
+    monkeypatch.setattr(_numba, "_numba", lambda: object())          # "installed"
+    monkeypatch.setattr(_numba, "_jit", broken)
+    monkeypatch.setattr(_numba, "_disabled", False)
+    P = short(duration=0.2)
+    r = simulate(make_graph("cycle", 7), P, [0], "as", record_every=5)
+    assert "numba kernels disabled" in capsys.readouterr().err
+    assert not _numba.available()
+    ref = simulate(make_graph("cycle", 7), P, [0], "as", record_every=5, compiled=False)
+    np.testing.assert_array_equal(r["lambda4"], ref["lambda4"])

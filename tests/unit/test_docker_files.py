@@ -1,7 +1,7 @@
 """Docker cannot run on these machines: check docker/ statically against the README instead.
 
 - The Dockerfile's build and test commands are the ones the README documents for the apt path, verbatim
-  (README.md once the lead merged docs/readme/infra.md into it; the fragment before that).
+  (README.md).
 - Every RUN step that builds, installs ROS dependencies or tests sources /opt/ros/jazzy/setup.bash first.
 - docker/compose.yaml parses and has the simulator plus N agent services (N = Params().n), each agent with
   its own id, all on one network, with the discovery range for a container network and a shared IPC
@@ -23,8 +23,7 @@ DOCUMENTED_PREFIXES = ("rosdep install", "cd ros_ws", "colcon build", "make ", S
 
 
 def readme_path() -> Path:
-    readme = ROOT / "README.md"
-    return readme if readme.exists() else ROOT / "docs" / "readme" / "infra.md"
+    return ROOT / "README.md"
 
 
 def run_steps(text: str) -> list[str]:
@@ -60,7 +59,7 @@ def test_dockerfile_commands_are_the_documented_ones():
     assert "colcon build --symlink-install" in used and "make test" in used, used
     missing = [f for f in used if f not in documented]
     assert not missing, (f"Dockerfile commands not documented verbatim in {readme_path().name}: {missing} "
-                         "(README.md must contain docs/readme/infra.md's apt/Docker commands)")
+                         "(README.md must contain the apt/Docker commands the Dockerfile runs)")
 
 
 def test_every_ros_step_sources_ros_first():

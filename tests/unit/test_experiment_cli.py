@@ -234,6 +234,20 @@ def test_bench_experiment_smoke():
     assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)
 
 
+def test_bench_cpu_smoke_and_bad_forms():
+    """`bench_cpu` shortened: one line per form (and their ratio when both ran); a bad --forms is exit 2."""
+    env = dict(os.environ, PYTHONPATH=PYTHONPATH)
+    base = [sys.executable, "-m", "bearing_as_sim.bench_cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
+    proc = subprocess.run(base, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "[numpy]" in proc.stdout and "extrapolated to T = 200 s" in proc.stdout
+    from bearing_as_sim import _numba
+    if _numba.available():
+        assert "[compiled]" in proc.stdout and "numpy / compiled CPU" in proc.stdout
+    bad = subprocess.run(base + ["--forms", "fortran"], capture_output=True, text=True, timeout=60, env=env)
+    assert bad.returncode == 2 and "--forms" in bad.stderr and "Traceback" not in bad.stderr
+
+
 def test_paired_table_counts_and_differences():
     res = {"g": {"as": {"lambda4_final": np.array([2.0, 4.0]), "estimation_error_final": np.array([0.1, 0.5]),
                         "formation_error_final": np.array([0.2, 0.2])},

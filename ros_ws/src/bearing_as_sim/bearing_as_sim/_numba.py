@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
+
+_disabled = False
 
 
 @functools.lru_cache(maxsize=None)
@@ -19,12 +22,25 @@ def _numba():
 
 
 def available() -> bool:
-    return _numba() is not None
+    return not _disabled and _numba() is not None
+
+
+def disable(why: BaseException) -> None:
+    """A kernel failed to compile (e.g. a distribution's numba that does not match its llvmlite): say so in
+    one line and use the numpy forms from now on."""
+    global _disabled
+    if not _disabled:
+        print(f"bearing_as_sim: numba kernels disabled, using numpy ({type(why).__name__}: "
+              f"{str(why).splitlines()[0] if str(why) else ''})", file=sys.stderr)
+    _disabled = True
 
 
 @functools.lru_cache(maxsize=None)
+def _jit(fn):
+    return _numba().njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
 def compiled(fn):
     """fn compiled in nopython mode, cached on disk by numba (the first process compiles, ~5 s; later ones
     load the machine code); None without numba."""
-    nb = _numba()
-    return None if nb is None else nb.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    return _jit(fn) if available() else None

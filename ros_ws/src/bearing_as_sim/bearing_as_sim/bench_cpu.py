@@ -1,11 +1,14 @@
 """CPU-time benchmark of the centralized simulator on the full experiment's job list (core owner):
-`python -m bearing_as_sim.bench_cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]`.
+`python -m bearing_as_sim.bench_cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]
+[--forms compiled,numpy]`.
 
 Runs graphs line, cycle, rbr x --runs seeds x methods as, clf through `simulate_many(..., workers=)` on a
 reduced horizon and prints the CPU time summed over the main process and the (waited-for) workers, and
 its linear extrapolation to T = 200 s. CPU time, not wall time, because the machine is shared: at load
 the wall time measures the other processes. `wall on 2 idle cores` = extrapolated CPU / 2 (the two
-workers get equal shares of AS and CLF runs). Reported, never asserted.
+workers get equal shares of AS and CLF runs). With --forms compiled,numpy (the default when numba is
+installed) the same work runs with the numba kernels and with the numpy forms, back to back, and the ratio
+is printed: paired, so that the machine's load affects both alike. Reported, never asserted.
 """
 from __future__ import annotations
 
@@ -28,6 +31,8 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--record-every", dest="record_every", type=int, default=10,
                    help="steps between records (default 10 = the experiment's 0.1 s)")
+    p.add_argument("--forms", default=None,
+                   help="comma-separated: compiled (numba kernels), numpy (default: both if numba is installed)")
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -42,14 +47,30 @@ def main(argv=None) -> int:
     params = Params(duration=args.duration)
     seeds = list(range(args.runs))
     jobs = [(make_graph(g, params.n), m, seeds) for g in ("line", "cycle", "rbr") for m in ("as", "clf")]
-    c_child0, c0, t0 = _cpu_children(), time.process_time(), time.time()
-    simulate_many(jobs, params, record_every=args.record_every, workers=args.workers)
-    wall = time.time() - t0
-    cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
-    full = cpu * 200.0 / args.duration
-    print(f"bench_cpu: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
-          f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
-          f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s")
+    from bearing_as_sim import _numba
+    forms = (args.forms.split(",") if args.forms else (["compiled", "numpy"] if _numba.available() else ["numpy"]))
+    forms = [f.strip() for f in forms if f.strip()]
+    bad = [f for f in forms if f not in ("compiled", "numpy")]
+    if bad or not forms:
+        print(f"error: --forms takes compiled and/or numpy, got {args.forms!r}", file=sys.stderr)
+        return 2
+    if "compiled" in forms and not _numba.available():
+        print("error: --forms compiled needs numba (not installed, or BEARING_AS_NUMBA=0)", file=sys.stderr)
+        return 2
+    cpus = {}
+    for form in forms:
+        c_child0, c0, t0 = _cpu_children(), time.process_time(), time.time()
+        simulate_many(jobs, params, record_every=args.record_every, workers=args.workers,
+                      compiled=(form == "compiled"))
+        wall = time.time() - t0
+        cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
+        cpus[form] = cpu
+        full = cpu * 200.0 / args.duration
+        print(f"bench_cpu [{form}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
+              f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
+              f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s", flush=True)
+    if len(cpus) == 2:
+        print(f"bench_cpu: numpy / compiled CPU = {cpus['numpy'] / cpus['compiled']:.2f}")
     return 0
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from bearing_as_agent.core import cbf as CBF
 
-from ._numba import available, compiled
+from ._numba import available, compiled, disable
 
 
 def _first_stage(u_nom, p, d_safe, gamma_c, r_prox, u, active, rest):
@@ -108,4 +108,7 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
 def warm_up() -> None:
     if available():
         p = np.array([[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]])
-        cbf_filter(np.ones_like(p), p, 0.3, 10.0, 2.0)
+        try:
+            cbf_filter(np.ones_like(p), p, 0.3, 10.0, 2.0)
+        except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
+            disable(e)

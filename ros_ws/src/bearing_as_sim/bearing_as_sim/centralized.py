@@ -33,7 +33,7 @@ Exact eigh is done every `refresh` steps (100), for any run whose tied cluster w
 (size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve. At recording
 steps the AS runs' lambda4, lambda5 are the tracked ones.
 Stated tolerance (tests/unit/test_core_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
-the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see docs/readme/core.md:
+the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see README, "Centralized simulator":
 the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
 trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed (exact
 eigvalsh of Gd) only when recording.

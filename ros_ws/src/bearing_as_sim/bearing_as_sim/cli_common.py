@@ -100,7 +100,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, multi_graph: bool = Tr
                         "row per drone); default: n points on a circle of radius --formation-radius")
     g.add_argument("--initial", default=None, metavar="X,Y,Z;X,Y,Z;...|FILE",
                    help="initial positions p(0) for every run (default: random from the seed)")
-    g = parser.add_argument_group("parameters (paper symbols; see docs/readme)")
+    g = parser.add_argument_group("parameters (paper symbols; see README.md)")
     defaults = Params()
     for f in fields(Params):
         flag = "--" + f.name.replace("_", "-")

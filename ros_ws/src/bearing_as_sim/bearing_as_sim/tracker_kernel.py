@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._numba import available, compiled
+from ._numba import available, compiled, disable
 
 _JACOBI_SWEEPS = 30
 
@@ -188,4 +188,7 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) before worker processes fork, so they share the machine code."""
     if available():
         G = np.eye(6)[None] * np.arange(1.0, 7.0)[None, :, None]
-        iterate(G, np.eye(6)[None, :, :3].copy(), np.array([0.5]))
+        try:
+            iterate(G, np.eye(6)[None, :, :3].copy(), np.array([0.5]))
+        except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
+            disable(e)
