@@ -32,7 +32,7 @@ test: setup
 test-slow: setup
 	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests -m slow $(PYTEST_ARGS)
 
-# The README figures: the 50-run experiment (about 2 min on 2 idle cores), then small PNGs in docs/figures/.
+# The README figures: the 50-run experiment (about 1 min on 2 idle cores), then small PNGs in docs/figures/.
 figures: setup
 	@$(IN_ENV) python3 -m bearing_as_sim.experiment --graphs line,cycle,rbr --runs 50 --seed 0 --out results/paper
 	@$(IN_ENV) python3 -m bearing_as_sim.figures results/paper --out docs/figures
