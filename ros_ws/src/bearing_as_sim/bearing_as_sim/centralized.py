@@ -25,7 +25,7 @@ keep a block X of b orthonormal Ritz vectors of Gd (default b = 5) and, each ste
 iteration Y = (Gd - sigma I)^-1 X, sigma = 0.99 * (last step's lambda4), with the *current* Gd (an LU
 solve), then a Rayleigh-Ritz step of the current Gd on span(Y) (Cholesky-orthonormalized, one b x b
 eigenproblem). With numba installed this step runs compiled (tracker_kernel: the same algorithm run by run,
-about 2x faster than numpy's batched LAPACK calls, whose cost at these sizes is per-matrix overhead), and so
+about 1.9x faster than numpy's batched LAPACK calls, whose cost at these sizes is per-matrix overhead), and so
 does the first stage of the CBF filter (cbf_kernel); `compiled=False` or BEARING_AS_NUMBA=0 keeps numpy.
 (A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
 eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.)
@@ -89,7 +89,7 @@ class EigenTracker:
         self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
         self.shift, self.iters = shift, max(1, iters)
         self.block_gap = DEFAULT_BLOCK_GAP
-        # compiled: the same step in numba (tracker_kernel), ~2x faster; None = whenever numba is installed
+        # compiled: the same step in numba (tracker_kernel), ~1.9x faster; None = whenever numba is installed
         self.compiled = TK.available() if compiled is None else bool(compiled) and TK.available()
         self.sticky = None   # (R,) runs that must be solved exactly at the next step
         self.theta4 = None   # (R,) lambda4 of the last step (exact or Ritz)
@@ -189,8 +189,8 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     core.scenario.initial_conditions(seeds[r], params). Returns the DESIGN.md result dict.
     `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
     number of steps just completed. `workers` > 1 splits the runs over processes.
-    Options: `block`, `refresh`, `compiled` (fast eigen tracking; compiled=False forces the numpy form of
-    the tracker step even when numba is installed)."""
+    Options: `block`, `refresh` (fast eigen tracking), `compiled` (False: the numpy forms of the tracker
+    step and of the CBF filter even when numba is installed)."""
     return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
 
 

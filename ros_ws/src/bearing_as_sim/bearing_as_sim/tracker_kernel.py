@@ -2,8 +2,8 @@
 
 Why compiled: the step is, per run, an 18 x 18 LU solve with 5 right-hand sides, a 5 x 5 Cholesky and a
 5 x 5 symmetric eigenproblem. In numpy each of those is a batched LAPACK call whose cost is per-matrix
-overhead (about 6 us for the solve, 4.5 us for a 5 x 5 eigh), not arithmetic; compiled loops do the same
-arithmetic in about a tenth of the time. Same algorithm as EigenTracker._iterate (shifted inverse
+overhead (about 6 us for the solve, 4.5 us for a 5 x 5 eigh), not arithmetic; the compiled loops take
+7.5 us per run for the whole step against 14.5 us (measured on 75 runs: 0.56 ms against 1.09 ms). Same algorithm as EigenTracker._iterate (shifted inverse
 iteration, Cholesky QR, Rayleigh-Ritz), run by run, so a run's numbers never depend on its batch.
 The 5 x 5 eigenproblem is solved by cyclic Jacobi (accurate to round-off, and robust for the tied and
 nearly tied eigenvalues the tie handling is about). tests/unit/test_core_centralized.py checks it against
