@@ -153,13 +153,17 @@ def _seq_len(buf: bytes, p: int, elem: int) -> tuple:
     return n, p
 
 
+def _u32_seq(buf: bytes, p: int) -> tuple:
+    """A sequence<uint32> at p -> (list, position after)."""
+    n, p = _seq_len(buf, p, 4)
+    return list(struct.unpack_from(f"<{n}I", buf, p)), p + 4 * n
+
+
 def bearings(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)
     i, step, p = _id_step(buf, p)
-    n, p = _seq_len(buf, p, 4)
-    ids = list(struct.unpack_from(f"<{n}I", buf, p))
-    p += 4 * n
+    ids, p = _u32_seq(buf, p)
     m, p = _seq_len(buf, p, 8)
     b, p = _f8(buf, p, m)
     v, p = _f8(buf, p, 3)
@@ -170,9 +174,7 @@ def proximity(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)
     i, step, p = _id_step(buf, p)
-    n, p = _seq_len(buf, p, 4)
-    ids = list(struct.unpack_from(f"<{n}I", buf, p))
-    p += 4 * n
+    ids, p = _u32_seq(buf, p)
     m, p = _seq_len(buf, p, 8)
     rel, p = _f8(buf, p, m)
     return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel)
