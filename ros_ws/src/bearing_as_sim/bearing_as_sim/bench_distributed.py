@@ -13,7 +13,6 @@ import json
 import time
 
 from bearing_as_agent.core.graphs import make_graph
-from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
 from bearing_as_sim import cli_common
 
@@ -23,8 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--graph", default="cycle", choices=["line", "cycle", "rbr", "complete"])
     p.add_argument("--method", default="as", choices=["as", "clf"])
-    p.add_argument("--duration", type=float, default=None, help="simulated horizon [s] (default 200)")
-    p.add_argument("--dt", type=float, default=None, help="step [s] (default 0.01)")
+    cli_common.add_horizon_arguments(p)
     p.add_argument("--rounds", type=int, default=None, help=f"rounds per step (default {DistParams().rounds})")
     p.add_argument("--seed", type=int, default=0)
     return p
@@ -38,8 +36,7 @@ def _main(argv) -> int:
     from bearing_as_sim import centralized, distributed_backend
 
     args = build_parser().parse_args(argv)
-    changes = {k: v for k, v in (("duration", args.duration), ("dt", args.dt)) if v is not None}
-    params = Params().replace(**changes).validate()
+    params = cli_common.horizon_params(args)
     dist = DistParams() if args.rounds is None else DistParams(rounds=args.rounds)
     dist.validate()
     graph = make_graph(args.graph, params.n)

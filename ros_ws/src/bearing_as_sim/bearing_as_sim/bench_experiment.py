@@ -16,7 +16,6 @@ import resource
 import sys
 import time
 
-from bearing_as_agent.core.params import Params
 from bearing_as_sim import cli_common
 from bearing_as_sim.cli_common import CliError
 
@@ -33,8 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--graphs", default="line,cycle,rbr", help="graphs of the full experiment")
     p.add_argument("--runs", type=int, default=50, help="runs per graph and method")
-    p.add_argument("--duration", type=float, default=None, help="simulated horizon [s] (default 200)")
-    p.add_argument("--dt", type=float, default=None, help="step [s] (default 0.01)")
+    cli_common.add_horizon_arguments(p)
     p.add_argument("--one-graphs", dest="one_graphs", default="cycle",
                    help="graphs whose runs are also timed one at a time (comma-separated)")
     p.add_argument("--one-runs", dest="one_runs", type=int, default=None,
@@ -56,8 +54,7 @@ def _main(argv) -> int:
     from bearing_as_sim.experiment import load_backend, record_every_for
 
     args = build_parser().parse_args(argv)
-    changes = {k: v for k, v in (("duration", args.duration), ("dt", args.dt)) if v is not None}
-    params = Params().replace(**changes).validate()
+    params = cli_common.horizon_params(args)
     if args.runs < 1:
         raise CliError(f"--runs must be at least 1, got {args.runs}")
     one_runs = args.runs if args.one_runs is None else args.one_runs

@@ -233,6 +233,19 @@ def check_separated(points: np.ndarray, min_dist: float, what: str) -> None:
                        f"(distance {d[i, j]:.3g} m)")
 
 
+def add_horizon_arguments(parser: argparse.ArgumentParser) -> None:
+    """--duration and --dt of the benchmark-style commands (default: Params' values)."""
+    d = Params()
+    parser.add_argument("--duration", type=float, default=None, help=f"simulated horizon [s] (default {d.duration:g})")
+    parser.add_argument("--dt", type=float, default=None, help=f"step [s] (default {d.dt:g})")
+
+
+def horizon_params(args: argparse.Namespace) -> Params:
+    """Default Params with the --duration / --dt given, validated."""
+    changes = {k: v for k, v in (("duration", args.duration), ("dt", args.dt)) if v is not None}
+    return Params().replace(**changes).validate()
+
+
 def check_whole_steps(params: Params) -> None:
     """The horizon must be a whole number of steps, so that the 'final' values are those at t = T."""
     if abs(params.steps * params.dt - params.duration) > 1e-9 * max(1.0, params.duration):

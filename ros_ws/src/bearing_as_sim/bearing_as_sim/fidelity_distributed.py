@@ -19,7 +19,6 @@ import time
 import numpy as np
 
 from bearing_as_agent.core.graphs import make_graph
-from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
 from bearing_as_sim import cli_common
 
@@ -33,8 +32,7 @@ def build_parser():
     p.add_argument("--methods", default="as,clf")
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--duration", type=float, default=None)
-    p.add_argument("--dt", type=float, default=None)
+    cli_common.add_horizon_arguments(p)
     p.add_argument("--rounds", type=int, default=None)
     p.add_argument("--drop", type=float, default=0.0)
     p.add_argument("--delay", type=int, default=0)
@@ -76,8 +74,7 @@ def _main(argv) -> int:
     from bearing_as_sim import centralized, distributed_backend
 
     a = build_parser().parse_args(argv)
-    changes = {k: v for k, v in (("duration", a.duration), ("dt", a.dt)) if v is not None}
-    params = Params().replace(**changes).validate()
+    params = cli_common.horizon_params(a)
     dist = DistParams() if a.rounds is None else DistParams(rounds=a.rounds)
     dist.validate()
     seeds = list(range(a.seed, a.seed + a.runs))

@@ -62,16 +62,21 @@ def as_terms(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
     return Hc, Ha, num, den
 
 
-def as_input_from_sums(Hc: np.ndarray, Ha: np.ndarray, S_num, S_den, k: float, eps: float = 0.0):
-    """u_i = k H^-1 c_i - max(0, S_num / S_den) H^-1 a_i. With eps > 0 (distributed), divides by
-    max(S_den, eps); with eps = 0 (exact sums), S_den = 0 gives the unconstrained optimum."""
+def multiplier(S_num, S_den, eps: float = 0.0) -> np.ndarray:
+    """Lagrange multiplier max(0, S_num / S_den) of the one-constraint QPs (27): S_den = 0 gives 0 (the
+    unconstrained optimum) with exact sums; with eps > 0 (estimated sums) the denominator is floored at eps."""
     S_num = np.asarray(S_num, dtype=float)
     S_den = np.asarray(S_den, dtype=float)
     if eps > 0.0:
-        lam = np.maximum(0.0, S_num) / np.maximum(S_den, eps)
-    else:
-        pos = S_den > 0.0
-        lam = np.where(pos, np.maximum(0.0, S_num) / np.where(pos, S_den, 1.0), 0.0)
+        return np.maximum(0.0, S_num) / np.maximum(S_den, eps)
+    pos = S_den > 0.0
+    return np.where(pos, np.maximum(0.0, S_num) / np.where(pos, S_den, 1.0), 0.0)
+
+
+def as_input_from_sums(Hc: np.ndarray, Ha: np.ndarray, S_num, S_den, k: float, eps: float = 0.0):
+    """u_i = k H^-1 c_i - max(0, S_num / S_den) H^-1 a_i. With eps > 0 (distributed), divides by
+    max(S_den, eps); with eps = 0 (exact sums), S_den = 0 gives the unconstrained optimum."""
+    lam = multiplier(S_num, S_den, eps)
     return k * Hc - lam[..., None] * Ha
 
 
@@ -79,22 +84,13 @@ def as_input(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
     """Centralized AS input (28) for all drones: a, c (..., N, 3), b (..., N). Returns (u, lam) with
     lam = max(0, S_num/S_den) the Lagrange multiplier (27)."""
     Hc, Ha, num, den = as_terms(a, b, c, k, eta)
-    S_num, S_den = num.sum(axis=-1), den.sum(axis=-1)
-    pos = S_den > 0.0
-    lam = np.where(pos, np.maximum(0.0, S_num) / np.where(pos, S_den, 1.0), 0.0)
+    lam = multiplier(num.sum(axis=-1), den.sum(axis=-1))
     return k * Hc - lam[..., None, None] * Ha, lam
 
 
 def clf_input_from_sums(a_i: np.ndarray, S_b, S_aa, eps: float = 0.0):
     """CLF-only u_i = -max(0, S_b / S_aa) a_i from (estimated) sums S_b = sum b_i, S_aa = sum |a_i|^2."""
-    S_b = np.asarray(S_b, dtype=float)
-    S_aa = np.asarray(S_aa, dtype=float)
-    if eps > 0.0:
-        lam = np.maximum(0.0, S_b) / np.maximum(S_aa, eps)
-    else:
-        pos = S_aa > 0.0
-        lam = np.where(pos, np.maximum(0.0, S_b) / np.where(pos, S_aa, 1.0), 0.0)
-    return -lam[..., None] * a_i
+    return -multiplier(S_b, S_aa, eps)[..., None] * a_i
 
 
 def clf_input(a: np.ndarray, b: np.ndarray):
