@@ -117,7 +117,7 @@ def _dds_session():
     # `fastdds shm clean` misses some entries of SIGKILLed participants: remove what this session created
     # and no process holds any more (entries of other live sessions are held, so they stay).
     try:
-        from bearing_as_sim.ros_processes import remove_unheld_shm
+        from bearing_as_sim.ros.processes import remove_unheld_shm
     except ImportError:
         return
     remove_unheld_shm(_fastdds_shm_entries() - before)

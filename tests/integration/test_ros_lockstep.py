@@ -53,7 +53,7 @@ def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path):
     """--transport inproc is run 0 of `experiment --backend distributed` (same simulate, same seed)."""
     from bearing_as_agent.core.graphs import make_graph
     from bearing_as_agent.core.params import Params
-    from bearing_as_sim.distributed_backend import simulate
+    from bearing_as_sim.engines.distributed import simulate
 
     p = spawn(bringup_cmd(tmp_path / "inproc", "--n", 4, "--duration", 0.5, "--seed", 7, "--transport",
                           "inproc", "--rate", 50), env=ros_env, name="inproc")

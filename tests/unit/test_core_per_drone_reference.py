@@ -7,7 +7,7 @@ from bearing_as_agent.core import active_sensing as AS, bearings as B, cbf, gram
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.core.scenario import circle_formation, initial_conditions
-from bearing_as_sim.centralized import simulate
+from bearing_as_sim.engines.centralized import simulate
 
 
 def reference_run(graph, P, seed, method, steps):

@@ -11,8 +11,8 @@ from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.distributed.agent import N_CONSENSUS, Agent, make_agent
 from bearing_as_agent.distributed.config import DistParams
 from bearing_as_agent.distributed.messages import NeighborMessage
-from bearing_as_sim import distributed_backend as DB
-from bearing_as_sim.world import World
+from bearing_as_sim.engines import distributed as DB
+from bearing_as_sim.engines.world import World
 
 P = Params(duration=0.5)
 

@@ -36,7 +36,7 @@ setup(
             "sim_node = bearing_as_sim.sim_node:main",
             "bringup = bearing_as_sim.bringup:main",
             "experiment = bearing_as_sim.experiment:main",
-            "bench = bearing_as_sim.bench:main",
+            "bench = bearing_as_sim.bench.__main__:main",
             "inspect = bearing_as_sim.inspect:main",
         ],
     },

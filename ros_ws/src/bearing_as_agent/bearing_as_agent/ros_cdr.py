@@ -4,7 +4,7 @@ NeighborState, StepDone.
 Why: turning a received message into a rosidl Python object costs 60-80 us in rclpy (measured:
 `deserialize_message` of a Bearings 78 us, of a NeighborState 59 us), and an agent receives 4 messages per step,
 the simulator N. Subscribing with `raw=True` and reading the few numbers with struct/numpy costs ~5-10 us.
-tests/unit/test_ros_cdr.py checks every decoder against rclpy's own deserialization on random messages
+tests/unit/test_agent_ros_cdr.py checks every decoder against rclpy's own deserialization on random messages
 (sequence lengths and frame ids of every alignment).
 
 Format (what rmw_fastrtps_cpp writes): a 4-byte encapsulation header (0x00 0x01 = plain CDR, little endian;

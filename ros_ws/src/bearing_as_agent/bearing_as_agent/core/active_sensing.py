@@ -1,7 +1,7 @@
 """Active-sensing gradient, eqs. (13)-(19), and the unit direction c_i of the QP (23).
 
 Position-dependent part of lambda4' (13):  f(p) = sum_edges v4_ij^T Pi_ij v4_ij  (G and v4 held fixed).
-Its gradient with respect to p_i (method.md: the factor is 2/d, the paper writes 1/d; c_i is the same):
+Its gradient with respect to p_i (docs/method.md: the factor is 2/d, the paper writes 1/d; c_i is the same):
 
     g_i = sum_{j in N_i} (2 / d_ij) (beta_ij^T v4_ij) Pi_ij v4_ij,   v4_ij = v4_i - v4_j.
 

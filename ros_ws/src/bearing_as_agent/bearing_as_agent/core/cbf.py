@@ -1,4 +1,4 @@
-"""Pairwise control-barrier-function safety filter (Wang, Ames & Egerstedt, T-RO 2017; method.md).
+"""Pairwise control-barrier-function safety filter (Wang, Ames & Egerstedt, T-RO 2017; docs/method.md).
 
 h_ij = |p_i - p_j|^2 - D_s^2 and h_ij' >= -gamma_c h_ij, the responsibility split half-and-half: drone i
 alone must satisfy, for every drone j it senses (within r_prox, true relative position r_ij = p_j - p_i),
@@ -186,7 +186,7 @@ def cbf_filter_i(u_nom_i: np.ndarray, rel: np.ndarray, d_safe: float, gamma_c: f
 
 
 @lru_cache(maxsize=16)
-def _others(n: int) -> np.ndarray:
+def other_drones(n: int) -> np.ndarray:
     return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
 
 
@@ -194,7 +194,7 @@ def _others(n: int) -> np.ndarray:
 def _pair_plan(n: int):
     """Tables of the pre-check, per number of drones n (P = n(n-1)/2 pairs (I, J), I < J): IJx (6P,) flat
     indices of [x_I, x_J] per pair into a (3n,) row (one fancy-index gathers both ends for the whole batch);
-    SI, SJ (P, n) send a pair to drone I / J; pidx (n, n-1), sgn (n, n-1): drone i's rows in `_others(n)`
+    SI, SJ (P, n) send a pair to drone I / J; pidx (n, n-1), sgn (n, n-1): drone i's rows in `other_drones(n)`
     order are sgn * (p_J - p_I) of pair pidx."""
     I, J = np.triu_indices(n, 1)
     P = len(I)
@@ -203,7 +203,7 @@ def _pair_plan(n: int):
     SI, SJ = np.zeros((P, n)), np.zeros((P, n))
     SI[np.arange(P), I], SJ[np.arange(P), J] = 1.0, 1.0
     index = {(int(i), int(j)): k for k, (i, j) in enumerate(zip(I, J))}
-    oth = _others(n)
+    oth = other_drones(n)
     pidx = np.array([[index[(min(i, j), max(i, j))] for j in oth[i]] for i in range(n)], dtype=int)
     sgn = np.array([[1.0 if j > i else -1.0 for j in oth[i]] for i in range(n)])
     return IJx, SI, SJ, pidx, sgn
@@ -244,7 +244,7 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
     uf = u.reshape(-1, n, 3)
     rr, ii = np.nonzero(cf)
     pk = pidx[ii]                                                   # (B, N-1) pairs of each candidate
-    relc = sgn[ii][..., None] * rel[rr[:, None], pk]               # p_j - p_i, _others order (exact)
+    relc = sgn[ii][..., None] * rel[rr[:, None], pk]               # p_j - p_i, other_drones order (exact)
     mask = near[rr[:, None], pk]
     u0 = uf[rr, ii]
     # Most instances violate one constraint and its projection satisfies the others: that is the exact
@@ -277,7 +277,7 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
 def cbf_filter_reference(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, r_prox: float):
     """Plain form of cbf_filter (every drone through the solver); kept to test the fast pre-check."""
     n = p.shape[-2]
-    oth = _others(n)
+    oth = other_drones(n)
     rel = p[..., oth, :] - p[..., :, None, :]                      # (..., N, N-1, 3)
     mask = np.sum(rel * rel, axis=-1) < r_prox ** 2
     return cbf_filter_i(u_nom, rel, d_safe, gamma_c, mask)

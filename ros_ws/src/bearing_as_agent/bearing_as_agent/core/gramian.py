@@ -5,7 +5,7 @@ W (..., M, 3, 3) with [G]_ij = -W_k and [G]_ii = sum_k W_k, W(0) = g0 I3, W_k' =
 
 lambda4 is the smallest eigenvalue of G on the complement of the translations span(1 (x) I3): with an
 orthonormal basis Q (3N, 3N-3) of that complement we diagonalize Q^T G Q, so the three structural zeros
-never mix numerically with a small lambda4 (method.md, pitfalls).
+never mix numerically with a small lambda4 (docs/method.md, pitfalls).
 """
 from __future__ import annotations
 

@@ -110,14 +110,14 @@ def complete(n: int) -> Graph:
     return Graph("complete", n, list(itertools.combinations(range(n), 2)))
 
 
-# The paper's 1-redundantly rigid graph for N = 7 (method.md): 7-cycle + chords 0-3, 1-5, 2-6, 0-4.
+# The paper's 1-redundantly rigid graph for N = 7 (docs/method.md): 7-cycle + chords 0-3, 1-5, 2-6, 0-4.
 _RBR7_CHORDS = [(0, 3), (1, 5), (2, 6), (0, 4)]
 
 
 def rbr(n: int) -> Graph:
     """A 1-redundantly bearing rigid graph: IBR, and still IBR after removing any single edge.
 
-    N = 7: the 7-cycle plus chords 0-3, 1-5, 2-6, 0-4 (method.md). Other N: the N-cycle plus chords added
+    N = 7: the 7-cycle plus chords 0-3, 1-5, 2-6, 0-4 (docs/method.md). Other N: the N-cycle plus chords added
     greedily (each time the chord that most raises the summed rank of L_beta over the graph and all its
     one-edge-removed subgraphs; ties broken by the longest cyclic span, then by ids) until the graph is
     1-redundantly rigid. Verified numerically; GraphError if impossible (N < 4).

@@ -1,4 +1,4 @@
-"""Estimation and formation errors, translation removed (method.md, "Metrics")."""
+"""Estimation and formation errors, translation removed (docs/method.md, "Metrics")."""
 from __future__ import annotations
 
 import numpy as np

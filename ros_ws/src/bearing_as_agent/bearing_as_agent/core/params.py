@@ -1,4 +1,4 @@
-"""Every parameter of the method and of a run, with the project's defaults (method.md, "Defaults").
+"""Every parameter of the method and of a run, with the project's defaults (docs/method.md, "Defaults").
 
 One flat dataclass is shared by the centralized simulator, the distributed agents, the experiment CLI and the
 ROS bringup, so that a value means the same thing everywhere and `summary.json` can record all of them.
@@ -19,6 +19,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
+
+
+# The two control laws every backend runs: active sensing, the QP (28), and CLF-only formation control.
+METHODS = ("as", "clf")
 
 
 class ParamError(ValueError):

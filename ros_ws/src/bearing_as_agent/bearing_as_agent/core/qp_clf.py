@@ -9,7 +9,7 @@ H_i = c_i c_i^T + eta (I - c_i c_i^T), applied in closed form: H_i^-1 x = (c.x) 
 AS input (28):  u_i = k H_i^-1 c_i - max(0, S_num / S_den) H_i^-1 a_i,
     S_num = sum_i (k a_i^T H_i^-1 c_i + b_i),  S_den = sum_i a_i^T H_i^-1 a_i.
 S_den = 0 means every a_i = 0 (H_i > 0), hence every b_i = 0: the constraint holds for any input and the QP's
-optimum is the unconstrained u_i = k H_i^-1 c_i (method.md; the paper sets the input to 0 there).
+optimum is the unconstrained u_i = k H_i^-1 c_i (docs/method.md; the paper sets the input to 0 there).
 CLF-only: minimum-norm input under the same constraint, u_i = -max(0, sum b / sum |a|^2) a_i.
 Distributed: the sums come from consensus estimates; divide by max(S_den_hat, eps).
 """

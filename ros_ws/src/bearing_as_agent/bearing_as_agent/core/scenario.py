@@ -1,4 +1,4 @@
-"""Initial conditions and the desired formation (method.md, "Defaults").
+"""Initial conditions and the desired formation (docs/method.md, "Defaults").
 
 Seed s gives the same initial positions and estimates for every graph and every method, so that AS and
 CLF-only, and every backend (centralized, distributed, ROS), start run r = s + r from the same state.

@@ -34,7 +34,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core import cbf
-from ..core.params import ParamError, Params
+from ..core.params import METHODS, ParamError, Params
 from . import fastmath as fm
 from . import power_iteration as pi
 from .config import DistParams
@@ -44,7 +44,6 @@ from .messages import Inbox, Measurements, NeighborMessage
 CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den")
 N_CONSENSUS = len(CONSENSUS_LAYOUT)
 CH_NUM, CH_DEN = 5, 6
-METHODS = ("as", "clf")
 
 
 class Agent:

@@ -20,7 +20,7 @@ backends use them. Every range below is a stability condition derived in the mod
 - ``pi_k3``      normalisation exponent in (0, 0.1] (geometric normalisation, power_iteration.py). Alone it
                  would be stable up to 0.5, but the normalisation feeds on consensus estimates whose
                  disagreement lags: measured, k3 = 0.2 diverges on the line and rbr graphs, 0.1 does not.
-- ``s_den_eps``  floor of the consensus estimate of avg(a^T H^-1 a) in the QP ratio (method.md).
+- ``s_den_eps``  floor of the consensus estimate of avg(a^T H^-1 a) in the QP ratio (docs/method.md).
 - ``qp_filter``  time constant tau (rounds) of a first-order low-pass on each drone's own QP-sum inputs
                  before they enter the consensus; 0 = none. Why: den_i = a_i^T H_i^-1 a_i jumps by up to
                  1/eta = 100x when c_i turns relative to a_i; the other drones' estimates of the sum learn of

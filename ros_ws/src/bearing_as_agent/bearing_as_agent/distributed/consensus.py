@@ -1,4 +1,4 @@
-"""Dynamic average consensus, one drone's update (method.md, "Distributed pieces").
+"""Dynamic average consensus, one drone's update (docs/method.md, "Distributed pieces").
 
 Each drone i has a time-varying input r_i (a vector of K numbers) and keeps an estimate z_i of the network
 average avg(r) = (1/N) sum_i r_i. We use the first-order dynamic average consensus with input feed-through

@@ -1,4 +1,4 @@
-"""Distributed power iteration for v4 and lambda4 of the matrix-weighted Gramian G (method.md, "Distributed
+"""Distributed power iteration for v4 and lambda4 of the matrix-weighted Gramian G (docs/method.md, "Distributed
 pieces"; Yang et al., Automatica 2010; Zelazo et al., IJRR 2015), one drone's share.
 
 Drone i holds x_i in R^3 and, once per communication round (iteration time, decoupled from dt),
@@ -18,7 +18,7 @@ k2 = h, with two changes to the normalisation, both measured necessary:
   per round, hence 0 < k3 <= 0.5 (k3 = 0.5 is a hard renormalisation) for exact averages; with consensus
   estimates the loop is slower and we allow k3 <= 0.1 (config.py: 0.2 measured unstable).
 
-Conditioning and the choice of h (method.md): explicit stepping needs h lambda_max(G) < 2 while the rate is
+Conditioning and the choice of h (docs/method.md): explicit stepping needs h lambda_max(G) < 2 while the rate is
 h (lambda5 - lambda4), and lambda_max(G) ~ 100-150 against lambda4 ~ 0.01-1. We therefore rescale G by an
 a-priori, rigorous and locally computable bound instead of a tuned constant:
 

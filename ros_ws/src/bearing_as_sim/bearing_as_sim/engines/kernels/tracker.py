@@ -6,14 +6,14 @@ overhead (about 6 us for the solve, 4.5 us for a 5 x 5 eigh), not arithmetic; th
 7.5 us per run for the whole step against 14.5 us (measured on 75 runs: 0.56 ms against 1.09 ms). Same algorithm as EigenTracker._iterate (shifted inverse
 iteration, Cholesky QR, Rayleigh-Ritz), run by run, so a run's numbers never depend on its batch.
 The 5 x 5 eigenproblem is solved by cyclic Jacobi (accurate to round-off, and robust for the tied and
-nearly tied eigenvalues the tie handling is about). tests/unit/test_core_centralized.py checks it against
+nearly tied eigenvalues the tie handling is about). tests/unit/test_engines_centralized.py checks it against
 the numpy form.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ._numba import available, compiled, disable
+from bearing_as_sim.engines.kernels.jit import available, compiled, disable
 
 _JACOBI_SWEEPS = 30
 

@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from bearing_as_sim import cli_common, experiment
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli import experiment
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 PYTHONPATH = os.pathsep.join([os.path.join(ROOT, "ros_ws", "src", "bearing_as_agent"),

@@ -33,16 +33,8 @@ from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.config import DistParams
 
-from .centralized import check_job
-from .world import World
-
-METHODS = ("as", "clf")
-
-
-def default_record_every(params: Params) -> int:
-    """Record once per simulated second, like the centralized backend."""
-    return max(1, int(round(1.0 / params.dt)))
-
+from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
+from bearing_as_sim.engines.world import World
 
 class Network:
     """Lockstep message delivery between graph neighbours with delay (control steps) and drop probability."""
@@ -100,9 +92,7 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     if rounds is not None:
         dist = dist.replace(rounds=int(rounds))
     dist.validate()
-    record_every = default_record_every(params) if record_every is None else int(record_every)
-    if record_every < 1:
-        raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
+    record_every = resolve_record_every(params, record_every)
     Network(graph, dist.rounds, delay, drop)            # validates delay and drop before any work
     seeds = [int(s) for s in seeds]
     workers = max(1, min(int(workers), len(seeds)))
@@ -135,9 +125,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
               for i in range(n)]
     net = Network(graph, R, delay, drop, seed)
     net.handshake([a.initial_message() for a in agents])
-    rec_steps = list(range(0, steps + 1, record_every))
-    if rec_steps[-1] != steps:
-        rec_steps.append(steps)
+    rec_steps = record_steps(steps, record_every)
     rec_set = set(rec_steps)
     keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")

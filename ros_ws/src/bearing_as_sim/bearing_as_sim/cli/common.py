@@ -56,7 +56,7 @@ PARAM_HELP = {
 }
 
 
-class _Parser(argparse.ArgumentParser):
+class CliParser(argparse.ArgumentParser):
     """argparse whose usage errors are CliErrors: `run_cli` prints them on one line with exit code 2
     (plain argparse prints the usage and the error on two lines)."""
 
@@ -67,7 +67,7 @@ class _Parser(argparse.ArgumentParser):
 def make_parser(prog: str, description: str, multi_graph: bool = True,
                 default_graphs: str = DEFAULT_GRAPHS) -> argparse.ArgumentParser:
     """A parser with the shared flags; callers add their own (e.g. --runs, --out) before `parse`."""
-    parser = _Parser(prog=prog, description=description,
+    parser = CliParser(prog=prog, description=description,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_common_arguments(parser, multi_graph=multi_graph, default_graphs=default_graphs)
     return parser

@@ -16,8 +16,8 @@ import resource
 import sys
 import time
 
-from bearing_as_sim import cli_common
-from bearing_as_sim.cli_common import CliError
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.common import CliError
 
 
 def peak_memory_mb() -> float:
@@ -28,7 +28,7 @@ def peak_memory_mb() -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = cli_common._Parser(prog="python -m bearing_as_sim.bench experiment", description=__doc__,
+    p = cli_common.CliParser(prog="python -m bearing_as_sim.bench experiment", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--graphs", default="line,cycle,rbr", help="graphs of the full experiment")
     p.add_argument("--runs", type=int, default=50, help="runs per graph and method")
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     import os
 
-    from bearing_as_sim.experiment import load_backend, record_every_for
+    from bearing_as_sim.cli.experiment import load_backend, record_every_for
 
     args = build_parser().parse_args(argv)
     params = cli_common.horizon_params(args)

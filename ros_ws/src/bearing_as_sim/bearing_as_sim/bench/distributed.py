@@ -14,11 +14,11 @@ import time
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_sim import cli_common
+from bearing_as_sim.cli import common as cli_common
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = cli_common._Parser(prog="python -m bearing_as_sim.bench distributed", description=__doc__,
+    p = cli_common.CliParser(prog="python -m bearing_as_sim.bench distributed", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--graph", default="cycle", choices=["line", "cycle", "rbr", "complete"])
     p.add_argument("--method", default="as", choices=["as", "clf"])
@@ -33,7 +33,8 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    from bearing_as_sim import centralized, distributed_backend
+    from bearing_as_sim.engines import centralized
+    from bearing_as_sim.engines import distributed as distributed_backend
 
     args = build_parser().parse_args(argv)
     params = cli_common.horizon_params(args)

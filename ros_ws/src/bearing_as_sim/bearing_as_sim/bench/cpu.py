@@ -1,5 +1,5 @@
 """CPU-time benchmark of the centralized simulator on the full experiment's job list (core owner):
-`python -m bearing_as_sim.bench_cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]
+`python -m bearing_as_sim.bench cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]
 [--forms compiled,numpy]`.
 
 Runs graphs line, cycle, rbr x --runs seeds x methods as, clf through `simulate_many(..., workers=)` on a
@@ -24,7 +24,7 @@ def _cpu_children() -> float:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bearing_as_sim.bench_cpu", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m bearing_as_sim.bench cpu", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--duration", type=float, default=20.0, help="simulated horizon [s] (default 20)")
     p.add_argument("--runs", type=int, default=50, help="runs per graph and method (default 50)")
@@ -42,12 +42,12 @@ def main(argv=None) -> int:
         return 2
     from bearing_as_agent.core.graphs import make_graph
     from bearing_as_agent.core.params import Params
-    from bearing_as_sim.centralized import simulate_many
+    from bearing_as_sim.engines.centralized import simulate_many
 
     params = Params(duration=args.duration)
     seeds = list(range(args.runs))
     jobs = [(make_graph(g, params.n), m, seeds) for g in ("line", "cycle", "rbr") for m in ("as", "clf")]
-    from bearing_as_sim import _numba
+    from bearing_as_sim.engines.kernels import jit as _numba
     forms = (args.forms.split(",") if args.forms else (["compiled", "numpy"] if _numba.available() else ["numpy"]))
     forms = [f.strip() for f in forms if f.strip()]
     bad = [f for f in forms if f not in ("compiled", "numpy")]

@@ -13,7 +13,7 @@ import numpy as np
 
 from bearing_as_agent.core import cbf as CBF
 
-from ._numba import available, compiled, disable
+from bearing_as_sim.engines.kernels.jit import available, compiled, disable
 
 
 def _first_stage(u_nom, p, d_safe, gamma_c, r_prox, u, active, rest):
@@ -96,7 +96,7 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
     infeasible = np.zeros(uf.shape[:2], dtype=np.bool_)
     rr, ii = np.nonzero(rest)
     if rr.size:
-        oth = CBF._others(n)[ii]                                          # (B, N-1) the other drones
+        oth = CBF.other_drones(n)[ii]                                          # (B, N-1) the other drones
         rel = pf[rr[:, None], oth] - pf[rr, ii][:, None, :]
         mask = np.sum(rel * rel, axis=-1) < r_prox ** 2
         A, b = CBF.constraints(rel, d_safe, gamma_c)

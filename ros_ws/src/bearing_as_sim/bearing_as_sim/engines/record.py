@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat")
+from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS, is_record_step
 
 
 class Recorder:
@@ -16,7 +16,7 @@ class Recorder:
         self.last_speed = 0.0      # max_i |u_i| of the latest step
 
     def wants(self, step: int, total: int) -> bool:
-        return step % self.record_every == 0 or step == total
+        return is_record_step(step, total, self.record_every)
 
     def speed(self, cmds: np.ndarray) -> None:
         self.last_speed = float(np.max(np.linalg.norm(cmds, axis=1))) if len(cmds) else 0.0

@@ -92,7 +92,8 @@ def test_bringup_ros_params_yaml_parses_back(tmp_path):
     from bearing_as_agent.core.graphs import make_graph
     from bearing_as_agent.core.params import Params
     from bearing_as_agent.distributed.config import DistParams
-    from bearing_as_sim import bringup, cli_common
+    from bearing_as_sim.cli import bringup
+    from bearing_as_sim.cli import common as cli_common
 
     params, graph, dist = Params(n=5, k=0.3), make_graph("cycle", 5), DistParams(rounds=3)
     opts = dict(method="clf", mode="realtime", rate=50.0, out=str(tmp_path), step_timeout=1.5,
@@ -114,7 +115,7 @@ def test_bringup_ros_params_yaml_parses_back(tmp_path):
 def test_example_ros_params_file_is_accepted_by_the_bringup():
     from pathlib import Path
 
-    from bearing_as_sim import bringup
+    from bearing_as_sim.cli import bringup
 
     example = Path(__file__).resolve().parents[2] / "ros_ws/src/bearing_as_sim/config/example_params.yaml"
     params, graph, dist, opts = bringup.parse_args(["--params", str(example), "--k", "0.25"])

@@ -22,6 +22,8 @@ from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import circle_formation, initial_conditions
 from bearing_as_agent.distributed.messages import Measurements
 
+from bearing_as_sim.engines.noise import BearingNoise
+
 
 class World:
     """World(graph, params, seed): run `seed`'s initial conditions (core.scenario), advanced by `step`."""
@@ -48,9 +50,8 @@ class World:
         self._nbr_edges_list = [(k.tolist(), s[:, 0].tolist()) for k, s in self._nbr_edges]
         self._nbr_ids = [tuple(int(j) for j in graph.neighbors[i]) for i in range(self.n)]
         self._noise = None
-        if params.bearing_noise > 0:
-            from .centralized import _Noise   # the centralized run's noise stream, so both backends see the same
-            self._noise = _Noise([self.seed], self.n, self.edges, params.bearing_noise)
+        if params.bearing_noise > 0:   # the centralized run's noise stream, so both backends see the same
+            self._noise = BearingNoise([self.seed], self.n, self.edges, params.bearing_noise)
         self._cache_step = -1
 
     # ------------------------------------------------------------------------------------ measurements

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|cpu|fidelity`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -10,9 +10,11 @@ import importlib
 import sys
 
 SUITES = {
-    "experiment": ("bearing_as_sim.bench_experiment", "full default experiment vs one run at a time"),
-    "distributed": ("bearing_as_sim.bench_distributed", "in-process distributed run vs centralized run"),
-    "ros": ("bearing_as_sim.bench_ros", "ROS 2 lockstep/realtime throughput, CPU, max N at 50 Hz"),
+    "experiment": ("bearing_as_sim.bench.experiment", "full default experiment vs one run at a time"),
+    "distributed": ("bearing_as_sim.bench.distributed", "in-process distributed run vs centralized run"),
+    "ros": ("bearing_as_sim.bench.ros", "ROS 2 lockstep/realtime throughput, CPU, max N at 50 Hz"),
+    "cpu": ("bearing_as_sim.bench.cpu", "CPU time of the experiment's job list, compiled vs numpy kernels"),
+    "fidelity": ("bearing_as_sim.bench.fidelity", "distributed vs centralized controller, run for run"),
 }
 
 

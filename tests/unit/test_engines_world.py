@@ -7,8 +7,8 @@ from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.core.scenario import initial_conditions
-from bearing_as_sim.centralized import _Noise
-from bearing_as_sim.world import World
+from bearing_as_sim.engines.noise import BearingNoise
+from bearing_as_sim.engines.world import World
 
 
 def test_measurements_integration_and_metrics():
@@ -48,7 +48,7 @@ def test_noisy_bearings_are_the_centralized_stream():
     P = Params(bearing_noise=0.02)
     g = make_graph("cycle", P.n)
     w = World(g, P, 5)
-    ref = _Noise([5], g.n, g.edges, 0.02)
+    ref = BearingNoise([5], g.n, g.edges, 0.02)
     for step in range(2):
         beta, _ = B.bearings(w.p, g.edges)
         noisy = ref.apply(beta[None], step)[0]

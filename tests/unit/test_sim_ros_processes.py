@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from bearing_as_sim.ros_processes import remove_unheld_shm
+from bearing_as_sim.ros.processes import remove_unheld_shm
 
 SHM = Path("/dev/shm")
 

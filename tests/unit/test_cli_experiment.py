@@ -11,7 +11,8 @@ import pytest
 
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.core.scenario import initial_conditions
-from bearing_as_sim import cli_common, experiment
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli import experiment
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 PYTHONPATH = os.pathsep.join([os.path.join(ROOT, "ros_ws", "src", "bearing_as_agent"),
@@ -167,7 +168,7 @@ def test_failed_figure_leaves_previous_results_untouched(tmp_path, monkeypatch):
     argv = ["--runs", "2", "--duration", "0.5", "--out", str(out), "--no-progress", "--graphs", "line"]
     assert experiment.main(argv, simulate=_fake_result) == 0
     before = {n: (out / n).read_bytes() for n in os.listdir(out)}
-    from bearing_as_sim import figures
+    from bearing_as_sim.cli import figures
 
     def broken(*a, **k):
         raise RuntimeError("figure failed")
@@ -204,7 +205,7 @@ def test_progress_bar_reaches_the_total(tmp_path, capsys):
 
 def test_figures_cli_redraws_from_saved_results(tiny_run, tmp_path):
     out, _ = tiny_run
-    from bearing_as_sim import figures
+    from bearing_as_sim.cli import figures
 
     assert figures.main([str(out), "--out", str(tmp_path / "figs"), "--graphs", "line,rbr"]) == 0
     assert sorted(os.listdir(tmp_path / "figs")) == ["line.png", "rbr.png"]
@@ -212,7 +213,7 @@ def test_figures_cli_redraws_from_saved_results(tiny_run, tmp_path):
 
 def test_run_figure_for_a_single_run(tiny_run, tmp_path):
     out, _ = tiny_run
-    from bearing_as_sim import figures
+    from bearing_as_sim.cli import figures
 
     ts = figures.load_timeseries(str(out / "timeseries.npz"))["cycle"]["as"]
     one = {k: (v[0] if v.ndim == 2 else v) for k, v in ts.items() if k != "t"}
@@ -237,11 +238,11 @@ def test_bench_experiment_smoke():
 def test_bench_cpu_smoke_and_bad_forms():
     """`bench_cpu` shortened: one line per form (and their ratio when both ran); a bad --forms is exit 2."""
     env = dict(os.environ, PYTHONPATH=PYTHONPATH)
-    base = [sys.executable, "-m", "bearing_as_sim.bench_cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
+    base = [sys.executable, "-m", "bearing_as_sim.bench", "cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
     proc = subprocess.run(base, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr
     assert "[numpy]" in proc.stdout and "extrapolated to T = 200 s" in proc.stdout
-    from bearing_as_sim import _numba
+    from bearing_as_sim.engines.kernels import jit as _numba
     if _numba.available():
         assert "[compiled]" in proc.stdout and "numpy / compiled CPU" in proc.stdout
     bad = subprocess.run(base + ["--forms", "fortran"], capture_output=True, text=True, timeout=60, env=env)
@@ -262,7 +263,7 @@ def test_paired_table_counts_and_differences():
 
 
 def test_distributed_backend_adds_its_series(tmp_path):
-    pytest.importorskip("bearing_as_sim.distributed_backend")
+    pytest.importorskip("bearing_as_sim.engines.distributed")
     out = tmp_path / "dist"
     assert experiment.main(["--backend", "distributed", "--runs", "1", "--duration", "0.1", "--graphs", "line",
                             "--methods", "as", "--workers", "1", "--no-progress", "--no-figures",

@@ -32,7 +32,7 @@ eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small aga
 Exact eigh is done every `refresh` steps (100), for any run whose tied cluster would not fit the block
 (size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve. At recording
 steps the AS runs' lambda4, lambda5 are the tracked ones.
-Stated tolerance (tests/unit/test_core_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
+Stated tolerance (tests/unit/test_engines_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
 the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see README, "Centralized simulator":
 the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
 trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed (exact
@@ -56,21 +56,17 @@ from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import batch_initial_conditions, circle_formation
 
-from . import cbf_kernel as CK
-from . import tracker_kernel as TK
+from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
+from bearing_as_sim.engines.kernels import cbf as CK
+from bearing_as_sim.engines.kernels import tracker as TK
+from bearing_as_sim.engines.noise import BearingNoise
 
-METHODS = ("as", "clf")
 DEFAULT_BLOCK = 5
 DEFAULT_REFRESH = 100   # steps between exact solves of every AS run
 DEFAULT_SHIFT = 0.99
 DEFAULT_ITERS = 1
 DEFAULT_BLOCK_GAP = 0.01   # relative gap required after the block's last eigenvalue
-_NOISE_CHUNK = 500
 
-
-def default_record_every(params: Params) -> int:
-    """Record once per simulated second (at least every step)."""
-    return max(1, int(round(1.0 / params.dt)))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -173,15 +169,6 @@ class _Job:
     seeds: list
 
 
-def check_job(graph: Graph, params: Params, method: str, seeds) -> None:
-    """One-line ParamError for a job no backend can run (shared with the distributed backend)."""
-    if method not in METHODS:
-        raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    if graph.n != params.n:
-        raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
-    if len(seeds) == 0:
-        raise ParamError("no runs: seeds is empty")
-
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
              exact: bool = False, progress=None, workers: int = 1, **options) -> dict:
@@ -204,9 +191,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
         check_job(j.graph, params, j.method, j.seeds)
     if len({j.graph.n for j in jobs}) != 1:
         raise ParamError("all jobs of one batch must have the same number of drones")
-    record_every = default_record_every(params) if record_every is None else int(record_every)
-    if record_every < 1:
-        raise ParamError(f"record_every must be a positive number of steps, got {record_every}")
+    record_every = resolve_record_every(params, record_every)
     runs = [(ji, r) for ji, j in enumerate(jobs) for r in range(len(j.seeds))]
     workers = max(1, min(int(workers), len(runs)))
     if options.get("compiled") is not False:
@@ -316,9 +301,7 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
 
     steps = P.steps
     dt = P.dt
-    rec_steps = list(range(0, steps + 1, record_every))
-    if rec_steps[-1] != steps:
-        rec_steps.append(steps)
+    rec_steps = record_steps(steps, record_every)
     rec_set = set(rec_steps)
     T_rec = len(rec_steps)
     rec = {k: np.zeros((R, T_rec)) for k in ("lambda4", "lambda5", "estimation_error", "formation_error",
@@ -332,10 +315,10 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
     tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
                            exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
                            iters=options.get("iters", DEFAULT_ITERS), compiled=options.get("compiled"))
-    noise = _Noise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
+    noise = BearingNoise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
     tie_tol = P.tie_tol
     Q = GR.translation_complement(n)
-    # compiled CBF first stage when numba is there (same results, tests/unit/test_sim_kernels.py)
+    # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
     cbf = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
     ri = 0
     last_report = 0
@@ -439,25 +422,3 @@ def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool,
     out["p_final"] = p
     out["p_hat_final"] = p_hat
     return out
-
-
-class _Noise:
-    """Per-run Gaussian bearing noise, drawn from each run's own generator (so a run's noise does not depend
-    on the batch it is in), for all N(N-1)/2 pairs, in chunks of steps."""
-
-    def __init__(self, seeds, n, edges, sigma):
-        self.rngs = [np.random.default_rng([int(s), 0xBEA5]) for s in seeds]
-        pairs = {(i, j): k for k, (i, j) in enumerate((i, j) for i in range(n) for j in range(i + 1, n))}
-        self.cols = np.array([pairs[(int(i), int(j))] for i, j in edges])
-        self.P = len(pairs)
-        self.sigma = sigma
-        self.buf, self.start = None, -1
-
-    def apply(self, beta, step):
-        if self.buf is None or step >= self.start + _NOISE_CHUNK:
-            self.start = step
-            self.buf = np.stack([g.standard_normal((_NOISE_CHUNK, self.P, 3)) for g in self.rngs], axis=1)
-        xi = self.buf[step - self.start][:, self.cols]
-        xi = xi - beta * np.sum(beta * xi, axis=-1, keepdims=True)
-        bm = beta + self.sigma * xi
-        return bm / np.linalg.norm(bm, axis=-1, keepdims=True)

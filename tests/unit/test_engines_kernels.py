@@ -6,8 +6,10 @@ import pytest
 from bearing_as_agent.core import cbf
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core.graphs import make_graph
-from bearing_as_sim import _numba, cbf_kernel, tracker_kernel
-from bearing_as_sim.centralized import EigenTracker
+from bearing_as_sim.engines.kernels import jit as _numba
+from bearing_as_sim.engines.kernels import cbf as cbf_kernel
+from bearing_as_sim.engines.kernels import tracker as tracker_kernel
+from bearing_as_sim.engines.centralized import EigenTracker
 
 pytestmark = pytest.mark.skipif(not _numba.available(), reason="numba not available: not installed, or BEARING_AS_NUMBA=0 (the numpy forms run)")
 
@@ -84,7 +86,7 @@ def test_simulator_compiled_equals_numpy_forms(name):
     """The whole simulator with the kernels and with compiled=False, 0.3 s with collisions avoided: equal up
     to round-off (1e-8; over long horizons the AS law's switching amplifies round-off, README, "Centralized simulator")."""
     from bearing_as_agent.core.params import Params
-    from bearing_as_sim.centralized import simulate
+    from bearing_as_sim.engines.centralized import simulate
     P = Params(duration=0.3, dt=0.01, d_safe=0.7)       # a large safety distance: the filter acts
     g = make_graph(name, 7)
     a = simulate(g, P, [0, 1, 2], "as", record_every=5)

@@ -1,5 +1,5 @@
 """Fidelity of the distributed backend against the centralized one, run for run:
-`python -m bearing_as_sim.fidelity_distributed [--runs 10] [--graphs line,cycle,rbr] [--rounds 1] ...`
+`python -m bearing_as_sim.bench fidelity [--runs 10] [--graphs line,cycle,rbr] [--rounds 1] ...`
 
 For each graph and method, the same seeds (run r = seed s + r) go through both backends. Prints and writes
 (--out, default results/fidelity) fidelity.json and fidelity.md with, per graph/method: the mean final
@@ -20,13 +20,13 @@ import numpy as np
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_sim import cli_common
+from bearing_as_sim.cli import common as cli_common
 
 KEYS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
 
 
 def build_parser():
-    p = cli_common._Parser(prog="python -m bearing_as_sim.fidelity_distributed", description=__doc__,
+    p = cli_common.CliParser(prog="python -m bearing_as_sim.bench fidelity", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--graphs", default="line,cycle,rbr")
     p.add_argument("--methods", default="as,clf")
@@ -71,7 +71,8 @@ def _write(out, report, lines):
 
 
 def _main(argv) -> int:
-    from bearing_as_sim import centralized, distributed_backend
+    from bearing_as_sim.engines import centralized
+    from bearing_as_sim.engines import distributed as distributed_backend
 
     a = build_parser().parse_args(argv)
     params = cli_common.horizon_params(a)

@@ -1,13 +1,13 @@
 """The in-process distributed backend against the centralized one (paired seeds, short horizon) and under
 message loss. Horizons are short to keep the suite fast; the long-horizon fidelity is a command
-(`python -m bearing_as_sim.fidelity_distributed`, README, "The distributed controller")."""
+(`python -m bearing_as_sim.bench fidelity`, README, "The distributed controller")."""
 import numpy as np
 import pytest
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
-from bearing_as_sim import centralized as C
-from bearing_as_sim import distributed_backend as DB
+from bearing_as_sim.engines import centralized as C
+from bearing_as_sim.engines import distributed as DB
 
 P = Params(duration=5.0)
 KEYS = ("lambda4_final", "estimation_error_final", "formation_error_final")

@@ -5,7 +5,7 @@ import pytest
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import ParamError, Params
-from bearing_as_sim.centralized import simulate, simulate_many
+from bearing_as_sim.engines.centralized import simulate, simulate_many
 
 KEYS_RT = ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed")
 KEYS_R = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed",
@@ -72,7 +72,7 @@ def test_same_seed_same_start_for_both_methods():
 
 def _capture_gramians(name, duration, seeds):
     """The AS runs' deflated Gramians Q^T G(t_k) Q at every step of an exact simulation."""
-    import bearing_as_sim.centralized as C
+    import bearing_as_sim.engines.centralized as C
     Gs, orig = [], C.EigenTracker.update
 
     def update(self, G, step, force_exact=False):
@@ -93,7 +93,7 @@ def test_eigen_tracker_per_step_accuracy(name):
     sum_a w_a v_a v_a^T (what the gradient uses) within 1e-3 max-abs at every step, 2e-5 in median
     (measured: max 1.5e-4, median 3e-6; the max occurs at near-ties, where v4 is ill-conditioned)."""
     from bearing_as_agent.core import gramian as GR
-    from bearing_as_sim.centralized import EigenTracker
+    from bearing_as_sim.engines.centralized import EigenTracker
     Gs = _capture_gramians(name, 3.0, [0, 1, 2, 3])
     tr = EigenTracker(7)
     Q = GR.translation_complement(7)
@@ -182,7 +182,7 @@ def test_saturation_and_progress_with_workers():
 def test_kernel_that_fails_to_compile_falls_back_to_numpy(monkeypatch, capsys):
     """A numba that imports but cannot compile (e.g. a distribution's numba/llvmlite mismatch): one line on
     stderr, then the numpy forms, same results."""
-    from bearing_as_sim import _numba
+    from bearing_as_sim.engines.kernels import jit as _numba
 
     def broken(fn):
         def call(*a, **k):

@@ -112,7 +112,7 @@ def bare_node(kind: str, seconds: float) -> int:
 def start_bare(kind: str, seconds: float, domain: int) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return subprocess.Popen([sys.executable, "-m", "bearing_as_sim.bench_ros", "--bare", kind, "--seconds",
+    return subprocess.Popen([sys.executable, "-m", "bearing_as_sim.bench.ros", "--bare", kind, "--seconds",
                              str(seconds)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.bare:
         return bare_node(args.bare, args.seconds)
-    from .ros_processes import cpu_seconds, fastdds_shm_clean
+    from bearing_as_sim.ros.processes import cpu_seconds, fastdds_shm_clean
 
     root = args.out or tempfile.mkdtemp(prefix="bench_ros_")
     dom = args.domain_id

@@ -6,9 +6,9 @@ import dataclasses
 import pytest
 
 from bearing_as_agent.core.params import ParamError, Params
-from bearing_as_sim import cli_common
-from bearing_as_sim.cli_common import CliError
-from bearing_as_sim.experiment import build_parser
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.experiment import build_parser
 
 
 def parse(argv):

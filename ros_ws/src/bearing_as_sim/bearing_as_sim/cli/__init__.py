@@ -1,0 +1,1 @@
+"""Command-line tools: flag parsing, the experiment, the bringup and the figures."""

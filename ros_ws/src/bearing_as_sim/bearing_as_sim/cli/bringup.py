@@ -1,0 +1,419 @@
+"""Bring up N drones over ROS 2: `python -m bearing_as_sim.bringup --n 7 --graph cycle --method as
+--mode lockstep --duration 60 --seed 0 --out DIR`.
+
+Starts one agent process per drone and the simulator (one process group, parent-death signal), waits for
+discovery, relays progress, stops after --duration simulated seconds, shuts every process down and writes
+into --out: summary.json, series.npz, run.png, params.yaml (the ROS parameter file the nodes were started
+with) and logs/ (one log per process). `--transport inproc` runs the same agents and world in this process,
+without ROS (distributed_backend), for comparison.
+
+Exit codes: 0 completed; 1 a fault (an agent died: the drone is named; discovery failed); 2 bad input
+(before any process starts); 130 / 143 after SIGINT / SIGTERM (results so far are written).
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import fields
+
+import numpy as np
+
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS
+
+SCHEMA = 1
+DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
+DIST_HELP = "distributed-estimator gain (bearing_as_agent.distributed.config)"
+
+
+# --------------------------------------------------------------------------------------------- CLI
+def build_parser():
+    from bearing_as_agent.distributed.config import DistParams
+
+    parser = cli_common.make_parser("python -m bearing_as_sim.bringup", __doc__.split("\n\n")[0],
+                                    multi_graph=False, default_graphs="cycle")
+    g = parser.add_argument_group("bringup")
+    g.add_argument("--method", choices=("as", "clf"), default=None, help="controller (default: as)")
+    g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="default: lockstep")
+    g.add_argument("--rate", type=float, default=None,
+                   help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, 50 realtime)")
+    g.add_argument("--transport", choices=("dds", "inproc"), default=None, help="default: dds")
+    g.add_argument("--domain-id", dest="domain_id", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 0)")
+    g.add_argument("--out", default=None, help="output folder (default: results/run-<date>-<mode>)")
+    g.add_argument("--step-timeout", dest="step_timeout", type=float, default=None,
+                   help="lockstep: an agent silent this long on a step is declared dead [s] (default 1.5)")
+    g.add_argument("--discovery-timeout", dest="discovery_timeout", type=float, default=None,
+                   help="give up if the processes have not discovered each other after this [s] (default 60)")
+    g.add_argument("--record-every", dest="record_every", type=int, default=None,
+                   help="record the time series every this many steps (default: 0.1 s of sim time)")
+    g.add_argument("--quiet", action="store_const", const=True, default=None, help="no progress lines")
+    g = parser.add_argument_group("distributed estimators")
+    for f in fields(DistParams):
+        d = getattr(DistParams(), f.name)
+        parser.add_argument("--" + f.name.replace("_", "-"), dest=f.name, default=None,
+                            type=int if isinstance(d, int) else float, help=f"{DIST_HELP} (default: {d})")
+    return parser
+
+
+def parse_args(argv):
+    """argv -> (Params, Graph, DistParams, opts). One-line errors (CliError/ParamError/GraphError)."""
+    from bearing_as_agent.distributed.config import DistParams
+
+    parser = build_parser()
+    params, graphs, ex = cli_common.parse(argv, parser)
+    graph = graphs[0]
+    mode = ex.get("mode") or "lockstep"
+    rate = ex.get("rate")
+    dt_given = any(a == "--dt" or a.startswith("--dt=") for a in (argv if argv is not None else sys.argv[1:])) \
+        or _in_file(ex.get("config_file"), "dt")
+    if rate is None:
+        rate = 1.0 / params.dt if (mode == "lockstep" or dt_given) else 50.0
+    if not (rate > 0 and np.isfinite(rate)):
+        raise CliError(f"--rate must be a positive number, got {rate!r}")
+    if dt_given and abs(1.0 / rate - params.dt) > 1e-12 and ex.get("rate") is not None:
+        raise CliError(f"--rate {rate:g} and --dt {params.dt:g} disagree (the control period is dt = 1/rate)")
+    argv_list = list(argv if argv is not None else sys.argv[1:])
+    if not any(a == "--duration" or a.startswith("--duration=") for a in argv_list) \
+            and not _in_file(ex.get("config_file"), "duration"):
+        params = params.replace(duration=DEFAULT_DURATION)  # a bringup is a demo: 60 s, not the paper's 200 s
+    params = params.replace(dt=1.0 / rate).validate()
+    dist = DistParams(**{f.name: ex[f.name] for f in fields(DistParams) if ex.get(f.name) is not None})
+    dist.validate()
+    if ex.get("formation") is not None or ex.get("initial") is not None:
+        raise CliError("--formation / --initial are not supported by the bringup yet (use the defaults)")
+    for name in ("step_timeout", "discovery_timeout"):
+        v = ex.get(name)
+        if v is not None and not v > 0:
+            raise CliError(f"--{name.replace('_', '-')} must be positive, got {v!r}")
+    if ex.get("record_every") is not None and ex["record_every"] < 1:
+        raise CliError(f"--record-every must be at least 1, got {ex['record_every']}")
+    domain = ex.get("domain_id")
+    if domain is None:
+        env_domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+        if not env_domain.isdigit():
+            raise CliError(f"ROS_DOMAIN_ID={env_domain!r} is not a number")
+        domain = int(env_domain)
+    if not 0 <= domain <= 232:
+        raise CliError(f"--domain-id must be in 0..232, got {domain}")
+    out = ex.get("out") or os.path.join("results", time.strftime("run-%Y%m%d-%H%M%S-") + mode)
+    opts = dict(method=ex.get("method") or "as", mode=mode, rate=rate, transport=ex.get("transport") or "dds",
+                domain_id=domain, out=out, step_timeout=ex.get("step_timeout") or 1.5,
+                discovery_timeout=ex.get("discovery_timeout") or 60.0,
+                record_every=ex.get("record_every") or max(1, int(round(0.1 * rate))),
+                quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"))
+    return params, graph, dist, opts
+
+
+def _in_file(path, key) -> bool:
+    return bool(path) and key in cli_common.load_config_file(path)
+
+
+# ---------------------------------------------------------------------------------- ROS param file
+def ros_params_yaml(params, graph, dist, opts) -> str:
+    """The ROS-format parameter file every node is started with: shared values under `/**`, each agent's
+    identity under its node name `/drone_<i>/agent`, the simulator's own values under `/sim`."""
+    import yaml
+
+    shared = dict(params.to_dict())
+    shared.update({f.name: getattr(dist, f.name) for f in fields(dist)})
+    shared.update(graph=graph.name, edges=graph.edge_list() if graph.name == "custom" else "",
+                  method=opts["method"], mode=opts["mode"], rate=float(opts["rate"]))
+    doc = {"/**": {"ros__parameters": shared}}
+    for i in range(graph.n):
+        doc[f"/drone_{i}/agent"] = {"ros__parameters": {"id": i, "neighbors": list(graph.neighbors[i])}}
+    doc["/sim"] = {"ros__parameters": {"out_dir": os.path.abspath(opts["out"]),
+                                       "step_timeout": float(opts["step_timeout"]),
+                                       "liveness_timeout": float(opts["step_timeout"]),
+                                       "discovery_timeout": float(opts["discovery_timeout"]),
+                                       "record_every": int(opts["record_every"]),
+                                       "progress_period": 1e9 if opts["quiet"] else 1.0}}
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+# ------------------------------------------------------------------------------------------- run
+class Bringup:
+    def __init__(self, params, graph, dist, opts):
+        from bearing_as_sim.ros import processes as ros_processes
+
+        self.params, self.graph, self.dist, self.opts = params, graph, dist, opts
+        self.out = opts["out"]
+        self.group = ros_processes.Group()
+        self.signal = None
+        self.cpu_start: dict[str, float] = {}
+        self.cpu_end: dict[str, float] = {}
+        self.t_run = None
+        self.backstop_error = ""
+
+    def on_signal(self, signum, _frame):
+        self.signal = signum
+
+    def run(self) -> int:
+        from bearing_as_sim.ros import processes as rp
+
+        os.makedirs(os.path.join(self.out, "logs", "ros"), exist_ok=True)
+        for stale in ("summary.json", "sim_result.json", "series.npz", "run.png", "processes.json"):
+            if os.path.exists(os.path.join(self.out, stale)):
+                os.remove(os.path.join(self.out, stale))
+        yaml_path = os.path.join(self.out, "params.yaml")
+        with open(yaml_path, "w", encoding="utf-8") as fh:
+            fh.write(ros_params_yaml(self.params, self.graph, self.dist, self.opts))
+        env = rp.ros_env(self.opts["domain_id"], os.path.join(self.out, "logs", "ros"))
+        py = sys.executable
+        t0 = time.monotonic()
+        sim_log = os.path.join(self.out, "logs", "sim.log")
+        self.group.spawn("sim", [py, "-m", "bearing_as_sim.sim_node", "--ros-args", "--params-file", yaml_path],
+                         env, sim_log)
+        for i in range(self.graph.n):
+            self.group.spawn(f"drone_{i}", [py, "-m", "bearing_as_agent.agent_node", "--ros-args",
+                                            "-r", f"__ns:=/drone_{i}", "--params-file", yaml_path],
+                             env, os.path.join(self.out, "logs", f"drone_{i}.log"))
+        agents = [f"drone_{i}" for i in range(self.graph.n)]
+        with open(os.path.join(self.out, "processes.json"), "w", encoding="utf-8") as fh:
+            json.dump({"bringup": os.getpid(), "pgid": self.group.pgid,
+                       **{k: p.pid for k, p in self.group.procs.items()}}, fh)
+        self.say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
+                 f"{os.path.join(self.out, 'logs')}); waiting for discovery")
+        tail = _Tail(sim_log)
+        agent_death_seen = None
+        while True:
+            for line in tail.lines():
+                self.relay(line)
+            if self.signal is not None or self.group.procs["sim"].poll() is not None:
+                break
+            dead = [a for a in agents if self.group.procs[a].poll() is not None]
+            if dead and agent_death_seen is None:
+                agent_death_seen = time.monotonic()
+            if agent_death_seen is not None and time.monotonic() - agent_death_seen > 5.0:
+                # backstop: the simulator should have named the drone by now (it watches the messages)
+                self.backstop_error = (f"{', '.join(dead)} exited (code "
+                                       f"{', '.join(str(self.group.procs[a].returncode) for a in dead)}) and "
+                                       f"the simulator did not notice within 5 s")
+                self.say(f"error: {self.backstop_error}; stopping", err=True)
+                self.group.stop(["sim"], signal.SIGINT)
+                break
+            time.sleep(0.05)
+        sig = self.signal
+        if sig is not None:
+            self.say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
+            self.sample_cpu(self.cpu_end, agents)
+            self.group.stop(["sim"], signal.SIGINT, grace=5.0)  # SIGINT: the sim flushes its results
+        else:
+            self.sample_cpu(self.cpu_end, agents)
+        for line in tail.lines():
+            self.relay(line)
+        killed = self.group.stop_all(grace=5.0)
+        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
+            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
+            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
+            rp.fastdds_shm_clean()
+            rp.remove_stale_domain_ports(self.opts["domain_id"])
+        wall = time.monotonic() - t0
+        return self.write_summary(wall, killed, sig)
+
+    def sample_cpu(self, into: dict, names) -> None:
+        from bearing_as_sim.ros.processes import cpu_seconds
+
+        now = time.monotonic()
+        into["_t"] = now
+        for k in names:
+            v = cpu_seconds(self.group.procs[k].pid)
+            if v is not None:
+                into[k] = v
+
+    def relay(self, line: str) -> None:
+        if line.startswith("progress "):
+            if not self.opts["quiet"]:
+                self.say(line[len("progress "):])
+        elif line.startswith("error:"):
+            self.say(line, err=True)
+        elif "all agents ready" in line and self.t_run is None:
+            self.t_run = time.monotonic()
+            self.sample_cpu(self.cpu_start, [k for k in self.group.procs if k != "sim"])
+            self.say("discovery done: running")
+
+    def say(self, text: str, err: bool = False) -> None:
+        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+
+    def write_summary(self, wall: float, killed, sig) -> int:
+        sim_path = os.path.join(self.out, "sim_result.json")
+        res = {}
+        if os.path.exists(sim_path):
+            with open(sim_path, "r", encoding="utf-8") as fh:
+                res = json.load(fh)
+        sim_code = self.group.procs["sim"].returncode
+        status = res.get("status", "no_result")
+        error = res.get("error", "") or ("" if res else "the simulator wrote no result (see logs/sim.log)")
+        if self.backstop_error and sig is None:
+            status, error = "agent_dead", self.backstop_error
+        agents = []
+        run_wall = (self.cpu_end.get("_t", 0) - self.cpu_start.get("_t", 0)) if self.cpu_start else 0.0
+        for i in range(self.graph.n):
+            k = f"drone_{i}"
+            p = self.group.procs[k]
+            cpu = (self.cpu_end.get(k, np.nan) - self.cpu_start.get(k, np.nan)) if self.cpu_start else np.nan
+            agents.append({"id": i, "pid": p.pid, "neighbors": list(self.graph.neighbors[i]),
+                           "exit_code": p.returncode, "killed": k in killed,
+                           "rejected_messages": _idx(res.get("rejected_by_drone"), i),
+                           "missed_deadlines": _idx(res.get("missed_by_drone"), i),
+                           "cpu_fraction": _num(cpu / run_wall) if run_wall > 0 else None,
+                           "log": os.path.join("logs", f"{k}.log")})
+        if sig is not None:
+            code = 128 + int(sig)
+            status = "interrupted"
+        elif sim_code == 0 and status == "completed":
+            code = 0
+        else:
+            code = 1
+        summary = self.summary_dict(res, status, error, wall, agents, code)
+        summary["sim"] = {"pid": self.group.procs["sim"].pid, "exit_code": sim_code, "log": "logs/sim.log"}
+        self.finish(summary)
+        if code == 1 and error:
+            self.say(f"error: {error}", err=True)
+        return code
+
+    def summary_dict(self, res: dict, status: str, error: str, wall: float, agents, code: int) -> dict:
+        from bearing_as_sim.cli.provenance import provenance
+
+        prov = provenance(wall)
+        prov.update(domain_id=self.opts["domain_id"],
+                    discovery_range=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+                    rmw=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
+        keys_from_res = ("steps", "sim_time_s", "wall_time_s", "lambda4_final", "estimation_error_final",
+                         "formation_error_final", "peak_speed", "rejected_messages", "missed_deadlines",
+                         "latency_ms")
+        s = {"schema": SCHEMA, "provenance": prov, "n": self.graph.n, "graph": self.graph.name,
+             "method": self.opts["method"], "mode": self.opts["mode"], "transport": self.opts["transport"]}
+        for k in keys_from_res:
+            s[k] = res.get(k)
+        s["agents"] = agents
+        s.update(status=status, error=error, fault=res.get("fault"), exit_code=code, edges=self.graph.edge_list(),
+                 seed=self.params.seed, rate_hz=self.opts["rate"], dt=self.params.dt,
+                 rounds=self.dist.rounds, steps_planned=self.params.steps,
+                 steps_per_s=res.get("steps_per_s"), lambda5_final=res.get("lambda5_final"),
+                 missed_deadline_rate=res.get("missed_deadline_rate"),
+                 tick_lateness_ms=res.get("tick_lateness_ms"), sim_overruns=res.get("sim_overruns"),
+                 missed_steps_histogram_s=res.get("missed_steps_histogram_s"), p_final=res.get("p_final"),
+                 p_hat_final=res.get("p_hat_final"), lambda4_hat_final=res.get("lambda4_hat_final"),
+                 params=self.params.to_dict(), dist_params={f.name: getattr(self.dist, f.name)
+                                                            for f in fields(self.dist)},
+                 files={"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml",
+                        "processes": "processes.json", "logs": "logs/"})
+        return s
+
+    def finish(self, summary: dict) -> None:
+        """Figure from the series (if any), then summary.json last (its presence means 'done')."""
+        series_path = os.path.join(self.out, "series.npz")
+        if os.path.exists(series_path):
+            try:
+                from bearing_as_sim.cli.figures import run_figure
+
+                with np.load(series_path) as z:
+                    series = {k: z[k] for k in z.files}
+                if series["t"].size > 1:
+                    run_figure(series, os.path.join(self.out, "run.png"),
+                               title=f"{summary['method']} on {summary['graph']} (n={summary['n']}, "
+                                     f"{summary['mode']}, {summary['transport']})")
+            except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
+                self.say(f"warning: no figure: {exc}", err=True)
+        tmp = os.path.join(self.out, "summary.json.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(_jsonable(summary), fh, indent=1)
+        os.replace(tmp, os.path.join(self.out, "summary.json"))
+        self.say(f"results: {os.path.join(self.out, 'summary.json')} (status {summary['status']}, "
+                 f"{summary.get('steps')} steps, lambda4 {summary.get('lambda4_final')}, estimation error "
+                 f"{summary.get('estimation_error_final')}, formation error {summary.get('formation_error_final')})")
+
+
+class _Tail:
+    """New complete lines of a growing log file."""
+
+    def __init__(self, path: str):
+        self.path, self.pos, self.buf = path, 0, b""
+
+    def lines(self):
+        try:
+            with open(self.path, "rb") as fh:
+                fh.seek(self.pos)
+                data = fh.read()
+                self.pos = fh.tell()
+        except OSError:
+            return []
+        self.buf += data
+        *done, self.buf = self.buf.split(b"\n")
+        return [d.decode(errors="replace") for d in done]
+
+
+def _idx(lst, i):
+    return None if not lst or i >= len(lst) else lst[i]
+
+
+def _num(v):
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(v) if np.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+# --------------------------------------------------------------------------------------- inproc
+def run_inproc(params, graph, dist, opts) -> int:
+    """`--transport inproc`: the same Agents and World in this process, without ROS (engines.distributed
+    simulate, run 0 of seed S), written in the bringup's layout (summary.json, series.npz, run.png) so that
+    the two transports can be compared file for file."""
+    from bearing_as_sim.engines.distributed import simulate
+
+    out = opts["out"]
+    os.makedirs(out, exist_ok=True)
+    for stale in ("summary.json", "series.npz", "run.png", "sim_result.json"):
+        if os.path.exists(os.path.join(out, stale)):
+            os.remove(os.path.join(out, stale))
+    t0 = time.monotonic()
+    res = simulate(graph, params, [params.seed], opts["method"], record_every=opts["record_every"], dist=dist)
+    wall = time.monotonic() - t0
+    series = {k: np.asarray(res[k][0] if k != "t" else res[k], dtype=float) for k in KEYS if k in res}
+    np.savez(os.path.join(out, "series.npz"), **series)
+    steps = params.steps
+    sim = {"status": "completed", "error": "", "steps": steps, "sim_time_s": steps * params.dt,
+           "wall_time_s": wall, "steps_per_s": steps / wall if wall > 0 else None,
+           "lambda4_final": float(res["lambda4_final"][0]),
+           "estimation_error_final": float(res["estimation_error_final"][0]),
+           "formation_error_final": float(res["formation_error_final"][0]),
+           "lambda5_final": float(series["lambda5"][-1]) if "lambda5" in series else None,
+           "peak_speed": float(res["peak_speed"][0]),
+           "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,
+           "missed_deadline_rate": 0.0, "latency_ms": None,
+           "p_final": res["p_final"][0].tolist(), "p_hat_final": res["p_hat_final"][0].tolist()}
+    b = Bringup(params, graph, dist, opts)
+    agents = [{"id": i, "pid": os.getpid(), "neighbors": list(graph.neighbors[i])} for i in range(graph.n)]
+    summary = b.summary_dict(sim, "completed", "", wall, agents, 0)
+    summary["files"].pop("logs", None)
+    summary["files"].pop("ros_params", None)
+    summary["files"].pop("processes", None)
+    b.finish(summary)
+    return 0
+
+
+def main(argv=None) -> int:
+    def _main(av):
+        params, graph, dist, opts = parse_args(av)
+        if opts["transport"] == "inproc":
+            return run_inproc(params, graph, dist, opts)
+        b = Bringup(params, graph, dist, opts)
+        signal.signal(signal.SIGINT, b.on_signal)
+        signal.signal(signal.SIGTERM, b.on_signal)
+        return b.run()
+
+    return cli_common.run_cli(_main, argv)

@@ -1,0 +1,44 @@
+"""The run contract every engine keeps: which jobs it accepts, when it records, and the recorded series.
+
+Backends of `experiment` (centralized, distributed) and the simulator node all follow it, so that their
+results can be compared file for file (docs/DESIGN.md, "Simulator result contract")."""
+from __future__ import annotations
+
+from bearing_as_agent.core.graphs import Graph
+from bearing_as_agent.core.params import METHODS, ParamError, Params
+
+# Per-step series of one run, in this order (summary/series.npz layout of the bringup and inproc runs).
+SERIES_KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat")
+
+
+def check_job(graph: Graph, params: Params, method: str, seeds) -> None:
+    """One-line ParamError for a job no backend can run."""
+    if method not in METHODS:
+        raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if graph.n != params.n:
+        raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
+    if len(seeds) == 0:
+        raise ParamError("no runs: seeds is empty")
+
+
+def default_record_every(params: Params) -> int:
+    """Record once per simulated second (at least every step)."""
+    return max(1, int(round(1.0 / params.dt)))
+
+
+def resolve_record_every(params: Params, record_every: int | None) -> int:
+    """`record_every` steps, or the default when None; a ParamError when it is not positive."""
+    every = default_record_every(params) if record_every is None else int(record_every)
+    if every < 1:
+        raise ParamError(f"record_every must be a positive number of steps, got {every}")
+    return every
+
+
+def is_record_step(step: int, steps: int, record_every: int) -> bool:
+    """Recorded: every `record_every`-th step from 0, and always the last one (t = T)."""
+    return step % record_every == 0 or step == steps
+
+
+def record_steps(steps: int, record_every: int) -> list[int]:
+    """The recorded steps of a run of `steps` steps, ascending (0 and `steps` included)."""
+    return [k for k in range(steps + 1) if is_record_step(k, steps, record_every)]
