@@ -1,6 +1,8 @@
 """Active-sensing gradient (13)-(19): central finite differences of the position-dependent part of lambda4'
 (G and v4 held fixed), basis independence of the tie average on a tie that is not of the Kronecker form
 of G(0), and the direction c_i."""
+import math
+
 import numpy as np
 import pytest
 
@@ -135,3 +137,24 @@ def test_gradient_cluster_fast_form_equals_plain_form():
     fast = AS.gradient_cluster(V, wts, beta, d, g.edges, 7, 0.1, ew)
     np.testing.assert_allclose(fast[0], ref[0], atol=1e-12)
     np.testing.assert_allclose(fast[1], ref[1], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_direction_i_fast_matches_plain_form(seed):
+    rng = np.random.default_rng(seed)
+    K = int(rng.integers(1, 6))
+    x_i, x_n = rng.normal(size=3), rng.normal(size=(K, 3))
+    s = rng.uniform(0.1, 2.0)
+    beta, _ = B.neighbor_bearings(np.zeros(3), rng.normal(size=(K, 3)))   # unit vectors
+    ph_i = rng.normal(size=3)
+    ph_n = ph_i + rng.normal(size=(K, 3)) * (0.05 if seed % 4 == 0 else 1.0)   # some below d_min
+    v_diff = (x_i[None] - x_n) * s
+    d_hat = np.linalg.norm(ph_n - ph_i, axis=-1)
+    g, scale = AS.gradient_i(v_diff, beta, d_hat, 0.1)
+    for eps in (1e-9, 0.5 * np.linalg.norm(g) / scale, 2.0 * np.linalg.norm(g) / scale):
+        c_ref = AS.direction(g, scale, eps)
+        c, g2, sc2 = AS.direction_i_fast(x_i.tolist(), x_n.tolist(), s, beta.tolist(), ph_i.tolist(),
+                                         ph_n.tolist(), 0.1, eps)
+        np.testing.assert_allclose(g2, g, rtol=1e-12, atol=1e-14)
+        assert math.isclose(sc2, scale, rel_tol=1e-12)
+        np.testing.assert_allclose(c, c_ref, atol=1e-12)

@@ -1,6 +1,7 @@
 """Bearings, bearing Laplacian, observer (8) and Gramian (9). Independent checks: explicit Python loops
 over edges with Kronecker products, numpy.linalg.eigh of the full matrix."""
 import numpy as np
+import pytest
 
 from bearing_as_agent.core import bearings as B, gramian as Gr, graphs, observer
 from bearing_as_agent.core.graphs import make_graph
@@ -113,6 +114,31 @@ def test_observer_per_drone_form_matches():
         ri = observer.observer_rate_i(p_hat[i], p_hat[nb], bij, u[i], 0.1)
         np.testing.assert_allclose(ri, full[i], atol=1e-12)
 
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_observer_rate_i_fast_matches_plain_form(seed):
+    rng = np.random.default_rng(seed)
+    K = int(rng.integers(1, 6))
+    ph_i, ph_n, u = rng.normal(size=3), rng.normal(size=(K, 3)), rng.normal(size=3)
+    beta, _ = B.neighbor_bearings(np.zeros(3), rng.normal(size=(K, 3)))   # unit vectors
+    ref = observer.observer_rate_i(ph_i, ph_n, beta, u, 0.1)
+    got = observer.observer_rate_i_fast(ph_i.tolist(), ph_n.tolist(), beta.tolist(), u.tolist(), 0.1)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_blocks_step_i_fast_matches_plain_form(seed):
+    rng = np.random.default_rng(seed)
+    K = int(rng.integers(1, 6))
+    A = rng.normal(size=(K, 3, 3))
+    W = A @ np.swapaxes(A, -1, -2)
+    beta, _ = B.neighbor_bearings(np.zeros(3), rng.normal(size=(K, 3)))   # unit vectors
+    rho, dt = rng.uniform(0.01, 1.0), rng.uniform(1e-3, 0.05)
+    ref = W + dt * Gr.blocks_rate(W, B.projectors(beta), rho)
+    sym6 = [0, 1, 2, 4, 5, 8]                      # (xx, xy, xz, yy, yz, zz) of a flattened 3x3
+    got = Gr.blocks_step_i_fast(W.reshape(K, 9)[:, sym6].tolist(), beta.tolist(), rho, dt)
+    np.testing.assert_allclose(got, ref.reshape(K, 9)[:, sym6], rtol=1e-12, atol=1e-14)
 
 def test_assembly_of_nonsymmetric_blocks_matches_loop():
     # the scatter must put W_k at (i, j) and W_k^T at (j, i), whatever W_k is

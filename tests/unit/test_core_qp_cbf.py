@@ -1,5 +1,6 @@
 """Closed-form QP (28), CLF-only input and the CBF filter against scipy's SLSQP (independent solver)."""
 import numpy as np
+import pytest
 from scipy.optimize import minimize
 
 from bearing_as_agent.core import cbf, graphs, metrics, qp_clf
@@ -173,6 +174,16 @@ def test_cbf_filter_per_drone_matches_slsqp():
             ref, ok = slsqp_proj(u_nom[i], A, b)
             np.testing.assert_allclose(u[i], ref, atol=1e-6)
 
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_violated_i_fast_matches_cbf_filter_i(seed):
+    rng = np.random.default_rng(seed)
+    P = int(rng.integers(1, 5))
+    rel = rng.normal(size=(P, 3)) * 0.6
+    u = rng.normal(size=3) * 2.0
+    _, active, _ = cbf.cbf_filter_i(u, rel, 0.3, 10.0)
+    assert cbf.violated_i_fast(u.tolist(), rel.tolist(), 0.3, 10.0) == bool(np.any(active))
 
 def test_two_drones_head_on_never_closer_than_safety_distance():
     d_safe, gamma_c, dt = 0.3, 10.0, 0.01

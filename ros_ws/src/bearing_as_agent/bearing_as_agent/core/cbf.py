@@ -21,6 +21,7 @@ With gamma_c dt <= 1 an explicit Euler step keeps h >= 0: h(p + dt du) >= (1 - g
 from __future__ import annotations
 
 import itertools
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -183,6 +184,25 @@ def cbf_filter_i(u_nom_i: np.ndarray, rel: np.ndarray, d_safe: float, gamma_c: f
     positions rel = p_j - p_i (..., K, 3) of the drones it senses (mask (..., K) marks real entries)."""
     A, b = constraints(rel, d_safe, gamma_c)
     return solve_halfspace_qp(u_nom_i, A, b, mask)
+
+
+def violated_i_fast(u, rel, d_safe, gamma_c) -> bool:
+    """Whether u (3 floats) violates one of drone i's half-spaces 2 r^T u <= gamma_c/2 (|r|^2 - D_s^2)
+    (constraints) for the relative positions rel (sequences of 3), with solve_halfspace_qp's tolerance
+    1e-9 (1 + |b| + |A| |u|): cbf_filter_i is active exactly when this is True.
+    Why plain floats: the agent checks this on every control step with a handful of drones in range, where
+    numpy's per-call overhead is many times the arithmetic, and only calls cbf_filter_i (rare) when it is True;
+    tests/unit/test_core_qp_cbf.py checks it against cbf_filter_i."""
+    un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    ds2 = d_safe * d_safe
+    for r in rel:
+        r0, r1, r2 = r[0], r[1], r[2]
+        rr = r0 * r0 + r1 * r1 + r2 * r2
+        bk = 0.5 * gamma_c * (rr - ds2)
+        lhs = 2.0 * (r0 * u[0] + r1 * u[1] + r2 * u[2])
+        if lhs > bk + 1e-9 * (1.0 + abs(bk) + 2.0 * math.sqrt(rr) * un):
+            return True
+    return False
 
 
 @lru_cache(maxsize=16)

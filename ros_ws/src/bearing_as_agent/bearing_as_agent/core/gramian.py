@@ -6,6 +6,9 @@ W (..., M, 3, 3) with [G]_ij = -W_k and [G]_ii = sum_k W_k, W(0) = g0 I3, W_k' =
 lambda4 is the smallest eigenvalue of G on the complement of the translations span(1 (x) I3): with an
 orthonormal basis Q (3N, 3N-3) of that complement we diagonalize Q^T G Q, so the three structural zeros
 never mix numerically with a small lambda4 (docs/method.md, pitfalls).
+
+blocks_step_i_fast is the Euler step of (9) for one drone's blocks in plain floats (the distributed agent's),
+tested against blocks_rate.
 """
 from __future__ import annotations
 
@@ -26,6 +29,21 @@ def blocks_rate(W: np.ndarray, Pi: np.ndarray, rho: float, edge_weight: np.ndarr
     if edge_weight is not None:
         Pi = Pi * edge_weight[..., None, None]
     return -rho * W + Pi
+
+
+def blocks_step_i_fast(W, beta, rho: float, dt: float) -> list:
+    """One explicit Euler step of (9), W_k <- W_k + dt (-rho W_k + Pi_k) = (1 - rho dt) W_k + dt (I3 - b b^T),
+    for one drone's edge blocks in plain floats: W a list of symmetric blocks as 6 floats (xx, xy, xz, yy, yz,
+    zz), beta the measured bearings of the same edges (3 floats each). Returns the new list.
+    Why plain floats: the agent steps its 2..6 blocks every control step, where numpy's per-call overhead is
+    many times the arithmetic; tests/unit/test_core_gramian_observer.py checks it against blocks_rate."""
+    keep = 1.0 - rho * dt
+    out = []
+    for Wk, (bx, by, bz) in zip(W, beta):
+        out.append([keep * Wk[0] + dt * (1.0 - bx * bx), keep * Wk[1] - dt * bx * by, keep * Wk[2] - dt * bx * bz,
+                    keep * Wk[3] + dt * (1.0 - by * by), keep * Wk[4] - dt * by * bz,
+                    keep * Wk[5] + dt * (1.0 - bz * bz)])
+    return out
 
 
 def assemble(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:

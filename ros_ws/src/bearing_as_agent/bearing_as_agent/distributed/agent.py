@@ -33,7 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..core import cbf
+from ..core import active_sensing, cbf, gramian, observer
 from ..core.params import METHODS, ParamError, Params
 from . import fastmath as fm
 from . import power_iteration as pi
@@ -219,9 +219,9 @@ class Agent:
         self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
 
     def _qp_inputs(self, nb) -> list:
-        """c_i, a_i, b_i and this drone's inputs to the QP-sum consensus (channels 5, 6).
-        Same formulas as core.active_sensing.gradient_i/direction and core.qp_clf.formation_terms_i/as_terms,
-        in plain floats (fastmath.py says why; tests check them against the core)."""
+        """c_i, a_i, b_i and this drone's inputs to the QP-sum consensus (channels 5, 6), with the plain-float
+        forms of core.active_sensing.gradient_i/direction (direction_i_fast) and of
+        core.qp_clf.formation_terms_i/as_terms (fastmath.py); each is tested against its plain formula."""
         p = self.params
         a, b = fm.formation_terms(self.p_hat, self.p_des_i, self._p_hat_nbrs, self.p_des_nbrs, p.gamma)
         self._a = a
@@ -230,8 +230,9 @@ class Agent:
         q = pi.centred_moment(self.cons.z)
         if q > 0.0:
             # v4_i - v4_j = (x_i - x_j) / sqrt(N q_c): one normalisation (this drone's) for both ends
-            self.c, _, _ = fm.gradient_direction(self.pi.x_used, [m.x for m in nb], 1.0 / math.sqrt(self.n * q),
-                                                 self._beta, self.p_hat, self._p_hat_nbrs, p.d_min, p.grad_eps)
+            scale_v = 1.0 / math.sqrt(self.n * q)
+            self.c, _, _ = active_sensing.direction_i_fast(self.pi.x_used, [m.x for m in nb], scale_v, self._beta,
+                                                           self.p_hat, self._p_hat_nbrs, p.d_min, p.grad_eps)
         else:
             self.c = (0.0, 0.0, 0.0)
         Hc, Ha, num, den = fm.as_terms(a, b, self.c, p.k, p.eta)
@@ -260,7 +261,7 @@ class Agent:
                 u = [v * (p.u_max / s) for v in u]
                 self.speed_limited_steps += 1
         self.cbf_active_last = False
-        if p.cbf and len(self._prox) and fm.cbf_violated(u, self._prox.tolist(), p.d_safe, p.gamma_c):
+        if p.cbf and len(self._prox) and cbf.violated_i_fast(u, self._prox.tolist(), p.d_safe, p.gamma_c):
             uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox, p.d_safe, p.gamma_c)
             u = np.asarray(uf, dtype=float).reshape(3).tolist()
             self.cbf_active_last = bool(np.any(active))
@@ -272,17 +273,9 @@ class Agent:
         """Observer (8) and Gramian (9) Euler steps for t -> t+1 with the measured bearings of step t."""
         p = self.params
         dt = p.dt
-        rate = fm.observer_rate(self.p_hat, self._p_hat_nbrs, self._beta, u, p.k_e)
+        rate = observer.observer_rate_i_fast(self.p_hat, self._p_hat_nbrs, self._beta, u, p.k_e)
         self.p_hat = [self.p_hat[c] + dt * rate[c] for c in range(3)]
-        keep = 1.0 - p.rho * dt
-        for W, b in zip(self.W, self._beta):
-            bx, by, bz = b
-            W[0] = keep * W[0] + dt * (1.0 - bx * bx)
-            W[1] = keep * W[1] - dt * bx * by
-            W[2] = keep * W[2] - dt * bx * bz
-            W[3] = keep * W[3] + dt * (1.0 - by * by)
-            W[4] = keep * W[4] - dt * by * bz
-            W[5] = keep * W[5] + dt * (1.0 - bz * bz)
+        self.W = gramian.blocks_step_i_fast(self.W, self._beta, p.rho, dt)
         self.w_bar = pi.w_bar_next(self.w_bar, p.rho, dt)
         self.u_cmd = u
 

@@ -28,7 +28,7 @@ with cumulative totals so that lost or late messages cannot break sum z = sum r;
 textbook form, kept as the reference the tests compare against.
 
 Plain float lists, no numpy: these are vectors of 2..7 numbers updated thousands of times per second, where
-numpy's per-call overhead dominates (bench_distributed.py measures it).
+numpy's per-call overhead dominates (`python -m bearing_as_sim.bench distributed` measures it).
 """
 from __future__ import annotations
 
