@@ -72,7 +72,7 @@ def test_same_seed_same_start_for_both_methods():
 
 def _capture_gramians(name, duration, seeds):
     """The AS runs' deflated Gramians Q^T G(t_k) Q at every step of an exact simulation."""
-    import bearing_as_sim.engines.centralized as C
+    import bearing_as_sim.engines.tracker as C
     Gs, orig = [], C.EigenTracker.update
 
     def update(self, G, step, force_exact=False):
@@ -93,7 +93,7 @@ def test_eigen_tracker_per_step_accuracy(name):
     sum_a w_a v_a v_a^T (what the gradient uses) within 1e-3 max-abs at every step, 2e-5 in median
     (measured: max 1.5e-4, median 3e-6; the max occurs at near-ties, where v4 is ill-conditioned)."""
     from bearing_as_agent.core import gramian as GR
-    from bearing_as_sim.engines.centralized import EigenTracker
+    from bearing_as_sim.engines.tracker import EigenTracker
     Gs = _capture_gramians(name, 3.0, [0, 1, 2, 3])
     tr = EigenTracker(7)
     Q = GR.translation_complement(7)

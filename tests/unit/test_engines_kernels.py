@@ -9,7 +9,7 @@ from bearing_as_agent.core.graphs import make_graph
 from bearing_as_sim.engines.kernels import jit as _numba
 from bearing_as_sim.engines.kernels import cbf as cbf_kernel
 from bearing_as_sim.engines.kernels import tracker as tracker_kernel
-from bearing_as_sim.engines.centralized import EigenTracker
+from bearing_as_sim.engines.tracker import EigenTracker
 
 pytestmark = pytest.mark.skipif(not _numba.available(), reason="numba not available: not installed, or BEARING_AS_NUMBA=0 (the numpy forms run)")
 

@@ -1,42 +1,41 @@
-"""Batched centralized simulator (issue 3): exact global quantities, many runs advanced at once.
+"""Batched centralized simulator: exact global quantities, many runs advanced at once (docs/method.md;
+result dict: docs/DESIGN.md, "Simulator result contract").
 
-Arrays have a leading run axis. Runs of different graphs and methods can share one batch
-(`simulate_many`): the batch then works on the union of the graphs' edges, and a per-run 0/1 edge mask
-removes the edges a run's graph does not have (absent edges keep W = 0 exactly, so G, the observer and the
-formation terms are those of the run's own graph).
+`BatchSim` holds the state of a batch of runs (leading run axis: positions p, estimates p_hat, Gramian
+blocks W, the eigen tracker, the records) and `step()` advances it by dt; `finish()` takes the last record
+at t = T and returns the result dict. `simulate` / `simulate_many` build the batches, run them (in one
+process or split over `workers` forked processes) and split the results per job.
 
-One explicit-Euler step of length dt from the state (p, p_hat, W) at t_k, in this order:
-  1. true bearings beta, distances d of the graph edges from p; measured bearings = beta, or with
-     `bearing_noise` > 0: normalize(beta + sigma * Pi_beta xi), xi ~ N(0, I3) (about sigma rad per axis);
-  2. rates that use the measurements: observer L_beta(measured) p_hat (8), Gramian W' = -rho W + Pi (9);
-  3. AS runs only: lambda4 and the tied cluster of G(t_k) (exact eigh, or the fast tracker below);
-  4. u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or CLF-only, both from
-     the estimates p_hat;
-  5. optional saturation |u_i| <= u_max (u_max > 0);
-  6. CBF filter on the *true* relative positions of drones within r_prox (core.cbf);
-  7. record (when due): lambda4, lambda5 of G(t_k) (AS: as in 3; CLF: exact), errors at t_k, max_i |u_i(t_k)|;
-  8. integrate: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
-Step 7 is also evaluated at t = T (with the input the state at T would get), so `t` includes 0 and T.
+Runs of different graphs and methods can share one batch (`simulate_many`): the batch then works on the
+union of the graphs' edges, and a per-run 0/1 edge mask removes the edges a run's graph does not have
+(absent edges keep W = 0 exactly, so G, the observer and the formation terms are those of the run's own
+graph). The AS runs come first in a batch, so the AS and CLF subsets are slices (views) of its arrays.
 
-Fast eigen tracking (exact=False). G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per
-step per AS run is the cost that matters. Every eigen-solve works on Gd = Q^T G Q (3N-3 square, assembled
-straight from the edge blocks, gramian.assemble_deflated), so the translations never enter. Per AS run we
-keep a block X of b orthonormal Ritz vectors of Gd (default b = 5) and, each step, do one shifted inverse
-iteration Y = (Gd - sigma I)^-1 X, sigma = 0.99 * (last step's lambda4), with the *current* Gd (an LU
-solve), then a Rayleigh-Ritz step of the current Gd on span(Y) (Cholesky-orthonormalized, one b x b
-eigenproblem). With numba installed this step runs compiled (tracker_kernel: the same algorithm run by run,
-about 1.9x faster than numpy's batched LAPACK calls, whose cost at these sizes is per-matrix overhead), and so
-does the first stage of the CBF filter (cbf_kernel); `compiled=False` or BEARING_AS_NUMBA=0 keeps numpy.
-(A cheaper variant with a stale pseudo-inverse as preconditioner was 1e4 times less accurate: the low
-eigenvectors of G turn by ~1e-2 rad per step, since dt |L_beta| is not small against the gaps of G.)
-Exact eigh is done every `refresh` steps (100), for any run whose tied cluster would not fit the block
-(size >= b - 1), and for runs whose block did not end at a 1 % gap at the last exact solve. At recording
-steps the AS runs' lambda4, lambda5 are the tracked ones.
-Stated tolerance (tests/unit/test_engines_centralized.py): per step lambda4, lambda5 within 1e-5 relative and
-the tie-cluster projector within 1e-3 of eigh; final metrics agree in distribution (see README, "Centralized simulator":
-the AS law is discontinuous, so no path, not even the exact one under round-off, is reproducible
-trajectory by trajectory over long horizons). CLF-only runs need no spectrum to act: it is computed (exact
-eigvalsh of Gd) only when recording.
+One explicit-Euler step of length dt from the state (p, p_hat, W) at t_k, one BatchSim method each, in
+this order:
+  1. `measure`: true bearings beta, distances d of the graph edges from p; measured bearings = beta, or
+     with `bearing_noise` > 0: normalize(beta + sigma * Pi_beta xi), xi ~ N(0, I3) (about sigma rad per
+     axis); the per-edge estimate differences and the formation terms a, b (22) from p_hat;
+  2. `rates`: the Gramian rate W' = -rho W + Pi(measured) (9) (its Pi part; the observer rate (8) needs the
+     applied input and is taken in 8);
+  3. `spectrum`: AS runs: lambda4 and the tied cluster of G(t_k) (exact eigh, or the fast tracker of
+     tracker.py); CLF runs, only when recording: exact eigvalsh;
+  4. `nominal_input`: u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or
+     CLF-only, both from the estimates p_hat;
+  5. `saturate`: optional |u_i| <= u_max (u_max > 0);
+  6. `cbf`: CBF filter on the *true* relative positions of drones within r_prox (core.cbf);
+  7. `record`: peak speed every step; when due: lambda4, lambda5 of G(t_k) (AS: as in 3, the tracked ones
+     with exact=False; CLF: exact), errors at t_k, max_i |u_i(t_k)|;
+  8. `integrate`: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
+Steps 1 and 3-7 are also evaluated at t = T by `finish()` (with the input the state at T would get), so `t`
+includes 0 and T. CLF-only runs need no spectrum to act: it is computed only when recording.
+
+Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py: per step lambda4, lambda5
+within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
+distribution (README, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
+one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
+the tracker step and the first stage of the CBF filter run compiled (kernels/); `compiled=False` or
+BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
 
@@ -60,107 +59,226 @@ from bearing_as_sim.engines.contract import check_job, record_steps, resolve_rec
 from bearing_as_sim.engines.kernels import cbf as CK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.noise import BearingNoise
+from bearing_as_sim.engines.tracker import (DEFAULT_BLOCK, DEFAULT_ITERS, DEFAULT_REFRESH, DEFAULT_SHIFT,
+                                            EigenTracker)
 
-DEFAULT_BLOCK = 5
-DEFAULT_REFRESH = 100   # steps between exact solves of every AS run
-DEFAULT_SHIFT = 0.99
-DEFAULT_ITERS = 1
-DEFAULT_BLOCK_GAP = 0.01   # relative gap required after the block's last eigenvalue
-
+PROGRESS_EVERY = 200   # steps between progress reports
 
 
 # --------------------------------------------------------------------------------------------------
-# eigen tracking
+# one batch
 
-class EigenTracker:
-    """Smallest `block` eigenpairs of Gd = Q^T G Q (G with the translations deflated,
-    gramian.assemble_deflated) for a batch of AS runs, tracked in time by one shifted inverse iteration +
-    Rayleigh-Ritz per step (warm start: last step's Ritz vectors). Vectors are in the 3N-3 coordinates of
-    Gd; lift them with gramian.translation_complement(n)."""
+def union_edges(graphs) -> tuple[np.ndarray, np.ndarray | None]:
+    """The union of the graphs' edges (M, 2) and the per-run 0/1 edge mask (R, M), None when all graphs
+    have the same edges."""
+    edge_sets = {tuple(map(tuple, g.edges.tolist())) for g in graphs}
+    if len(edge_sets) == 1:
+        return graphs[0].edges, None
+    edges = np.array(sorted(set().union(*edge_sets)), dtype=int)
+    index = {tuple(e): k for k, e in enumerate(edges.tolist())}
+    ew = np.zeros((len(graphs), len(edges)))
+    for r, g in enumerate(graphs):
+        ew[r, [index[tuple(e)] for e in g.edges.tolist()]] = 1.0
+    return edges, ew
 
-    def __init__(self, n: int, block: int = DEFAULT_BLOCK, refresh: int = DEFAULT_REFRESH, exact: bool = False,
-                 shift: float = DEFAULT_SHIFT, iters: int = DEFAULT_ITERS, compiled: bool | None = None):
-        if block < 3:
-            raise ParamError(f"eigen block must be at least 3, got {block}")
-        self.n, self.b, self.refresh, self.exact = n, min(block, 3 * n - 3), max(1, refresh), exact
-        self.shift, self.iters = shift, max(1, iters)
-        self.block_gap = DEFAULT_BLOCK_GAP
-        # compiled: the same step in numba (tracker_kernel), ~1.9x faster; None = whenever numba is installed
-        self.compiled = TK.available() if compiled is None else bool(compiled) and TK.available()
-        self.sticky = None   # (R,) runs that must be solved exactly at the next step
-        self.theta4 = None   # (R,) lambda4 of the last step (exact or Ritz)
-        self.X = None        # (R, 3N-3, b) Ritz vectors of Gd, orthonormal
-        self.exact_count = 0
-        self.fallbacks = 0
 
-    def _exact(self, G, idx=None):
-        w, V = np.linalg.eigh(G)
-        # a block is only trackable if it ends at a gap: otherwise the eigenvector just outside it is as
-        # close to lambda4 as those inside, and the next steps would miss it (e.g. the six-fold tie of
-        # G(0) on a cycle). Such runs stay on the exact solve until the gap opens.
-        b = self.b
-        sticky = (w[:, b] - w[:, b - 1]) <= self.block_gap * np.abs(w[:, b - 1]) if w.shape[-1] > b \
-            else np.ones(w.shape[0], bool)
-        if idx is None:
-            self.X = V[..., :b].copy()
-            self.sticky = sticky
-            self.theta4 = w[:, 0].copy()
+class BatchSim:
+    """The state of a batch of runs at t_k = k dt and one explicit-Euler step (module docstring, steps 1-8).
+    graphs, methods, seeds: one per run, the AS runs first. Options as for `simulate`."""
+
+    def __init__(self, graphs, methods, seeds, params: Params, record_every: int, exact: bool = False,
+                 **options):
+        P = self.P = params
+        n = self.n = P.n
+        R = self.R = len(graphs)
+        is_as = np.array([m == "as" for m in methods])
+        Ra = self.Ra = int(is_as.sum())
+        if not is_as[:Ra].all():
+            raise ParamError("a batch needs its AS runs first")
+        self.ia, self.ic = slice(0, Ra), slice(Ra, R)
+
+        self.edges, self.ew = union_edges(graphs)
+        M = len(self.edges)
+        self.E = B.incidence(n, self.edges)
+        self.ew_as = None if self.ew is None else self.ew[self.ia]
+        if self.ew is not None:
+            self.eye_ew = np.eye(3) * self.ew[..., None, None]
+
+        # state at t_k
+        self.k = 0
+        self.p, self.p_hat = batch_initial_conditions(seeds, P)
+        self.p_des = circle_formation(n, P.formation_radius)
+        self.z_des = B.edge_vectors(self.p_des, self.edges)
+        self.W = GR.initial_blocks(M, P.g0, (R,))
+        if self.ew is not None:
+            self.W *= self.ew[..., None, None]
+
+        self.steps = P.steps
+        self.rec_steps = record_steps(self.steps, record_every)
+        self.rec_set = set(self.rec_steps)
+        self.ri = 0   # next record column
+        self.rec = {key: np.zeros((R, len(self.rec_steps)))
+                    for key in ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed")}
+        self.peak = np.zeros(R)
+        self.cbf_active_steps = np.zeros(R)
+        self.cbf_infeasible = np.zeros(R, dtype=np.int64)
+        self.tie_steps = np.zeros(R)
+        self.spec_steps = np.zeros(R)
+
+        self.tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
+                                    exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
+                                    iters=options.get("iters", DEFAULT_ITERS), compiled=options.get("compiled"))
+        self.noise = BearingNoise(seeds, n, self.edges, P.bearing_noise) if P.bearing_noise > 0 else None
+        self.Q = GR.translation_complement(n)
+        # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
+        self.cbf_filter = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
+
+    @property
+    def recording(self) -> bool:
+        """Whether t_k is a recorded time."""
+        return self.k in self.rec_set
+
+    def step(self) -> None:
+        """Advance the batch from t_k to t_k + dt."""
+        self.measure()
+        self.rates()
+        self.spectrum()
+        self.nominal_input()
+        self.saturate()
+        self.cbf()
+        self.record()
+        self.integrate()
+
+    def finish(self) -> dict:
+        """The last record, at t = T (with the input the state at T would get), then the result dict."""
+        self.measure()
+        self.spectrum()
+        self.nominal_input()
+        self.saturate()
+        self.cbf()
+        self.record()
+        return self.result()
+
+    # 1.
+    def measure(self) -> None:
+        """True bearings, measured bearings, per-edge estimate differences and the formation terms."""
+        self.beta, self.d = B.bearings(self.p, self.edges)
+        self.beta_m = self.beta if self.noise is None else self.noise.apply(self.beta, self.k)
+        # per-edge estimate differences, shared by the formation terms, the distances and the observer
+        self.z_hat = B.edge_vectors(self.p_hat, self.edges)
+        self.a, self.b = QP.formation_terms_from_edges(self.z_hat - self.z_des, self.E, self.P.gamma, self.ew)
+
+    # 2.
+    def rates(self) -> None:
+        """dt * (Pi of the measured bearings) (9), masked for absent edges: the Gramian's input this step."""
+        # a fresh temporary, filled in place
+        bb = self.beta_m[..., :, None] * self.beta_m[..., None, :]
+        bb *= -self.P.dt
+        if self.ew is None:
+            bb += self.P.dt * np.eye(3)
         else:
-            self.X[idx] = V[..., :b]
-            self.sticky[idx] = sticky
-            self.theta4[idx] = w[:, 0]
-        self.exact_count += G.shape[0]
-        return w, V
+            bb *= self.ew[..., None, None]
+            bb += self.P.dt * self.eye_ew
+        self.dt_pi = bb
 
-    def update(self, G: np.ndarray, step: int, force_exact: bool = False):
-        """G: Gd (R, 3N-3, 3N-3). Returns (w (R, K), V (R, 3N-3, K)) ascending; K = 3N-3 after an exact
-        solve, else b."""
-        if self.exact or force_exact or self.X is None or step % self.refresh == 0:
-            return self._exact(G)
-        for _ in range(self.iters):
-            w, X = self._iterate(G, self.X)
-            if w is None:  # pragma: no cover - Y lost rank: start over exactly
-                self.fallbacks += 1
-                return self._exact(G)
-            self.X = X
-        return w, self.X
+    # 3.
+    def spectrum(self) -> None:
+        """lambda4, lambda5 of G(t_k) and the tied cluster: AS runs every step, CLF runs when recording."""
+        ia, ic, tie_tol = self.ia, self.ic, self.P.tie_tol
+        self.lam45 = np.zeros((self.R, 2))
+        if self.Ra:
+            G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
+            w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
+            self.weights, size = GR.cluster_weights(w, tie_tol, mask)
+            self.kc = int(size.max())
+            self.lam45[ia] = w[:, :2]
+            self.tie_steps[ia] += size > 1
+            self.spec_steps[ia] += 1
+        if self.Ra < self.R and self.recording:
+            wc = np.linalg.eigvalsh(GR.assemble_deflated(self.W[ic], self.edges, self.n))
+            self.lam45[ic] = wc[:, :2]
+            sz = GR.tie_mask(wc, tie_tol).sum(axis=-1)
+            self.tie_steps[ic] += sz > 1
+            self.spec_steps[ic] += 1
 
-    def _iterate(self, G, X):
-        # Shift just below lambda4: sigma = shift * (lambda4 of the last step's Ritz values); lambda4 moves
-        # by O(dt) per step, so this is as good as the current Rayleigh quotient and saves a product.
-        # (Gd - sigma I) Y = X amplifies the eigenvectors nearest lambda4 by (lambda_j - sigma)/(lambda4 - sigma).
-        sigma = self.shift * self.theta4
-        if self.compiled:
-            w, V, ok = TK.iterate(G, X, sigma)
-            if not ok.all():  # pragma: no cover - Y lost rank
-                return None, None
-            self.theta4 = w[:, 0].copy()
-            return w, V
-        A = G.copy()
-        A.reshape(A.shape[0], -1)[:, :: G.shape[-1] + 1] -= sigma[:, None]
-        try:
-            Y = np.linalg.solve(A, X)
-            # orthonormal basis of span(Y) by Cholesky QR: Q = Y L^-T with Y^T Y = L L^T
-            Lt = np.swapaxes(np.linalg.inv(np.linalg.cholesky(np.matmul(np.swapaxes(Y, -1, -2), Y))), -1, -2)
-        except np.linalg.LinAlgError:  # pragma: no cover
-            return None, None
-        Qb = np.matmul(Y, Lt)
-        C = np.matmul(np.swapaxes(Qb, -1, -2), np.matmul(G, Qb))           # Rayleigh-Ritz matrix
-        w, Z = np.linalg.eigh((C + np.swapaxes(C, -1, -2)) * 0.5)
-        self.theta4 = w[:, 0].copy()
-        return w, np.matmul(Qb, Z)
+    # 4.
+    def nominal_input(self) -> None:
+        """u_nom from the estimates: AS (28) with the tie-averaged gradient direction, or CLF-only."""
+        P, ia, ic, Ra, n = self.P, self.ia, self.ic, self.Ra, self.n
+        self.u = np.empty_like(self.p)
+        if Ra:
+            z = self.z_hat[ia]
+            d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
+            kc = self.kc
+            Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(Ra, n, 3, kc)
+            g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
+                                           P.d_min, self.ew_as, self.E)
+            c = AS.direction(g, scale, P.grad_eps)
+            self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
+        if Ra < self.R:
+            self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
 
-    def needs_exact(self, w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None) -> np.ndarray:
-        """Runs to solve exactly at this step: the tied cluster does not fit the block with a margin
-        (size >= b - 1), or the block did not end at a gap at the last exact solve."""
-        if w.shape[-1] > self.b:
-            return np.zeros(w.shape[0], bool)
-        mask = GR.tie_mask(w, tie_tol) if mask is None else mask
-        return (mask.sum(axis=-1) >= self.b - 1) | self.sticky
+    # 5.
+    def saturate(self) -> None:
+        """|u_i| <= u_max when u_max > 0."""
+        if self.P.u_max > 0:
+            sp = np.linalg.norm(self.u, axis=-1, keepdims=True)
+            self.u = self.u * np.minimum(1.0, self.P.u_max / np.maximum(sp, 1e-300))
+
+    # 6.
+    def cbf(self) -> None:
+        """The CBF filter on the true positions; counts the steps it acted and the infeasible instances."""
+        P = self.P
+        if P.cbf:
+            self.u, active, infeas = self.cbf_filter(self.u, self.p, P.d_safe, P.gamma_c, P.r_prox)
+            self.cbf_active_steps += active.any(axis=-1)
+            self.cbf_infeasible += infeas.sum(axis=-1)
+
+    # 7.
+    def record(self) -> None:
+        """Peak speed (every step); the series at t_k when it is a recorded time."""
+        speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
+        self.peak = np.maximum(self.peak, speed)
+        if self.recording:
+            rec, ri = self.rec, self.ri
+            rec["lambda4"][:, ri] = self.lam45[:, 0]
+            rec["lambda5"][:, ri] = self.lam45[:, 1]
+            rec["estimation_error"][:, ri] = MET.estimation_error(self.p_hat, self.p)
+            rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
+            rec["max_speed"][:, ri] = speed
+            self.ri += 1
+
+    # 8.
+    def integrate(self) -> None:
+        """Explicit Euler, all rates from the t_k values; t_k -> t_k + dt."""
+        dt = self.P.dt
+        self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, self.u, self.beta_m, self.E,
+                                                                    self.P.k_e, self.ew)
+        # W += dt (-rho W + Pi) (9), fused and in place (W is not referenced elsewhere)
+        self.W *= 1.0 - dt * self.P.rho
+        self.W += self.dt_pi
+        self.p = self.p + dt * self.u
+        self.k += 1
+
+    def result(self) -> dict:
+        """The result dict of the batch's runs (docs/DESIGN.md, "Simulator result contract")."""
+        rec, steps = self.rec, self.steps
+        out = dict(rec)
+        out["t"] = np.array(self.rec_steps, dtype=float) * self.P.dt
+        out["lambda4_final"] = rec["lambda4"][:, -1].copy()
+        out["estimation_error_final"] = rec["estimation_error"][:, -1].copy()
+        out["formation_error_final"] = rec["formation_error"][:, -1].copy()
+        out["peak_speed"] = self.peak
+        out["cbf_active_fraction"] = self.cbf_active_steps / (steps + 1)
+        out["cbf_infeasible_count"] = self.cbf_infeasible
+        out["tie_fraction"] = self.tie_steps / np.maximum(self.spec_steps, 1)
+        out["p_final"] = self.p
+        out["p_hat_final"] = self.p_hat
+        return out
 
 
 # --------------------------------------------------------------------------------------------------
-# the simulator
+# jobs, workers, results
 
 @dataclass
 class _Job:
@@ -169,14 +287,14 @@ class _Job:
     seeds: list
 
 
-
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
              exact: bool = False, progress=None, workers: int = 1, **options) -> dict:
     """Simulate len(seeds) runs of `method` ('as' | 'clf') on `graph`; run r starts from
-    core.scenario.initial_conditions(seeds[r], params). Returns the DESIGN.md result dict.
+    core.scenario.initial_conditions(seeds[r], params). Returns the result dict
+    (docs/DESIGN.md, "Simulator result contract").
     `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
     number of steps just completed. `workers` > 1 splits the runs over processes.
-    Options: `block`, `refresh` (fast eigen tracking), `compiled` (False: the numpy forms of the tracker
+    Options: `block`, `refresh`, `shift`, `iters` (fast eigen tracking, tracker.py), `compiled` (False: the numpy forms of the tracker
     step and of the CBF filter even when numba is installed)."""
     return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
 
@@ -266,159 +384,15 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
 
 
 def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
-    P = params
-    n = P.n
-    R = len(runs)
-    graphs = [jobs[j].graph for j, _ in runs]
-    seeds = [jobs[j].seeds[r] for j, r in runs]
-    is_as = np.array([jobs[j].method == "as" for j, _ in runs])
-    Ra = int(is_as.sum())
-    ia, ic = slice(0, Ra), slice(Ra, R)           # runs are sorted: AS first
-
-    # union of edges; per-run mask only when graphs differ
-    edge_sets = {tuple(map(tuple, g.edges.tolist())) for g in graphs}
-    if len(edge_sets) == 1:
-        edges, ew = graphs[0].edges, None
-    else:
-        edges = np.array(sorted(set().union(*edge_sets)), dtype=int)
-        index = {tuple(e): k for k, e in enumerate(edges.tolist())}
-        ew = np.zeros((R, len(edges)))
-        for r, g in enumerate(graphs):
-            ew[r, [index[tuple(e)] for e in g.edges.tolist()]] = 1.0
-    M = len(edges)
-    E = B.incidence(n, edges)
-    ew_as = None if ew is None else ew[ia]
-    ew_c = None if ew is None else ew[ic]
-    if ew is not None:
-        eye_ew = np.eye(3) * ew[..., None, None]
-
-    p, p_hat = batch_initial_conditions(seeds, P)
-    p_des = circle_formation(n, P.formation_radius)
-    z_des = B.edge_vectors(p_des, edges)
-    W = GR.initial_blocks(M, P.g0, (R,))
-    if ew is not None:
-        W *= ew[..., None, None]
-
-    steps = P.steps
-    dt = P.dt
-    rec_steps = record_steps(steps, record_every)
-    rec_set = set(rec_steps)
-    T_rec = len(rec_steps)
-    rec = {k: np.zeros((R, T_rec)) for k in ("lambda4", "lambda5", "estimation_error", "formation_error",
-                                             "max_speed")}
-    peak = np.zeros(R)
-    cbf_active_steps = np.zeros(R)
-    cbf_infeasible = np.zeros(R, dtype=np.int64)
-    tie_steps = np.zeros(R)
-    spec_steps = np.zeros(R)
-
-    tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
-                           exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
-                           iters=options.get("iters", DEFAULT_ITERS), compiled=options.get("compiled"))
-    noise = BearingNoise(seeds, n, edges, P.bearing_noise) if P.bearing_noise > 0 else None
-    tie_tol = P.tie_tol
-    Q = GR.translation_complement(n)
-    # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
-    cbf = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
-    ri = 0
+    sim = BatchSim([jobs[j].graph for j, _ in runs], [jobs[j].method for j, _ in runs],
+                   [jobs[j].seeds[r] for j, r in runs], params, record_every, exact, **options)
     last_report = 0
-    for step in range(steps + 1):
-        recording = step in rec_set
-        # 1. bearings (true, then measured)
-        beta, d = B.bearings(p, edges)
-        beta_m = beta if noise is None else noise.apply(beta, step)
-        # per-edge estimate differences, shared by the formation terms, the distances and the observer
-        z_hat = B.edge_vectors(p_hat, edges)
-        a_all, b_all = QP.formation_terms_from_edges(z_hat - z_des, E, P.gamma, ew)
-
-        # 3. spectrum of G(t_k): AS runs every step, all runs when recording
-        u = np.empty_like(p)
-        lam45 = np.zeros((R, 2))
-        if Ra:
-            G_as = GR.assemble_deflated(W[ia], edges, n)
-            w, V = tracker.update(G_as, step)
-            mask = GR.tie_mask(w, tie_tol)
-            redo = tracker.needs_exact(w, tie_tol, mask)
-            if redo.any():
-                # the cluster may extend past the block: exact eigh for these runs; the other rows are
-                # padded with +inf eigenvalues (never tied) and zero vectors
-                w_r, V_r = tracker._exact(G_as[redo], np.nonzero(redo)[0])
-                K = w_r.shape[-1]
-                w_full = np.full((Ra, K), np.inf)
-                V_full = np.zeros((Ra, 3 * n - 3, K))
-                w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
-                w_full[redo], V_full[redo] = w_r, V_r
-                w, V = w_full, V_full
-                mask = GR.tie_mask(w, tie_tol)
-            weights, size = GR.cluster_weights(w, tie_tol, mask)
-            kc = int(size.max())
-            lam45[ia] = w[:, :2]
-            tie_steps[ia] += size > 1
-            spec_steps[ia] += 1
-            # 4. AS input
-            d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z_hat[ia], z_hat[ia]))
-            Vc = np.matmul(Q, V[..., :kc]).reshape(Ra, n, 3, kc)
-            g, scale = AS.gradient_cluster(Vc, weights[:, :kc], beta_m[ia], d_hat, edges, n, P.d_min, ew_as, E)
-            c = AS.direction(g, scale, P.grad_eps)
-            u[ia], _ = QP.as_input(a_all[ia], b_all[ia], c, P.k, P.eta)
-        if Ra < R:
-            u[ic] = QP.clf_input(a_all[ic], b_all[ic])
-            if recording:
-                wc = np.linalg.eigvalsh(GR.assemble_deflated(W[ic], edges, n))
-                lam45[ic] = wc[:, :2]
-                sz = GR.tie_mask(wc, tie_tol).sum(axis=-1)
-                tie_steps[ic] += sz > 1
-                spec_steps[ic] += 1
-        # 5. saturation
-        if P.u_max > 0:
-            sp = np.linalg.norm(u, axis=-1, keepdims=True)
-            u = u * np.minimum(1.0, P.u_max / np.maximum(sp, 1e-300))
-        # 6. CBF on true positions
-        if P.cbf:
-            u, active, infeas = cbf(u, p, P.d_safe, P.gamma_c, P.r_prox)
-            cbf_active_steps += active.any(axis=-1)
-            cbf_infeasible += infeas.sum(axis=-1)
-        speed = np.sqrt(np.einsum("rix,rix->ri", u, u)).max(axis=-1)
-        peak = np.maximum(peak, speed)
-        # 7. record
-        if recording:
-            rec["lambda4"][:, ri] = lam45[:, 0]
-            rec["lambda5"][:, ri] = lam45[:, 1]
-            rec["estimation_error"][:, ri] = MET.estimation_error(p_hat, p)
-            rec["formation_error"][:, ri] = MET.formation_error(p, p_des)
-            rec["max_speed"][:, ri] = speed
-            ri += 1
-        if step == steps:
-            break
-        # 8. integrate (explicit Euler, all rates from the t_k values)
-        p_hat = p_hat + dt * OBS.observer_rate_from_edges(z_hat, u, beta_m, E, P.k_e, ew)
-        # W += dt (-rho W + Pi) (9), fused: Pi = I - beta beta^T (masked for absent edges)
-        # (in place: W is not referenced elsewhere; bb is a fresh temporary)
-        bb = beta_m[..., :, None] * beta_m[..., None, :]
-        bb *= -dt
-        if ew is None:
-            bb += dt * np.eye(3)
-        else:
-            bb *= ew[..., None, None]
-            bb += dt * eye_ew
-        W *= 1.0 - dt * P.rho
-        W += bb
-        p = p + dt * u
-        if progress is not None and (step + 1 - last_report >= 200):
-            progress(step + 1 - last_report)
-            last_report = step + 1
-    if progress is not None and steps - last_report > 0:
-        progress(steps - last_report)
-
-    out = dict(rec)
-    out["t"] = np.array(rec_steps, dtype=float) * dt
-    out["lambda4_final"] = rec["lambda4"][:, -1].copy()
-    out["estimation_error_final"] = rec["estimation_error"][:, -1].copy()
-    out["formation_error_final"] = rec["formation_error"][:, -1].copy()
-    out["peak_speed"] = peak
-    out["cbf_active_fraction"] = cbf_active_steps / (steps + 1)
-    out["cbf_infeasible_count"] = cbf_infeasible
-    out["tie_fraction"] = tie_steps / np.maximum(spec_steps, 1)
-    out["p_final"] = p
-    out["p_hat_final"] = p_hat
+    for k in range(sim.steps):
+        sim.step()
+        if progress is not None and (k + 1 - last_report >= PROGRESS_EVERY):
+            progress(k + 1 - last_report)
+            last_report = k + 1
+    out = sim.finish()
+    if progress is not None and sim.steps - last_report > 0:
+        progress(sim.steps - last_report)
     return out
