@@ -125,9 +125,10 @@ class BatchSim:
         self.tie_steps = np.zeros(R)
         self.spec_steps = np.zeros(R)
 
-        self.tracker = EigenTracker(n, options.get("block", DEFAULT_BLOCK), options.get("refresh", DEFAULT_REFRESH),
-                                    exact=exact, shift=options.get("shift", DEFAULT_SHIFT),
-                                    iters=options.get("iters", DEFAULT_ITERS), compiled=options.get("compiled"))
+        opt = options.get
+        self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
+                                    shift=opt("shift", DEFAULT_SHIFT), iters=opt("iters", DEFAULT_ITERS),
+                                    compiled=opt("compiled"))
         self.noise = BearingNoise(seeds, n, self.edges, P.bearing_noise) if P.bearing_noise > 0 else None
         self.Q = GR.translation_complement(n)
         # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
@@ -151,6 +152,8 @@ class BatchSim:
 
     def finish(self) -> dict:
         """The last record, at t = T (with the input the state at T would get), then the result dict."""
+        if self.k != self.steps:
+            raise RuntimeError(f"finish() at step {self.k} of {self.steps}: step() the batch to t = T first")
         self.measure()
         self.spectrum()
         self.nominal_input()
@@ -294,8 +297,8 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     (docs/DESIGN.md, "Simulator result contract").
     `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
     number of steps just completed. `workers` > 1 splits the runs over processes.
-    Options: `block`, `refresh`, `shift`, `iters` (fast eigen tracking, tracker.py), `compiled` (False: the numpy forms of the tracker
-    step and of the CBF filter even when numba is installed)."""
+    Options: `block`, `refresh`, `shift`, `iters` (fast eigen tracking, tracker.py), `compiled` (False:
+    the numpy forms of the tracker step and of the CBF filter even when numba is installed)."""
     return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
 
 

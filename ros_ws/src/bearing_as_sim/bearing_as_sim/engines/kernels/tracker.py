@@ -1,4 +1,4 @@
-"""Compiled form of one EigenTracker step (centralized.py), used when numba is installed.
+"""Compiled form of one EigenTracker step (engines/tracker.py), used when numba is installed.
 
 Why compiled: the step is, per run, an 18 x 18 LU solve with 5 right-hand sides, a 5 x 5 Cholesky and a
 5 x 5 symmetric eigenproblem. In numpy each of those is a batched LAPACK call whose cost is per-matrix
@@ -6,7 +6,7 @@ overhead (about 6 us for the solve, 4.5 us for a 5 x 5 eigh), not arithmetic; th
 7.5 us per run for the whole step against 14.5 us (measured on 75 runs: 0.56 ms against 1.09 ms). Same algorithm as EigenTracker._iterate (shifted inverse
 iteration, Cholesky QR, Rayleigh-Ritz), run by run, so a run's numbers never depend on its batch.
 The 5 x 5 eigenproblem is solved by cyclic Jacobi (accurate to round-off, and robust for the tied and
-nearly tied eigenvalues the tie handling is about). tests/unit/test_engines_centralized.py checks it against
+nearly tied eigenvalues the tie handling is about). tests/unit/test_engines_kernels.py checks it against
 the numpy form.
 """
 from __future__ import annotations
