@@ -33,7 +33,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN_LOCK_DIR = Path("/tmp/bearing_as_ros_domains")
-# 61..101 first: helpers develop by hand on 10..60 (docs/HELPERS.md); 0 is everyone's default.
+# 61..101 first: lower ids are left to runs started by hand (--domain-id); 0 is everyone's default.
 DOMAIN_ORDER = list(range(61, 102)) + list(range(1, 61))
 SPAWN_GRACE_S = 5.0
 
