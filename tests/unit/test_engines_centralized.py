@@ -126,7 +126,7 @@ def test_fast_path_matches_exact_path_short_horizon(name):
     """Trajectories, fast vs exact, over 0.3 s (30 steps): 1e-4 relative. Beyond that, trajectory-level
     agreement is not a meaningful target: the AS law switches discontinuously (tie status, eigenvalue
     order, QP/CBF activity), and even the exact path turns a 1e-9 perturbation of p_hat(0) into
-    differences of 1e-3..0.25 relative within 5 s (README, "Centralized simulator")."""
+    differences of 1e-3..0.25 relative within 5 s (docs/performance.md, "Centralized simulator")."""
     P = short(duration=0.3)
     g = make_graph(name, 7)
     seeds = [0, 1, 2, 3]

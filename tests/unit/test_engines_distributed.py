@@ -1,6 +1,6 @@
 """The in-process distributed backend against the centralized one (paired seeds, short horizon) and under
 message loss. Horizons are short to keep the suite fast; the long-horizon fidelity is a command
-(`python -m bearing_as_sim.bench fidelity`, README, "The distributed controller")."""
+(`python -m bearing_as_sim.bench fidelity`, docs/results.md, "The distributed controller")."""
 import numpy as np
 import pytest
 

@@ -84,7 +84,7 @@ def test_compiled_tracker_handles_ties():
 @pytest.mark.parametrize("name", ["line", "rbr"])
 def test_simulator_compiled_equals_numpy_forms(name):
     """The whole simulator with the kernels and with compiled=False, 0.3 s with collisions avoided: equal up
-    to round-off (1e-8; over long horizons the AS law's switching amplifies round-off, README, "Centralized simulator")."""
+    to round-off (1e-8; over long horizons the AS law's switching amplifies round-off, docs/performance.md, "Centralized simulator")."""
     from bearing_as_agent.core.params import Params
     from bearing_as_sim.engines.centralized import simulate
     P = Params(duration=0.3, dt=0.01, d_safe=0.7)       # a large safety distance: the filter acts

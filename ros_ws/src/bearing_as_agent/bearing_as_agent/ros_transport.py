@@ -4,7 +4,7 @@ conversions between bearing_as_msgs messages and the ROS-free dataclasses of the
 The agent and simulator nodes are wiring around `Agent` and `World`; everything they share about *how*
 messages move lives here, so that both ends agree by construction.
 
-Topics (all drone topics under `/drone_<i>/`; see README, "Topics", for the table):
+Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the table):
   /drone_<i>/bearings   Bearings        sim -> agent i
   /drone_<i>/proximity  Proximity       sim -> agent i
   /drone_<i>/state      NeighborState   agent i -> its graph neighbours (R per step in lockstep)

@@ -1,4 +1,4 @@
-"""One drone's controller (issue 4): the paper's AS law (28) or CLF-only, as drone i can run it.
+"""One drone's controller: the paper's AS law (28) or CLF-only, as drone i can run it.
 
 The Agent holds only drone i's state -- its estimate p_hat_i, its Gramian edge blocks W_ij (from its measured
 bearings), its power-iteration vector x_i and lambda4 estimate, its consensus states, its last command --

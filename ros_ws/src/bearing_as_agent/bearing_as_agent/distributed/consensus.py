@@ -17,7 +17,7 @@ Why this law:
   would stay forever and accumulate as a random walk; with alpha > 0 it decays like (1 - alpha)^rounds. The
   price is a bias of the disagreement: for constant inputs z = alpha (I - (1-alpha)(I - L_w))^-1 r, i.e. about
   alpha / (w mu2) times the spread of the inputs (w mu2 ~ 0.07 on the 7-line with Metropolis weights, so
-  alpha = 1e-3 costs ~1.5% of the spread; the mean stays exact). README ("The distributed controller") measures both.
+  alpha = 1e-3 costs ~1.5% of the spread; the mean stays exact). docs/results.md ("The distributed controller") measures both.
 - Weights: Metropolis w_ij = eps / (1 + max(deg_i, deg_j)), symmetric and local (a drone needs its
   neighbours' degrees, fixed by the graph). For eps <= 1 the matrix I - L_w is doubly stochastic with a
   diagonal >= 1/(1 + deg_i) > 0, hence its spectrum lies in (-1, 1]: the mixing is a contraction on the

@@ -32,7 +32,7 @@ includes 0 and T. CLF-only runs need no spectrum to act: it is computed only whe
 
 Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py: per step lambda4, lambda5
 within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
-distribution (README, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
+distribution (docs/performance.md, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
 the tracker step and the first stage of the CBF filter run compiled (kernels/); `compiled=False` or
 BEARING_AS_NUMBA=0 keeps the numpy forms.

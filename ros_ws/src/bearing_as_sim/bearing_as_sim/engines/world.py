@@ -1,6 +1,6 @@
 """The physical world of the distributed backends: true positions, what each drone's sensors measure, and the
-exact metrics (DESIGN.md, "World contract"). The in-process network (distributed_backend.py) and the ROS
-simulator node (sim_node.py) both drive this class, so lockstep over DDS reproduces the in-process run.
+exact metrics (docs/DESIGN.md, "World contract"). The in-process network (engines/distributed.py) and the ROS
+simulator node (ros/sim_node.py) both drive this class, so lockstep over DDS reproduces the in-process run.
 
 Conventions are those of the centralized simulator (centralized.py), step for step:
 - measurements at step t are taken at p(t): bearings beta_ij to the graph neighbours (sorted by id; with
