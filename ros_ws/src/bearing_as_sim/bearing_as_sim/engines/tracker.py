@@ -1,6 +1,6 @@
 """Fast eigen tracking for the batched centralized simulator: the smallest eigenpairs of each AS run's
-Gramian, carried from step to step instead of solved from scratch (docs/method.md, "Active-sensing
-direction" and "Pitfalls known in advance": lambda4 off the translations, tied clusters).
+Gramian, carried from step to step instead of solved from scratch (docs/method.md,
+"Active-sensing gradient (13)-(19)" and "Pitfalls": lambda4 off the translations, tied clusters).
 
 Why: G is 3N x 3N per run and changes by O(dt) per step; an exact eigh per step per AS run is the cost that
 matters. Every eigen-solve works on Gd = Q^T G Q (3N-3 square, assembled straight from the edge blocks,
