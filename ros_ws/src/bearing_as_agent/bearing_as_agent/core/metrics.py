@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .formation import rotate_z, rotation_sums
+
 
 def _centered_mean_norm(x: np.ndarray) -> np.ndarray:
     x = x - x.mean(axis=-2, keepdims=True)
@@ -17,3 +19,13 @@ def estimation_error(p_hat: np.ndarray, p: np.ndarray) -> np.ndarray:
 def formation_error(p: np.ndarray, p_des: np.ndarray) -> np.ndarray:
     """(1/N) sum_i |(p_i - p^d_i) - mean_j (p_j - p^d_j)| with true positions."""
     return _centered_mean_norm(p - p_des)
+
+
+def formation_error_yawfree(p: np.ndarray, p_des: np.ndarray) -> np.ndarray:
+    """formation_error after the least-squares rotation about z of the centred desired positions onto the
+    centred true ones: (1/N) sum_i |p~_i - R_z(theta) p~^d_i|, theta = argmin sum_i |p~_i - R_z(theta) p~^d_i|^2
+    = atan2(B, A) of their rotation sums. A = B = 0 (every theta fits equally) takes theta = 0."""
+    p_c = p - p.mean(axis=-2, keepdims=True)
+    d_c = p_des - p_des.mean(axis=-2, keepdims=True)
+    A, B, _ = rotation_sums(p_c, d_c)
+    return _centered_mean_norm(p - rotate_z(d_c, np.arctan2(B, A)))

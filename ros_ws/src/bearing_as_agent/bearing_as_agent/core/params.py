@@ -13,6 +13,10 @@ Symbols follow the paper:
 - ``gamma_c``, ``d_safe``, ``r_prox``  CBF gain, safety distance and proximity-sensing radius
 - ``d_min`` floor of the estimated inter-drone distance used in the gradient (19)
 - ``tie_tol`` relative gap (lambda_j - lambda4) / max(lambda4, eps) under which eigenvalues count as tied
+- ``formation_task`` "oriented" (the paper's) or "yaw-free" (any rotation about z of p^d), core/formation.py
+- ``rotation_rate`` W of the rotating reference p^d(t) = R_z(W t) p^d [rad/s] (oriented task only)
+
+A str field lists its values in the field's metadata ("choices"); the CLI offers them as argparse choices.
 """
 from __future__ import annotations
 
@@ -23,6 +27,8 @@ from typing import Any, Mapping
 
 # The two control laws every backend runs: active sensing, the QP (28), and CLF-only formation control.
 METHODS = ("as", "clf")
+# The formation tasks (core/formation.py): the paper's, and the one that leaves the rotation about z free.
+FORMATION_TASKS = ("oriented", "yaw-free")
 
 
 class ParamError(ValueError):
@@ -40,6 +46,9 @@ class Params:
     box: float = 4.0               # initial positions uniform in [0, box]^3 [m]
     min_init_dist: float = 0.8     # minimum distance between initial positions [m]
     sigma_hat: float = 0.8         # std of the initial estimate error per axis [m]
+    # --- formation task (core/formation.py) ---
+    formation_task: str = field(default="oriented", metadata={"choices": FORMATION_TASKS})
+    rotation_rate: float = 0.0     # W of the rotating reference R_z(W t) p^d [rad/s]; 0 = fixed
     # --- method (paper symbols) ---
     k_e: float = 0.1
     rho: float = 0.04
@@ -91,6 +100,14 @@ class Params:
             v = getattr(self, name)
             if not (v >= 0) or v == float("inf"):
                 raise ParamError(f"{name} must be a non-negative finite number, got {v!r}")
+        for f in fields(self):
+            if "choices" in f.metadata:
+                check_choice(f.name, getattr(self, f.name))
+        if not (abs(self.rotation_rate) < float("inf")):
+            raise ParamError(f"rotation_rate must be a finite number, got {self.rotation_rate!r}")
+        if self.formation_task == "yaw-free" and self.rotation_rate != 0.0:
+            raise ParamError(f"rotation_rate ({self.rotation_rate}) must be 0 with formation_task yaw-free: "
+                             f"that task fixes no heading to rotate")
         if self.n < 2:
             raise ParamError(f"n must be at least 2, got {self.n}")
         if self.dt > self.duration:
@@ -114,9 +131,20 @@ class Params:
         return int(round(self.duration / self.dt))
 
 
+def check_choice(name: str, value: Any) -> None:
+    """Raise ParamError unless `value` is one of the choices of the str field `name`."""
+    choices = {f.name: f for f in fields(Params)}[name].metadata["choices"]
+    if value not in choices:
+        raise ParamError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+
+
 def _coerce(name: str, typ: Any, value: Any) -> Any:
-    typ = {"int": int, "float": float, "bool": bool}.get(typ, typ) if isinstance(typ, str) else typ
+    typ = {"int": int, "float": float, "bool": bool, "str": str}.get(typ, typ) if isinstance(typ, str) else typ
     try:
+        if typ is str:
+            if not isinstance(value, str):
+                raise ValueError
+            return value
         if typ is bool:
             if isinstance(value, str):
                 low = value.strip().lower()

@@ -41,7 +41,11 @@ def formation_terms_from_edges(z: np.ndarray, E: np.ndarray, gamma: float, edge_
 
 def formation_terms_i(e_i: np.ndarray, e_nbrs: np.ndarray, gamma: float):
     """One drone's (a_i (..., 3), b_i (...)) from its error e_i (..., 3) and neighbours' e_j (..., K, 3)."""
-    diff = e_i[..., None, :] - e_nbrs
+    return formation_terms_rel(e_i[..., None, :] - e_nbrs, gamma)
+
+
+def formation_terms_rel(diff: np.ndarray, gamma: float):
+    """One drone's (a_i, b_i) from its error differences e_i - e_j to its K neighbours, (..., K, 3)."""
     return diff.sum(axis=-2), 0.25 * gamma * np.sum(diff * diff, axis=(-2, -1))
 
 

@@ -53,6 +53,9 @@ PARAM_HELP = {
     "cbf": "enable the pairwise CBF safety filter",
     "u_max": "speed limit (saturation) [m/s]; 0 = none",
     "bearing_noise": "angular std of Gaussian bearing noise [rad]; 0 = none",
+    "formation_task": "formation task: 'oriented' (the paper's, fixed heading) or 'yaw-free' (any rotation "
+                      "of the formation about z)",
+    "rotation_rate": "rate W of the rotating reference p^d(t) = R_z(W t) p^d [rad/s] (oriented task); 0 = fixed",
 }
 
 
@@ -109,6 +112,10 @@ def add_common_arguments(parser: argparse.ArgumentParser, multi_graph: bool = Tr
         if isinstance(default, bool):
             g.add_argument(flag, dest=f.name, default=None, action=argparse.BooleanOptionalAction,
                            help=f"{text} (default: {default})")
+        elif isinstance(default, str):
+            choices = f.metadata.get("choices")
+            g.add_argument(flag, dest=f.name, default=None, type=str, choices=choices,
+                           metavar="|".join(choices) if choices else "STR", help=f"{text} (default: {default})")
         else:
             typ = int if isinstance(default, int) else float
             g.add_argument(flag, dest=f.name, default=None, type=typ, metavar=typ.__name__.upper(),
