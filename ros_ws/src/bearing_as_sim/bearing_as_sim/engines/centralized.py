@@ -47,6 +47,7 @@ import numpy as np
 from bearing_as_agent.core import active_sensing as AS
 from bearing_as_agent.core import bearings as B
 from bearing_as_agent.core import cbf as CBF
+from bearing_as_agent.core import formation as FT
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core import observer as OBS
@@ -108,7 +109,13 @@ class BatchSim:
         self.k = 0
         self.p, self.p_hat = batch_initial_conditions(seeds, P)
         self.p_des = circle_formation(n, P.formation_radius)
+        FT.check_formation_task(P.formation_task, self.p_des)
         self.z_des = B.edge_vectors(self.p_des, self.edges)
+        # formation task (docs/method.md, "Formation tasks"): the yaw-free fit's last theta per run, and the
+        # rotating reference's feed-forward (zero for the paper's fixed, oriented task)
+        self.yaw_free = P.formation_task == "yaw-free"
+        self.yaw_fit = FT.YawFit(np.zeros(R)) if self.yaw_free else None
+        self.u_ff = None
         self.W = GR.initial_blocks(M, P.g0, (R,))
         if self.ew is not None:
             self.W *= self.ew[..., None, None]
@@ -118,12 +125,20 @@ class BatchSim:
         self.rec_set = set(self.rec_steps)
         self.ri = 0   # next record column
         self.rec = {key: np.zeros((R, len(self.rec_steps)))
-                    for key in ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed")}
+                    for key in ("lambda4", "lambda5", "estimation_error", "formation_error",
+                                "formation_error_yawfree", "max_speed")}
         self.peak = np.zeros(R)
         self.cbf_active_steps = np.zeros(R)
         self.cbf_infeasible = np.zeros(R, dtype=np.int64)
         self.tie_steps = np.zeros(R)
         self.spec_steps = np.zeros(R)
+        # motion quality: chatter = mean over the second half of max_i |u_i(t) - u_i(t - dt)|; how often and
+        # by how much the filtered (post-CBF) speed exceeds u_max
+        self.u_last = None
+        self.chatter_sum = np.zeros(R)
+        self.chatter_steps = 0
+        self.over_u_max_steps = np.zeros(R)
+        self.over_u_max = np.zeros(R)
 
         opt = options.get
         self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
@@ -169,7 +184,22 @@ class BatchSim:
         self.beta_m = self.beta if self.noise is None else self.noise.apply(self.beta, self.k)
         # per-edge estimate differences, shared by the formation terms, the distances and the observer
         self.z_hat = B.edge_vectors(self.p_hat, self.edges)
-        self.a, self.b = QP.formation_terms_from_edges(self.z_hat - self.z_des, self.E, self.P.gamma, self.ew)
+        self.a, self.b = QP.formation_terms_from_edges(self.z_hat - self.task_edges(), self.E, self.P.gamma,
+                                                       self.ew)
+
+    def task_edges(self) -> np.ndarray:
+        """The desired edge vectors the formation terms aim at: p^d_ij (oriented), R_z(theta*) p^d_ij per run
+        (yaw-free, theta* fitted to the estimates), or R_z(W t) p^d_ij (rotating reference, which also sets
+        the feed-forward u_ff)."""
+        P = self.P
+        if self.yaw_free:
+            A, B_, S = FT.rotation_sums(self.z_hat, self.z_des, self.ew)
+            return FT.rotate_z(self.z_des, self.yaw_fit.step(A, B_, S))
+        if P.rotation_rate != 0.0:
+            t = self.k * P.dt
+            self.u_ff = FT.feedforward(self.p_des, P.rotation_rate, t)
+            return FT.rotate_z(self.z_des, P.rotation_rate * t)
+        return self.z_des
 
     # 2.
     def rates(self) -> None:
@@ -220,6 +250,8 @@ class BatchSim:
             self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
             self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
+        if self.u_ff is not None:   # rotating reference: the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
+            self.u += self.u_ff
 
     # 5.
     def saturate(self) -> None:
@@ -242,12 +274,22 @@ class BatchSim:
         """Peak speed (every step); the series at t_k when it is a recorded time."""
         speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
         self.peak = np.maximum(self.peak, speed)
+        if self.P.u_max > 0:
+            excess = speed - self.P.u_max
+            self.over_u_max_steps += excess > 1e-9 * self.P.u_max
+            self.over_u_max = np.maximum(self.over_u_max, excess)
+        if 2 * self.k >= self.steps and self.u_last is not None:
+            du = self.u - self.u_last
+            self.chatter_sum += np.sqrt(np.einsum("rix,rix->ri", du, du)).max(axis=-1)
+            self.chatter_steps += 1
+        self.u_last = self.u
         if self.recording:
             rec, ri = self.rec, self.ri
             rec["lambda4"][:, ri] = self.lam45[:, 0]
             rec["lambda5"][:, ri] = self.lam45[:, 1]
             rec["estimation_error"][:, ri] = MET.estimation_error(self.p_hat, self.p)
             rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
+            rec["formation_error_yawfree"][:, ri] = MET.formation_error_yawfree(self.p, self.p_des)
             rec["max_speed"][:, ri] = speed
             self.ri += 1
 
@@ -271,6 +313,13 @@ class BatchSim:
         out["lambda4_final"] = rec["lambda4"][:, -1].copy()
         out["estimation_error_final"] = rec["estimation_error"][:, -1].copy()
         out["formation_error_final"] = rec["formation_error"][:, -1].copy()
+        out["formation_error_yawfree_final"] = rec["formation_error_yawfree"][:, -1].copy()
+        out["chatter"] = self.chatter_sum / max(self.chatter_steps, 1)
+        if self.P.u_max > 0:
+            out["over_u_max_fraction"] = self.over_u_max_steps / (steps + 1)
+            out["over_u_max_peak"] = np.maximum(self.over_u_max, 0.0)
+        if self.yaw_free:
+            out["yaw_fit_held_count"] = self.yaw_fit.held_count
         out["peak_speed"] = self.peak
         out["cbf_active_fraction"] = self.cbf_active_steps / (steps + 1)
         out["cbf_infeasible_count"] = self.cbf_infeasible
