@@ -16,6 +16,7 @@ import resource
 import sys
 import time
 
+from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError
 
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--one-runs", dest="one_runs", type=int, default=None,
                    help="runs per method timed one at a time (default: all --runs)")
     p.add_argument("--record-dt", dest="record_dt", type=float, default=0.1, help="recording interval [s]")
-    p.add_argument("--backend", default="centralized", choices=["centralized", "distributed"])
+    p.add_argument("--backend", default="centralized", choices=sorted(backends.BACKENDS))
     p.add_argument("--workers", type=int, default=None, help="processes for the batched experiment "
                                                               "(default: min(2, CPUs), as the experiment)")
     return p
@@ -51,8 +52,6 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     import os
 
-    from bearing_as_sim.cli.experiment import load_backend, record_every_for
-
     args = build_parser().parse_args(argv)
     params = cli_common.horizon_params(args)
     if args.runs < 1:
@@ -62,12 +61,12 @@ def _main(argv) -> int:
         raise CliError(f"--one-runs must be in 1..{args.runs}, got {one_runs}")
     graphs = cli_common.build_graphs([s.strip() for s in args.graphs.split(",")], params.n, None)
     one_graphs = cli_common.build_graphs([s.strip() for s in args.one_graphs.split(",")], params.n, None)
-    module = load_backend(args.backend)
-    simulate, many = module.simulate, getattr(module, "simulate_many", None)
+    backend = backends.load(args.backend)
+    simulate, many = backend.simulate, backend.simulate_many
     workers = min(2, os.cpu_count() or 1) if args.workers is None else args.workers
     if workers < 1:
         raise CliError(f"--workers must be at least 1, got {workers}")
-    rec = record_every_for(params, args.record_dt)
+    rec = backends.record_every_for(params, args.record_dt)
     seeds = [params.seed + r for r in range(args.runs)]
     methods = ("as", "clf")
     print(f"bench experiment: {len(graphs)} graphs x {args.runs} runs x {len(methods)} methods, "

@@ -11,29 +11,27 @@ dt_study.json) last, so a failed run leaves no partial output that could be take
 """
 from __future__ import annotations
 
-import importlib
-import inspect
-import json
 import os
-import shutil
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from bearing_as_agent.core.params import METHODS, Params
+from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.backends import BACKENDS
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.provenance import provenance
+from bearing_as_sim.cli.report import format_dt_table, format_paired, format_table
+from bearing_as_sim.cli.results_io import Staging, save_timeseries, write_json
+from bearing_as_sim.cli.stats import stat, summarize_all
 
 SCHEMA = 1
-METHOD_LABEL = {"as": "AS", "clf": "CLF-only"}
-# The four statistics that summary.json must carry for each (graph, method); "std" is the sample std.
-REQUIRED_STATS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
-# Extra per-run scalars reported when the backend provides them (same {"mean", "std"} layout).
-EXTRA_STATS = ("cbf_active_fraction", "cbf_infeasible_count", "tie_fraction")
-BACKENDS = {"centralized": "bearing_as_sim.engines.centralized", "distributed": "bearing_as_sim.engines.distributed"}
+# The experiment's public names (the backend table, the statistic and the tables are reachable from here too)
+__all__ = ["BACKENDS", "SCHEMA", "build_parser", "dt_study", "experiment", "format_dt_table", "format_paired",
+           "format_table", "main", "make_config", "parse_experiment_args", "stat"]
 
 
 # ------------------------------------------------------------------------------------------ parser
@@ -135,129 +133,9 @@ def _backend_options(items: Sequence[str]) -> dict:
     return out
 
 
-# ----------------------------------------------------------------------------------------- backend
-def load_backend(backend: str):
-    """The backend module (lazily imported so that a missing backend gives a one-line error)."""
-    module_name = BACKENDS[backend]
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name is None or not module_name.startswith(exc.name):
-            raise  # the backend exists but one of its own imports is missing: a real error
-        raise CliError(f"--backend {backend}: module {module_name} is not available in this checkout") from None
-    if getattr(module, "simulate", None) is None:
-        raise CliError(f"--backend {backend}: {module_name} has no simulate()")
-    return module
-
-
-def load_simulate(backend: str) -> Callable:
-    """The backend's `simulate(graph, params, seeds, method, record_every=..., **options)`."""
-    return load_backend(backend).simulate
-
-
-def _accepts(func: Callable, name: str, explicit: bool = False) -> bool:
-    """Does `func` take keyword `name`? With explicit=True a **kwargs catch-all does not count (a backend
-    that would silently ignore the option must reject it instead)."""
-    try:
-        sig = inspect.signature(func)
-    except (TypeError, ValueError):
-        return not explicit
-    if name in sig.parameters:
-        return True
-    return not explicit and any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
-
-
-def record_every_for(params: Params, record_dt: float) -> int:
-    """Steps between recorded samples: the recording interval is fixed in seconds so that a dt study
-    records the same instants at every step."""
-    return max(1, int(round(record_dt / params.dt)))
-
-
-# --------------------------------------------------------------------------------------- running
-def run_all(simulate: Callable, params: Params, graphs, seeds, methods, record_every: int,
-            options: dict, bar=None, simulate_many: Callable | None = None, workers: int = 1) -> dict:
-    """{graph name: {method: result dict}} for every graph and method, from the same seeds.
-
-    With a backend `simulate_many(jobs, params, record_every, ..., workers=)` (the centralized one), every
-    (graph, method) job is advanced in one batch split over `workers` processes; otherwise job by job."""
-    results: dict = {}
-    if simulate_many is not None:
-        jobs = [(g, m, list(seeds)) for g in graphs for m in methods]
-        kwargs = dict(options)
-        if bar is not None:
-            bar.set_description("all graphs/methods")
-            kwargs["progress"] = _progress_adapter(bar, len(jobs))
-        t0 = time.perf_counter()
-        out = simulate_many(jobs, params, record_every=record_every, workers=workers, **kwargs)
-        wall = time.perf_counter() - t0
-        for (g, m, _), res in zip(jobs, out):
-            res = {k: np.asarray(v) for k, v in res.items()}
-            res["_wall_s"] = np.asarray(wall)
-            check_result(res, len(seeds), g.name, m)
-            results.setdefault(g.name, {})[m] = res
-        return results
-    if workers > 1 and _accepts(simulate, "workers", explicit=True):
-        options = dict(options, workers=workers)
-    for graph in graphs:
-        results[graph.name] = {}
-        for method in methods:
-            kwargs = dict(options)
-            if bar is not None and _accepts(simulate, "progress"):
-                bar.set_description(f"{graph.name}/{method}")
-                kwargs["progress"] = _progress_adapter(bar, 1)
-            t0 = time.perf_counter()
-            res = simulate(graph, params, list(seeds), method, record_every=record_every, **kwargs)
-            res = {k: np.asarray(v) for k, v in res.items()}
-            res["_wall_s"] = np.asarray(time.perf_counter() - t0)
-            check_result(res, len(seeds), graph.name, method)
-            results[graph.name][method] = res
-    return results
-
-
-def _progress_adapter(bar, jobs: int):
-    """simulate calls progress(k) with the number of steps just completed (an increment, possibly a
-    fraction when split over workers); one batch of `jobs` jobs advances them all at once."""
-    def progress(k=1, *_):
-        bar.update(float(k) * jobs)
-    return progress
-
-
-def check_result(res: dict, runs: int, graph: str, method: str) -> None:
-    """The backend must return the contract's arrays with the right shapes (else a bug, not bad input)."""
-    for key in REQUIRED_STATS:
-        if key not in res:
-            raise RuntimeError(f"{graph}/{method}: backend result lacks {key!r}")
-        if res[key].shape != (runs,):
-            raise RuntimeError(f"{graph}/{method}: {key} has shape {res[key].shape}, expected ({runs},)")
-    for key in ("t", "lambda4", "estimation_error", "formation_error"):
-        if key not in res:
-            raise RuntimeError(f"{graph}/{method}: backend result lacks {key!r}")
-
-
-def stat(x) -> dict:
-    """{"mean", "std"} across runs; std is the sample standard deviation (ddof = 1), null for one run."""
-    x = np.asarray(x, dtype=float).ravel()
-    mean = float(np.mean(x))
-    std = float(np.std(x, ddof=1)) if x.size > 1 else None
-    return {"mean": _finite_or_none(mean), "std": _finite_or_none(std)}
-
-
-def _finite_or_none(v):
-    return None if v is None or not np.isfinite(v) else v
-
-
-def summarize(res: dict) -> dict:
-    """One (graph, method) entry M of summary.json."""
-    m = {"runs": int(np.asarray(res["lambda4_final"]).shape[0])}
-    for key in REQUIRED_STATS:
-        m[key] = stat(res[key])
-    for key in EXTRA_STATS:
-        if key in res:
-            m[key] = stat(res[key])
-    return m
-
-
+# ------------------------------------------------------------------------------------------ run
 def make_config(params: Params, graphs, seeds, opts: dict, record_every: int) -> dict:
+    """The "config" block of summary.json and dt_study.json: what it takes to repeat the run."""
     cfg = {"params": params.to_dict(),
            "graphs": {g.name: np.asarray(g.edges).tolist() for g in graphs},
            "methods": list(opts["methods"]), "runs": int(opts["runs"]), "seed": int(params.seed),
@@ -273,140 +151,6 @@ def make_config(params: Params, graphs, seeds, opts: dict, record_every: int) ->
     return cfg
 
 
-def backend_kwargs(simulate: Callable, opts: dict) -> dict:
-    kwargs = dict(opts["backend_options"])
-    if opts["exact"]:
-        if not _accepts(simulate, "exact"):
-            raise CliError(f"--exact is not supported by the {opts['backend']} backend")
-        kwargs["exact"] = True
-    for key, name in (("formation", "p_des"), ("initial", "p0")):
-        if opts.get(key) is not None:
-            if not _accepts(simulate, name, explicit=True):
-                raise CliError(f"--{key} is not supported by the {opts['backend']} backend")
-            kwargs[name] = np.asarray(opts[key])
-    return kwargs
-
-
-# ---------------------------------------------------------------------------------------- output
-def format_table(summaries: dict, title: str = "") -> str:
-    """Plain-text results table: one row per (graph, method), mean ± std across runs."""
-    cols = [("lambda4_final", "lambda4(T)", "{:.4g}"), ("estimation_error_final", "est. err(T) [m]", "{:.3g}"),
-            ("formation_error_final", "form. err(T) [m]", "{:.3g}"), ("peak_speed", "peak |u| [m/s]", "{:.3g}"),
-            ("cbf_active_fraction", "CBF active", "{:.3f}"), ("tie_fraction", "tied", "{:.3f}")]
-    header = ["graph", "method", "runs"] + [c[1] for c in cols]
-    rows = []
-    for graph, by_method in summaries.items():
-        for method, m in by_method.items():
-            row = [graph, METHOD_LABEL.get(method, method), str(m["runs"])]
-            for key, _, fmt in cols:
-                s = m.get(key)
-                if s is None or s["mean"] is None:
-                    row.append("-")
-                else:
-                    sd = "-" if s["std"] is None else fmt.format(s["std"])
-                    row.append(f"{fmt.format(s['mean'])} ± {sd}")
-            rows.append(row)
-    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
-    out = [title] if title else []
-    out += [line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
-    return "\n".join(out)
-
-
-def format_paired(results: dict) -> str:
-    """AS against CLF-only run by run (same seeds): ratio of mean final lambda4, mean paired difference of
-    the final errors (AS - CLF-only, ± its standard error) and in how many runs AS has the lower error."""
-    header = ["graph", "lambda4(T) AS/CLF", "est. err AS-CLF [m]", "AS lower est.", "form. err AS-CLF [m]",
-              "AS lower form."]
-    rows = []
-    for graph, by in results.items():
-        if not {"as", "clf"} <= set(by):
-            continue
-        a, c = by["as"], by["clf"]
-        row = [graph]
-        lam_c = float(np.mean(c["lambda4_final"]))
-        row.append(f"{float(np.mean(a['lambda4_final'])) / lam_c:.3g}" if lam_c > 0 else "-")
-        for key in ("estimation_error_final", "formation_error_final"):
-            d = np.asarray(a[key], float) - np.asarray(c[key], float)
-            se = d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else float("nan")
-            row.append(f"{d.mean():+.3f} ± {se:.3f}")
-            row.append(f"{int(np.sum(d < 0))}/{d.size}")
-        rows.append(row)
-    if not rows:
-        return ""
-    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
-    return "\n".join(["AS vs CLF-only, paired by seed (difference ± standard error)", line(header),
-                      "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
-
-
-def format_dt_table(dts, by_dt: list[dict]) -> str:
-    """dt-study table: for each graph and method, the final metrics (mean ± std) at each step."""
-    cols = [("lambda4_final", "lambda4(T)", "{:.4g}"), ("estimation_error_final", "est. err(T)", "{:.3g}"),
-            ("formation_error_final", "form. err(T)", "{:.3g}"), ("peak_speed", "peak |u|", "{:.3g}")]
-    header = ["graph", "method", "dt"] + [c[1] for c in cols]
-    rows = []
-    graphs = list(by_dt[0].keys())
-    for graph in graphs:
-        for method in by_dt[0][graph]:
-            for h, summ in zip(dts, by_dt):
-                m = summ[graph][method]
-                row = [graph, METHOD_LABEL.get(method, method), f"{h:g}"]
-                for key, _, fmt in cols:
-                    s = m[key]
-                    sd = "-" if s["std"] is None else fmt.format(s["std"])
-                    row.append("-" if s["mean"] is None else f"{fmt.format(s['mean'])} ± {sd}")
-                rows.append(row)
-    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
-    return "\n".join([line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
-
-
-class Staging:
-    """Write files into a hidden folder inside `out`, then rename them into place (the marker file last).
-
-    On failure the staging folder is removed and `out` is left as it was."""
-
-    def __init__(self, out: str, marker: str):
-        self.out, self.marker = out, marker
-        os.makedirs(out, exist_ok=True)
-        self.dir = os.path.join(out, f".partial-{os.getpid()}-{time.time_ns()}")
-        os.makedirs(self.dir)
-
-    def path(self, name: str) -> str:
-        return os.path.join(self.dir, name)
-
-    def commit(self) -> None:
-        names = sorted(os.listdir(self.dir), key=lambda n: n == self.marker)  # marker last
-        old_marker = os.path.join(self.out, self.marker)
-        if os.path.exists(old_marker):  # never leave an old marker next to half-replaced files
-            os.remove(old_marker)
-        for name in names:
-            os.replace(os.path.join(self.dir, name), os.path.join(self.out, name))
-        os.rmdir(self.dir)
-
-    def abort(self) -> None:
-        shutil.rmtree(self.dir, ignore_errors=True)
-
-
-def write_json(path: str, obj: Any) -> None:
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=2, allow_nan=False)
-        fh.write("\n")
-
-
-def save_timeseries(path: str, results: dict, seeds) -> None:
-    arrays = {"seeds": np.asarray(seeds, dtype=np.int64)}
-    for graph, by_method in results.items():
-        for method, res in by_method.items():
-            for key, value in res.items():
-                if not key.startswith("_"):
-                    arrays[f"{graph}/{method}/{key}"] = np.asarray(value)
-    with open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-
-
-# ------------------------------------------------------------------------------------------ main
 def _progress_bar(enabled: bool, total: int):
     if not enabled:
         return None
@@ -417,28 +161,19 @@ def _progress_bar(enabled: bool, total: int):
     return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
 
 
-def _backend_functions(opts: dict, simulate: Callable | None):
-    """(simulate, simulate_many or None). A simulate passed in (tests) is used job by job."""
-    if simulate is not None:
-        return simulate, None
-    module = load_backend(opts["backend"])
-    many = getattr(module, "simulate_many", None) if opts["workers"] >= 1 and opts["batch_all"] else None
-    return module.simulate, many
-
-
 def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Run the experiment and write its outputs; returns the summary dict."""
-    simulate, many = _backend_functions(opts, simulate)
-    kwargs = backend_kwargs(simulate, opts)
+    backend = backends.load(opts["backend"], opts["batch_all"], simulate)
+    kwargs = backends.simulate_options(backend, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
-    record_every = record_every_for(params, opts["record_dt"])
+    record_every = backends.record_every_for(params, opts["record_dt"])
     prov = provenance()  # at the start: the code that runs is the code loaded now
     total = len(graphs) * len(opts["methods"]) * params.steps
     bar = _progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
-        results = run_all(simulate, params, graphs, seeds, opts["methods"], record_every, kwargs, bar,
-                          many, opts["workers"])
+        results = backends.run_all(backend, params, graphs, seeds, opts["methods"], record_every, kwargs, bar,
+                                   opts["workers"])
     finally:
         if bar is not None:
             bar.close()
@@ -446,19 +181,14 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
     prov["wall_time_s"] = round(wall, 3)
     summary = {"schema": SCHEMA, "provenance": prov,
                "config": make_config(params, graphs, seeds, opts, record_every),
-               "results": {g: {m: summarize(r) for m, r in by.items()} for g, by in results.items()}}
-    stage = Staging(opts["out"], "summary.json")
-    try:
+               "results": summarize_all(results)}
+    with Staging(opts["out"], "summary.json") as stage:
         save_timeseries(stage.path("timeseries.npz"), results, seeds)
         if opts["figures"]:
             from bearing_as_sim.cli import figures
             for graph in graphs:
                 figures.experiment_figure(graph.name, results[graph.name], stage.path(f"{graph.name}.png"))
         write_json(stage.path("summary.json"), summary)
-        stage.commit()
-    except BaseException:
-        stage.abort()
-        raise
     print(format_table(summary["results"], f"results ({opts['runs']} runs, T = {params.duration:g} s, "
                                             f"dt = {params.dt:g} s, backend {opts['backend']}, "
                                             f"{wall:.1f} s wall)"))
@@ -472,8 +202,8 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
 
 def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Repeat the experiment at each step in opts['dts']; write dt_study.json and dt_study.png."""
-    simulate, many = _backend_functions(opts, simulate)
-    kwargs = backend_kwargs(simulate, opts)
+    backend = backends.load(opts["backend"], opts["batch_all"], simulate)
+    kwargs = backends.simulate_options(backend, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     prov = provenance()  # at the start: the code that runs is the code loaded now
     total = sum(len(graphs) * len(opts["methods"]) * params.replace(dt=h).steps for h in opts["dts"])
@@ -483,29 +213,24 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
         for h in opts["dts"]:
             p = params.replace(dt=h).validate()
             t0 = time.perf_counter()
-            res = run_all(simulate, p, graphs, seeds, opts["methods"], record_every_for(p, opts["record_dt"]),
-                          kwargs, bar, many, opts["workers"])
+            res = backends.run_all(backend, p, graphs, seeds, opts["methods"],
+                                   backends.record_every_for(p, opts["record_dt"]), kwargs, bar, opts["workers"])
             walls.append(round(time.perf_counter() - t0, 3))
-            by_dt.append({g: {m: summarize(r) for m, r in by.items()} for g, by in res.items()})
+            by_dt.append(summarize_all(res))
     finally:
         if bar is not None:
             bar.close()
     prov["wall_time_s"] = round(sum(walls), 3)
     study = {"schema": SCHEMA, "provenance": prov,
-             "config": make_config(params, graphs, seeds, opts, record_every_for(params, opts["record_dt"])),
+             "config": make_config(params, graphs, seeds, opts, backends.record_every_for(params, opts["record_dt"])),
              "dt": list(opts["dts"]), "wall_time_s": walls,
              "results": {g.name: {m: [summ[g.name][m] for summ in by_dt] for m in opts["methods"]}
                          for g in graphs}}
-    stage = Staging(opts["out"], "dt_study.json")
-    try:
+    with Staging(opts["out"], "dt_study.json") as stage:
         if opts["figures"]:
             from bearing_as_sim.cli import figures
             figures.dt_study_figure(study, stage.path("dt_study.png"))
         write_json(stage.path("dt_study.json"), study)
-        stage.commit()
-    except BaseException:
-        stage.abort()
-        raise
     print(f"step study ({opts['runs']} runs, T = {params.duration:g} s, backend {opts['backend']})")
     print(format_dt_table(opts["dts"], by_dt))
     print(f"wrote {os.path.join(opts['out'], 'dt_study.json')}" + (", dt_study.png" if opts["figures"] else ""))

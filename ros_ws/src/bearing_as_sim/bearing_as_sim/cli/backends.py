@@ -1,0 +1,153 @@
+"""The experiment's backends and how it calls them.
+
+Each backend declares which of the experiment's options its `simulate` takes and whether it has
+`simulate_many` (every (graph, method) job advanced in one batch). An option the chosen backend does not
+declare is refused with a one-line error, never passed on to be silently ignored."""
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from bearing_as_agent.core.params import Params
+from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.stats import REQUIRED_STATS
+
+# --backend NAME -> the module holding its simulate (and simulate_many); imported only when chosen, so that a
+# missing backend is a one-line error
+BACKENDS = {"centralized": "bearing_as_sim.engines.centralized", "distributed": "bearing_as_sim.engines.distributed"}
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What a backend's `simulate(graph, params, seeds, method, record_every=..., **options)` takes.
+
+    `options`: the experiment's own keywords it accepts, among exact (--exact), progress (callable(k) after k
+    steps), workers (runs split over processes), p_des (--formation) and p0 (--initial); --backend-option
+    values are passed as given. `batched`: the module has `simulate_many(jobs, params, record_every=,
+    workers=, progress=, **options)`, with the same options."""
+    options: frozenset[str]
+    batched: bool
+
+
+DECLARED = {
+    "centralized": Declaration(frozenset({"exact", "progress", "workers"}), batched=True),
+    "distributed": Declaration(frozenset({"progress", "workers"}), batched=False),
+}
+
+
+@dataclass(frozen=True)
+class Backend:
+    """A chosen backend: its functions and the options it takes (simulate_many None: job by job)."""
+    name: str
+    simulate: Callable
+    simulate_many: Callable | None
+    options: frozenset[str]
+
+
+def load(name: str, batch: bool = True, simulate: Callable | None = None) -> Backend:
+    """The backend `name`; with batch=False, or a `simulate` passed in (tests: it stands in for the backend's
+    simulate, with the same declared options), the experiment calls simulate job by job."""
+    declared = DECLARED[name]
+    if simulate is not None:
+        return Backend(name, simulate, None, declared.options)
+    module_name = BACKENDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not module_name.startswith(exc.name):
+            raise  # the backend exists but one of its own imports is missing: a real error
+        raise CliError(f"--backend {name}: module {module_name} is not available in this checkout") from None
+    if getattr(module, "simulate", None) is None:
+        raise CliError(f"--backend {name}: {module_name} has no simulate()")
+    many = None
+    if declared.batched and batch:
+        many = getattr(module, "simulate_many", None)
+        if many is None:
+            raise CliError(f"--backend {name}: {module_name} has no simulate_many()")
+    return Backend(name, module.simulate, many, declared.options)
+
+
+def simulate_options(backend: Backend, opts: dict) -> dict:
+    """The keywords every simulate call gets from the experiment's options (one-line error for an option the
+    backend does not take)."""
+    kwargs = dict(opts["backend_options"])
+    if opts["exact"]:
+        if "exact" not in backend.options:
+            raise CliError(f"--exact is not supported by the {backend.name} backend")
+        kwargs["exact"] = True
+    for key, name in (("formation", "p_des"), ("initial", "p0")):
+        if opts.get(key) is not None:
+            if name not in backend.options:
+                raise CliError(f"--{key} is not supported by the {backend.name} backend")
+            kwargs[name] = np.asarray(opts[key])
+    return kwargs
+
+
+def record_every_for(params: Params, record_dt: float) -> int:
+    """Steps between recorded samples: the recording interval is fixed in seconds so that a dt study
+    records the same instants at every step."""
+    return max(1, int(round(record_dt / params.dt)))
+
+
+def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_every: int, options: dict,
+            bar=None, workers: int = 1) -> dict:
+    """{graph name: {method: result dict}} for every graph and method, from the same seeds.
+
+    With simulate_many every (graph, method) job is advanced in one batch split over `workers` processes;
+    otherwise job by job (the runs of one job split over `workers` when the backend takes it)."""
+    results: dict = {}
+    if backend.simulate_many is not None:
+        jobs = [(g, m, list(seeds)) for g in graphs for m in methods]
+        kwargs = dict(options)
+        if bar is not None:
+            bar.set_description("all graphs/methods")
+            kwargs["progress"] = _progress_adapter(bar, len(jobs))
+        t0 = time.perf_counter()
+        out = backend.simulate_many(jobs, params, record_every=record_every, workers=workers, **kwargs)
+        wall = time.perf_counter() - t0
+        for (g, m, _), res in zip(jobs, out):
+            res = {k: np.asarray(v) for k, v in res.items()}
+            res["_wall_s"] = np.asarray(wall)
+            check_result(res, len(seeds), g.name, m)
+            results.setdefault(g.name, {})[m] = res
+        return results
+    if workers > 1 and "workers" in backend.options:
+        options = dict(options, workers=workers)
+    for graph in graphs:
+        results[graph.name] = {}
+        for method in methods:
+            kwargs = dict(options)
+            if bar is not None and "progress" in backend.options:
+                bar.set_description(f"{graph.name}/{method}")
+                kwargs["progress"] = _progress_adapter(bar, 1)
+            t0 = time.perf_counter()
+            res = backend.simulate(graph, params, list(seeds), method, record_every=record_every, **kwargs)
+            res = {k: np.asarray(v) for k, v in res.items()}
+            res["_wall_s"] = np.asarray(time.perf_counter() - t0)
+            check_result(res, len(seeds), graph.name, method)
+            results[graph.name][method] = res
+    return results
+
+
+def _progress_adapter(bar, jobs: int):
+    """simulate calls progress(k) with the number of steps just completed (an increment, possibly a
+    fraction when split over workers); one batch of `jobs` jobs advances them all at once."""
+    def progress(k=1, *_):
+        bar.update(float(k) * jobs)
+    return progress
+
+
+def check_result(res: dict, runs: int, graph: str, method: str) -> None:
+    """The backend must return the contract's arrays with the right shapes (else a bug, not bad input)."""
+    for key in REQUIRED_STATS:
+        if key not in res:
+            raise RuntimeError(f"{graph}/{method}: backend result lacks {key!r}")
+        if res[key].shape != (runs,):
+            raise RuntimeError(f"{graph}/{method}: {key} has shape {res[key].shape}, expected ({runs},)")
+    for key in ("t", "lambda4", "estimation_error", "formation_error"):
+        if key not in res:
+            raise RuntimeError(f"{graph}/{method}: backend result lacks {key!r}")
