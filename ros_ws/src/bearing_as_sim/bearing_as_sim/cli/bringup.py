@@ -22,10 +22,12 @@ from dataclasses import fields
 import numpy as np
 
 from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli import run_summary
 from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.log_tail import LogTail
+from bearing_as_sim.cli.ros_params import ros_params_yaml
 from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS
 
-SCHEMA = 1
 DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
 DIST_HELP = "distributed-estimator gain (bearing_as_agent.distributed.config)"
 
@@ -113,36 +115,22 @@ def _in_file(path, key) -> bool:
     return bool(path) and key in cli_common.load_config_file(path)
 
 
-# ---------------------------------------------------------------------------------- ROS param file
-def ros_params_yaml(params, graph, dist, opts) -> str:
-    """The ROS-format parameter file every node is started with: shared values under `/**`, each agent's
-    identity under its node name `/drone_<i>/agent`, the simulator's own values under `/sim`."""
-    import yaml
-
-    shared = dict(params.to_dict())
-    shared.update({f.name: getattr(dist, f.name) for f in fields(dist)})
-    shared.update(graph=graph.name, edges=graph.edge_list() if graph.name == "custom" else "",
-                  method=opts["method"], mode=opts["mode"], rate=float(opts["rate"]))
-    doc = {"/**": {"ros__parameters": shared}}
-    for i in range(graph.n):
-        doc[f"/drone_{i}/agent"] = {"ros__parameters": {"id": i, "neighbors": list(graph.neighbors[i])}}
-    doc["/sim"] = {"ros__parameters": {"out_dir": os.path.abspath(opts["out"]),
-                                       "step_timeout": float(opts["step_timeout"]),
-                                       "liveness_timeout": float(opts["step_timeout"]),
-                                       "discovery_timeout": float(opts["discovery_timeout"]),
-                                       "record_every": int(opts["record_every"]),
-                                       "progress_period": 1e9 if opts["quiet"] else 1.0}}
-    return yaml.safe_dump(doc, sort_keys=False)
-
-
 # ------------------------------------------------------------------------------------------- run
+STALE = ("summary.json", "sim_result.json", "series.npz", "run.png", "processes.json")  # of an earlier run
+BACKSTOP_S = 5.0  # an agent dead this long without the simulator naming it: stop the run ourselves
+
+
 class Bringup:
+    """One run over ROS 2: the simulator and one process per drone in one process group, watched until the
+    simulator exits (or a signal arrives), then stopped, and summary.json written."""
+
     def __init__(self, params, graph, dist, opts):
         from bearing_as_sim.ros import processes as ros_processes
 
         self.params, self.graph, self.dist, self.opts = params, graph, dist, opts
         self.out = opts["out"]
         self.group = ros_processes.Group()
+        self.agents = [f"drone_{i}" for i in range(graph.n)]
         self.signal = None
         self.cpu_start: dict[str, float] = {}
         self.cpu_end: dict[str, float] = {}
@@ -155,8 +143,33 @@ class Bringup:
     def run(self) -> int:
         from bearing_as_sim.ros import processes as rp
 
+        t0, sim_log = self.start()
+        tail = LogTail(sim_log)
+        self.watch(tail)
+        sig = self.signal
+        if sig is not None:
+            say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
+            self.sample_cpu(self.cpu_end, self.agents)
+            self.group.stop(["sim"], signal.SIGINT, grace=5.0)  # SIGINT: the sim flushes its results
+        else:
+            self.sample_cpu(self.cpu_end, self.agents)
+        for line in tail.lines():
+            self.relay(line)
+        killed = self.group.stop_all(grace=5.0)
+        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
+            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
+            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
+            rp.fastdds_shm_clean()
+            rp.remove_stale_domain_ports(self.opts["domain_id"])
+        wall = time.monotonic() - t0
+        return self.write_summary(wall, killed, sig)
+
+    def start(self) -> tuple[float, str]:
+        """params.yaml, the simulator and the agents, processes.json; returns (start time, simulator log)."""
+        from bearing_as_sim.ros import processes as rp
+
         os.makedirs(os.path.join(self.out, "logs", "ros"), exist_ok=True)
-        for stale in ("summary.json", "sim_result.json", "series.npz", "run.png", "processes.json"):
+        for stale in STALE:
             if os.path.exists(os.path.join(self.out, stale)):
                 os.remove(os.path.join(self.out, stale))
         yaml_path = os.path.join(self.out, "params.yaml")
@@ -172,48 +185,34 @@ class Bringup:
             self.group.spawn(f"drone_{i}", [py, "-m", "bearing_as_agent.agent_node", "--ros-args",
                                             "-r", f"__ns:=/drone_{i}", "--params-file", yaml_path],
                              env, os.path.join(self.out, "logs", f"drone_{i}.log"))
-        agents = [f"drone_{i}" for i in range(self.graph.n)]
         with open(os.path.join(self.out, "processes.json"), "w", encoding="utf-8") as fh:
             json.dump({"bringup": os.getpid(), "pgid": self.group.pgid,
                        **{k: p.pid for k, p in self.group.procs.items()}}, fh)
-        self.say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
-                 f"{os.path.join(self.out, 'logs')}); waiting for discovery")
-        tail = _Tail(sim_log)
+        say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
+            f"{os.path.join(self.out, 'logs')}); waiting for discovery")
+        return t0, sim_log
+
+    def watch(self, tail: LogTail) -> None:
+        """Relay the simulator's log until it exits or a signal arrives; if an agent died and the simulator
+        has not named it after BACKSTOP_S, record the fault and stop the simulator."""
         agent_death_seen = None
         while True:
             for line in tail.lines():
                 self.relay(line)
             if self.signal is not None or self.group.procs["sim"].poll() is not None:
-                break
-            dead = [a for a in agents if self.group.procs[a].poll() is not None]
+                return
+            dead = [a for a in self.agents if self.group.procs[a].poll() is not None]
             if dead and agent_death_seen is None:
                 agent_death_seen = time.monotonic()
-            if agent_death_seen is not None and time.monotonic() - agent_death_seen > 5.0:
+            if agent_death_seen is not None and time.monotonic() - agent_death_seen > BACKSTOP_S:
                 # backstop: the simulator should have named the drone by now (it watches the messages)
                 self.backstop_error = (f"{', '.join(dead)} exited (code "
                                        f"{', '.join(str(self.group.procs[a].returncode) for a in dead)}) and "
-                                       f"the simulator did not notice within 5 s")
-                self.say(f"error: {self.backstop_error}; stopping", err=True)
+                                       f"the simulator did not notice within {BACKSTOP_S:g} s")
+                say(f"error: {self.backstop_error}; stopping", err=True)
                 self.group.stop(["sim"], signal.SIGINT)
-                break
+                return
             time.sleep(0.05)
-        sig = self.signal
-        if sig is not None:
-            self.say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
-            self.sample_cpu(self.cpu_end, agents)
-            self.group.stop(["sim"], signal.SIGINT, grace=5.0)  # SIGINT: the sim flushes its results
-        else:
-            self.sample_cpu(self.cpu_end, agents)
-        for line in tail.lines():
-            self.relay(line)
-        killed = self.group.stop_all(grace=5.0)
-        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
-            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
-            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
-            rp.fastdds_shm_clean()
-            rp.remove_stale_domain_ports(self.opts["domain_id"])
-        wall = time.monotonic() - t0
-        return self.write_summary(wall, killed, sig)
 
     def sample_cpu(self, into: dict, names) -> None:
         from bearing_as_sim.ros.processes import cpu_seconds
@@ -228,144 +227,49 @@ class Bringup:
     def relay(self, line: str) -> None:
         if line.startswith("progress "):
             if not self.opts["quiet"]:
-                self.say(line[len("progress "):])
+                say(line[len("progress "):])
         elif line.startswith("error:"):
-            self.say(line, err=True)
+            say(line, err=True)
         elif "all agents ready" in line and self.t_run is None:
             self.t_run = time.monotonic()
             self.sample_cpu(self.cpu_start, [k for k in self.group.procs if k != "sim"])
-            self.say("discovery done: running")
-
-    def say(self, text: str, err: bool = False) -> None:
-        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+            say("discovery done: running")
 
     def write_summary(self, wall: float, killed, sig) -> int:
-        sim_path = os.path.join(self.out, "sim_result.json")
-        res = {}
-        if os.path.exists(sim_path):
-            with open(sim_path, "r", encoding="utf-8") as fh:
-                res = json.load(fh)
-        sim_code = self.group.procs["sim"].returncode
-        status = res.get("status", "no_result")
-        error = res.get("error", "") or ("" if res else "the simulator wrote no result (see logs/sim.log)")
-        if self.backstop_error and sig is None:
-            status, error = "agent_dead", self.backstop_error
-        agents = []
-        run_wall = (self.cpu_end.get("_t", 0) - self.cpu_start.get("_t", 0)) if self.cpu_start else 0.0
-        for i in range(self.graph.n):
-            k = f"drone_{i}"
-            p = self.group.procs[k]
-            cpu = (self.cpu_end.get(k, np.nan) - self.cpu_start.get(k, np.nan)) if self.cpu_start else np.nan
-            agents.append({"id": i, "pid": p.pid, "neighbors": list(self.graph.neighbors[i]),
-                           "exit_code": p.returncode, "killed": k in killed,
-                           "rejected_messages": _idx(res.get("rejected_by_drone"), i),
-                           "missed_deadlines": _idx(res.get("missed_by_drone"), i),
-                           "cpu_fraction": _num(cpu / run_wall) if run_wall > 0 else None,
-                           "log": os.path.join("logs", f"{k}.log")})
-        if sig is not None:
-            code = 128 + int(sig)
-            status = "interrupted"
-        elif sim_code == 0 and status == "completed":
-            code = 0
-        else:
-            code = 1
-        summary = self.summary_dict(res, status, error, wall, agents, code)
-        summary["sim"] = {"pid": self.group.procs["sim"].pid, "exit_code": sim_code, "log": "logs/sim.log"}
-        self.finish(summary)
+        res = run_summary.read_sim_result(self.out)
+        sim = self.group.procs["sim"]
+        status, error, code = run_summary.outcome(res, sim.returncode, sig, self.backstop_error)
+        agents = run_summary.agent_entries(self.graph, self.group.procs, killed, res, self.cpu_start,
+                                           self.cpu_end)
+        summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
+                                      agents, code)
+        summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
+        finish(self.out, summary)
         if code == 1 and error:
-            self.say(f"error: {error}", err=True)
+            say(f"error: {error}", err=True)
         return code
 
-    def summary_dict(self, res: dict, status: str, error: str, wall: float, agents, code: int) -> dict:
-        from bearing_as_sim.cli.provenance import provenance
 
-        prov = provenance(wall)
-        prov.update(domain_id=self.opts["domain_id"],
-                    discovery_range=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-                    rmw=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
-        keys_from_res = ("steps", "sim_time_s", "wall_time_s", "lambda4_final", "estimation_error_final",
-                         "formation_error_final", "peak_speed", "rejected_messages", "missed_deadlines",
-                         "latency_ms")
-        s = {"schema": SCHEMA, "provenance": prov, "n": self.graph.n, "graph": self.graph.name,
-             "method": self.opts["method"], "mode": self.opts["mode"], "transport": self.opts["transport"]}
-        for k in keys_from_res:
-            s[k] = res.get(k)
-        s["agents"] = agents
-        s.update(status=status, error=error, fault=res.get("fault"), exit_code=code, edges=self.graph.edge_list(),
-                 seed=self.params.seed, rate_hz=self.opts["rate"], dt=self.params.dt,
-                 rounds=self.dist.rounds, steps_planned=self.params.steps,
-                 steps_per_s=res.get("steps_per_s"), lambda5_final=res.get("lambda5_final"),
-                 missed_deadline_rate=res.get("missed_deadline_rate"),
-                 tick_lateness_ms=res.get("tick_lateness_ms"), sim_overruns=res.get("sim_overruns"),
-                 missed_steps_histogram_s=res.get("missed_steps_histogram_s"), p_final=res.get("p_final"),
-                 p_hat_final=res.get("p_hat_final"), lambda4_hat_final=res.get("lambda4_hat_final"),
-                 params=self.params.to_dict(), dist_params={f.name: getattr(self.dist, f.name)
-                                                            for f in fields(self.dist)},
-                 files={"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml",
-                        "processes": "processes.json", "logs": "logs/"})
-        return s
-
-    def finish(self, summary: dict) -> None:
-        """Figure from the series (if any), then summary.json last (its presence means 'done')."""
-        series_path = os.path.join(self.out, "series.npz")
-        if os.path.exists(series_path):
-            try:
-                from bearing_as_sim.cli.figures import run_figure
-
-                with np.load(series_path) as z:
-                    series = {k: z[k] for k in z.files}
-                if series["t"].size > 1:
-                    run_figure(series, os.path.join(self.out, "run.png"),
-                               title=f"{summary['method']} on {summary['graph']} (n={summary['n']}, "
-                                     f"{summary['mode']}, {summary['transport']})")
-            except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
-                self.say(f"warning: no figure: {exc}", err=True)
-        tmp = os.path.join(self.out, "summary.json.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(_jsonable(summary), fh, indent=1)
-        os.replace(tmp, os.path.join(self.out, "summary.json"))
-        self.say(f"results: {os.path.join(self.out, 'summary.json')} (status {summary['status']}, "
-                 f"{summary.get('steps')} steps, lambda4 {summary.get('lambda4_final')}, estimation error "
-                 f"{summary.get('estimation_error_final')}, formation error {summary.get('formation_error_final')})")
+def say(text: str, err: bool = False) -> None:
+    print(text, file=sys.stderr if err else sys.stdout, flush=True)
 
 
-class _Tail:
-    """New complete lines of a growing log file."""
-
-    def __init__(self, path: str):
-        self.path, self.pos, self.buf = path, 0, b""
-
-    def lines(self):
+def finish(out: str, summary: dict) -> None:
+    """Figure from the series (if any), then summary.json last (its presence means 'done')."""
+    series_path = os.path.join(out, "series.npz")
+    if os.path.exists(series_path):
         try:
-            with open(self.path, "rb") as fh:
-                fh.seek(self.pos)
-                data = fh.read()
-                self.pos = fh.tell()
-        except OSError:
-            return []
-        self.buf += data
-        *done, self.buf = self.buf.split(b"\n")
-        return [d.decode(errors="replace") for d in done]
+            from bearing_as_sim.cli.figures import run_figure
 
-
-def _idx(lst, i):
-    return None if not lst or i >= len(lst) else lst[i]
-
-
-def _num(v):
-    return None if v is None or not np.isfinite(v) else float(v)
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return float(v) if np.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
+            with np.load(series_path) as z:
+                series = {k: z[k] for k in z.files}
+            if series["t"].size > 1:
+                run_figure(series, os.path.join(out, "run.png"),
+                           title=f"{summary['method']} on {summary['graph']} (n={summary['n']}, "
+                                 f"{summary['mode']}, {summary['transport']})")
+        except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
+            say(f"warning: no figure: {exc}", err=True)
+    say(run_summary.result_line(run_summary.write(out, summary), summary))
 
 
 # --------------------------------------------------------------------------------------- inproc
@@ -396,13 +300,11 @@ def run_inproc(params, graph, dist, opts) -> int:
            "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,
            "missed_deadline_rate": 0.0, "latency_ms": None,
            "p_final": res["p_final"][0].tolist(), "p_hat_final": res["p_hat_final"][0].tolist()}
-    b = Bringup(params, graph, dist, opts)
     agents = [{"id": i, "pid": os.getpid(), "neighbors": list(graph.neighbors[i])} for i in range(graph.n)]
-    summary = b.summary_dict(sim, "completed", "", wall, agents, 0)
-    summary["files"].pop("logs", None)
-    summary["files"].pop("ros_params", None)
-    summary["files"].pop("processes", None)
-    b.finish(summary)
+    summary = run_summary.summary(params, graph, dist, opts, sim, "completed", "", wall, agents, 0)
+    for key in ("logs", "ros_params", "processes"):  # no processes in this transport
+        summary["files"].pop(key, None)
+    finish(out, summary)
     return 0
 
 
