@@ -141,28 +141,12 @@ class Bringup:
         self.signal = signum
 
     def run(self) -> int:
-        from bearing_as_sim.ros import processes as rp
-
         t0, sim_log = self.start()
         tail = LogTail(sim_log)
         self.watch(tail)
-        sig = self.signal
-        if sig is not None:
-            say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
-            self.sample_cpu(self.cpu_end, self.agents)
-            self.group.stop(["sim"], signal.SIGINT, grace=5.0)  # SIGINT: the sim flushes its results
-        else:
-            self.sample_cpu(self.cpu_end, self.agents)
-        for line in tail.lines():
-            self.relay(line)
-        killed = self.group.stop_all(grace=5.0)
-        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
-            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
-            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
-            rp.fastdds_shm_clean()
-            rp.remove_stale_domain_ports(self.opts["domain_id"])
-        wall = time.monotonic() - t0
-        return self.write_summary(wall, killed, sig)
+        sig = self.signal  # the one that stopped the run (a second one during the shutdown changes nothing)
+        killed = self.stop(tail, sig)
+        return self.write_summary(time.monotonic() - t0, killed, sig)
 
     def start(self) -> tuple[float, str]:
         """params.yaml, the simulator and the agents, processes.json; returns (start time, simulator log)."""
@@ -213,6 +197,27 @@ class Bringup:
                 self.group.stop(["sim"], signal.SIGINT)
                 return
             time.sleep(0.05)
+
+    def stop(self, tail: LogTail, sig) -> list[str]:
+        """Stop every process (the simulator first, by SIGINT, after a signal), relay the log's last lines
+        and clean up after a killed process; returns the names of those that had to be killed."""
+        from bearing_as_sim.ros import processes as rp
+
+        if sig is not None:
+            say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
+            self.sample_cpu(self.cpu_end, self.agents)
+            self.group.stop(["sim"], signal.SIGINT, grace=5.0)  # SIGINT: the sim flushes its results
+        else:
+            self.sample_cpu(self.cpu_end, self.agents)
+        for line in tail.lines():
+            self.relay(line)
+        killed = self.group.stop_all(grace=5.0)
+        if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
+            # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
+            # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
+            rp.fastdds_shm_clean()
+            rp.remove_stale_domain_ports(self.opts["domain_id"])
+        return killed
 
     def sample_cpu(self, into: dict, names) -> None:
         from bearing_as_sim.ros.processes import cpu_seconds
