@@ -5,7 +5,8 @@
 #   pinned ROS 2 Jazzy wheels + numpy/scipy/... (requirements/), fix the wheels' exported CMake include
 #   paths, build bearing_as_msgs with plain CMake into the venv prefix, pip install -e the two ament_python
 #   packages.
-# apt path (/opt/ros/jazzy sourced): `colcon build --symlink-install` in ros_ws; Python deps from apt/rosdep.
+# apt path (/opt/ros/jazzy sourced): scripts/colcon_build.sh (`colcon build --symlink-install` in ros_ws; the
+#   same script the colcon tests run); Python deps from apt/rosdep.
 #
 # Each step leaves a stamp in .setup/ keyed on the hash of its inputs; the stamp is written only after the
 # step succeeded, so a failed or interrupted step is redone by the next call. Nothing is written outside
@@ -78,8 +79,9 @@ print(" ".join(pkg for mod, pkg in names.items() if importlib.util.find_spec(mod
 EOF
 )
     [[ -z "$missing" ]] || die "missing apt packages: $missing (run: rosdep install --from-paths ros_ws/src --ignore-src -y)"
-    # colcon is incremental itself; no stamp. The same command as the README and docker/Dockerfile.
-    run_step colcon-build bash -c 'cd ros_ws && colcon build --symlink-install'
+    # colcon is incremental itself; no stamp. The same colcon command as the README and docker/Dockerfile,
+    # in the one script the tests build with; a failed build leaves no install space (colcon_build.sh).
+    run_step colcon-build bash scripts/colcon_build.sh
     say "done in ${SECONDS} s (apt ROS ${ROS_DISTRO:-?}, overlay ros_ws/install; 'source env.sh' to use it)"
 }
 
