@@ -5,6 +5,7 @@ of env.sh before set-up, that after a set-up nothing would be redone (`setup.sh 
 fix_wheel_cmake.py on a synthetic exported CMake file.
 """
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -93,3 +94,18 @@ def test_fix_wheel_cmake_rewrites_build_machine_paths(tmp_path):
     f.write_text('"/opt/python/somewhere/else"\n')  # an unknown build path is reported, not ignored
     bad = subprocess.run([sys.executable, tool, tmp_path], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 1 and "unknown /opt/python paths" in bad.stderr
+
+
+def test_apt_setup_builds_with_the_one_colcon_script():
+    # The apt path of make setup and tests/integration/test_colcon_build.py share scripts/colcon_build.sh,
+    # so the colcon command the tests run for real is the one make setup runs (no second copy to drift).
+    setup = (ROOT / "scripts" / "setup.sh").read_text()
+    code = [line.split("#", 1)[0] for line in setup.splitlines()]
+    assert any("run_step colcon-build bash scripts/colcon_build.sh" in line for line in code)
+    assert not any(re.search(r"\bcolcon\s+(--\S+\s+\S+\s+)*build\b", line) for line in code), \
+        "setup.sh calls colcon build itself: use scripts/colcon_build.sh"
+    script = (ROOT / "scripts" / "colcon_build.sh").read_text()
+    cmd = re.search(r"^cmd=\((colcon .*)\)$", script, flags=re.M).group(1)
+    assert " build --symlink-install " in cmd and "--build-base" in cmd and "--install-base" in cmd
+    test = (ROOT / "tests" / "integration" / "test_colcon_build.py").read_text()
+    assert 'ROOT / "scripts" / "colcon_build.sh"' in test
