@@ -51,7 +51,8 @@ trap 'exit 143' TERM
 cmd=(colcon --log-base "$base/log" build --symlink-install --build-base "$base/build" --install-base "$install")
 (($#)) && cmd+=(--cmake-args "$@")
 echo "colcon_build: (cd $WS && ${cmd[*]})"
-out="$base/colcon_build.out"
+mkdir -p "$base/log"
+out="$base/log/colcon_build.out"  # for the summary lines below (colcon's own logs: log/latest_build)
 set +e
 (cd "$WS" && "${cmd[@]}") 2>&1 | tee "$out"
 rc=${PIPESTATUS[0]}
