@@ -22,6 +22,8 @@ import sys
 import time
 from pathlib import Path
 
+import re
+
 import numpy as np
 import pytest
 
@@ -33,6 +35,7 @@ RUN_ARGS = ["--n", N, "--graph", "cycle", "--method", "as", "--mode", "lockstep"
             "--seed", 3, "--record-every", 10, "--discovery-timeout", 40, "--quiet"]
 STEPS = 300  # 3.0 s at the lockstep default of 100 Hz
 HOSTS = ("sim", "a", "b")
+SEGMENT = re.compile(r"fastrtps_[0-9a-f]{16}")  # a participant's data segment (ports are fastrtps_port<n>)
 FINALS = ("steps", "lambda4_final", "lambda5_final", "estimation_error_final", "formation_error_final",
           "peak_speed", "p_final", "p_hat_final", "rejected_messages")
 
@@ -62,6 +65,22 @@ def lan():
         leaked = netns_helpers.root_veths() - veths_before
         assert not left, f"network namespaces still there after teardown: {left}"
         assert not leaked, f"veth interfaces left in the root namespace: {sorted(leaked)}"
+
+
+def shm_segments(pid: int) -> tuple[set, set]:
+    """(own, mapped) Fast DDS shared-memory segments of a process: the one it created (it holds the segment's
+    `_el` lock file open) and every segment it has mapped (its own and those of the peers it writes to)."""
+    fd_dir = f"/proc/{pid}/fd"
+    opened = set()
+    for fd in os.listdir(fd_dir):
+        try:
+            opened.add(os.path.basename(os.readlink(os.path.join(fd_dir, fd))))
+        except OSError:  # closed meanwhile
+            pass
+    own = {name[:-3] for name in opened if name.endswith("_el") and SEGMENT.fullmatch(name[:-3])}
+    with open(f"/proc/{pid}/maps", encoding="utf-8") as fh:
+        mapped = {os.path.basename(line.split()[-1]) for line in fh if "/dev/shm/" in line}
+    return own, {name for name in mapped if SEGMENT.fullmatch(name)}
 
 
 def write_params(out: Path) -> Path:
@@ -105,6 +124,20 @@ def test_lockstep_across_network_namespaces_equals_one_process(lan, ros_env, spa
     agents = [spawn(lan.exec_prefix(agent_host(i)) + node_cmd("agent_node", "bearing_as_agent.agent_node")
                     + ["--ros-args", "-r", f"__ns:=/drone_{i}", "--params-file", params_file],
                     env=env_for(agent_host(i)), name=f"drone_{i}") for i in range(N)]
+
+    # while the run goes on: which shared memory does each node use? Only segments of its own namespace.
+    end = time.monotonic() + 60
+    while "all agents ready" not in sim.stdout_text() and sim.poll() is None and time.monotonic() < end:
+        time.sleep(0.02)
+    nodes = {"sim": sim, **{f"drone_{i}": a for i, a in enumerate(agents)}}
+    host_of = {"sim": "sim", **{f"drone_{i}": agent_host(i) for i in range(N)}}
+    segs = {k: shm_segments(p.pid) for k, p in nodes.items()}
+    owner = {seg: host_of[k] for k, (own, _) in segs.items() for seg in own}
+    assert len(owner) == len(nodes), f"expected one own segment per node: {segs}"
+    crossing = {k: sorted(m for m in mapped if owner.get(m) != host_of[k]) for k, (_, mapped) in segs.items()}
+    assert not any(crossing.values()), f"shared memory used across namespaces: {crossing}"
+    # ... whereas the agents inside one namespace do share memory (so the check above can see it)
+    assert any(len(segs[f"drone_{i}"][1]) > 1 for i in range(0, N, 2)), segs
 
     assert wait_exit(sim, 90) == 0, f"simulator: rc={sim.poll()}\n{sim.stdout_text()[-3000:]}"
     for a in agents:
