@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import signal
 import sys
 import time
 from pathlib import Path
-
-import re
 
 import numpy as np
 import pytest
@@ -129,6 +129,7 @@ def test_lockstep_across_network_namespaces_equals_one_process(lan, ros_env, spa
     end = time.monotonic() + 60
     while "all agents ready" not in sim.stdout_text() and sim.poll() is None and time.monotonic() < end:
         time.sleep(0.02)
+    assert "all agents ready" in sim.stdout_text(), f"no discovery: rc={sim.poll()}\n{sim.stdout_text()[-3000:]}"
     nodes = {"sim": sim, **{f"drone_{i}": a for i, a in enumerate(agents)}}
     host_of = {"sim": "sim", **{f"drone_{i}": agent_host(i) for i in range(N)}}
     segs = {k: shm_segments(p.pid) for k, p in nodes.items()}
@@ -141,7 +142,7 @@ def test_lockstep_across_network_namespaces_equals_one_process(lan, ros_env, spa
 
     assert wait_exit(sim, 90) == 0, f"simulator: rc={sim.poll()}\n{sim.stdout_text()[-3000:]}"
     for a in agents:
-        a.send_signal(2)  # SIGINT: the ordered stop the bringup gives its agents
+        a.send_signal(signal.SIGINT)  # an ordered stop: rclpy shuts down and frees its shared memory
     for a in agents:
         assert wait_exit(a, 15) == 0, f"{a.name}: rc={a.poll()}\n{a.stderr_text()[-2000:]}"
     after = {h: lan.counters(h) for h in HOSTS}
