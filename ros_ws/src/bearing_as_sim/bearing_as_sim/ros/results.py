@@ -1,0 +1,86 @@
+"""What the simulator node writes at the end of a run (ROS-free): `<out_dir>/series.npz` (the recorded time
+series, engines.record) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns
+them into summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from bearing_as_sim.ros import latency as lat
+
+FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error")
+
+
+class Results:
+    """The recorded series of one run (`record`, an engines.record.Recorder) and the state at its last
+    recorded step."""
+
+    def __init__(self, record, steps_total: int, dt: float):
+        self.record = record
+        self.steps_total = int(steps_total)
+        self.dt = float(dt)
+        self.p_final = self.p_hat_final = None
+
+    def step(self, t: int, cmds: np.ndarray, world, p_hat: np.ndarray, lambda4_hat: np.ndarray) -> dict | None:
+        """Step t is closed with commands u(t): its speed counts for the peak; at a recorded step the exact
+        metrics of (p(t), p_hat(t)) are recorded and returned (None otherwise)."""
+        self.record.speed(cmds)
+        if not self.record.wants(t, self.steps_total):
+            return None
+        m = world.metrics(p_hat)
+        self.record.add(t * self.dt, m, lambda4_hat)
+        self.p_final, self.p_hat_final = world.p.copy(), p_hat.copy()
+        return m
+
+    def final(self, world, p_hat: np.ndarray) -> dict:
+        """The metrics and positions (p_final, p_hat_final) of the last recorded step (t = T after a completed
+        run), or of the world now if nothing was recorded; peak_speed over every step."""
+        rows = self.record.arrays()
+        last = {k: rows[k][-1] for k in FINAL_KEYS} if rows["t"].size else world.metrics(p_hat)
+        out = {k: float(last[k]) for k in FINAL_KEYS}
+        out["peak_speed"] = float(self.record.peak_speed)
+        out["p_final"] = world.p if self.p_final is None else self.p_final
+        out["p_hat_final"] = p_hat if self.p_hat_final is None else self.p_hat_final
+        return out
+
+    def write(self, out_dir: str, result: dict) -> None:
+        """series.npz, then sim_result.json (atomically: the bringup may read it as soon as it exists)."""
+        os.makedirs(out_dir, exist_ok=True)
+        self.record.save(os.path.join(out_dir, "series.npz"))
+        tmp = os.path.join(out_dir, "sim_result.json.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(result, fh, indent=1)
+        os.replace(tmp, os.path.join(out_dir, "sim_result.json"))
+
+
+def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,
+               missed_steps, latency_s, tick_late_s, sim_overruns: int, lambda4_hat) -> dict:
+    """The content of sim_result.json. `run`: status, error, fault and the configuration (mode, method, n,
+    graph, edges, rate_hz, dt, rounds), in that order; `final`: Results.final(); the rest are the run's
+    counts and samples (seconds)."""
+    n = len(rejected)
+    missed = np.asarray(missed)
+    return {
+        **run,
+        "steps": int(step), "steps_planned": int(steps_total),
+        "sim_time_s": step * dt, "wall_time_s": wall,
+        "steps_per_s": (step / wall) if wall > 0 else None,
+        "lambda4_final": final["lambda4"], "lambda5_final": final["lambda5"],
+        "estimation_error_final": final["estimation_error"],
+        "formation_error_final": final["formation_error"],
+        "peak_speed": final["peak_speed"],
+        "rejected_messages": int(np.sum(rejected)),
+        "rejected_by_drone": [int(v) for v in rejected],
+        "missed_deadlines": int(missed.sum()),
+        "missed_by_drone": [int(v) for v in missed],
+        "missed_deadline_rate": float(missed.sum() / max(1, n * step)),
+        "missed_steps_histogram_s": lat.histogram(missed_steps, dt),
+        "latency_ms": lat.stats(np.asarray(latency_s) * 1e3),
+        "tick_lateness_ms": lat.stats(np.asarray(tick_late_s) * 1e3),
+        "sim_overruns": sim_overruns,
+        "lambda4_hat_final": [None if not np.isfinite(v) else float(v) for v in lambda4_hat],
+        "p_final": np.asarray(final["p_final"]).tolist(),
+        "p_hat_final": np.asarray(final["p_hat_final"]).tolist(),
+    }

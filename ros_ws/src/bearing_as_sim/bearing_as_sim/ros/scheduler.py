@@ -1,0 +1,100 @@
+"""Which control step the simulator node waits for, who answered it, and when its time is up (ROS-free).
+
+`StepSchedule` holds the step t being answered and the latest answer of each drone (command, estimate
+p_hat(t+1), lambda4_hat, rejected-message count). A drone that has not answered step t keeps its previous
+command and estimate (realtime: a missed deadline; lockstep: the step waits, until `step_timeout`).
+`Ticker` is the realtime wall-clock schedule: it says when the period of the current step is over.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class StepSchedule:
+    def __init__(self, n: int, p_hat0, step_timeout: float):
+        self.n = int(n)
+        self.step_timeout = float(step_timeout)
+        self.step = 0
+        self.answered = np.zeros(self.n, dtype=bool)
+        self.deadline = None                               # lockstep: wall time by which step t is answered
+        self.cmds = np.zeros((self.n, 3))
+        self.p_hat = np.array(p_hat0, dtype=float)          # p_hat(t): the estimates at the current step
+        self.p_hat_next = self.p_hat.copy()                 # p_hat(t+1), from the answers to step t
+        self.lambda4_hat = np.full(self.n, np.nan)
+        self.rejected = np.zeros(self.n, dtype=np.int64)    # as last reported by each drone
+        self.missed = np.zeros(self.n, dtype=np.int64)      # realtime: missed deadlines per drone
+        self.missed_steps: list[int] = []                   # realtime: steps with at least one missed answer
+
+    def begin(self, step: int, now: float) -> None:
+        """Step `step` is published at wall time `now`: nobody has answered it yet."""
+        self.step = int(step)
+        self.answered[:] = False
+        self.deadline = now + self.step_timeout
+
+    def answer(self, i: int, step: int, velocity, p_hat, lambda4_hat: float, rejected: int) -> bool:
+        """Drone i's answer to `step`. True if it is drone i's first answer to the step being waited for (it is
+        then used); a late, early or repeated answer only updates the drone's rejected-message count."""
+        self.rejected[i] = int(rejected)
+        if step != self.step or self.answered[i]:
+            return False
+        self.answered[i] = True
+        self.cmds[i] = velocity
+        self.p_hat_next[i] = p_hat
+        self.lambda4_hat[i] = lambda4_hat
+        return True
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.answered.all())
+
+    def missing(self) -> list[int]:
+        return [i for i in range(self.n) if not self.answered[i]]
+
+    def overdue(self, now: float) -> bool:
+        """Lockstep: step t has not been answered by everyone within `step_timeout`."""
+        return self.deadline is not None and now > self.deadline
+
+    def expire(self) -> None:
+        """Realtime: the period of step t is over; drones that have not answered it missed its deadline."""
+        self.missed += ~self.answered
+        if not self.complete:
+            self.missed_steps.append(self.step)
+
+    def advance(self) -> np.ndarray:
+        """Step t is closed: the estimates move to p_hat(t+1). Returns the commands u(t) to integrate."""
+        cmds = self.cmds.copy()
+        self.p_hat = self.p_hat_next.copy()
+        return cmds
+
+
+class Ticker:
+    """Realtime: an absolute wall-clock schedule of step periods, polled by a fine timer.
+
+    A timer at dt would not do: rcl timers fire a late period's callback immediately after the late one,
+    which would close the next step before any agent could answer it (measured: bursts of missed deadlines
+    with all latencies < 20 ms). Every step gets at least half a period to be answered; if the simulator
+    itself fell behind, the schedule is re-synchronised and the overrun counted."""
+
+    def __init__(self, dt: float, now: float):
+        self.dt = float(dt)
+        self.next_tick = now + self.dt
+        self.grace = False
+        self.overruns = 0                  # ticks at which the simulator itself was late
+        self.lateness: list[float] = []    # seconds between each tick's due time and its poll
+
+    def step(self, now: float) -> bool:
+        """True if the period of the current step is over at wall time `now` (the caller closes it)."""
+        if now < self.next_tick:
+            return False
+        if now - self.next_tick > 0.5 * self.dt and not self.grace:
+            # The simulator itself stalled: answers that came meanwhile may still be queued behind this
+            # timer event. Judge at the next poll, after they are processed (counted as a sim overrun).
+            self.grace = True
+            self.overruns += 1
+            return False
+        self.grace = False
+        self.lateness.append(now - self.next_tick)
+        self.next_tick += self.dt
+        if self.next_tick < now + 0.5 * self.dt:
+            self.next_tick = now + self.dt
+        return True
