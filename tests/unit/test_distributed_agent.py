@@ -30,13 +30,14 @@ def test_every_delivered_message_comes_from_a_graph_neighbour(monkeypatch):
     seen = []
     orig_send = DB.Network.send
 
-    def spy(self, k, messages):
-        before = {r: [list(b) for b in box] for r, box in self.pending.items()}
-        orig_send(self, k, messages)
-        for r, box in self.pending.items():
-            for j, inbox in enumerate(box):
-                for m in inbox[len(before.get(r, [[]] * len(box))[j]):]:
-                    seen.append((m.sender, j))
+    def spy(self, messages):
+        before = [{tag: dict(got) for tag, got in box.due.items()} for box in self.boxes]
+        orig_send(self, messages)
+        for j, box in enumerate(self.boxes):                   # box j: what receiver j will get
+            for tag, got in box.due.items():
+                for m in got.values():
+                    if before[j].get(tag, {}).get(m.sender) is not m:
+                        seen.append((m.sender, j))
 
     monkeypatch.setattr(DB.Network, "send", spy)
     g = make_graph("rbr", P.n)

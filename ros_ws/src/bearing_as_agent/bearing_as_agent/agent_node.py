@@ -17,6 +17,7 @@ lockstep: step t is computed when the measurements of step t are here; round r (
 neighbour's message of the previous round is here (round 0 of step t uses round R-1 of step t-1). Messages
 that arrive early are kept (reliable QoS), so the agent's inputs do not depend on arrival order.
 realtime: each measurement is answered at once with the neighbours' latest messages (one round per step).
+Both rules live in distributed/protocol.py (Lockstep, Realtime), shared with the in-process network.
 
 Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, (step, round)
 newer than the last one accepted from that sender); rejections are counted, logged, and reported to the
@@ -41,6 +42,7 @@ class AgentNode(Node):
         from bearing_as_agent.core.scenario import initial_conditions
         from bearing_as_agent.distributed.agent import N_CONSENSUS, make_agent
         from bearing_as_agent.distributed.messages import Inbox
+        from bearing_as_agent.distributed.protocol import Lockstep, Realtime
 
         params, dist = rt.declare_method_parameters(self)
         self.id = int(rt.declare(self, "id", -1))
@@ -106,14 +108,7 @@ class AgentNode(Node):
             m.header.frame_id = rt.WORLD_FRAME
 
         self.exit_code = None
-        self.bearings: dict[int, object] = {}                   # step -> Bearings (lockstep buffer)
-        self.proximity: dict[int, object] = {}                  # step -> Proximity (realtime: key 0 = newest)
-        self.buffer: dict[tuple, dict] = {}                     # (step, round) -> {j: NeighborMessage}
-        self.fresh: list = []                                   # realtime: accepted since the last step
-        self.step = 0                                           # lockstep: step being computed
-        self.acted_step = -1                                    # realtime: last step answered
-        self.round = 0
-        self.meas = None
+        self.protocol = (Lockstep(i, self.neighbors, self.rounds) if self.mode == "lockstep" else Realtime())
         self.initial_sent = False
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
@@ -138,7 +133,7 @@ class AgentNode(Node):
             return
         if not self.links_matched():
             return
-        if not self.initial_sent or self.mode == "realtime":
+        if not self.initial_sent or self.protocol.repeats_initial:
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
@@ -158,34 +153,21 @@ class AgentNode(Node):
         if why:
             return self.reject(f"bearings: {why}")
         self.started = True
-        if self.mode == "lockstep":
-            if int(msg.step) >= self.step:
-                self.bearings[int(msg.step)] = msg
-                self.advance()
-        else:
-            self.bearings[0] = msg
-            self.act_realtime()
+        self.protocol.sense(int(msg.step), "bearings", msg)
+        self.advance()
 
     def on_proximity(self, msg) -> None:
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"proximity: {why}")
-        if self.mode == "lockstep":
-            if int(msg.step) >= self.step:
-                self.proximity[int(msg.step)] = msg
-                self.advance()
-        else:
-            self.proximity[0] = msg
-            self.act_realtime()
+        self.protocol.sense(int(msg.step), "proximity", msg)
+        self.advance()
 
     def on_state(self, j: int, msg) -> None:
         message = rt.message_from_state(msg)
-        if self.mode == "realtime" and message.tag == (0, 0) and j in self.gate.latest:
-            return  # the repeated initial message of a best-effort start-up, not a stale one
-        if message.sender != j:
-            why = "non_neighbor"
-        else:
-            why = self.gate.reason(message)
+        if self.protocol.repeated_initial(message, j in self.gate.latest):
+            return
+        why = "non_neighbor" if message.sender != j else self.gate.reason(message)
         if why is not None:
             self.gate.rejected[why] += 1
             self.get_logger().warn(f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
@@ -193,60 +175,20 @@ class AgentNode(Node):
                                    throttle_duration_sec=1.0)
             return
         self.gate.latest[j] = message
-        if self.mode == "lockstep":
-            self.buffer.setdefault(message.tag, {})[j] = message
-            if self.started:
-                self.advance()
-        else:
-            self.fresh.append(message)
+        self.protocol.receive(message)
+        self.advance()
 
-    # ------------------------------------------------------------------------------------- lockstep
-    def needed_tag(self) -> tuple:
-        """Tag of the neighbour messages that round `self.round` of `self.step` consumes (messages.py:
-        (0, 0) is the initial message; round r of step t sends (t, r + 1))."""
-        if self.round > 0:
-            return (self.step, self.round)
-        return (self.step - 1, self.rounds) if self.step > 0 else (0, 0)
-
+    # ------------------------------------------------------------------------------------- stepping
     def advance(self) -> None:
         """Run every round whose inputs are complete (several may be, if messages came early)."""
-        while True:
-            if self.meas is None:
-                b, p = self.bearings.get(self.step), self.proximity.get(self.step)
-                if b is None or p is None:
-                    return
-                self.meas = rt.measurements_from_msgs(b, p)
-            tag = self.needed_tag()
-            got = self.buffer.get(tag, {})
-            if len(got) < len(self.neighbors):
-                return
-            del self.buffer[tag]
-            u, message = self.agent.step(self.meas, [got[j] for j in self.neighbors])
-            t = self.step * self.dt
+        while (rnd := self.protocol.step()) is not None:
+            meas = (rt.measurements_from_msgs(rnd.sensed["bearings"], rnd.sensed["proximity"])
+                    if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
+            u, message = self.agent.step(meas, rnd.messages)
+            t = rnd.step * self.dt
             self.pub_state.publish(rt.state_msg(message, t, self.msg_state))
-            if u is None:
-                self.round += 1
-                continue
-            self.publish_answer(self.step, t, u)
-            self.bearings.pop(self.step, None)
-            self.proximity.pop(self.step, None)
-            self.step += 1
-            self.round = 0
-            self.meas = None
-
-    # ------------------------------------------------------------------------------------- realtime
-    def act_realtime(self) -> None:
-        """Answer step t as soon as its bearings and proximity are both here (best effort: if one of them
-        is lost, step t gets no answer -- a missed deadline -- and the drone holds its previous command)."""
-        b, p = self.bearings.get(0), self.proximity.get(0)
-        if b is None or p is None or b.step != p.step or int(b.step) <= self.acted_step:
-            return
-        step = self.acted_step = int(b.step)
-        fresh, self.fresh = self.fresh, []
-        u, message = self.agent.step(rt.measurements_from_msgs(b, p), fresh)
-        t = step * self.dt
-        self.pub_state.publish(rt.state_msg(message, t, self.msg_state))
-        self.publish_answer(step, t, u)
+            if u is not None:
+                self.publish_answer(rnd.step, t, u)
 
     def publish_answer(self, step: int, t: float, u) -> None:
         u = np.asarray(u, dtype=float)

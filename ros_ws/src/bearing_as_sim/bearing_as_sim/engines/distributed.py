@@ -1,11 +1,12 @@
-"""In-process distributed backend (issue 4): N Agents and a World in lockstep, messages over a simulated
-network that delivers each message only to the sender's graph neighbours, optionally late or never.
+"""In-process distributed backend: N Agents and a World in lockstep, messages over a simulated network
+(engines/network.py) that delivers each message only to the sender's graph neighbours, optionally late or
+never.
 
 Timing. A control step has R rounds (DistParams.rounds); global round k = t R + r. The message an agent
 emits in round k is delivered (into the receiver's inbox) for round k + 1 + delay R, i.e. `delay` whole
-control steps late, or dropped with probability `drop`, independently per (round, directed link), from a
-generator seeded by the run's seed. The initial messages (step 0, round 0) are the handshake of the run and
-are always delivered at once. A receiver that gets nothing new from a neighbour holds the last value.
+control steps late, or dropped with probability `drop`; the initial messages are the handshake of the run,
+always delivered at once (distributed/protocol.py: the same tags as the ROS agents). A receiver that gets
+nothing new from a neighbour holds the last value.
 
 `simulate` returns the DESIGN.md "Simulator result contract" plus the distributed estimates (below), so that
 `experiment --backend distributed` and the centralized backend can be compared run for run.
@@ -23,7 +24,6 @@ Extra keys (R = runs, T_rec = recorded times):
 """
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import fields
 
 import numpy as np
@@ -34,44 +34,10 @@ from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.config import DistParams
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
+from bearing_as_sim.engines.network import Network
 from bearing_as_sim.engines.world import World
 
-class Network:
-    """Lockstep message delivery between graph neighbours with delay (control steps) and drop probability."""
-
-    def __init__(self, graph: Graph, rounds: int, delay: int = 0, drop: float = 0.0, seed: int = 0):
-        if not (isinstance(delay, (int, np.integer)) and delay >= 0):
-            raise ParamError(f"delay must be a non-negative integer number of steps, got {delay!r}")
-        if not (0.0 <= drop < 1.0):
-            raise ParamError(f"drop must be a probability in [0, 1), got {drop!r}")
-        self.graph, self.R, self.delay, self.drop = graph, int(rounds), int(delay), float(drop)
-        self.links = [(i, j) for i in range(graph.n) for j in graph.neighbors[i]]   # sender i -> receiver j
-        self.rng = np.random.default_rng([int(seed), 0xD15]) if drop > 0 else None
-        self.pending = defaultdict(lambda: [[] for _ in range(graph.n)])            # round -> inboxes
-        self.dropped = 0
-        self.delivered = 0
-
-    def handshake(self, messages) -> None:
-        """Initial messages: delivered to every neighbour for round 0, never dropped."""
-        box = self.pending[0]
-        for i, msg in enumerate(messages):
-            for j in self.graph.neighbors[i]:
-                box[j].append(msg)
-
-    def send(self, k: int, messages) -> None:
-        """Messages emitted in global round k (one per agent, in id order)."""
-        target = k + 1 + self.delay * self.R
-        box = self.pending[target]
-        keep = None if self.rng is None else self.rng.random(len(self.links)) >= self.drop
-        for q, (i, j) in enumerate(self.links):
-            if keep is not None and not keep[q]:
-                self.dropped += 1
-                continue
-            box[j].append(messages[i])
-            self.delivered += 1
-
-    def inboxes(self, k: int) -> list:
-        return self.pending.pop(k, None) or [[] for _ in range(self.graph.n)]
+__all__ = ["Network", "simulate"]
 
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
@@ -145,7 +111,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
         for r in range(R):
             boxes = net.inboxes(k)
             outs = [agents[i].step(meas[i] if r == 0 else None, boxes[i]) for i in range(n)]
-            net.send(k, [m for _, m in outs])
+            net.send([m for _, m in outs])
             k += 1
         for i in range(n):
             u[i] = outs[i][0]

@@ -1,0 +1,145 @@
+"""The round protocol: which neighbour messages each communication round consumes, and when a round can run.
+Used by the ROS agent node (over DDS) and by the in-process network (bearing_as_sim.engines.network), so that
+both move the same messages to the same rounds.
+
+Tags (messages.py). A control step t has R rounds; global round k = t R + r. Before step 0 every agent sends
+its initial message, tag (0, 0) (INITIAL_TAG): the handshake of the run. Round r of step t sends (t, r + 1),
+so round k consumes the tag `consumed_tag(k)`: (0, 0) for k = 0, else the tag sent in round k - 1 -- (t, r)
+for r > 0 and (t - 1, R) for r = 0, t > 0. `round_index(tag)` is the inverse: the round that consumes `tag`.
+
+`TagBuffer` keeps neighbour messages that arrived before the round that consumes them (keyed by that round's
+tag, one message per sender). `Lockstep` is one drone's place in a lockstep run: round r of step t runs once
+the sensor data of step t and every neighbour's message of the consumed tag are here, whatever their arrival
+order. `Realtime` answers each step once, as soon as its sensor data is here, with whatever neighbour
+messages were accepted since the previous answer (one round per step; a late input is a missed deadline).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+INITIAL_TAG = (0, 0)
+
+
+def consumed_tag(k: int, rounds: int) -> tuple:
+    """Tag of the neighbour messages that global round k (= t R + r) consumes."""
+    if k == 0:
+        return INITIAL_TAG
+    return ((k - 1) // rounds, (k - 1) % rounds + 1)
+
+
+def round_index(tag: tuple, rounds: int) -> int:
+    """Global round that consumes a message tagged `tag` (INITIAL_TAG or (t, r) with r in 1..R)."""
+    return int(tag[0]) * rounds + int(tag[1])
+
+
+class TagBuffer:
+    """Neighbour messages of one receiver, by the tag of the round that will consume them."""
+
+    def __init__(self, owner: int, neighbors: Sequence[int]):
+        self.owner = int(owner)
+        self.neighbors = tuple(sorted(int(j) for j in neighbors))
+        self.due: dict[tuple, dict] = {}          # tag -> {sender: message}
+
+    def put(self, tag: tuple, message) -> None:
+        self.due.setdefault(tag, {})[int(message.sender)] = message
+
+    def complete(self, tag: tuple) -> bool:
+        """Every neighbour's message for `tag` is here."""
+        return len(self.due.get(tag, ())) >= len(self.neighbors)
+
+    def take(self, tag: tuple) -> dict:
+        """The messages for `tag` ({sender: message}, possibly partial), removed from the buffer."""
+        return self.due.pop(tag, None) or {}
+
+
+class Round(NamedTuple):
+    """The inputs of one round that can run now."""
+    step: int
+    round: int
+    sensed: dict        # sensor data of the step, by kind
+    messages: list      # neighbour messages (lockstep: one per neighbour, in neighbour order)
+
+
+class RoundProtocol:
+    """What a drone's transport asks of a protocol: `sense(step, kind, data)` and `receive(message)` store
+    inputs (a neighbour's message only after the receiver's audit accepted it); `step()` returns the inputs
+    of the next round if it can run (and moves on past it), else None."""
+
+    repeats_initial = False     # whether the initial message is sent repeatedly until the run starts
+
+    def repeated_initial(self, message, heard: bool) -> bool:
+        """A repeat of a neighbour's initial message that is already here: neither used nor a stale message."""
+        return self.repeats_initial and heard and message.tag == INITIAL_TAG
+
+
+class Lockstep(RoundProtocol):
+    """One drone in a lockstep run: step t, round r, and what arrived early (see module docstring). With
+    reliable QoS the initial message is sent once."""
+
+    def __init__(self, own_id: int, neighbors: Sequence[int], rounds: int, kinds=("bearings", "proximity")):
+        self.inbox = TagBuffer(own_id, neighbors)
+        self.neighbors = self.inbox.neighbors
+        self.R = int(rounds)
+        self.kinds = tuple(kinds)
+        self.t = 0
+        self.r = 0
+        self.sensed: dict[int, dict] = {}    # step -> {kind: data}
+
+    @property
+    def needed_tag(self) -> tuple:
+        return consumed_tag(self.t * self.R + self.r, self.R)
+
+    def sense(self, step: int, kind: str, data) -> None:
+        if step >= self.t:                   # data of a step already computed is of no use
+            self.sensed.setdefault(int(step), {})[kind] = data
+
+    def receive(self, message) -> None:
+        self.inbox.put(message.tag, message)
+
+    def step(self) -> Round | None:
+        sensed = self.sensed.get(self.t, {})
+        tag = self.needed_tag
+        if len(sensed) < len(self.kinds) or not self.inbox.complete(tag):
+            return None
+        got = self.inbox.take(tag)
+        out = Round(self.t, self.r, sensed, [got[j] for j in self.neighbors])
+        if self.r < self.R - 1:
+            self.r += 1
+        else:
+            del self.sensed[self.t]
+            self.t += 1
+            self.r = 0
+        return out
+
+
+class Realtime(RoundProtocol):
+    """One drone in a realtime run: the newest sensor data of each kind; step t is answered once, when the
+    newest data of every kind is of step t and t is newer than the last step answered. With best effort the
+    initial message is repeated until the run starts."""
+
+    repeats_initial = True
+
+    def __init__(self, kinds=("bearings", "proximity")):
+        self.kinds = tuple(kinds)
+        self.latest: dict[str, tuple] = {}   # kind -> (step, data)
+        self.fresh: list = []                # messages accepted since the last answer
+        self.acted_step = -1
+
+    def sense(self, step: int, kind: str, data) -> None:
+        self.latest[kind] = (int(step), data)
+
+    def receive(self, message) -> None:
+        self.fresh.append(message)
+
+    def step(self) -> Round | None:
+        if len(self.latest) < len(self.kinds):
+            return None
+        steps = {s for s, _ in self.latest.values()}
+        if len(steps) != 1:
+            return None
+        step = steps.pop()
+        if step <= self.acted_step:
+            return None
+        self.acted_step = step
+        fresh, self.fresh = self.fresh, []
+        return Round(step, 0, {k: d for k, (_, d) in self.latest.items()}, fresh)
