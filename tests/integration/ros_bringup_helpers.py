@@ -27,6 +27,57 @@ def wait_for_text(proc, text: str, timeout: float) -> bool:
     return False
 
 
+class Observer:
+    """An rclpy node of the test on `context` that keeps the newest value of topics: `watch(cls, topic, f)`
+    stores f(msg) under `topic`; `until(pred, timeout, each=None)` spins (calling `each()` before every
+    spin, e.g. to publish) until pred(values) holds or the deadline passes, and returns pred's last value."""
+
+    def __init__(self, context, name: str = "test_observer"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = rclpy.create_node(name, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.values: dict = {}
+
+    def watch(self, cls, topic: str, field):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        # best effort matches reliable and best-effort writers and never slows the writer down
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        return self.node.create_subscription(cls, topic, lambda msg: self.values.__setitem__(topic, field(msg)),
+                                             qos)
+
+    def until(self, pred, timeout: float, each=None, period: float = 0.05):
+        end = time.monotonic() + timeout
+        ok = pred(self.values)
+        while not ok and time.monotonic() < end:
+            if each is not None:
+                each()
+            self.executor.spin_once(timeout_sec=period)
+            ok = pred(self.values)
+        return ok
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def wait_for_sim_step(context, step: int, timeout: float) -> int:
+    """Wait until the simulator's /sim/metrics reports step >= `step`; returns the last step seen (-1: none)."""
+    from bearing_as_msgs.msg import Metrics
+
+    obs = Observer(context, "test_progress")
+    try:
+        obs.watch(Metrics, "/sim/metrics", lambda m: int(m.step))
+        obs.until(lambda v: v.get("/sim/metrics", -1) >= step, timeout)
+        return obs.values.get("/sim/metrics", -1)
+    finally:
+        obs.close()
+
+
 def read_json(path: Path, timeout: float = 10.0) -> dict:
     end = time.monotonic() + timeout
     while not path.exists() and time.monotonic() < end:

@@ -10,7 +10,8 @@ import time
 
 import pytest
 
-from ros_bringup_helpers import alive, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text, wait_gone
+from ros_bringup_helpers import (alive, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_sim_step,
+                                 wait_for_text, wait_gone)
 
 DETECT_S = 2.0
 
@@ -18,14 +19,14 @@ DETECT_S = 2.0
 @pytest.mark.ros
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_agent_death_is_detected_and_named(mode, ros_env, spawn, tmp_path):
+def test_agent_death_is_detected_and_named(mode, ros_env, rclpy_context, spawn, tmp_path):
     out = tmp_path / "run"
     shm_before = shm_snapshot()
     bringup = spawn(bringup_cmd(out, "--n", 4, "--mode", mode, "--duration", 600), env=ros_env,
                     name="bringup")
     assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
     procs = read_json(out / "processes.json")
-    time.sleep(1.0)
+    assert wait_for_sim_step(rclpy_context, 50, 30) >= 50, "the run did not get going"
     os.kill(procs["drone_2"], signal.SIGKILL)
     t_kill = time.monotonic()
     rc = bringup.wait(timeout=30)
@@ -67,14 +68,14 @@ def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.timeout(90)
-def test_sigint_of_bringup_exits_130_and_stops_everything(ros_env, spawn, tmp_path):
+def test_sigint_of_bringup_exits_130_and_stops_everything(ros_env, rclpy_context, spawn, tmp_path):
     out = tmp_path / "run"
     shm_before = shm_snapshot()
     bringup = spawn(bringup_cmd(out, "--n", 3, "--mode", "realtime", "--duration", 600), env=ros_env,
                     name="bringup")
     assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
     procs = read_json(out / "processes.json")
-    time.sleep(1.0)
+    assert wait_for_sim_step(rclpy_context, 10, 30) >= 10, "the run did not get going"
     bringup.send_signal(signal.SIGINT)
     assert bringup.wait(timeout=30) == 130, bringup.stderr_text()
     s = json.loads((out / "summary.json").read_text())

@@ -11,9 +11,11 @@ import time
 
 import pytest
 
-from ros_bringup_helpers import bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text, wait_gone
+from ros_bringup_helpers import (Observer, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text,
+                                 wait_gone)
 
 N = 5
+REJECT_WAIT_S = 60.0   # deadline for the simulator to count the injected messages' rejections
 ALLOWED_EXTRA = {"/clock", "/rosout", "/parameter_events"}
 
 
@@ -43,8 +45,7 @@ def inspect(env, *args, timeout=30):
 @pytest.mark.ros
 @pytest.mark.timeout(180)
 def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp_path):
-    import rclpy
-    from bearing_as_msgs.msg import NeighborState
+    from bearing_as_msgs.msg import Metrics, NeighborState
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     shm_before = shm_snapshot()
@@ -55,7 +56,8 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
     assert wait_for_text(bringup, "discovery done", 60), bringup.stdout_text() + bringup.stderr_text()
     procs = read_json(out / "processes.json")
 
-    node = rclpy.create_node("test_observer", context=rclpy_context)
+    obs = Observer(rclpy_context)
+    node = obs.node
     try:
         # 1. the ROS graph: agent i subscribes to its own topics and its neighbours' state, nothing else
         for i in range(N):
@@ -72,9 +74,7 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         #    a sender id that is not drone 0 (every neighbour of 0 must reject all three)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         pub = node.create_publisher(NeighborState, "/drone_0/state", qos)
-        end = time.monotonic() + 10
-        while pub.get_subscription_count() < len(cycle_neighbors(0)) and time.monotonic() < end:
-            time.sleep(0.1)
+        obs.until(lambda _: pub.get_subscription_count() >= len(cycle_neighbors(0)), 10)
         bad = []
         m = NeighborState(sender_id=0, step=10**9, round=1)
         m.p_hat[0] = math.nan
@@ -86,12 +86,21 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         m = NeighborState(sender_id=3, step=10**9, round=3)
         m.consensus = [0.0] * 7
         bad.append(m)
-        for _ in range(3):  # best effort: repeat, each copy is rejected again
-            for m in bad:
-                pub.publish(m)
-            time.sleep(0.2)
+        # Best effort into depth-1 queues: copies get dropped, so keep sending (each copy is rejected again)
+        # until the simulator's count -- what summary.json reports -- has them, or the deadline passes.
+        obs.watch(Metrics, "/sim/metrics", lambda msg: int(msg.rejected_messages))
+        sent = [time.monotonic() - 1.0]
+
+        def send_bad():
+            if time.monotonic() - sent[0] >= 0.2:
+                sent[0] = time.monotonic()
+                for msg in bad:
+                    pub.publish(msg)
+
+        obs.until(lambda v: v.get("/sim/metrics", 0) >= 2 * 3, REJECT_WAIT_S, each=send_bad)
+        seen = dict(obs.values)
     finally:
-        node.destroy_node()
+        obs.close()
 
     # 3. inspect: list, echo, hz on the running system (honours --domain-id)
     dom = ros_env["ROS_DOMAIN_ID"]
@@ -116,7 +125,7 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["exit_code"] == 143
     assert s["steps"] > 50
-    assert s["rejected_messages"] >= 2 * 3, s["agents"]
+    assert s["rejected_messages"] >= 2 * 3, (s["agents"], seen)
     assert {a["id"] for a in s["agents"] if a["rejected_messages"]} <= set(cycle_neighbors(0))
     assert wait_gone([procs[k] for k in procs if k not in ("bringup", "pgid")], 5) == []
     assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
