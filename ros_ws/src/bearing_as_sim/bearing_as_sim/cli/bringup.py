@@ -88,6 +88,9 @@ def parse_args(argv):
     dist.validate()
     if ex.get("formation") is not None or ex.get("initial") is not None:
         raise CliError("--formation / --initial are not supported by the bringup yet (use the defaults)")
+    if params.formation_task != "oriented" or params.rotation_rate != 0.0:
+        raise CliError("--formation-task yaw-free and --rotation-rate run on the experiment's centralized "
+                       "backend only so far (the per-drone controller has the oriented, fixed task)")
     for name in ("step_timeout", "discovery_timeout"):
         v = ex.get(name)
         if v is not None and not v > 0:
@@ -300,6 +303,7 @@ def run_inproc(params, graph, dist, opts) -> int:
            "lambda4_final": float(res["lambda4_final"][0]),
            "estimation_error_final": float(res["estimation_error_final"][0]),
            "formation_error_final": float(res["formation_error_final"][0]),
+           "formation_error_yawfree_final": float(res["formation_error_yawfree_final"][0]),
            "lambda5_final": float(series["lambda5"][-1]) if "lambda5" in series else None,
            "peak_speed": float(res["peak_speed"][0]),
            "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,

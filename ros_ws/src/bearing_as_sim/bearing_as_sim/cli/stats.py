@@ -7,7 +7,8 @@ import numpy as np
 # The four statistics that summary.json must carry for each (graph, method); "std" is the sample std.
 REQUIRED_STATS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
 # Extra per-run scalars reported when the backend provides them (same {"mean", "std"} layout).
-EXTRA_STATS = ("cbf_active_fraction", "cbf_infeasible_count", "tie_fraction")
+EXTRA_STATS = ("formation_error_yawfree_final", "cbf_active_fraction", "cbf_infeasible_count", "tie_fraction",
+               "chatter", "over_u_max_fraction", "over_u_max_peak", "yaw_fit_held_count")
 
 
 def stat(x) -> dict:

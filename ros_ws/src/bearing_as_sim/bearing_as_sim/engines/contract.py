@@ -8,7 +8,8 @@ from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import METHODS, ParamError, Params
 
 # Per-step series of one run, in this order (summary/series.npz layout of the bringup and inproc runs).
-SERIES_KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat")
+SERIES_KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
+               "formation_error_yawfree")
 
 
 def check_job(graph: Graph, params: Params, method: str, seeds) -> None:

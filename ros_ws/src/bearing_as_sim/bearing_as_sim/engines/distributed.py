@@ -93,10 +93,13 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     net.handshake([a.initial_message() for a in agents])
     rec_steps = record_steps(steps, record_every)
     rec_set = set(rec_steps)
-    keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
+    keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree",
+            "max_speed", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
     rec = {k: np.zeros(len(rec_steps)) for k in keys}
     peak = 0.0
+    chatter, chatter_steps, u_last = 0.0, 0, None          # as the centralized engine's BatchSim.record
+    over_steps, over_peak = 0, 0.0
     cbf_active = 0
     ties = 0
     silent_reports = 0
@@ -118,6 +121,13 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
         cbf_active += any(a.cbf_active_last for a in agents)
         speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
         peak = max(peak, speed)
+        if params.u_max > 0:
+            over_steps += speed - params.u_max > 1e-9 * params.u_max
+            over_peak = max(over_peak, speed - params.u_max)
+        if 2 * step >= steps and u_last is not None:
+            chatter += float(np.sqrt(np.max(np.sum((u - u_last) ** 2, axis=1))))
+            chatter_steps += 1
+        u_last = u.copy()
         if any(a.silent_neighbors() for a in agents):
             silent_reports += 1
         if step in rec_set:
@@ -126,6 +136,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
             rec["lambda4"][ri], rec["lambda5"][ri] = m["lambda4"], m["lambda5"]
             rec["estimation_error"][ri] = m["estimation_error"]
             rec["formation_error"][ri] = m["formation_error"]
+            rec["formation_error_yawfree"][ri] = m["formation_error_yawfree"]
             rec["max_speed"][ri] = speed
             ties += int(m["tied"])
             lam = np.array([a.lambda4_hat for a in agents])
@@ -161,6 +172,11 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     out["lambda4_final"] = rec["lambda4"][-1]
     out["estimation_error_final"] = rec["estimation_error"][-1]
     out["formation_error_final"] = rec["formation_error"][-1]
+    out["formation_error_yawfree_final"] = rec["formation_error_yawfree"][-1]
+    out["chatter"] = chatter / max(chatter_steps, 1)
+    if params.u_max > 0:
+        out["over_u_max_fraction"] = over_steps / (steps + 1)
+        out["over_u_max_peak"] = over_peak
     out["peak_speed"] = peak
     out["cbf_active_fraction"] = cbf_active / (steps + 1)
     out["cbf_infeasible_count"] = sum(a.cbf_infeasible_steps for a in agents)

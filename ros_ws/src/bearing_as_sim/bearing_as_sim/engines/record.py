@@ -1,5 +1,5 @@
 """Time series of one simulated run, as the simulator node records it (the layout of `simulate`'s result for
-one run, 1-D arrays): t, lambda4, lambda5, estimation_error, formation_error, max_speed, lambda4_hat."""
+one run, 1-D arrays): engines.contract.SERIES_KEYS."""
 from __future__ import annotations
 
 import numpy as np
@@ -25,7 +25,8 @@ class Recorder:
     def add(self, t: float, metrics: dict, lambda4_hat: np.ndarray) -> None:
         # plain mean over drones, as distributed_backend records it (NaN if a drone has no estimate)
         self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
-                          metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat))))
+                          metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat)),
+                          metrics["formation_error_yawfree"]))
 
     def arrays(self) -> dict:
         a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))

@@ -30,6 +30,11 @@ class World:
 
     def __init__(self, graph: Graph, params: Params, seed: int, p_des=None):
         params.validate()
+        if params.formation_task != "oriented" or params.rotation_rate != 0.0:
+            # the per-drone controller has only the paper's task so far: refuse rather than run it silently
+            raise ParamError(f"formation_task {params.formation_task!r} with rotation_rate {params.rotation_rate:g}"
+                             " runs on the centralized backend only (the distributed controller and the ROS "
+                             "system have the oriented, fixed task)")
         if graph.n != params.n:
             raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
         self.graph, self.params, self.seed = graph, params, int(seed)
@@ -115,4 +120,5 @@ class World:
         est = float("nan") if p_hat is None else float(MET.estimation_error(np.asarray(p_hat, float), self.p))
         return {"lambda4": float(w[0]), "lambda5": float(w[1]), "estimation_error": est,
                 "formation_error": float(MET.formation_error(self.p, self.p_des)),
+                "formation_error_yawfree": float(MET.formation_error_yawfree(self.p, self.p_des)),
                 "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1)}

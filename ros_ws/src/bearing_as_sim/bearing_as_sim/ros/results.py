@@ -10,7 +10,7 @@ import numpy as np
 
 from bearing_as_sim.ros import latency as lat
 
-FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error")
+FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree")
 
 
 class Results:
@@ -70,6 +70,7 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         "lambda4_final": final["lambda4"], "lambda5_final": final["lambda5"],
         "estimation_error_final": final["estimation_error"],
         "formation_error_final": final["formation_error"],
+        "formation_error_yawfree_final": final["formation_error_yawfree"],
         "peak_speed": final["peak_speed"],
         "rejected_messages": int(np.sum(rejected)),
         "rejected_by_drone": [int(v) for v in rejected],
