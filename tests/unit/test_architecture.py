@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SRC = {"bearing_as_agent": ROOT / "ros_ws/src/bearing_as_agent/bearing_as_agent",
        "bearing_as_sim": ROOT / "ros_ws/src/bearing_as_sim/bearing_as_sim"}
 MAX_DEPTH = 4
-COMMANDS = ("bearing_as_sim.bringup", "bearing_as_sim.experiment", "bearing_as_sim.inspect",
+COMMANDS = ("bearing_as_sim.bringup", "bearing_as_sim.experiment", "bearing_as_sim.inspect", "bearing_as_sim.study",
             "bearing_as_sim.figures", "bearing_as_sim.sim_node", "bearing_as_sim.bench.__main__",
             "bearing_as_agent.agent_node")
 ROS_FREE = ("bearing_as_agent.core", "bearing_as_agent.distributed", "bearing_as_sim.engines")

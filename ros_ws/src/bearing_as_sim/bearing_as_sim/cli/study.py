@@ -1,0 +1,279 @@
+"""Which mode localizes: `python -m bearing_as_sim.study` (batched centralized simulator).
+
+Cells: every graph x step dt x method (AS, CLF-only) x task x profile, from the same seeds. Tasks:
+  oriented   the paper's task (fixed desired formation, fixed orientation);
+  yaw-free   the orientation about z is free (docs/method.md, "Formation tasks");
+  rotating   the paper's task against a reference rotating at W rad/s about z (feed-forward + QP/CLF).
+Profiles:
+  paper      the paper's parameters (no speed limit, exact bearings);
+  realistic  u_max = 1 m/s and 0.01 rad of bearing noise.
+CLF-only with the rotating task is the scripted-motion baseline: it excites the bearings with no
+eigenvector at all. Every AS cell is paired by seed with CLF-only of the same task (`paired_vs_clf`) and
+with CLF-only rotating (`paired_vs_rotating_clf`).
+
+Writes into --out: study.json (schema 1), study.md (the table) and study.png.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.provenance import provenance
+from bearing_as_sim.cli.results_io import Staging, write_json
+from bearing_as_sim.cli.stats import stat
+from bearing_as_sim.engines.centralized import simulate_many
+
+SCHEMA = 1
+TASKS = ("oriented", "yaw-free", "rotating")
+PROFILES = {"paper": {}, "realistic": {"u_max": 1.0, "bearing_noise": 0.01}}
+# W of the rotating task: the 2 m circle's rim then moves at 0.2 m/s, a fifth of the realistic profile's
+# speed limit (room left for the formation task), and the formation turns about 3 times in T = 200 s.
+DEFAULT_ROTATION_RATE = 0.1
+CELL_STATS = ("estimation_error_final", "formation_error_final", "formation_error_yawfree_final", "lambda4_final",
+              "peak_speed", "chatter")
+
+
+def build_parser():
+    p = cli_common.CliParser(prog="python -m bearing_as_sim.study", description=__doc__,
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--graphs", default="line,cycle,rbr", help="graphs (default: line,cycle,rbr)")
+    p.add_argument("--runs", type=int, default=50, help="seeds per cell (default: 50)")
+    p.add_argument("--dts", default="0.01,0.0025", metavar="H1,H2", help="steps [s] (default: 0.01,0.0025)")
+    p.add_argument("--duration", type=float, default=200.0, help="horizon T [s] (default: 200)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; run r uses seed + r (default: 0)")
+    p.add_argument("--out", default=os.path.join("results", "study"), help="output folder (default: results/study)")
+    p.add_argument("--profiles", default="paper,realistic", help="profiles (default: paper,realistic)")
+    p.add_argument("--tasks", default=",".join(TASKS), help=f"tasks (default: {','.join(TASKS)})")
+    p.add_argument("--rotation-rate", dest="rotation_rate", type=float, default=DEFAULT_ROTATION_RATE,
+                   help=f"W of the rotating task [rad/s] (default: {DEFAULT_ROTATION_RATE:g})")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                   help="processes the runs are split over (default: min(2, CPUs))")
+    p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
+    p.add_argument("--no-figures", dest="figures", action="store_false", help="skip study.png")
+    return p
+
+
+def _items(text: str, flag: str, allowed=None) -> list[str]:
+    items = [s.strip() for s in str(text).split(",")]
+    if not items or any(not s for s in items):
+        raise CliError(f"{flag} {text!r}: empty item in the comma-separated list")
+    if allowed is not None:
+        bad = [s for s in items if s not in allowed]
+        if bad:
+            raise CliError(f"{flag}: unknown {bad[0]!r}; choose among {', '.join(allowed)}")
+    if len(set(items)) != len(items):
+        raise CliError(f"{flag} {text!r} names an item twice")
+    return items
+
+
+def parse_args(argv):
+    a = build_parser().parse_args(argv)
+    if a.runs < 1:
+        raise CliError(f"--runs must be at least 1, got {a.runs}")
+    if a.seed < 0:
+        raise CliError(f"--seed must be non-negative, got {a.seed}")
+    if a.workers < 1:
+        raise CliError(f"--workers must be at least 1, got {a.workers}")
+    if not math.isfinite(a.rotation_rate) or a.rotation_rate == 0.0:
+        raise CliError(f"--rotation-rate must be a finite non-zero number, got {a.rotation_rate}")
+    names = _items(a.graphs, "--graphs", [g for g in cli_common.GRAPH_NAMES if g != "custom"])
+    graphs = cli_common.build_graphs(names, Params().n, None)
+    dts = []
+    for item in _items(a.dts, "--dts"):
+        try:
+            h = float(item)
+        except ValueError:
+            raise CliError(f"--dts: {item!r} is not a number") from None
+        cli_common.check_whole_steps(Params(duration=a.duration, dt=h).validate())
+        dts.append(h)
+    opts = dict(runs=a.runs, dts=dts, duration=a.duration, seed=a.seed, out=a.out, workers=a.workers,
+                profiles=_items(a.profiles, "--profiles", list(PROFILES)), tasks=_items(a.tasks, "--tasks", TASKS),
+                rotation_rate=a.rotation_rate, progress=a.progress, figures=a.figures)
+    if os.path.exists(a.out) and not os.path.isdir(a.out):
+        raise CliError(f"--out {a.out!r} exists and is not a folder")
+    return graphs, opts
+
+
+def cell_params(opts: dict, profile: str, dt: float, task: str) -> Params:
+    task_fields = {"oriented": {}, "yaw-free": {"formation_task": "yaw-free"},
+                   "rotating": {"rotation_rate": opts["rotation_rate"]}}[task]
+    return Params(duration=opts["duration"], dt=dt, seed=opts["seed"], **PROFILES[profile],
+                  **task_fields).validate()
+
+
+# ---------------------------------------------------------------------------------------- statistics
+def task_formation_error(task: str, res: dict) -> np.ndarray:
+    """The formation error that task aims at: the oriented one for the paper's task, the one after the best
+    rotation about z for the yaw-free and the rotating tasks (their formations turn on purpose)."""
+    return np.asarray(res["formation_error_final" if task == "oriented" else "formation_error_yawfree_final"])
+
+
+def mean_sem(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    sem = float(np.std(x, ddof=1) / math.sqrt(x.size)) if x.size > 1 else None
+    return {"mean": float(np.mean(x)), "sem": sem}
+
+
+def paired(res: dict, task: str, base: dict, base_task: str) -> dict:
+    """AS run r against the baseline's run r (same seed): differences are AS - baseline (negative: AS lower);
+    wins = runs whose AS estimation error is lower."""
+    both_rot_free = task != "oriented" or base_task != "oriented"
+    fe = (lambda t, r: np.asarray(r["formation_error_yawfree_final"])) if both_rot_free else task_formation_error
+    est = np.asarray(res["estimation_error_final"]) - np.asarray(base["estimation_error_final"])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.asarray(res["lambda4_final"]) / np.asarray(base["lambda4_final"])
+    return {"baseline": {"method": "clf", "task": base_task},
+            "lambda4_ratio_median": float(np.median(ratio)),
+            "estimation_error_diff": mean_sem(est),
+            "formation_error_diff": mean_sem(fe(task, res) - fe(base_task, base)),
+            "wins": int(np.sum(est < 0))}
+
+
+def make_cells(results: dict, opts: dict) -> list[dict]:
+    """results[(profile, dt, task)][graph][method] -> the cells of study.json."""
+    cells = []
+    for (profile, dt, task), by_graph in results.items():
+        for graph, by_method in by_graph.items():
+            for method, res in by_method.items():
+                cell = {"graph": graph, "dt": dt, "method": method, "task": task, "profile": profile,
+                        "runs": int(np.asarray(res["lambda4_final"]).size)}
+                for key in CELL_STATS:
+                    cell[key] = stat(res[key])
+                cell["paired_vs_clf"] = (paired(res, task, by_method["clf"], task)
+                                         if method == "as" and "clf" in by_method else None)
+                rot = results.get((profile, dt, "rotating"), {}).get(graph, {}).get("clf")
+                cell["paired_vs_rotating_clf"] = paired(res, task, rot, "rotating") \
+                    if method == "as" and rot is not None else None
+                cells.append(cell)
+    return cells
+
+
+# ---------------------------------------------------------------------------------------- outputs
+def _pm(s: dict, fmt: str = "{:.3g}") -> str:
+    return "n/a" if s["mean"] is None else fmt.format(s["mean"]) + ("" if s["std"] is None else " ± " + fmt.format(s["std"]))
+
+
+def _diff(p) -> str:
+    if p is None:
+        return ""
+    d = p["estimation_error_diff"]
+    return f"{d['mean']:+.3f}" + ("" if d["sem"] is None else f" ± {d['sem']:.3f}") + f" ({p['wins']})"
+
+
+def format_table(cells: list[dict]) -> str:
+    """The markdown table of study.md: one row per cell."""
+    head = ("| graph | profile | dt | task | method | est. err(T) [m] | task form. err(T) [m] | λ4(T) | peak |u| "
+            "| chatter | Δest vs CLF same task (wins) | Δest vs CLF rotating (wins) |")
+    rows = [head, "|" + "---|" * 12]
+    for c in cells:
+        fe = c["formation_error_final" if c["task"] == "oriented" else "formation_error_yawfree_final"]
+        rows.append(f"| {c['graph']} | {c['profile']} | {c['dt']:g} | {c['task']} | "
+                    f"{'AS' if c['method'] == 'as' else 'CLF-only'} | {_pm(c['estimation_error_final'])} | "
+                    f"{_pm(fe)} | {_pm(c['lambda4_final'])} | {_pm(c['peak_speed'])} | "
+                    f"{_pm(c['chatter'], '{:.2g}')} | {_diff(c['paired_vs_clf'])} | "
+                    f"{_diff(c['paired_vs_rotating_clf'])} |")
+    return "\n".join(rows)
+
+
+def study_figure(cells: list[dict], path: str) -> None:
+    """Final estimation error (mean ± std) per cell: one panel per (profile, graph), bars by task and dt."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    profiles = sorted({c["profile"] for c in cells}, key=list(PROFILES).index)
+    graphs = list(dict.fromkeys(c["graph"] for c in cells))
+    groups = list(dict.fromkeys((c["task"], c["dt"]) for c in cells))
+    fig, axes = plt.subplots(len(profiles), len(graphs), figsize=(4.2 * len(graphs), 3.2 * len(profiles)),
+                             squeeze=False, sharey=True)
+    for r, prof in enumerate(profiles):
+        for g, graph in enumerate(graphs):
+            ax = axes[r][g]
+            for off, (method, color) in enumerate((("clf", "tab:orange"), ("as", "tab:blue"))):
+                xs, ys, es = [], [], []
+                for x, (task, dt) in enumerate(groups):
+                    c = next((c for c in cells if (c["profile"], c["graph"], c["method"], c["task"], c["dt"])
+                              == (prof, graph, method, task, dt)), None)
+                    if c is not None:
+                        xs.append(x + 0.2 * (2 * off - 1))
+                        ys.append(c["estimation_error_final"]["mean"])
+                        es.append(c["estimation_error_final"]["std"] or 0.0)
+                ax.bar(xs, ys, width=0.4, yerr=es, color=color, label="AS" if method == "as" else "CLF-only")
+            ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" for t, d in groups], fontsize=7)
+            ax.set_title(f"{graph}, {prof}", fontsize=9)
+            if g == 0:
+                ax.set_ylabel("estimation error(T) [m]")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _progress_bar(enabled: bool, total: int):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
+
+
+def study(graphs, opts: dict) -> dict:
+    seeds = [opts["seed"] + r for r in range(opts["runs"])]
+    combos = [(prof, dt, task) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]]
+    total = sum(len(graphs) * 2 * cell_params(opts, *c).steps for c in combos)
+    prov = provenance()
+    bar = _progress_bar(opts["progress"], total)
+    results = {}
+    t0 = time.perf_counter()
+    try:
+        for prof, dt, task in combos:
+            params = cell_params(opts, prof, dt, task)
+            if bar is not None:
+                bar.set_description(f"{prof} dt={dt:g} {task}")
+            jobs = [(g, m, seeds) for g in graphs for m in ("as", "clf")]
+            progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
+            out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))), workers=opts["workers"],
+                                progress=progress)
+            results[(prof, dt, task)] = {}
+            for (g, m, _), res in zip(jobs, out):
+                results[(prof, dt, task)].setdefault(g.name, {})[m] = res
+    finally:
+        if bar is not None:
+            bar.close()
+    prov["wall_time_s"] = round(time.perf_counter() - t0, 3)
+    cells = make_cells(results, opts)
+    doc = {"schema": SCHEMA, "provenance": prov,
+           "config": {"graphs": [g.name for g in graphs], "runs": opts["runs"], "seeds": seeds,
+                      "dts": opts["dts"], "duration": opts["duration"], "profiles": {p: PROFILES[p] for p in
+                                                                                     opts["profiles"]},
+                      "tasks": opts["tasks"], "rotation_rate": opts["rotation_rate"],
+                      "params": Params(duration=opts["duration"]).to_dict()},
+           "cells": cells}
+    table = format_table(cells)
+    with Staging(opts["out"], "study.json") as stage:
+        with open(stage.path("study.md"), "w", encoding="utf-8") as fh:
+            fh.write(f"# Study: {opts['runs']} seeds, T = {opts['duration']:g} s, W = {opts['rotation_rate']:g} "
+                     f"rad/s, wall {prov['wall_time_s']:.0f} s, commit {prov.get('git_commit')}\n\n{table}\n")
+        if opts["figures"]:
+            study_figure(cells, stage.path("study.png"))
+        write_json(stage.path("study.json"), doc)
+    print(table)
+    print(f"wrote study.json, study.md{', study.png' if opts['figures'] else ''} in {opts['out']} "
+          f"({prov['wall_time_s']:.0f} s)")
+    return doc
+
+
+def main(argv=None) -> int:
+    graphs, opts = parse_args(argv)
+    try:
+        study(graphs, opts)
+    except ParamError as exc:
+        raise CliError(str(exc)) from None
+    return 0

@@ -1,0 +1,86 @@
+"""`python -m bearing_as_sim.study`: the study.json contract on a tiny study, the paired statistics against
+a hand computation, and one-line errors (exit 2) for bad input."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bearing_as_sim.cli import study as S
+
+KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_final", "formation_error_final",
+        "formation_error_yawfree_final", "lambda4_final", "peak_speed", "chatter", "paired_vs_clf",
+        "paired_vs_rotating_clf")
+
+
+def run(*argv):
+    return subprocess.run([sys.executable, "-m", "bearing_as_sim.study", *argv], capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_tiny_study_writes_the_contract(tmp_path):
+    out = tmp_path / "s"
+    r = run("--graphs", "cycle", "--runs", "2", "--duration", "0.4", "--dts", "0.01,0.005", "--out", str(out),
+            "--no-progress")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["schema"] == 1 and "git_commit" in doc["provenance"]
+    cells = doc["cells"]
+    assert len(cells) == 1 * 2 * 2 * 3 * 2       # graphs x dts x methods x tasks x profiles
+    for c in cells:
+        assert set(KEYS) <= set(c), set(KEYS) - set(c)
+        assert c["runs"] == 2
+        for key in ("estimation_error_final", "lambda4_final", "chatter"):
+            assert set(c[key]) == {"mean", "std"}
+        if c["method"] == "clf":
+            assert c["paired_vs_clf"] is None and c["paired_vs_rotating_clf"] is None
+        else:
+            p = c["paired_vs_clf"]
+            assert p["baseline"] == {"method": "clf", "task": c["task"]}
+            assert set(p) == {"baseline", "lambda4_ratio_median", "estimation_error_diff", "formation_error_diff",
+                              "wins"}
+            assert c["paired_vs_rotating_clf"]["baseline"] == {"method": "clf", "task": "rotating"}
+    # the paired mean difference is the difference of the two cells' means (same seeds, same runs)
+    for c in cells:
+        if c["method"] != "as":
+            continue
+        base = next(b for b in cells if b["method"] == "clf" and
+                    (b["graph"], b["dt"], b["task"], b["profile"]) == (c["graph"], c["dt"], c["task"], c["profile"]))
+        assert c["paired_vs_clf"]["estimation_error_diff"]["mean"] == pytest.approx(
+            c["estimation_error_final"]["mean"] - base["estimation_error_final"]["mean"], abs=1e-12)
+    assert (out / "study.png").stat().st_size > 1000
+    assert "| cycle | realistic | 0.005 | rotating | AS |" in (out / "study.md").read_text()
+
+
+def test_paired_against_hand_computation():
+    a = {"estimation_error_final": np.array([0.1, 0.5, 0.2]), "lambda4_final": np.array([2.0, 3.0, 8.0]),
+         "formation_error_final": np.array([1.0, 1.0, 1.0]), "formation_error_yawfree_final": np.array([0.1, 0.2, 0.3])}
+    b = {"estimation_error_final": np.array([0.2, 0.4, 0.4]), "lambda4_final": np.array([1.0, 1.0, 1.0]),
+         "formation_error_final": np.array([2.0, 2.0, 2.0]), "formation_error_yawfree_final": np.array([0.3, 0.3, 0.3])}
+    p = S.paired(a, "oriented", b, "oriented")
+    assert p["wins"] == 2 and p["lambda4_ratio_median"] == 3.0
+    d = np.array([-0.1, 0.1, -0.2])
+    assert p["estimation_error_diff"]["mean"] == pytest.approx(d.mean())
+    assert p["estimation_error_diff"]["sem"] == pytest.approx(d.std(ddof=1) / np.sqrt(3))
+    assert p["formation_error_diff"]["mean"] == pytest.approx(-1.0)
+    # against a rotating baseline the formation errors compared are the rotation-free ones
+    assert S.paired(a, "oriented", b, "rotating")["formation_error_diff"]["mean"] == pytest.approx(-0.1)
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--rotation-rate", "nan"], "--rotation-rate"),
+    (["--rotation-rate", "0"], "--rotation-rate"),
+    (["--tasks", "oriented,spin"], "unknown 'spin'"),
+    (["--profiles", "lab"], "unknown 'lab'"),
+    (["--runs", "0"], "--runs"),
+    (["--dts", "0.01,0.003"], "whole number of steps"),
+    (["--graphs", "custom"], "unknown 'custom'"),
+])
+def test_bad_input_is_one_line_exit_2(argv, text, tmp_path):
+    r = run(*argv, "--duration", "1", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and text in lines[0], r.stderr
