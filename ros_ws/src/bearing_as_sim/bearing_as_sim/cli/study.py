@@ -24,12 +24,12 @@ import time
 import numpy as np
 
 from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.provenance import provenance
 from bearing_as_sim.cli.results_io import Staging, write_json
 from bearing_as_sim.cli.stats import stat
-from bearing_as_sim.engines.centralized import simulate_many
 
 SCHEMA = 1
 TASKS = ("oriented", "yaw-free", "rotating")
@@ -229,6 +229,7 @@ def study(graphs, opts: dict) -> dict:
     combos = [(prof, dt, task) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]]
     total = sum(len(graphs) * 2 * cell_params(opts, *c).steps for c in combos)
     prov = provenance()
+    simulate_many = backends.load("centralized").simulate_many
     bar = _progress_bar(opts["progress"], total)
     results = {}
     t0 = time.perf_counter()
