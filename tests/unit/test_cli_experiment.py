@@ -235,8 +235,8 @@ def test_bench_experiment_smoke():
     assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)
 
 
-def test_bench_cpu_smoke_and_bad_forms():
-    """`bench_cpu` shortened: one line per form (and their ratio when both ran); a bad --forms is exit 2."""
+def test_bench_suite_cpu_smoke_and_bad_forms():
+    """`bench cpu` shortened: one line per form (and their ratio when both ran); a bad --forms is exit 2."""
     env = dict(os.environ, PYTHONPATH=PYTHONPATH)
     base = [sys.executable, "-m", "bearing_as_sim.bench", "cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
     proc = subprocess.run(base, capture_output=True, text=True, timeout=300, env=env)

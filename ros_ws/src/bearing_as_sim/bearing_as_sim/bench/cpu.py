@@ -66,11 +66,11 @@ def main(argv=None) -> int:
         cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
         cpus[form] = cpu
         full = cpu * 200.0 / args.duration
-        print(f"bench_cpu [{form}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
+        print(f"bench cpu [{form}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
               f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
               f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s", flush=True)
     if len(cpus) == 2:
-        print(f"bench_cpu: numpy / compiled CPU = {cpus['numpy'] / cpus['compiled']:.2f}")
+        print(f"bench cpu: numpy / compiled CPU = {cpus['numpy'] / cpus['compiled']:.2f}")
     return 0
 
 
