@@ -3,7 +3,7 @@
 Times one default run (N = 7, T = 200 s, dt = 0.01 s; AS on the --graph, seed 0) with the distributed
 backend (N Agents + World in lockstep, --rounds communication rounds per step) and with the centralized
 backend (a single run, default fast eigen tracking), back to back in this process, and ends with one JSON
-line {"distributed_s", "centralized_single_run_s", "ratio", ...}. Target (issue 4): ratio <= 5; reported,
+line {"distributed_s", "centralized_single_run_s", "ratio", ...}. Target: ratio <= 5; reported,
 never asserted.
 """
 from __future__ import annotations

@@ -5,7 +5,7 @@ it (default 3 x 50 x 2, T = 200 s, dt = 0.01 s: one batch of every job via simul
 --workers processes), and (2) the same work one run at a time, measured on the
 graphs of --one-graphs (default: one graph's worth, cycle: every run of both methods, one call per run)
 and scaled to the whole experiment by the ratio of work (run-steps). Prints both and ends with one JSON
-line {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb", ...}. Targets (issue 3): experiment
+line {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb", ...}. Targets: experiment
 <= 60 s, speedup >= 10, peak memory < 2 GB; reported, never asserted.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""ROS 2 simulator node: stands in for the physical drones. Wiring around `bearing_as_sim.world.World`.
+"""ROS 2 simulator node: stands in for the physical drones. Wiring around `bearing_as_sim.engines.world.World`.
 
 It publishes each drone's measurements (/drone_<i>/bearings, /drone_<i>/proximity), collects the agents'
 answers (/drone_<i>/step_done: command + estimate) and integrates the world with them; it publishes /clock,
