@@ -155,6 +155,13 @@ def test_no_issue_numbers_in_product_docs():
     assert not found, f"issue references in the docs: {found}"
 
 
+def test_no_issue_numbers_in_source():
+    """Docstrings and comments explain the code, not the tracker that asked for it."""
+    found = {str(p.relative_to(ROOT)): refs for p in tracked((".py", ".sh", ".yaml", ".msg"))
+             if (refs := issue_refs(p.read_text(encoding="utf-8", errors="replace")))}
+    assert not found, f"issue references in the source: {found}"
+
+
 def test_method_md_is_always_docs_method_md():
     assert (ROOT / "docs" / METHOD_MD).exists()
     found = {}
