@@ -1,0 +1,61 @@
+"""Benchmark of the study: `python -m bearing_as_sim.bench study [--runs R] [--duration T]`.
+
+Runs `python -m bearing_as_sim.study` with --runs R and --duration T (default 5 runs x 20 s, both steps,
+every task and profile, the three default graphs) in a temporary folder, times it, and extrapolates to the
+default study (50 runs x 200 s) by the ratio of run-steps. The extrapolation is linear in runs x steps: the
+batch's fixed costs (numba start-up, worker fork, per-call overhead) make it an overestimate for small R and
+T. `--full` runs the default study itself instead (about half an hour on 2 cores). Ends with one JSON line
+{"measured_s", "runs", "duration", "default_study_s", "extrapolated", "target_s"}. Target: the default
+study in at most 30 minutes on 2 cores; reported, never asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+
+from bearing_as_sim.cli import common as cli_common
+from bearing_as_sim.cli.common import CliError
+
+DEFAULT_RUNS, DEFAULT_DURATION, TARGET_S = 50, 200.0, 1800.0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = cli_common.CliParser(prog="python -m bearing_as_sim.bench study", description=__doc__,
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--runs", type=int, default=5, help="runs per cell of the timed study (default 5)")
+    p.add_argument("--duration", type=float, default=20.0, help="horizon of the timed study [s] (default 20)")
+    p.add_argument("--full", action="store_true", help="time the default study itself (no extrapolation)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: the study's)")
+    return p
+
+
+def main(argv=None) -> int:
+    return cli_common.run_cli(_main, argv)
+
+
+def _main(argv) -> int:
+    args = build_parser().parse_args(argv)
+    runs, duration = (DEFAULT_RUNS, DEFAULT_DURATION) if args.full else (args.runs, args.duration)
+    if runs < 1 or not duration > 0:
+        raise CliError(f"--runs must be at least 1 and --duration positive, got {runs}, {duration}")
+    with tempfile.TemporaryDirectory(prefix="bench_study_") as out:
+        cmd = [sys.executable, "-m", "bearing_as_sim.study", "--runs", str(runs), "--duration", f"{duration:g}",
+               "--out", out, "--no-figures"] + ([] if args.workers is None else ["--workers", str(args.workers)])
+        print("bench study: " + " ".join(cmd[1:]), flush=True)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=sys.stderr)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise CliError(f"the study exited with code {proc.returncode}")
+    scale = (DEFAULT_RUNS * DEFAULT_DURATION) / (runs * duration)
+    default_s = wall * scale
+    print(f"bench study: {runs} runs x {duration:g} s took {wall:.1f} s; default study (50 x 200 s) "
+          f"{'measured' if args.full else 'extrapolated'}: {default_s:.0f} s (target <= {TARGET_S:.0f} s)")
+    print(json.dumps({"measured_s": round(wall, 2), "runs": runs, "duration": duration,
+                      "default_study_s": round(default_s, 1), "extrapolated": not args.full,
+                      "target_s": TARGET_S}))
+    return 0
