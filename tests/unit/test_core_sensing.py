@@ -265,6 +265,17 @@ def test_gradient_of_information_rate_by_finite_differences(cam):
     assert reached >= 2
 
 
+def test_information_rate_matches_definition():
+    rng = np.random.default_rng(15)
+    g = graphs.rbr(7)
+    cam = S.Camera(120.0, 3.0)
+    p, psi = scene(rng, 7, 3.0, cam)
+    V = rng.standard_normal((7, 3, 2))
+    got = S.information_rate(p, psi, V, g.edges, cam, weights=np.array([0.25, 0.75]))
+    ref = info_rate_ref(p, psi, [V[..., 0], V[..., 1]], [0.25, 0.75], g.edges, cam.fov, cam.sensing_range)
+    assert got == pytest.approx(ref, rel=1e-12)
+
+
 def test_gradient_batched_over_runs_equals_each_run():
     rng = np.random.default_rng(7)
     g = graphs.rbr(7)

@@ -5,7 +5,7 @@ full field of view F [deg] and range R_s [m]. The directed measurement i -> j ha
 
     w_ij = sigma_r(d_ij) sigma_f(a(psi_i) . beta_ij)
 
-with C1 cosine ramps (docs/method.md, "Sensing constraints"). The edge {i, j} carries
+with C1 cosine ramps (docs/method_sensing.md, "Sensing constraints"). The edge {i, j} carries
 1/2 (w_ij Pi(beta_ij) + w_ji Pi(beta_ji)) in L_beta, the observer (8) and the Gramian (9); without noise that is
 W_k Pi_k with the edge weight W_k = 1/2 (w_ij + w_ji), so the engines can pass W_k as today's `edge_weight`.
 
@@ -26,14 +26,14 @@ from typing import Sequence
 import numpy as np
 
 from . import active_sensing, graphs
-from .bearings import edge_vectors, incidence, projectors
+from .bearings import bearings, edge_vectors, incidence, projectors
 from .params import ParamError
 
 # Width of the FoV ramp [deg]: sigma_f rises from 0 at F/2 off the axis to 1 at F/2 - delta.
 FOV_RAMP_DEG = 10.0
 # The range ramp falls from 1 at RANGE_RAMP_START * R_s to 0 at R_s.
 RANGE_RAMP_START = 0.8
-# Proposed defaults of the yaw loop (docs/method_sensing.md, "Parameters").
+# Proposed defaults of the yaw loop (docs/method_sensing.md, "Sensing parameters").
 DEFAULT_YAW_RATE_MAX = 1.0     # [rad/s]
 DEFAULT_K_PSI = 1.0            # [1/s] for the centroid law
 INITIAL_HEADINGS = ("centroid", "zero")
@@ -175,7 +175,6 @@ def information_rate(p: np.ndarray, psi: np.ndarray, V: np.ndarray, edges: np.nd
                      weights: np.ndarray | None = None) -> np.ndarray:
     """f(p, psi) = sum_k W_k tr(Pi_k S_k): the part of lambda4' = -rho lambda4 + v^T L_w v that moves with the
     positions and headings (G and v held fixed; S_k as in core.active_sensing.edge_moments)."""
-    from .bearings import bearings
     beta, d = bearings(p, edges)
     W = edge_weights(*directed_weights(beta, d, psi, edges, camera))
     Sm = active_sensing.edge_moments(V, weights, edges)
@@ -211,10 +210,18 @@ def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, psi: np.ndarray
     if edge_mask is not None:
         W, dW = W * edge_mask, dW * edge_mask[..., None]
         r_ij, r_ji = r_ij * edge_mask, r_ji * edge_mask
-    Sm = active_sensing.edge_moments(V, weights, edges)
-    g, scale = active_sensing.gradient_from_moments(Sm, beta, d_hat, edges, n, d_min, edge_weight=W, E=E)
-    trS = np.trace(Sm, axis1=-2, axis2=-1)
-    s = trS - np.einsum("...mx,...mxy,...my->...m", beta, Sm, beta)
+    if weights is None:
+        Wd = edge_vectors(V, edges)                                        # (..., M, 3)
+        g, scale = active_sensing.gradient_from_moments(Wd[..., :, None] * Wd[..., None, :], beta, d_hat, edges,
+                                                        n, d_min, edge_weight=W, E=E)
+        trS = np.einsum("...mx,...mx->...m", Wd, Wd)
+        s = trS - np.einsum("...mx,...mx->...m", Wd, beta) ** 2
+    else:
+        g, scale = active_sensing.gradient_cluster(V, weights, beta, d_hat, edges, n, d_min, edge_weight=W, E=E)
+        Wd = V[..., edges[:, 1], :, :] - V[..., edges[:, 0], :, :]        # (..., M, 3, K)
+        trS = np.einsum("...mxa,...mxa,...a->...m", Wd, Wd, weights)
+        proj = np.einsum("...mxa,...mx->...ma", Wd, beta)
+        s = trS - np.einsum("...ma,...a->...m", proj * proj, weights)
     g = g - np.matmul(E, s[..., None] * dW)
     first, second = np.maximum(-E, 0.0), np.maximum(E, 0.0)              # i = edges[k, 0], j = edges[k, 1]
     h = (np.matmul(first, (0.5 * s * r_ij)[..., None]) + np.matmul(second, (0.5 * s * r_ji)[..., None]))[..., 0]
