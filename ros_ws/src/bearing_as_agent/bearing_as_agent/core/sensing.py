@@ -5,7 +5,7 @@ full field of view F [deg] and range R_s [m]. The directed measurement i -> j ha
 
     w_ij = sigma_r(d_ij) sigma_f(a(psi_i) . beta_ij)
 
-with C1 cosine ramps (docs/method_sensing.md, "Sensing constraints"). The edge {i, j} carries
+with C1 cosine ramps (docs/method.md, "Sensing constraints"). The edge {i, j} carries
 1/2 (w_ij Pi(beta_ij) + w_ji Pi(beta_ji)) in L_beta, the observer (8) and the Gramian (9); without noise that is
 W_k Pi_k with the edge weight W_k = 1/2 (w_ij + w_ji), so the engines can pass W_k as today's `edge_weight`.
 
@@ -33,7 +33,7 @@ from .params import ParamError
 FOV_RAMP_DEG = 10.0
 # The range ramp falls from 1 at RANGE_RAMP_START * R_s to 0 at R_s.
 RANGE_RAMP_START = 0.8
-# Proposed defaults of the yaw loop (docs/method_sensing.md, "Sensing parameters").
+# Proposed defaults of the yaw loop (docs/method.md, "Sensing parameters").
 DEFAULT_YAW_RATE_MAX = 1.0     # [rad/s]
 DEFAULT_K_PSI = 1.0            # [1/s] for the centroid law
 INITIAL_HEADINGS = ("centroid", "zero")
