@@ -3,13 +3,16 @@
 One OS process per drone, node `agent` in namespace `/drone_<id>`. It subscribes only to its own
 measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neighbours' /drone_<j>/state;
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
-simulator), /drone_<id>/cmd_vel and /drone_<id>/estimate (standard types).
+simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
+velocity command a vehicle's flight stack takes; angular.z is the yaw rate, 0 while the drones have no
+heading) and /drone_<id>/estimate (PointStamped, ~10 Hz).
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
 (optional; checked against the graph), `formation` (3N numbers; default: the circle of `formation_radius`),
-`method` as|clf, `mode` lockstep|realtime, `rate` (dt = 1/rate), `monitor_every` (steps between cmd_vel /
-estimate publications; default ~10 Hz), and every field of core.params.Params and
+`method` as|clf, `mode` lockstep|realtime, `rate` (dt = 1/rate), `monitor_every` (steps between estimate
+publications; default ~10 Hz), `record_topics` (topics a recorder stores: our publishers on them wait for
+its reader before the first message), and every field of core.params.Params and
 distributed.config.DistParams (gains, rounds, ...). The initial estimate is drone id's share of
 core.scenario.initial_conditions(seed), as in every other backend.
 
@@ -54,8 +57,8 @@ class AgentNode(Node):
         self.method = str(rt.declare(self, "method", "as"))
         self.mode = str(rt.declare(self, "mode", "lockstep"))
         rate = float(rt.declare(self, "rate", 0.0))
-        # cmd_vel and estimate are for people and tools (the simulator gets both in step_done): publish
-        # them at ~10 Hz of steps, not at every step (each publish costs ~30-50 us of CPU in rclpy)
+        # the estimate is for people and tools (the simulator gets it in step_done): ~10 Hz of steps is enough
+        # (each publish costs ~30-50 us of CPU in rclpy); cmd_vel goes out at every step (a vehicle needs it)
         monitor_every = int(rt.declare(self, "monitor_every", 0))
         nb = self.declare_parameter("neighbors", Parameter.Type.INTEGER_ARRAY).value
         formation = self.declare_parameter("formation", Parameter.Type.DOUBLE_ARRAY).value
@@ -83,7 +86,7 @@ class AgentNode(Node):
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
         from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
-        from geometry_msgs.msg import PointStamped, Vector3Stamped
+        from geometry_msgs.msg import PointStamped, TwistStamped
 
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
@@ -96,17 +99,22 @@ class AgentNode(Node):
         self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
                                               rt.qos_lockstep() if self.mode == "lockstep" else qos)
-        self.pub_cmd = self.create_publisher(Vector3Stamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
+        self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
         self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
         self.StepDone = StepDone
         # one message object per publisher, refilled at every step (ros_transport: why)
         self.msg_state = NeighborState()
         self.msg_done = StepDone()
-        self.msg_cmd = Vector3Stamped()
+        self.msg_cmd = TwistStamped()
         self.msg_est = PointStamped()
         for m in (self.msg_state, self.msg_done, self.msg_cmd, self.msg_est):
             m.header.frame_id = rt.WORLD_FRAME
 
+        recorded = set(t for t in str(rt.declare(self, "record_topics", "")).split(",") if t)
+        base = {self.pub_state: len(self.neighbors), self.pub_done: 1, self.pub_cmd: 0, self.pub_est: 0}
+        # a recorder adds one reader on each recorded topic: wait for it, so that it stores every message
+        self.readers_needed = {pub: k + (pub.topic_name in recorded) for pub, k in base.items()}
+        self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds) if self.mode == "lockstep" else Realtime())
         self.initial_sent = False
@@ -121,9 +129,18 @@ class AgentNode(Node):
 
     # ----------------------------------------------------------------------------------- discovery
     def links_matched(self) -> bool:
-        return (self.pub_state.get_subscription_count() >= len(self.neighbors)
-                and self.pub_done.get_subscription_count() >= 1
+        return (all(pub.get_subscription_count() >= k for pub, k in self.readers_needed.items())
                 and all(s.get_publisher_count() >= 1 for s in self.state_subs))
+
+    def publish(self, pub, msg) -> None:
+        pub.publish(msg)
+        self.published[pub] += 1
+
+    def finish(self) -> None:
+        """One line in the log with the messages published per topic (the bringup's record counts)."""
+        import json
+
+        print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
 
     def on_ready_timer(self) -> None:
         """Once every link is matched: send the initial message (step 0, round 0) -- once with reliable QoS,
@@ -137,11 +154,11 @@ class AgentNode(Node):
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
-            self.pub_state.publish(rt.state_msg(msg, 0.0, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state))
         if all(j in self.gate.latest for j in self.neighbors):
             ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
             ready.lambda4_hat = float("nan")
-            self.pub_done.publish(ready)
+            self.publish(self.pub_done, ready)
 
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
@@ -186,7 +203,7 @@ class AgentNode(Node):
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages)
             t = rnd.step * self.dt
-            self.pub_state.publish(rt.state_msg(message, t, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state))
             if u is not None:
                 self.publish_answer(rnd.step, t, u)
 
@@ -200,15 +217,18 @@ class AgentNode(Node):
         done.p_hat[:] = p_hat
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
-        self.pub_done.publish(done)
+        self.publish(self.pub_done, done)
+        cmd = self.msg_cmd
+        cmd.header.stamp = done.header.stamp
+        lin = cmd.twist.linear
+        lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])  # angular stays 0: no yaw yet
+        self.publish(self.pub_cmd, cmd)
         if step % self.monitor_every:
             return
-        cmd, est = self.msg_cmd, self.msg_est
-        cmd.header.stamp = est.header.stamp = done.header.stamp
-        cmd.vector.x, cmd.vector.y, cmd.vector.z = float(u[0]), float(u[1]), float(u[2])
-        self.pub_cmd.publish(cmd)
+        est = self.msg_est
+        est.header.stamp = done.header.stamp
         est.point.x, est.point.y, est.point.z = float(p_hat[0]), float(p_hat[1]), float(p_hat[2])
-        self.pub_est.publish(est)
+        self.publish(self.pub_est, est)
 
 
 def main(args=None) -> int:

@@ -9,7 +9,7 @@ Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the
   /drone_<i>/proximity  Proximity       sim -> agent i
   /drone_<i>/state      NeighborState   agent i -> its graph neighbours (R per step in lockstep)
   /drone_<i>/step_done  StepDone        agent i -> sim (command + estimate; READY before the first step)
-  /drone_<i>/cmd_vel    Vector3Stamped  agent i -> anyone (the command, standard type)
+  /drone_<i>/cmd_vel    TwistStamped    agent i -> anyone (the command at every step, frame world, ENU)
   /drone_<i>/estimate   PointStamped    agent i -> anyone (p_hat_i, standard type)
   /sim/metrics, /sim/ground_truth, /sim/estimates, /sim/markers, /clock    sim -> anyone
 """

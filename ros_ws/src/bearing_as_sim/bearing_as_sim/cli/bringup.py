@@ -3,8 +3,9 @@
 
 Starts one agent process per drone and the simulator (one process group, parent-death signal), waits for
 discovery, relays progress, stops after --duration simulated seconds, shuts every process down and writes
-into --out: summary.json, series.npz, run.png, params.yaml (the ROS parameter file the nodes were started
-with) and logs/ (one log per process). `--transport inproc` runs the same agents and world in this process,
+into --out: summary.json, series.npz, trajectory.npz, run.png, params.yaml (the ROS parameter file the
+nodes were started with) and logs/ (one log per process). `--record [DIR]` also records the run's topics
+into a rosbag2 bag (default OUT/bag; docs/recording.md). `--transport inproc` runs the same agents and world in this process,
 without ROS (distributed_backend), for comparison.
 
 Exit codes: 0 completed; 1 a fault (an agent died: the drone is named; discovery failed); 2 bad input
@@ -54,6 +55,14 @@ def build_parser():
     g.add_argument("--record-every", dest="record_every", type=int, default=None,
                    help="record the time series every this many steps (default: 0.1 s of sim time)")
     g.add_argument("--quiet", action="store_const", const=True, default=None, help="no progress lines")
+    g = parser.add_argument_group("recording (docs/recording.md)")
+    g.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
+                   help="record the run's topics into a rosbag2 bag (MCAP) in DIR (default: OUT/bag); DIR must "
+                        "be new or empty")
+    g.add_argument("--record-topics", dest="record_topics", default=None, metavar="T1,T2,...",
+                   help="record only these topics (default: every topic of the run)")
+    g.add_argument("--record-min-free-mb", dest="record_min_free_mb", type=float, default=None,
+                   help="stop recording (and close the bag cleanly) below this free space [MB] (default 64)")
     g = parser.add_argument_group("distributed estimators")
     for f in fields(DistParams):
         d = getattr(DistParams(), f.name)
@@ -111,7 +120,32 @@ def parse_args(argv):
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
                 record_every=ex.get("record_every") or max(1, int(round(0.1 * rate))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"))
+    opts.update(record_opts(ex, out, graph.n, opts["transport"]))
     return params, graph, dist, opts
+
+
+def record_opts(ex: dict, out: str, n: int, transport: str) -> dict:
+    """--record [DIR], --record-topics, --record-min-free-mb -> record (bag directory or None),
+    record_topics, record_min_free_mb. The bag directory must be new or empty (nothing is overwritten)."""
+    from bearing_as_sim.ros.recorder import DEFAULT_MIN_FREE_MB, RecordError, check_target, parse_topics, run_topics
+
+    record, topics, min_free = ex.get("record"), ex.get("record_topics"), ex.get("record_min_free_mb")
+    if record is None:
+        if topics is not None or min_free is not None:
+            raise CliError("--record-topics / --record-min-free-mb need --record")
+        return {"record": None, "record_topics": [], "record_min_free_mb": DEFAULT_MIN_FREE_MB}
+    if transport != "dds":
+        raise CliError("--record records ROS topics: it needs --transport dds")
+    bag = record or os.path.join(out, "bag")
+    if min_free is not None and not (min_free >= 0 and np.isfinite(min_free)):
+        raise CliError(f"--record-min-free-mb must be a non-negative number, got {min_free!r}")
+    try:
+        check_target(bag)
+        topics = parse_topics(topics) if topics is not None else run_topics(n)
+    except RecordError as exc:
+        raise CliError(str(exc)) from None
+    return {"record": bag, "record_topics": topics,
+            "record_min_free_mb": DEFAULT_MIN_FREE_MB if min_free is None else float(min_free)}
 
 
 def _in_file(path, key) -> bool:
@@ -119,7 +153,8 @@ def _in_file(path, key) -> bool:
 
 
 # ------------------------------------------------------------------------------------------- run
-STALE = ("summary.json", "sim_result.json", "series.npz", "run.png", "processes.json")  # of an earlier run
+STALE = ("summary.json", "sim_result.json", "series.npz", "trajectory.npz", "run.png", "processes.json",
+         "recorder.json")  # of an earlier run
 BACKSTOP_S = 5.0  # an agent dead this long without the simulator naming it: stop the run ourselves
 
 
@@ -161,7 +196,7 @@ class Bringup:
                 os.remove(os.path.join(self.out, stale))
         yaml_path = os.path.join(self.out, "params.yaml")
         with open(yaml_path, "w", encoding="utf-8") as fh:
-            fh.write(ros_params_yaml(self.params, self.graph, self.dist, self.opts))
+            fh.write(self.params_yaml())
         env = rp.ros_env(self.opts["domain_id"], os.path.join(self.out, "logs", "ros"))
         py = sys.executable
         t0 = time.monotonic()
@@ -172,12 +207,32 @@ class Bringup:
             self.group.spawn(f"drone_{i}", [py, "-m", "bearing_as_agent.agent_node", "--ros-args",
                                             "-r", f"__ns:=/drone_{i}", "--params-file", yaml_path],
                              env, os.path.join(self.out, "logs", f"drone_{i}.log"))
+        if self.opts["record"]:
+            self.group.spawn("recorder", [py, "-m", "bearing_as_sim.ros.recorder_node", "--ros-args",
+                                          "--params-file", yaml_path], env,
+                             os.path.join(self.out, "logs", "recorder.log"))
         with open(os.path.join(self.out, "processes.json"), "w", encoding="utf-8") as fh:
             json.dump({"bringup": os.getpid(), "pgid": self.group.pgid,
                        **{k: p.pid for k, p in self.group.procs.items()}}, fh)
         say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
             f"{os.path.join(self.out, 'logs')}); waiting for discovery")
         return t0, sim_log
+
+    def params_yaml(self) -> str:
+        """params.yaml; with --record, the recorded topics for every node (each publisher waits for the
+        recorder's reader on them) and the recorder's own section."""
+        text = ros_params_yaml(self.params, self.graph, self.dist, self.opts)
+        if not self.opts["record"]:
+            return text
+        import yaml
+
+        doc = yaml.safe_load(text)
+        doc["/**"]["ros__parameters"]["record_topics"] = ",".join(self.opts["record_topics"])
+        doc["/recorder"] = {"ros__parameters": {
+            "bag_dir": os.path.abspath(self.opts["record"]), "n": self.graph.n,
+            "status_file": os.path.abspath(os.path.join(self.out, "recorder.json")),
+            "record_min_free_mb": float(self.opts["record_min_free_mb"])}}
+        return yaml.safe_dump(doc, sort_keys=False)
 
     def watch(self, tail: LogTail) -> None:
         """Relay the simulator's log until it exits or a signal arrives; if an agent died and the simulator
@@ -214,7 +269,13 @@ class Bringup:
             self.sample_cpu(self.cpu_end, self.agents)
         for line in tail.lines():
             self.relay(line)
-        killed = self.group.stop_all(grace=5.0)
+        killed = []
+        if "recorder" in self.group.procs:
+            # the recorder last: it stores what the others sent until they are gone, then closes the bag
+            killed += self.group.stop(["sim"] + self.agents, signal.SIGTERM, grace=5.0)
+            self.sample_cpu(self.cpu_end, ["recorder"])
+            killed += self.group.stop(["recorder"], signal.SIGINT, grace=20.0)
+        killed += self.group.stop_all(grace=5.0)
         if killed or any((p.returncode or 0) < 0 for p in self.group.procs.values()):
             # a process that died by a signal other than our orderly SIGTERM/SIGINT (e.g. SIGKILL) leaves
             # its Fast DDS shared memory behind: remove the stale entries (live ones are left alone)
@@ -252,10 +313,54 @@ class Bringup:
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
+        if self.opts["record"]:
+            summary["record"], summary["recording"] = self.record_summary(res)
+            if summary["recording"]["error"]:
+                say(f"error: {summary['recording']['error']}", err=True)
         finish(self.out, summary)
         if code == 1 and error:
             say(f"error: {error}", err=True)
         return code
+
+
+    def record_summary(self, res: dict | None) -> tuple[dict, dict]:
+        """{topic: {published, recorded}} and the recording's facts. Published counts come from the
+        publishers: the simulator's sim_result.json and the agents' `published {...}` log line at exit;
+        recorded counts from the recorder (what it stored in the bag)."""
+        published = dict((res or {}).get("published") or {})
+        for a in self.agents:
+            published.update(agent_published(self.group.logs[a]))
+        try:
+            with open(os.path.join(self.out, "recorder.json"), encoding="utf-8") as fh:
+                rec = json.load(fh)
+        except (OSError, ValueError):
+            rec = {"recorded": {}, "error": "the recorder wrote no status (see logs/recorder.log)"}
+        recorded = rec.get("recorded") or {}
+        table = {t: {"published": published.get(t), "recorded": int(recorded.get(t, 0))}
+                 for t in self.opts["record_topics"]}
+        cpu = None
+        if "recorder" in self.cpu_end and "recorder" in self.cpu_start:
+            cpu = self.cpu_end["recorder"] - self.cpu_start["recorder"]
+        bag = self.opts["record"]
+        size = sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag)) if os.path.isdir(bag) else 0
+        return table, {"bag": os.path.abspath(bag), "bytes": size, "error": rec.get("error") or "",
+                       "recorder_cpu_s": cpu, "log": "logs/recorder.log"}
+
+
+def agent_published(log_path: str) -> dict:
+    """The last `published {...}` line of an agent's log (written when it exits)."""
+    out = {}
+    try:
+        with open(log_path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("published {"):
+                    try:
+                        out = json.loads(line[len("published "):])
+                    except ValueError:
+                        pass
+    except OSError:
+        pass
+    return out
 
 
 def say(text: str, err: bool = False) -> None:

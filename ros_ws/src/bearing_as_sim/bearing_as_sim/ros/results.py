@@ -1,6 +1,7 @@
 """What the simulator node writes at the end of a run (ROS-free): `<out_dir>/series.npz` (the recorded time
-series, engines.record) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns
-them into summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
+series, engines.record), `<out_dir>/trajectory.npz` (positions and estimates at the recorded steps, for
+`animate`) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns them into
+summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
 from __future__ import annotations
 
 import json
@@ -22,6 +23,9 @@ class Results:
         self.steps_total = int(steps_total)
         self.dt = float(dt)
         self.p_final = self.p_hat_final = None
+        self.traj_t: list[float] = []
+        self.traj_p: list[np.ndarray] = []
+        self.traj_p_hat: list[np.ndarray] = []
 
     def step(self, t: int, cmds: np.ndarray, world, p_hat: np.ndarray, lambda4_hat: np.ndarray) -> dict | None:
         """Step t is closed with commands u(t): its speed counts for the peak; at a recorded step the exact
@@ -32,6 +36,9 @@ class Results:
         m = world.metrics(p_hat)
         self.record.add(t * self.dt, m, lambda4_hat)
         self.p_final, self.p_hat_final = world.p.copy(), p_hat.copy()
+        self.traj_t.append(t * self.dt)
+        self.traj_p.append(self.p_final)
+        self.traj_p_hat.append(self.p_hat_final)
         return m
 
     def final(self, world, p_hat: np.ndarray) -> dict:
@@ -49,10 +56,20 @@ class Results:
         """series.npz, then sim_result.json (atomically: the bringup may read it as soon as it exists)."""
         os.makedirs(out_dir, exist_ok=True)
         self.record.save(os.path.join(out_dir, "series.npz"))
+        self.save_trajectory(os.path.join(out_dir, "trajectory.npz"))
         tmp = os.path.join(out_dir, "sim_result.json.tmp")
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=1)
         os.replace(tmp, os.path.join(out_dir, "sim_result.json"))
+
+
+    def save_trajectory(self, path: str) -> None:
+        """t [s] (T,), p and p_hat [m] (T, N, 3) at the recorded steps; float32 positions (0.1 mm is plenty
+        for a picture) keep a 60 s run of 7 drones near 100 kB."""
+        shape = (0, self.record.n, 3)
+        p = np.asarray(self.traj_p, dtype=np.float32) if self.traj_p else np.zeros(shape, np.float32)
+        p_hat = np.asarray(self.traj_p_hat, dtype=np.float32) if self.traj_p_hat else np.zeros(shape, np.float32)
+        np.savez_compressed(path, t=np.asarray(self.traj_t, dtype=float), p=p, p_hat=p_hat)
 
 
 def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,

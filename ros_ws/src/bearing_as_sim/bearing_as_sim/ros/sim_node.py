@@ -35,6 +35,10 @@ from bearing_as_sim.ros.watchdog import EXIT_AGENT_DEAD, EXIT_DISCOVERY, Watchdo
 __all__ = ["EXIT_AGENT_DEAD", "EXIT_DISCOVERY", "SimNode", "main"]
 
 LATE_WINDOW = 6  # realtime: late answers to the last 6 closed steps still count for the latency
+# lockstep with a recorder: step t+1 is published only once the recorder has stored every answer of step
+# t + 1 - RECORD_WINDOW. The publishers keep the last 10 (/clock) to 100 samples per topic for a reader that
+# has not acknowledged them; a window of a few steps keeps the recorder's backlog far below that (lossless).
+RECORD_WINDOW = 4
 
 
 class SimNode(Node):
@@ -58,6 +62,9 @@ class SimNode(Node):
         record_every = int(rt.declare(self, "record_every", 1))
         self.viz_period = float(rt.declare(self, "viz_period", 0.1))  # wall seconds between RViz updates
         self.progress_period = float(rt.declare(self, "progress_period", 1.0))
+        # topics a recorder (ros/recorder_node.py) stores: each of our publishers on one of them waits for
+        # its reader, and lockstep steps wait for its progress (RECORD_WINDOW)
+        self.recorded = set(t for t in str(rt.declare(self, "record_topics", "")).split(",") if t)
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
         if self.method not in ("as", "clf"):
@@ -103,6 +110,13 @@ class SimNode(Node):
         self.pub_truth = self.create_publisher(PoseArray, "/sim/ground_truth", rt.qos_visual())
         self.pub_est = self.create_publisher(PoseArray, "/sim/estimates", rt.qos_visual())
         self.pub_markers = self.create_publisher(MarkerArray, "/sim/markers", rt.qos_visual())
+        self.published: dict = {}  # messages per publisher, for summary.json's "record"
+        self.recorder_step = None  # last step the recorder has stored completely (-1: ready, none yet)
+        self.recorder_wait = None  # (step to begin, wall time the wait started) while waiting for it
+        if self.recorded:
+            from std_msgs.msg import Int64
+
+            self.create_subscription(Int64, "/recorder/progress", self.on_recorder_progress, rt.qos_visual())
 
         # run state
         self.exit_code = None
@@ -123,11 +137,15 @@ class SimNode(Node):
         t = step * self.dt
         for i in range(self.n):
             ids, bearings, vel, prox_ids, prox_rel = rt.measurement_arrays(self.world.measurements(i))
-            self.pub_bearings[i].publish(rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i]))
-            self.pub_prox[i].publish(rt.proximity_msg(i, step, t, prox_ids, prox_rel, self.msg_p[i]))
+            self.publish(self.pub_bearings[i], rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i]))
+            self.publish(self.pub_prox[i], rt.proximity_msg(i, step, t, prox_ids, prox_rel, self.msg_p[i]))
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
-        self.pub_clock.publish(self.msg_clock)
+        self.publish(self.pub_clock, self.msg_clock)
+
+    def publish(self, pub, msg) -> None:
+        pub.publish(msg)
+        self.published[pub] = self.published.get(pub, 0) + 1
 
     def publish_visuals(self, step: int, m: dict) -> None:
         from bearing_as_msgs.msg import Metrics
@@ -141,14 +159,14 @@ class SimNode(Node):
                       formation_error=float(m["formation_error"]),
                       peak_speed=float(self.results.record.peak_speed), rejected_messages=rejected,
                       missed_steps=missed)
-        self.pub_metrics.publish(msg)
+        self.publish(self.pub_metrics, msg)
         now = time.monotonic()
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
             p_hat = self.schedule.p_hat
-            self.pub_truth.publish(ros_visuals.pose_array(self.world.p, t))
-            self.pub_est.publish(ros_visuals.pose_array(p_hat, t))
-            self.pub_markers.publish(ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t))
+            self.publish(self.pub_truth, ros_visuals.pose_array(self.world.p, t))
+            self.publish(self.pub_est, ros_visuals.pose_array(p_hat, t))
+            self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t))
         if now - self.t_last_progress >= self.progress_period:
             self.t_last_progress = now
             print(f"progress t={t:.2f}/{self.steps_total * self.dt:.2f} s lambda4={m['lambda4']:.4g} "
@@ -185,7 +203,20 @@ class SimNode(Node):
             self.end("completed", 0)
             return
         self.world.step(cmds)
+        if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
+            self.recorder_wait = (t + 1, time.monotonic())
+            self.schedule.deadline = None  # waiting for the recorder, not for the agents
+            return
         self.begin_step(t + 1)
+
+    def recorder_keeps_up(self, step: int) -> bool:
+        return self.recorder_step is None or self.recorder_step >= step - RECORD_WINDOW
+
+    def on_recorder_progress(self, msg) -> None:
+        self.recorder_step = max(int(msg.data), self.recorder_step if self.recorder_step is not None else -1)
+        if self.recorder_wait is not None and self.recorder_keeps_up(self.recorder_wait[0]) and not self.finished:
+            step, self.recorder_wait = self.recorder_wait[0], None
+            self.begin_step(step)
 
     def on_step_done(self, i: int, msg) -> None:
         if self.finished:
@@ -219,7 +250,17 @@ class SimNode(Node):
         self.close_step()
 
     def all_matched(self) -> bool:
-        return all(pub.get_subscription_count() >= 1 for pub in self.pub_bearings + self.pub_prox)
+        """Every agent's measurement topics matched; with a recorder, also its reader on each recorded topic
+        we publish, and its progress heard (it has subscribed to every recorded topic)."""
+        if not all(pub.get_subscription_count() >= 1 for pub in self.pub_bearings + self.pub_prox):
+            return False
+        if not self.recorded:
+            return True
+        pubs = self.pub_bearings + self.pub_prox + [self.pub_clock, self.pub_metrics, self.pub_truth,
+                                                     self.pub_est, self.pub_markers]
+        agent_side = {p.topic_name for p in self.pub_bearings + self.pub_prox}
+        return self.recorder_step is not None and all(
+            p.get_subscription_count() >= (p.topic_name in agent_side) + 1 for p in pubs if p.topic_name in self.recorded)
 
     def on_watchdog(self) -> None:
         if self.finished:
@@ -228,6 +269,11 @@ class SimNode(Node):
         if discovering and all(self.ready) and self.all_matched():
             self.start()
             return
+        if self.recorder_wait is not None and time.monotonic() - self.recorder_wait[1] > self.schedule.step_timeout:
+            # the recorder is stuck or dead: the run goes on (the bag will miss messages, summary.json says so)
+            self.get_logger().error(f"recorder silent for {self.schedule.step_timeout:g} s: not waiting for it")
+            step, self.recorder_wait, self.recorded = self.recorder_wait[0], None, set()
+            self.begin_step(step)
         alarm = self.watchdog.step(time.monotonic(), self.ready, None if discovering else self.schedule)
         if alarm is not None:
             self.fault = alarm.fault
@@ -263,6 +309,7 @@ class SimNode(Node):
                             missed_steps=s.missed_steps, latency_s=self.latency.samples,
                             tick_late_s=ticker.lateness if ticker else [],
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
+        result["published"] = {pub.topic_name: k for pub, k in self.published.items()}
         self.results.write(self.out_dir, result)
 
 
