@@ -7,8 +7,22 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 if python3 -c "import bearing_as_sim.bringup" 2>/dev/null; then
-    echo "run: python3 -m bearing_as_sim.bringup $*"
-    exec python3 -m bearing_as_sim.bringup "$@"
+    # the output folder is chosen here (unless given) so that the animation goes next to the results
+    out="" prev=""
+    for a in "$@"; do
+        [[ $prev == --out ]] && out=$a
+        [[ $a == --out=* ]] && out=${a#--out=}
+        prev=$a
+    done
+    out_args=()
+    [[ -n $out ]] || { out="results/run-$(date +%Y%m%d-%H%M%S)"; out_args=(--out "$out"); }
+    echo "run: python3 -m bearing_as_sim.bringup ${out_args[*]} $*"
+    rc=0
+    python3 -m bearing_as_sim.bringup "${out_args[@]}" "$@" || rc=$?
+    if [[ -f $out/trajectory.npz ]]; then
+        python3 -m bearing_as_sim.animate "$out" --out "$out/run.gif" --quiet || echo "run: no run.gif" >&2
+    fi
+    exit $rc
 fi
 if python3 -c "import bearing_as_sim.experiment" 2>/dev/null; then
     out_args=()

@@ -68,7 +68,7 @@ def track_from_run_dir(run_dir: str) -> Track:
 
 
 def track_from_bag(bag: str) -> Track:
-    from bearing_as_sim.cli.replay import METRICS, metrics_series, read_bag, stamp_s
+    from bearing_as_sim.cli.bag import METRICS, metrics_series, read_bag, stamp_s
 
     data = read_bag(bag, ["/sim/markers", METRICS])
     rows = []
@@ -146,6 +146,15 @@ class Scene:
         self.ax2.legend(fontsize=7, loc="upper right")
         self.text = self.fig.text(0.5, 0.02, "", ha="center", fontsize=9)
         self.fig.tight_layout(rect=(0, 0.06, 1, 1))
+        # blitting: the axes (ticks, panes, labels) are drawn once; each frame restores that background and
+        # draws only the moving artists (a full redraw of the 3-D axes costs ~10x more)
+        self.moving = [(self.ax2, a) for a in self.edges2 + [self.drones2, self.est2]] + \
+                      [(self.ax3, a) for a in self.edges3 + [self.drones3, self.est3]]
+        for _, a in self.moving:
+            a.set_animated(True)
+        self.text.set_animated(True)
+        self.fig.canvas.draw()
+        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     def frame(self, t: float) -> np.ndarray:
         """RGB pixels (H, W, 3) of the scene at simulated time t."""
@@ -159,7 +168,11 @@ class Scene:
         self.drones3.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
         self.est3.set_data_3d(p_hat[:, 0], p_hat[:, 1], p_hat[:, 2])
         self.text.set_text(f"t = {t:6.2f} s    lambda4 = {l4:.4g}")
-        self.fig.canvas.draw()
+        canvas = self.fig.canvas
+        canvas.restore_region(self.background)
+        for ax, a in self.moving:
+            ax.draw_artist(a)
+        self.fig.draw_artist(self.text)
         return np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
 
     def close(self) -> None:
@@ -177,7 +190,7 @@ class GifWriter:
     def add(self, rgb: np.ndarray) -> None:
         from PIL import Image
 
-        self.frames.append(Image.fromarray(rgb).quantize(colors=64, method=Image.Quantize.MEDIANCUT))
+        self.frames.append(Image.fromarray(rgb).quantize(colors=64, method=Image.Quantize.FASTOCTREE))
 
     def close(self) -> None:
         self.frames[0].save(self.path, save_all=True, append_images=self.frames[1:], duration=self.ms, loop=0,
