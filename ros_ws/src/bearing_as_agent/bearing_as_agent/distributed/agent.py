@@ -11,20 +11,35 @@ call is one communication round, consumes the neighbours' messages of the previo
   every r: power-iteration round on G(t) (power_iteration.py) and a consensus round on all channels.
   r = 0:  from v4_i, v4_j ~ (x_i - x_j) / sqrt(N q_c) (x of the same iterate; q_c the centred moment estimate)
           and d_hat_ij = max(|p_hat_j - p_hat_i|, d_min): g_i, c_i (core.active_sensing); a_i, b_i from
-          the estimates (core.qp_clf); this drone's inputs to the QP-sum consensus.
+          the estimates for the formation task (below); this drone's inputs to the QP-sum consensus and, with
+          the yaw-free task, to the consensus on (A, B, S).
   r = R-1: u_i from (28) with the consensus estimates of the sums (ratio of averages = ratio of sums,
-          denominator floored at s_den_eps), the speed limit if any, the drone's own CBF filter over the drones
-          it senses (core.cbf); then the observer (8) and Gramian (9) Euler steps, so that the outgoing message
-          carries p_hat_i(t+1).
+          denominator floored at s_den_eps), plus the rotating reference's feed-forward u_ff,i, the speed
+          limit if any, the drone's own CBF filter over the drones it senses (core.cbf); then the observer (8)
+          and Gramian (9) Euler steps, so that the outgoing message carries p_hat_i(t+1).
+Formation tasks (core/formation.py, docs/method.md "Formation tasks"):
+  oriented, W = 0 (the paper's): a_i, b_i against p^d.
+  rotating reference (rotation_rate W != 0): a_i, b_i against p^d(t) = R_z(W t) p^d, t = step * dt, and
+          u_i = u_ff,i + v_i with u_ff,i = W e_z x R_z(W t)(p^d_i - pbar^d) (pbar^d: the desired centroid,
+          fixed by the formation and given to the Agent) and v_i the QP/CLF law -- the centralized order.
+  yaw-free: a_i, b_i = core.formation.yaw_free_terms_i against R_z(theta_i) p^d, theta_i from this drone's
+          YawFit of its consensus estimates of avg(A, B, S) (theta* and the conditioning test are invariant
+          to a common scale, so the averages serve as the sums). The fit of step t uses the estimates after
+          the last round of step t-1 (they hold the inputs up to step t-1: a_i is needed before this step's
+          consensus round, whose QP inputs it enters); step 0 has no estimate yet and uses theta = 0.
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
-CONSENSUS_LAYOUT (the first 7 numbers of the flat `consensus` list of every message: the sender's estimates)
+CONSENSUS_LAYOUT (the first N_CONSENSUS = 10 numbers of the flat `consensus` list of every message: the
+sender's estimates)
     [0:3] avg(x)  [3] avg|x|^2  [4] avg x_i^T (G x)_i   (power_iteration.py)
     [5] avg num_i  [6] avg den_i   with AS:  num_i = k a_i^T H_i^-1 c_i + b_i,  den_i = a_i^T H_i^-1 a_i
                                    with CLF: num_i = b_i,                     den_i = |a_i|^2
-followed, for each neighbour j of the sender with j > sender (sorted), by the block [j, F_sender,j (7)]: the
-cumulative edge flows of consensus.EdgeFlowConsensus (length 7 + 8 * #higher-id neighbours).
+    [7] avg A_i  [8] avg B_i  [9] avg S_i   yaw-free task: core.formation.yaw_sums_i of the drone's edges
+                                   (inputs 0 with the other tasks: those channels then stay exactly 0)
+followed, for each neighbour j of the sender with j > sender (sorted), by the block [j, F_sender,j (10)]:
+the cumulative edge flows of consensus.EdgeFlowConsensus (length N_CONSENSUS + (N_CONSENSUS + 1) * #higher-id
+neighbours). Each channel's update reads only that channel, so adding channels changes no other number.
 """
 from __future__ import annotations
 
@@ -34,6 +49,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core import active_sensing, cbf, gramian, observer
+from ..core import formation as FT
 from ..core.params import METHODS, ParamError, Params
 from . import fastmath as fm
 from . import power_iteration as pi
@@ -41,24 +57,28 @@ from .config import DistParams
 from .consensus import EdgeFlowConsensus, metropolis_weights
 from .messages import Inbox, Measurements, NeighborMessage
 
-CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den")
+CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den",
+                    "yaw_A", "yaw_B", "yaw_S")
 N_CONSENSUS = len(CONSENSUS_LAYOUT)
-CH_NUM, CH_DEN = 5, 6
+CH_NUM, CH_DEN = CONSENSUS_LAYOUT.index("qp_num"), CONSENSUS_LAYOUT.index("qp_den")
+CH_YAW = CONSENSUS_LAYOUT.index("yaw_A")      # yaw_A, yaw_B, yaw_S
 
 
 class Agent:
     """Drone i's distributed controller; see the module docstring.
 
     Agent(i, neighbors, params, p_des_i, p_des_neighbors, p_hat0_i, method, n, rounds, seed, dist,
-          neighbor_degrees, lap_bound)
+          neighbor_degrees, lap_bound, p_des_centroid)
     neighbor_degrees ({j: deg_j}) and lap_bound (>= largest Laplacian eigenvalue) are fixed by the graph;
     `make_agent(graph, i, ...)` computes them. Defaults: neighbours' degrees = own degree, lap_bound = 2(n-1).
+    p_des_centroid (3,), the centroid of the whole desired formation, is needed by the rotating reference's
+    feed-forward only (required when params.rotation_rate != 0).
     """
 
     def __init__(self, i: int, neighbors: Sequence[int], params: Params, p_des_i, p_des_neighbors: dict,
                  p_hat0_i, method: str = "as", n: int | None = None, rounds: int | None = None, seed: int = 0,
                  dist: DistParams | None = None, neighbor_degrees: dict | None = None,
-                 lap_bound: float | None = None):
+                 lap_bound: float | None = None, p_des_centroid=None):
         if method not in METHODS:
             raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         self.i = int(i)
@@ -80,6 +100,20 @@ class Agent:
         self.p_des_i = np.asarray(p_des_i, dtype=float).reshape(3).tolist()
         self.p_des_nbrs = [np.asarray(p_des_neighbors[j], dtype=float).reshape(3).tolist() for j in self.nbrs]
         self.p_hat = np.asarray(p_hat0_i, dtype=float).reshape(3).tolist()
+        # formation task: the yaw-free fit, or the rotating reference's rate and centred p^d_i
+        self.yaw_free = params.formation_task == "yaw-free"
+        self.rot_W = float(params.rotation_rate)
+        self._rel_des = np.array([[self.p_des_i[c] - d[c] for c in range(3)] for d in self.p_des_nbrs])
+        self.yaw_fit = FT.YawFit(0.0) if self.yaw_free else None
+        self.theta = 0.0                   # orientation of the desired formation used at this step
+        self._yaw_raw = [0.0, 0.0, 0.0]    # this drone's inputs (A_i, B_i, S_i) to the consensus
+        self._u_ff = None
+        if self.rot_W != 0.0:
+            if p_des_centroid is None:
+                raise ParamError(f"drone {i}: the rotating reference (rotation_rate {self.rot_W:g}) needs the "
+                                 f"centroid of the desired formation (p_des_centroid)")
+            cen = np.asarray(p_des_centroid, dtype=float).reshape(3)
+            self._p_des_centred = [self.p_des_i[c] - float(cen[c]) for c in range(3)]
         # Gramian edge blocks W_ij (6 floats, sym6), W(0) = g0 I3, and the common bound w_bar >= |W_ij|.
         g0 = float(params.g0)
         self.W = [[g0, 0.0, 0.0, g0, 0.0, g0] for _ in self.nbrs]
@@ -89,7 +123,8 @@ class Agent:
         self.r_qp = [0.0, 0.0]
         self.z_qp = [0.0, 0.0]
         self._qp_raw = [0.0, 0.0]
-        self.cons = EdgeFlowConsensus(self.i, self.nbrs, self.weights, self.pi.initial_inputs() + self.r_qp)
+        self.cons = EdgeFlowConsensus(self.i, self.nbrs, self.weights,
+                                      self.pi.initial_inputs() + self.r_qp + self._yaw_raw)
         self.inbox = Inbox(self.i, self.nbrs, N_CONSENSUS, self.dist.silent_steps)
         self.t = 0                         # control step being processed
         self.r = 0                         # next round within it
@@ -157,6 +192,17 @@ class Agent:
         """Consensus estimates of (S_num, S_den) = N * averages."""
         return self.n * self.z_qp[0], self.n * self.z_qp[1]
 
+    @property
+    def yaw_sums_hat(self) -> tuple:
+        """Consensus estimates of the yaw-free sums (A, B, S) = N * averages."""
+        z = self.cons.z
+        return self.n * z[CH_YAW], self.n * z[CH_YAW + 1], self.n * z[CH_YAW + 2]
+
+    @property
+    def yaw_held_count(self) -> int:
+        """Steps at which this drone's yaw fit was ill-conditioned and held theta (0 for other tasks)."""
+        return 0 if self.yaw_fit is None else int(self.yaw_fit.held_count)
+
     def silent_neighbors(self) -> list:
         return self.inbox.silent(self.t)
 
@@ -185,7 +231,8 @@ class Agent:
         else:
             r_qp = self._qp_raw
         self.r_qp = r_qp
-        z = self.cons.round(r_pi + r_qp, {m.sender: m.consensus for m in nb}, self.dist.cons_leak, self._ages)
+        z = self.cons.round(r_pi + r_qp + self._yaw_raw, {m.sender: m.consensus for m in nb},
+                            self.dist.cons_leak, self._ages)
         self.z_qp = z[CH_NUM:CH_DEN + 1]
         self.pi.update(z, self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3)
         t, rnd = self.t, self.r
@@ -218,12 +265,38 @@ class Agent:
         self._prox = prox
         self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
 
+    def _formation_terms(self) -> tuple:
+        """(a_i, b_i) of the formation task at this step (module docstring); sets theta and the yaw-free
+        consensus inputs, or the rotating reference's feed-forward."""
+        p = self.params
+        if self.yaw_free:
+            rel_hat = np.array([[self.p_hat[c] - q[c] for c in range(3)] for q in self._p_hat_nbrs])
+            A, B, S = FT.yaw_sums_i(rel_hat, self._rel_des)
+            self._yaw_raw = [float(A), float(B), float(S)]
+            if self.t > 0:               # step 0: the estimates have seen no input yet (theta = 0)
+                z = self.cons.z
+                self.theta = float(self.yaw_fit.step(z[CH_YAW], z[CH_YAW + 1], z[CH_YAW + 2]))
+            a, b = FT.yaw_free_terms_i(rel_hat, self._rel_des, self.theta, p.gamma)
+            return (float(a[0]), float(a[1]), float(a[2])), float(b)
+        if self.rot_W != 0.0:
+            # p^d(t) = R_z(W t) p^d for this drone and its neighbours, and u_ff,i (core.formation.feedforward)
+            self.theta = self.rot_W * self.t * p.dt
+            cs, sn = math.cos(self.theta), math.sin(self.theta)
+
+            def rot(v):
+                return (cs * v[0] - sn * v[1], sn * v[0] + cs * v[1], v[2])
+            q = rot(self._p_des_centred)
+            self._u_ff = (-self.rot_W * q[1], self.rot_W * q[0], 0.0)
+            return fm.formation_terms(self.p_hat, rot(self.p_des_i), self._p_hat_nbrs,
+                                      [rot(d) for d in self.p_des_nbrs], p.gamma)
+        return fm.formation_terms(self.p_hat, self.p_des_i, self._p_hat_nbrs, self.p_des_nbrs, p.gamma)
+
     def _qp_inputs(self, nb) -> list:
         """c_i, a_i, b_i and this drone's inputs to the QP-sum consensus (channels 5, 6), with the plain-float
         forms of core.active_sensing.gradient_i/direction (direction_i_fast) and of
         core.qp_clf.formation_terms_i/as_terms (fastmath.py); each is tested against its plain formula."""
         p = self.params
-        a, b = fm.formation_terms(self.p_hat, self.p_des_i, self._p_hat_nbrs, self.p_des_nbrs, p.gamma)
+        a, b = self._formation_terms()
         self._a = a
         if self.method == "clf":
             return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
@@ -241,7 +314,8 @@ class Agent:
 
     def _command(self):
         """u_i from (28) / CLF-only with the consensus sums (core.qp_clf.as_input_from_sums /
-        clf_input_from_sums with eps = s_den_eps), speed limit, then the drone's own CBF filter."""
+        clf_input_from_sums with eps = s_den_eps), plus u_ff,i (rotating reference), speed limit, then the
+        drone's own CBF filter -- the order of the centralized engine."""
         p = self.params
         num, den = self.z_qp
         # avg(den) >= den_i / N since every den_j >= 0 (H_j^-1 > 0): a local, exact lower bound that keeps a
@@ -255,6 +329,8 @@ class Agent:
         else:
             Hc, Ha, k = self._Hc, self._Ha, p.k
             u = [k * Hc[c] - lam * Ha[c] for c in range(3)]
+        if self._u_ff is not None:   # the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
+            u = [u[c] + self._u_ff[c] for c in range(3)]
         if p.u_max > 0.0:
             s = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
             if s > p.u_max:
@@ -283,11 +359,13 @@ class Agent:
 def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist: DistParams | None = None,
                seed: int = 0, p_des=None) -> Agent:
     """Drone i's Agent for a fixed graph: neighbours, their degrees and the Laplacian bound from the graph,
-    the desired formation from core.scenario (circle) unless `p_des` (N, 3) is given."""
+    the desired formation from core.scenario (circle) unless `p_des` (N, 3) is given (checked against the
+    formation task: core.formation.check_formation_task) and its centroid."""
     from ..core.scenario import circle_formation
     p_des = circle_formation(graph.n, params.formation_radius) if p_des is None else np.asarray(p_des, float)
+    FT.check_formation_task(params.formation_task, p_des)
     nbrs = list(graph.neighbors[i])
     deg = [len(nb) for nb in graph.neighbors]
     return Agent(i, nbrs, params, p_des[i], {j: p_des[j] for j in nbrs}, p_hat0_i, method=method, n=graph.n,
                  seed=seed, dist=dist, neighbor_degrees={j: deg[j] for j in nbrs},
-                 lap_bound=pi.lap_bound(deg, graph.edges))
+                 lap_bound=pi.lap_bound(deg, graph.edges), p_des_centroid=p_des.mean(axis=0))

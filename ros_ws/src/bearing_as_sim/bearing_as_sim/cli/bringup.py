@@ -88,9 +88,6 @@ def parse_args(argv):
     dist.validate()
     if ex.get("formation") is not None or ex.get("initial") is not None:
         raise CliError("--formation / --initial are not supported by the bringup yet (use the defaults)")
-    if params.formation_task != "oriented" or params.rotation_rate != 0.0:
-        raise CliError("--formation-task yaw-free and --rotation-rate run on the experiment's centralized "
-                       "backend only so far (the per-drone controller has the oriented, fixed task)")
     for name in ("step_timeout", "discovery_timeout"):
         v = ex.get(name)
         if v is not None and not v > 0:

@@ -18,6 +18,14 @@ Extra keys (R = runs, T_rec = recorded times):
                                   10% of lambda4 (the estimate converges into a near-tied cluster, not to v4);
 - consensus_error (R, T_rec)   max over the two QP sums and the drones of |N z_i - S| / sum_i |input_i|
                                (S the exact sum of the raw inputs; the scale floored at 1% of its running max);
+- with formation_task yaw-free (docs/method.md, "Formation tasks"):
+  yaw_consensus_error (R, T_rec) max over drones of |N (z_A,i, z_B,i) - (A, B)| / S: the consensus estimates
+                                 after the step's rounds against the exact sums core.formation.yaw_sums of the
+                                 drones' estimates (S >= |(A, B)|, so 1e-3 turns theta by at most ~1e-3 / (|(A, B)| / S) rad);
+  yaw_angle_error (R, T_rec)     max over drones of |theta_i - theta*|, the orientation each drone used at the
+                                 step against theta* = atan2(B, A) of the exact sums (consensus error and the
+                                 fit's one-step lag together) [rad];
+  yaw_fit_held_count (R,)        sum over drones of the steps their fit was ill-conditioned (held theta);
 - rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
   uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
   drone reported a silent neighbour.
@@ -28,6 +36,7 @@ from dataclasses import fields
 
 import numpy as np
 
+from bearing_as_agent.core import formation as FT
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.distributed.agent import make_agent
@@ -96,6 +105,9 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree",
             "max_speed", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
+    yaw_free = params.formation_task == "yaw-free"
+    if yaw_free:
+        keys += ("yaw_consensus_error", "yaw_angle_error")
     rec = {k: np.zeros(len(rec_steps)) for k in keys}
     peak = 0.0
     chatter, chatter_steps, u_last = 0.0, 0, None          # as the centralized engine's BatchSim.record
@@ -158,6 +170,12 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
             scale_max = np.maximum(scale_max, scale_now)
             scale = np.maximum(np.maximum(scale_now, 0.01 * scale_max), 1e-300)
             rec["consensus_error"][ri] = float(np.max(np.abs(n * z - r_in.sum(axis=0)) / scale))
+            if yaw_free:
+                A, B_, S = FT.yaw_sums(np.array([a.p_hat_used for a in agents]), world.p_des, graph.edges)
+                ab = np.array([a.yaw_sums_hat[:2] for a in agents])
+                rec["yaw_consensus_error"][ri] = float(np.max(np.hypot(ab[:, 0] - A, ab[:, 1] - B_)) / max(S, 1e-300))
+                dth = np.array([a.theta for a in agents]) - np.arctan2(B_, A)
+                rec["yaw_angle_error"][ri] = float(np.max(np.abs(np.angle(np.exp(1j * dth)))))
             ri += 1
         if step == steps:
             break
@@ -183,6 +201,8 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     out["tie_fraction"] = ties / len(rec_steps)
     out["p_final"] = world.p.copy()
     out["p_hat_final"] = p_hat_t                       # p_hat(T), before the agents' last update
+    if yaw_free:
+        out["yaw_fit_held_count"] = sum(a.yaw_held_count for a in agents)
     out["rejected_count"] = sum(a.inbox.rejected_total for a in agents)
     out["stale_uses"] = sum(a.inbox.stale_uses for a in agents)
     out["dropped_count"] = net.dropped

@@ -17,6 +17,7 @@ import numpy as np
 from bearing_as_agent.core import bearings as B
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
+from bearing_as_agent.core.formation import check_formation_task
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import circle_formation, initial_conditions
@@ -30,11 +31,6 @@ class World:
 
     def __init__(self, graph: Graph, params: Params, seed: int, p_des=None):
         params.validate()
-        if params.formation_task != "oriented" or params.rotation_rate != 0.0:
-            # the per-drone controller has only the paper's task so far: refuse rather than run it silently
-            raise ParamError(f"formation_task {params.formation_task!r} with rotation_rate {params.rotation_rate:g}"
-                             " runs on the centralized backend only (the distributed controller and the ROS "
-                             "system have the oriented, fixed task)")
         if graph.n != params.n:
             raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
         self.graph, self.params, self.seed = graph, params, int(seed)
@@ -42,6 +38,7 @@ class World:
         self.p0, self.p_hat0 = initial_conditions(self.seed, params)
         self.p = self.p0.copy()
         self.p_des = circle_formation(self.n, params.formation_radius) if p_des is None else np.asarray(p_des)
+        check_formation_task(params.formation_task, self.p_des)
         self.edges = graph.edges
         self.W = GR.initial_blocks(graph.m, params.g0)
         self.u_applied = np.zeros((self.n, 3))
