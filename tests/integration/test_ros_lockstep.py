@@ -3,6 +3,8 @@ run as the same agents in one process (`--transport inproc` = distributed_backen
 
 With R = 2 rounds per step the agents exchange two state messages per step, so the test also checks that
 the round protocol (messages buffered by (step, round), never by arrival order) matches the in-process one.
+Each test runs the paper's task and the two other formation tasks (yaw-free, with bearing noise and a speed
+limit; rotating reference, with a speed limit): short runs, the same numbers in every backend.
 """
 import json
 import sys
@@ -13,14 +15,25 @@ import pytest
 from ros_bringup_helpers import bringup_cmd, shm_snapshot, stale_shm, wait_gone
 
 TOL = 1e-9
-FINALS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
+FINALS = ("lambda4_final", "estimation_error_final", "formation_error_final", "formation_error_yawfree_final",
+          "peak_speed")
+U_MAX = 1.0
+# formation task -> (extra flags, the same as Params fields)
+MODES = {
+    "oriented": ([], {}),
+    "yaw-free": (["--formation-task", "yaw-free", "--bearing-noise", 0.01, "--u-max", U_MAX],
+                 {"formation_task": "yaw-free", "bearing_noise": 0.01, "u_max": U_MAX}),
+    "rotating": (["--rotation-rate", 0.3, "--u-max", U_MAX], {"rotation_rate": 0.3, "u_max": U_MAX}),
+}
 
 
 @pytest.mark.ros
 @pytest.mark.timeout(150)
-def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path):
+@pytest.mark.parametrize("mode", list(MODES))
+def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
+    flags, fields = MODES[mode]
     args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "lockstep", "--duration", 1.5,
-            "--seed", 3, "--rounds", 2, "--record-every", 5]
+            "--seed", 3, "--rounds", 2, "--record-every", 5, *flags]
     shm_before = shm_snapshot()
     dds = spawn(bringup_cmd(tmp_path / "dds", *args), env=ros_env, name="dds")
     inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
@@ -41,6 +54,21 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path):
     # the run is not trivial: the drones moved and the estimate improved
     assert a["estimation_error_final"] < sa["estimation_error"][0]
     assert a["rejected_messages"] == 0
+    assert a["params"] == b["params"] and all(a["params"][k] == v for k, v in fields.items())
+    if fields:   # the ROS run honours --u-max and --bearing-noise: without them the same run differs
+        from bearing_as_agent.core.graphs import make_graph
+        from bearing_as_agent.core.params import Params
+        from bearing_as_sim.engines.distributed import simulate
+
+        P = Params.from_mapping(a["params"])
+        free = simulate(make_graph("cycle", 5), P.replace(u_max=0.0, bearing_noise=0.0), [3], "as", rounds=2,
+                        record_every=5)
+        # the CBF, which acts after the limit, does not act in these runs (in-process reference: 0 steps)
+        assert free["peak_speed"][0] > U_MAX >= a["peak_speed"] - 1e-9
+        if "bearing_noise" in fields:
+            clean = simulate(make_graph("cycle", 5), P.replace(bearing_noise=0.0), [3], "as", rounds=2,
+                             record_every=5)
+            assert abs(clean["estimation_error_final"][0] - a["estimation_error_final"]) > 1e-6
     assert (tmp_path / "dds" / "run.png").stat().st_size > 1000
     # every process has exited and left no Fast DDS shared memory behind
     assert wait_gone([ag["pid"] for ag in a["agents"]] + [a["sim"]["pid"]], 5) == []
@@ -49,23 +77,26 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.timeout(60)
-def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path):
+@pytest.mark.parametrize("mode", list(MODES))
+def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path, mode):
     """--transport inproc is run 0 of `experiment --backend distributed` (same simulate, same seed)."""
     from bearing_as_agent.core.graphs import make_graph
     from bearing_as_agent.core.params import Params
     from bearing_as_sim.engines.distributed import simulate
 
+    flags, fields = MODES[mode]
     p = spawn(bringup_cmd(tmp_path / "inproc", "--n", 4, "--duration", 0.5, "--seed", 7, "--transport",
-                          "inproc", "--rate", 50), env=ros_env, name="inproc")
+                          "inproc", "--rate", 50, *flags), env=ros_env, name="inproc")
     assert p.wait(timeout=50) == 0, p.stderr_text()
     s = json.loads((tmp_path / "inproc" / "summary.json").read_text())
-    ref = simulate(make_graph("cycle", 4), Params(n=4, duration=0.5, dt=0.02, seed=7), [7], "as")
+    ref = simulate(make_graph("cycle", 4), Params(n=4, duration=0.5, dt=0.02, seed=7, **fields), [7], "as")
     for key in FINALS:
         assert abs(s[key] - float(ref[key][0])) <= TOL, key
     assert s["dt"] == 0.02 and s["steps"] == 25
     # and the experiment CLI itself: `experiment --backend distributed --seed S --dt 1/RATE`, run 0
     exp = spawn([sys.executable, "-m", "bearing_as_sim.experiment", "--backend", "distributed", "--graphs", "cycle",
-                 "--runs", 1, "--n", 4, "--duration", 0.5, "--seed", 7, "--dt", 0.02, "--out", tmp_path / "exp"],
+                 "--runs", 1, "--n", 4, "--duration", 0.5, "--seed", 7, "--dt", 0.02, "--out", tmp_path / "exp",
+                 *flags],
                 env=ros_env, name="experiment")
     assert exp.wait(timeout=50) == 0, exp.stderr_text()
     e = json.loads((tmp_path / "exp" / "summary.json").read_text())["results"]["cycle"]["as"]

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from bearing_as_agent import ros_cdr
+from bearing_as_agent.distributed.agent import N_CONSENSUS
+from bearing_as_agent.distributed.consensus import EdgeFlowConsensus
 
 pytestmark = pytest.mark.ros
+
+# consensus lengths of the Agent's layout (estimates, then one flow block per higher-id neighbour), and a few
+# off-layout lengths that the decoder must read all the same (the receiver's audit rejects them)
+CONSENSUS_SIZES = [EdgeFlowConsensus.payload_size(N_CONSENSUS, up) for up in range(4)] + [0, 1, N_CONSENSUS - 1]
 
 
 def _same(a, b, path=""):
@@ -45,7 +51,7 @@ def _random_messages(rng):
         s = NeighborState(sender_id=k, step=k * 7, round=int(rng.integers(0, 2**32)))
         s.header.frame_id = frame
         s.p_hat, s.x = rng.normal(size=3), rng.normal(size=3)
-        s.consensus = rng.normal(size=int(rng.integers(0, 9)))
+        s.consensus = rng.normal(size=CONSENSUS_SIZES[k % len(CONSENSUS_SIZES)])
         if k % 5 == 0:
             s.p_hat[1] = math.nan
         yield "NeighborState", s
@@ -65,6 +71,30 @@ def test_decoders_equal_rclpy_deserialization():
         ref = deserialize_message(raw, type(msg))
         _same(ros_cdr.DECODERS[kind](raw), ref, kind)      # the fast path (little endian)
         _same(ros_cdr.GENERAL[kind](raw), ref, kind)       # the general reader, against the same truth
+
+
+def test_agent_messages_survive_the_wire():
+    """Real Agent messages (every formation task: the layout is the same) -> NeighborState -> CDR -> ros_cdr
+    -> NeighborMessage, accepted by the neighbour's audit and equal to what was sent."""
+    from rclpy.serialization import serialize_message
+
+    from bearing_as_agent import ros_transport as rt
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_agent.distributed.agent import make_agent
+    from bearing_as_agent.distributed.messages import Inbox
+
+    g = make_graph("rbr", 7)
+    for task in ({}, {"formation_task": "yaw-free"}, {"rotation_rate": 0.2}):
+        P = Params(**task)
+        agents = [make_agent(g, i, P, np.zeros(3) + i) for i in range(7)]
+        for a in agents:
+            msg = a.initial_message()
+            assert len(msg.consensus) == EdgeFlowConsensus.payload_size(N_CONSENSUS, len(a.cons.up))
+            got = rt.message_from_state(ros_cdr.DECODERS["NeighborState"](serialize_message(rt.state_msg(msg, 0.0))))
+            assert np.array_equal(got.consensus, msg.consensus) and got.tag == msg.tag
+            for j in a.nbrs:
+                assert Inbox(j, g.neighbors[j], N_CONSENSUS, 50).reason(got) is None
 
 
 def test_malformed_buffers_raise_value_error():
