@@ -15,6 +15,9 @@ Symbols follow the paper:
 - ``tie_tol`` relative gap (lambda_j - lambda4) / max(lambda4, eps) under which eigenvalues count as tied
 - ``formation_task`` "oriented" (the paper's) or "yaw-free" (any rotation about z of p^d), core/formation.py
 - ``rotation_rate`` W of the rotating reference p^d(t) = R_z(W t) p^d [rad/s] (oriented task only)
+- ``fov``, ``sensing_range``, ``yaw_rate_max``, ``k_psi``, ``initial_heading``  the sensing model: camera
+  field of view F [deg] and range R_s [m] (F = 360, R_s = 0: the paper's omnidirectional, unlimited sensor),
+  heading-rate limit, heading gain and initial headings (core/sensing.py)
 
 A str field lists its values in the field's metadata ("choices"); the CLI offers them as argparse choices.
 """
@@ -49,6 +52,12 @@ class Params:
     # --- formation task (core/formation.py) ---
     formation_task: str = field(default="oriented", metadata={"choices": FORMATION_TASKS})
     rotation_rate: float = 0.0     # W of the rotating reference R_z(W t) p^d [rad/s]; 0 = fixed
+    # --- sensing model (core/sensing.py; docs/method.md, "Sensing parameters") ---
+    fov: float = 360.0             # camera's full field of view F [deg]; 360 = omnidirectional (sigma_f = 1)
+    sensing_range: float = 0.0     # sensing range R_s [m]; 0 = unlimited (sigma_r = 1)
+    yaw_rate_max: float = 1.0      # heading-rate limit |omega_i| [rad/s]; 0 = no limit
+    k_psi: float = 1.0             # heading gain [1/s]; 0 = fixed headings
+    initial_heading: str = "centroid"   # centroid | zero | N comma-separated headings [rad]
     # --- method (paper symbols) ---
     k_e: float = 0.1
     rho: float = 0.04
@@ -110,6 +119,8 @@ class Params:
                              f"that task fixes no heading to rotate")
         if self.n < 2:
             raise ParamError(f"n must be at least 2, got {self.n}")
+        from .sensing import check_sensing   # sensing imports this module's ParamError
+        check_sensing(self.fov, self.sensing_range, self.yaw_rate_max, self.k_psi, self.initial_heading, self.n)
         if self.dt > self.duration:
             raise ParamError(f"dt ({self.dt}) is longer than the duration ({self.duration})")
         if self.gamma_c * self.dt > 1.0:
@@ -125,6 +136,11 @@ class Params:
         if self.k_e * 2 * (self.n - 1) * self.dt >= 2.0:
             raise ParamError(f"dt = {self.dt} is too large for the observer (k_e = {self.k_e}, n = {self.n})")
         return self
+
+    @property
+    def sensing_limited(self) -> bool:
+        """Whether the camera model cuts any bearing (F < 360 or a finite range): the paper's model otherwise."""
+        return self.fov < 360.0 or self.sensing_range > 0.0
 
     @property
     def steps(self) -> int:
