@@ -96,6 +96,6 @@ def test_result_keys_and_yawfree_metric_is_rotation_invariant():
 
 def test_yaw_free_refuses_a_vertical_formation(monkeypatch):
     import bearing_as_sim.engines.centralized as C
-    monkeypatch.setattr(C, "circle_formation", lambda n, r: np.c_[np.zeros(n), np.zeros(n), np.arange(n)])
+    monkeypatch.setattr(C, "desired_formation", lambda P: np.c_[np.zeros(P.n), np.zeros(P.n), np.arange(P.n)])
     with pytest.raises(ParamError, match="vertical line"):
         batch(make_graph("cycle", 7), Params(formation_task="yaw-free", duration=1.0), "clf")

@@ -5,6 +5,10 @@ lexicographically, and `neighbors[i]` is sorted (neighbour sums are in sorted-id
 
 Bearing rigidity is a generic property: `is_ibr` evaluates rank L_beta = 3N - 4 at random (generic)
 positions drawn from a fixed seed, so the answer is deterministic.
+
+Generators for large N (docs/scale.md): `rigid` links each drone to its RIGID_K nearest neighbours in the
+desired formation (degree bounded, independent of N) and checks IBR at that formation; `rbr`'s greedy search
+grows like N^5 and is refused above RBR_MAX_N.
 """
 from __future__ import annotations
 
@@ -16,7 +20,11 @@ import numpy as np
 
 from .bearings import bearing_laplacian
 
-GRAPH_NAMES = ("line", "cycle", "complete", "rbr", "custom")
+GRAPH_NAMES = ("line", "cycle", "complete", "rbr", "rigid", "custom")
+# rigid: each drone linked to this many nearest neighbours in the desired formation (edges symmetrised).
+RIGID_K = 4
+# rbr: the largest N its greedy chord search builds in a few seconds (docs/scale.md).
+RBR_MAX_N = 12
 
 
 class GraphError(ValueError):
@@ -124,6 +132,9 @@ def rbr(n: int) -> Graph:
     """
     if n < 4:
         raise GraphError(f"no 1-redundantly bearing rigid graph with n = {n} < 4 drones")
+    if n > RBR_MAX_N:
+        raise GraphError(f"n = {n} is too large for graph 'rbr' (its greedy search is limited to n <= "
+                         f"{RBR_MAX_N}); use --graph rigid")
     base = [(i, i + 1) for i in range(n - 1)] + [(0, n - 1)]
     if n == 7:
         g = Graph("rbr", n, base + _RBR7_CHORDS)
@@ -152,9 +163,38 @@ def rbr(n: int) -> Graph:
         candidates.remove(best)
 
 
-def make_graph(name: str, n: int, edges=None) -> Graph:
-    """Build a graph by name (line|cycle|complete|rbr|custom). `custom` takes `edges` as text "0-1,1-2"
-    or an (M, 2) array; giving `edges` with any other name is an error."""
+def rigid(n: int, positions=None, k: int = RIGID_K) -> Graph:
+    """Bearing rigid graph of bounded degree: drone i linked to its k nearest neighbours (k-d tree) in the
+    desired formation `positions` (n, 3) (default: core.scenario.formation_shape(n), the default formation
+    at unit scale), edges symmetrised, so every degree is >= min(k, n - 1). GraphError unless it is IBR AT
+    that formation (rank L_beta = 3N - 4), or if two desired positions coincide."""
+    from scipy.spatial import cKDTree
+
+    from .scenario import formation_shape
+
+    if n < 3:
+        raise GraphError(f"graph 'rigid' needs at least 3 drones, got n = {n}")
+    pos = formation_shape(n) if positions is None else np.asarray(positions, dtype=float).reshape(n, 3)
+    kk = min(int(k), n - 1)
+    dist, idx = cKDTree(pos).query(pos, k=kk + 1)
+    if np.any(dist[:, 1] <= 0):
+        raise GraphError("graph 'rigid': two desired positions coincide")
+    # row i of idx: i itself (distance 0) then its neighbours by distance
+    a = np.repeat(np.arange(n), kk)
+    b = idx[:, 1:].reshape(-1)
+    pairs = np.unique(np.sort(np.stack([a, b], axis=1), axis=1), axis=0)
+    g = Graph("rigid", n, pairs)
+    rank = bearing_rank(g.edges, n, pos[None])
+    if rank != 3 * n - 4:
+        raise GraphError(f"graph 'rigid' ({kk} nearest neighbours) is not bearing rigid at the desired formation "
+                         f"(rank L_beta = {rank} < 3N - 4 = {3 * n - 4}); give a less symmetric --formation")
+    return g
+
+
+def make_graph(name: str, n: int, edges=None, positions=None) -> Graph:
+    """Build a graph by name (line|cycle|complete|rbr|rigid|custom). `custom` takes `edges` as text "0-1,1-2"
+    or an (M, 2) array; giving `edges` with any other name is an error. `rigid` is built on the desired
+    formation `positions` (n, 3) (default: the default formation's shape)."""
     if edges is not None and name not in ("custom",):
         if name in GRAPH_NAMES:
             raise GraphError(f"edges given for graph '{name}'; use name 'custom' for a user edge list")
@@ -166,6 +206,8 @@ def make_graph(name: str, n: int, edges=None) -> Graph:
         return complete(n)
     if name == "rbr":
         return rbr(n)
+    if name == "rigid":
+        return rigid(n, positions)
     if name == "custom":
         if edges is None:
             raise GraphError("graph 'custom' needs an edge list, e.g. '0-1,1-2'")
@@ -196,6 +238,11 @@ def is_ibr(graph: Graph, rng=None, positions: np.ndarray | None = None) -> bool:
     """Infinitesimally bearing rigid in 3D: rank L_beta = 3N - 4 at generic positions."""
     pos = _generic_positions(graph.n, rng) if positions is None else np.asarray(positions).reshape(-1, graph.n, 3)
     return bearing_rank(graph.edges, graph.n, pos) == 3 * graph.n - 4
+
+
+def ibr_rank(graph: Graph, positions: np.ndarray) -> int:
+    """rank L_beta of the graph at the given positions (n, 3) (IBR there iff it is 3N - 4)."""
+    return bearing_rank(graph.edges, graph.n, np.asarray(positions, dtype=float).reshape(1, graph.n, 3))
 
 
 def is_redundantly_rigid(graph: Graph, rng=None, positions: np.ndarray | None = None) -> bool:

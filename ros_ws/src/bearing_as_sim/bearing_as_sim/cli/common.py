@@ -18,9 +18,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from bearing_as_agent.core.graphs import GRAPH_NAMES
 from bearing_as_agent.core.params import ParamError, Params
-
-GRAPH_NAMES = ("line", "cycle", "complete", "rbr", "custom")
 DEFAULT_GRAPHS = "line,cycle,rbr"
 
 
@@ -34,8 +33,9 @@ PARAM_HELP = {
     "duration": "simulated horizon T [s]; 'final' values are taken at t = T",
     "dt": "explicit Euler step [s] (also the control period)",
     "seed": "base seed s: run r starts from seed s + r, the same for every graph and method",
-    "formation_radius": "radius of the default desired formation (a circle in the plane z = 0) [m]",
-    "box": "initial positions are uniform in the cube [0, box]^3 [m]",
+    "formation_radius": "radius of the default desired formation: a circle in the plane z = 0 for n <= 7, "
+                        "else a sphere, enlarged so that every pair is >= 4 d_safe apart (docs/scale.md) [m]",
+    "box": "initial positions are uniform in the cube [0, box * max(1, n/7)^(1/3)]^3 [m]",
     "min_init_dist": "minimum distance between initial positions [m]",
     "sigma_hat": "std of the initial estimate error per axis, p_hat(0) = p(0) + N(0, sigma_hat^2 I) [m]",
     "k_e": "observer gain k_e, eq. (8)",
@@ -271,8 +271,9 @@ def _graph_names(spec: str) -> list[str]:
     return names
 
 
-def build_graphs(names: Sequence[str], n: int, edges: str | None):
-    """Make the graphs (core.graphs.make_graph); 'custom' needs --edges."""
+def build_graphs(names: Sequence[str], n: int, edges: str | None, positions: np.ndarray | None = None):
+    """Make the graphs (core.graphs.make_graph); 'custom' needs --edges; 'rigid' is built on the desired
+    formation `positions` (default: the default formation's shape)."""
     from bearing_as_agent.core.graphs import make_graph, parse_edges
 
     graphs = []
@@ -282,8 +283,25 @@ def build_graphs(names: Sequence[str], n: int, edges: str | None):
                 raise CliError("graph 'custom' needs --edges")
             graphs.append(make_graph("custom", n, parse_edges(edges, n)))
         else:
-            graphs.append(make_graph(name, n))
+            graphs.append(make_graph(name, n, positions=positions))
     return graphs
+
+
+def rigidity_warnings(graphs, positions: np.ndarray) -> list[str]:
+    """One line per graph that is not infinitesimally bearing rigid (IBR) at the desired formation: the
+    bearings along its edges do not determine the formation up to translation and scale (line and cycle
+    never are). 'rigid' is checked when it is built."""
+    from bearing_as_agent.core.graphs import ibr_rank
+
+    out = []
+    for g in graphs:
+        if g.name == "rigid":
+            continue
+        rank = ibr_rank(g, positions)
+        if rank != 3 * g.n - 4:
+            out.append(f"warning: graph '{g.name}' is not bearing rigid at the desired formation (rank L_beta = "
+                       f"{rank} < 3N - 4 = {3 * g.n - 4}): its bearings do not fix the formation")
+    return out
 
 
 def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
@@ -325,12 +343,20 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
             raise CliError("--edges given but the graph list does not include 'custom'")
     if not multi and len(names) != 1:
         raise CliError(f"--graph takes one graph, got {spec!r}")
-    graphs = build_graphs(names, params.n, edges)
+
+    from bearing_as_agent.core.scenario import check_formation_spacing, desired_formation
 
     formation = None
     if values.get("formation") is not None:
         formation = parse_points(values["formation"], params.n, "--formation")
         check_separated(formation, 1e-9, "--formation")
+    p_des = desired_formation(params) if formation is None else formation
+    check_formation_spacing(p_des, params.d_safe, "--formation" if formation is not None else
+                            f"default formation (n = {params.n}, --formation-radius {params.formation_radius:g})")
+    graphs = build_graphs(names, params.n, edges, positions=p_des)
+    if spec is not None or edges is not None:   # the user's choice; the default list is the paper's comparison
+        for line in rigidity_warnings(graphs, p_des):
+            print(line, file=sys.stderr)
     initial = None
     if values.get("initial") is not None:
         initial = parse_points(values["initial"], params.n, "--initial")
@@ -365,4 +391,5 @@ def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | N
 
 
 __all__ = ["CliError", "ParamError", "make_parser", "add_common_arguments", "parse", "run_cli",
-           "load_config_file", "parse_points", "check_separated", "build_graphs", "GRAPH_NAMES"]
+           "load_config_file", "parse_points", "check_separated", "build_graphs", "rigidity_warnings",
+           "GRAPH_NAMES"]

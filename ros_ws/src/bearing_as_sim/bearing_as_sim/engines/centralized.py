@@ -54,7 +54,7 @@ from bearing_as_agent.core import observer as OBS
 from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
-from bearing_as_agent.core.scenario import batch_initial_conditions, circle_formation
+from bearing_as_agent.core.scenario import batch_initial_conditions, desired_formation
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
@@ -108,7 +108,7 @@ class BatchSim:
         # state at t_k
         self.k = 0
         self.p, self.p_hat = batch_initial_conditions(seeds, P)
-        self.p_des = circle_formation(n, P.formation_radius)
+        self.p_des = desired_formation(P)
         FT.check_formation_task(P.formation_task, self.p_des)
         self.z_des = B.edge_vectors(self.p_des, self.edges)
         # formation task (docs/method.md, "Formation tasks"): the yaw-free fit's last theta per run, and the

@@ -87,7 +87,7 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
 def _run(graph, params, seed, method, record_every, dist, delay, drop, progress) -> dict:
     n, steps, R = graph.n, params.steps, dist.rounds
     world = World(graph, params, seed)
-    agents = [make_agent(graph, i, params, world.p_hat0[i], method=method, dist=dist, seed=seed)
+    agents = [make_agent(graph, i, params, world.p_hat0[i], method=method, dist=dist, seed=seed, p_des=world.p_des)
               for i in range(n)]
     net = Network(graph, R, delay, drop, seed)
     net.handshake([a.initial_message() for a in agents])

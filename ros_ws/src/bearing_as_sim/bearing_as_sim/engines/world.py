@@ -8,7 +8,8 @@ Conventions are those of the centralized simulator (centralized.py), step for st
   the relative positions p_j - p_i of every drone closer than r_prox, and the velocity applied in step t-1;
 - `step(u)` integrates p += dt u (explicit Euler) and the exact Gramian W += dt (-rho W + Pi(measured, t));
 - `metrics(p_hat)`: lambda4, lambda5 of that Gramian (exact eigh off the translations), the estimation error
-  for the agents' estimates and the formation error.
+  for the agents' estimates and the formation error. The eigh of the 3N x 3N Gramian is O(N^3) (docs/scale.md:
+  about 24 ms at N = 112), so callers take metrics only at recorded steps; `spectrum()` caches it per step.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
-from bearing_as_agent.core.scenario import circle_formation, initial_conditions
+from bearing_as_agent.core.scenario import desired_formation, initial_conditions
 from bearing_as_agent.distributed.messages import Measurements
 
 from bearing_as_sim.engines.noise import BearingNoise
@@ -41,7 +42,7 @@ class World:
         self.n = graph.n
         self.p0, self.p_hat0 = initial_conditions(self.seed, params)
         self.p = self.p0.copy()
-        self.p_des = circle_formation(self.n, params.formation_radius) if p_des is None else np.asarray(p_des)
+        self.p_des = desired_formation(params) if p_des is None else np.asarray(p_des)
         self.edges = graph.edges
         self.W = GR.initial_blocks(graph.m, params.g0)
         self.u_applied = np.zeros((self.n, 3))
@@ -58,6 +59,7 @@ class World:
         if params.bearing_noise > 0:   # the centralized run's noise stream, so both backends see the same
             self._noise = BearingNoise([self.seed], self.n, self.edges, params.bearing_noise)
         self._cache_step = -1
+        self._spectrum_step = -1
 
     # ------------------------------------------------------------------------------------ measurements
     def _measure(self):
@@ -68,19 +70,14 @@ class World:
             if self._noise is not None:
                 beta = self._noise.apply(beta[None], self.steps_done)[0]
             self._beta_m = beta
-            rel = self.p[None, :, :] - self.p[:, None, :]            # rel[i, j] = p_j - p_i
-            d2 = np.einsum("ijx,ijx->ij", rel, rel)
-            near = d2 < self.params.r_prox ** 2
-            np.fill_diagonal(near, False)
+            prox = proximity(self.p, self.params.r_prox)
             bl = beta.tolist()
-            rl = rel.tolist()
-            nl = near.tolist()
             self._per_drone = []
             for i in range(self.n):
                 k, sign = self._nbr_edges_list[i]
                 b_i = [bl[q] if s > 0 else [-bl[q][0], -bl[q][1], -bl[q][2]] for q, s in zip(k, sign)]
-                ids = [j for j in range(self.n) if nl[i][j]]
-                self._per_drone.append((b_i, tuple(ids), [rl[i][j] for j in ids]))
+                ids, rel_i = prox[i]
+                self._per_drone.append((b_i, ids, rel_i))
             self._cache_step = self.steps_done
         return self._beta_m
 
@@ -110,8 +107,12 @@ class World:
 
     # ---------------------------------------------------------------------------------------- metrics
     def spectrum(self):
-        """(eigenvalues ascending, eigenvectors (3N, 3N-3)) of the exact Gramian off the translations."""
-        return GR.spectrum(GR.assemble(self.W, self.edges, self.n), self.n)
+        """(eigenvalues ascending, eigenvectors (3N, 3N-3)) of the exact Gramian off the translations, computed
+        once per step (metrics and the in-process backend's alignments share it)."""
+        if self._spectrum_step != self.steps_done:
+            self._spectrum = GR.spectrum(GR.assemble(self.W, self.edges, self.n), self.n)
+            self._spectrum_step = self.steps_done
+        return self._spectrum
 
     def metrics(self, p_hat=None) -> dict:
         """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error,
@@ -122,3 +123,47 @@ class World:
                 "formation_error": float(MET.formation_error(self.p, self.p_des)),
                 "formation_error_yawfree": float(MET.formation_error_yawfree(self.p, self.p_des)),
                 "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1)}
+
+
+# ------------------------------------------------------------------------------------------ proximity
+def proximity(p: np.ndarray, r_prox: float) -> list:
+    """For each drone i: (ids of the drones j != i with |p_j - p_i|^2 < r_prox^2, ascending; their p_j - p_i
+    as lists). A k-d tree proposes the pairs within r_prox (with a margin), and the test on p_j - p_i is that of
+    `proximity_all_pairs`, so the answer is the same, number for number."""
+    from scipy.spatial import cKDTree
+
+    n = len(p)
+    out = [((), []) for _ in range(n)]
+    if n < 2:
+        return out
+    pairs = cKDTree(p).query_pairs(r_prox * (1.0 + 1e-9), output_type="ndarray")
+    if len(pairs) == 0:
+        return out
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    rel = p[b] - p[a]                                                    # p_j - p_i for the pair (i, j)
+    keep = np.einsum("kx,kx->k", rel, rel) < r_prox ** 2
+    a, b, rel = a[keep], b[keep], rel[keep]
+    order = np.lexsort((b, a))                                           # by drone, then neighbour id
+    a, b, rel = a[order], b[order], rel[order]
+    starts = np.searchsorted(a, np.arange(n + 1))
+    bl, rl = b.tolist(), rel.tolist()
+    for i in range(n):
+        s, e = starts[i], starts[i + 1]
+        if e > s:
+            out[i] = (tuple(bl[s:e]), rl[s:e])
+    return out
+
+
+def proximity_all_pairs(p: np.ndarray, r_prox: float) -> list:
+    """The plain all-pairs form of `proximity` (O(N^2)): the reference it is tested against."""
+    rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
+    d2 = np.einsum("ijx,ijx->ij", rel, rel)
+    near = d2 < r_prox ** 2
+    np.fill_diagonal(near, False)
+    rl, nl = rel.tolist(), near.tolist()
+    out = []
+    for i in range(len(p)):
+        ids = [j for j in range(len(p)) if nl[i][j]]
+        out.append((tuple(ids), [rl[i][j] for j in ids]))
+    return out
