@@ -3,7 +3,9 @@
 - `experiment_figure`: the paper's Figures 2-4 for one graph, five panels left to right: (a) lambda4(t),
   (b) estimation error(t), (c) formation error(t) as mean ± std bands across runs, (d), (e) violin plots of
   the final estimation and formation errors; AS against CLF-only.
-- `run_figure`: one run's series (used by the ROS bringup after a single run).
+- `run_figure`: one run's series (used by the ROS bringup after a single run). Its labels are plain Unicode
+  text, not mathtext: the first mathtext label of a process builds matplotlib's TeX-like parser, a large part
+  of the figure's time (docs/scale.md), and the figure is drawn once per bringup.
 - `dt_study_figure`: final metrics against the step, AS and CLF-only, one row per graph.
 Figures are saved as small PNGs (dpi 100).
 """
@@ -91,8 +93,8 @@ def run_figure(series: dict, path: str, title: str = "") -> None:
 
     fig, axes = plt.subplots(1, 4, figsize=(14, 3.0))
     ax = axes[0]
-    for key, label, style in (("lambda4", r"$\lambda_4$", "-"), ("lambda5", r"$\lambda_5$", ":"),
-                              ("lambda4_hat", r"$\hat\lambda_4$ (distributed)", "--")):
+    for key, label, style in (("lambda4", "λ4", "-"), ("lambda5", "λ5", ":"),
+                              ("lambda4_hat", "λ4 estimate (distributed)", "--")):
         v = get(key)
         if v is not None and v.size == t.size:
             ax.plot(t, v, style, lw=1.2, label=label)
@@ -100,7 +102,7 @@ def run_figure(series: dict, path: str, title: str = "") -> None:
     ax.legend(fontsize=8)
     for ax, key, label in ((axes[1], "estimation_error", "estimation error [m]"),
                            (axes[2], "formation_error", "formation error [m]"),
-                           (axes[3], "max_speed", r"max$_i |u_i|$ [m/s]")):
+                           (axes[3], "max_speed", "max_i |u_i| [m/s]")):
         v = get(key)
         if v is not None and v.size == t.size:
             ax.plot(t, v, lw=1.2)
