@@ -361,8 +361,8 @@ def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist
     """Drone i's Agent for a fixed graph: neighbours, their degrees and the Laplacian bound from the graph,
     the desired formation from core.scenario (circle) unless `p_des` (N, 3) is given (checked against the
     formation task: core.formation.check_formation_task) and its centroid."""
-    from ..core.scenario import circle_formation
-    p_des = circle_formation(graph.n, params.formation_radius) if p_des is None else np.asarray(p_des, float)
+    from ..core.scenario import desired_formation
+    p_des = desired_formation(params) if p_des is None else np.asarray(p_des, float)
     FT.check_formation_task(params.formation_task, p_des)
     nbrs = list(graph.neighbors[i])
     deg = [len(nb) for nb in graph.neighbors]
