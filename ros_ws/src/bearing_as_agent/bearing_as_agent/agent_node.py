@@ -9,7 +9,7 @@ heading) and /drone_<id>/estimate (PointStamped, ~10 Hz).
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
-(optional; checked against the graph), `formation` (3N numbers; default: the circle of `formation_radius`),
+(optional; checked against the graph), `formation` (3N numbers; default: core.scenario.desired_formation, the circle of `formation_radius` for N <= 7),
 `method` as|clf, `mode` lockstep|realtime, `rate` (dt = 1/rate), `monitor_every` (steps between estimate
 publications; default ~10 Hz), `record_topics` (topics a recorder stores: our publishers on them wait for
 its reader before the first message), and every field of core.params.Params and
