@@ -6,7 +6,7 @@ lexicographically, and `neighbors[i]` is sorted (neighbour sums are in sorted-id
 Bearing rigidity is a generic property: `is_ibr` evaluates rank L_beta = 3N - 4 at random (generic)
 positions drawn from a fixed seed, so the answer is deterministic.
 
-Generators for large N (docs/scale.md): `rigid` links each drone to its RIGID_K nearest neighbours in the
+Generators for large N (docs/method.md, "Defaults at larger N"): `rigid` links each drone to its RIGID_K nearest neighbours in the
 desired formation (degree bounded, independent of N) and checks IBR at that formation; `rbr`'s greedy search
 grows like N^5 and is refused above RBR_MAX_N.
 """
@@ -23,7 +23,7 @@ from .bearings import bearing_laplacian
 GRAPH_NAMES = ("line", "cycle", "complete", "rbr", "rigid", "custom")
 # rigid: each drone linked to this many nearest neighbours in the desired formation (edges symmetrised).
 RIGID_K = 4
-# rbr: the largest N its greedy chord search builds in a few seconds (docs/scale.md).
+# rbr: the largest N its greedy chord search builds in a few seconds (docs/method.md, "Defaults at larger N").
 RBR_MAX_N = 12
 
 

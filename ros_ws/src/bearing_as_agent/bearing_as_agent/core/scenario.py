@@ -3,7 +3,7 @@
 Seed s gives the same initial positions and estimates for every graph and every method, so that AS and
 CLF-only, and every backend (centralized, distributed, ROS), start run r = s + r from the same state.
 
-Both scale with the number of drones N (docs/scale.md); for N <= PAPER_N they are the paper's, bit for bit:
+Both scale with the number of drones N (docs/method.md, "Defaults at larger N"); for N <= PAPER_N they are the paper's, bit for bit:
 - desired formation: N <= 7, N points on a circle of `formation_radius` in the plane z = 0; N > 7, a
   Fibonacci sphere (N points spread evenly over a sphere) whose radius is `formation_radius`, enlarged if
   needed so that EVERY pair of desired positions is at least FORMATION_SPACING * D_s apart (a circle of
