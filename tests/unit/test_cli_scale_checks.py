@@ -1,4 +1,4 @@
-"""Scale checks of the shared command line (docs/scale.md): dense desired formations refused with exit 2,
+"""Scale checks of the shared command line (docs/method.md, "Defaults at larger N"): dense desired formations refused with exit 2,
 non-IBR user graphs warned about in one line, 'rigid' and the rbr limit."""
 import os
 import subprocess

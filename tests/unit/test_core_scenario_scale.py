@@ -1,4 +1,4 @@
-"""Defaults that scale with N (docs/scale.md): the paper's at N <= 7, spaced formation and start box above."""
+"""Defaults that scale with N (docs/method.md, "Defaults at larger N"): the paper's at N <= 7, spaced formation and start box above."""
 import numpy as np
 import pytest
 

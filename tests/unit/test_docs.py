@@ -155,6 +155,18 @@ def test_no_issue_numbers_in_product_docs():
     assert not found, f"issue references in the docs: {found}"
 
 
+def test_named_doc_pages_exist():
+    """Every docs/<page>.md that a tracked file names exists (a page merged away leaves no dangling name)."""
+    found = {}
+    for p in tracked((".py", ".md", ".sh", ".yaml")) + [ROOT / "Makefile"]:
+        text = p.read_text(encoding="utf-8", errors="replace")
+        bad = sorted({m.group(1) for m in re.finditer(r"\bdocs/([\w.-]+\.md)\b", text)
+                      if not (ROOT / "docs" / m.group(1)).exists()})
+        if bad:
+            found[str(p.relative_to(ROOT))] = bad
+    assert not found, f"docs pages that do not exist: {found}"
+
+
 def test_no_issue_numbers_in_source():
     """Docstrings and comments explain the code, not the tracker that asked for it."""
     found = {str(p.relative_to(ROOT)): refs for p in tracked((".py", ".sh", ".yaml", ".msg"))

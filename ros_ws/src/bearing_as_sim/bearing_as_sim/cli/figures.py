@@ -5,7 +5,7 @@
   the final estimation and formation errors; AS against CLF-only.
 - `run_figure`: one run's series (used by the ROS bringup after a single run). Its labels are plain Unicode
   text, not mathtext: the first mathtext label of a process builds matplotlib's TeX-like parser, a large part
-  of the figure's time (docs/scale.md), and the figure is drawn once per bringup.
+  of the figure's time (docs/performance.md, "Scaling with N"), and the figure is drawn once per bringup.
 - `dt_study_figure`: final metrics against the step, AS and CLF-only, one row per graph.
 Figures are saved as small PNGs (dpi 100).
 """

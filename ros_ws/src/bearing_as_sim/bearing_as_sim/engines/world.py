@@ -8,7 +8,7 @@ Conventions are those of the centralized simulator (centralized.py), step for st
   the relative positions p_j - p_i of every drone closer than r_prox, and the velocity applied in step t-1;
 - `step(u)` integrates p += dt u (explicit Euler) and the exact Gramian W += dt (-rho W + Pi(measured, t));
 - `metrics(p_hat)`: lambda4, lambda5 of that Gramian (exact eigh off the translations), the estimation error
-  for the agents' estimates and the formation error. The eigh of the 3N x 3N Gramian is O(N^3) (docs/scale.md:
+  for the agents' estimates and the formation error. The eigh of the 3N x 3N Gramian is O(N^3) (docs/performance.md, "Scaling with N":
   about 24 ms at N = 112), so callers take metrics only at recorded steps; `spectrum()` caches it per step.
 """
 from __future__ import annotations
