@@ -34,7 +34,7 @@ PARAM_HELP = {
     "dt": "explicit Euler step [s] (also the control period)",
     "seed": "base seed s: run r starts from seed s + r, the same for every graph and method",
     "formation_radius": "radius of the default desired formation: a circle in the plane z = 0 for n <= 7, "
-                        "else a sphere, enlarged so that every pair is >= 4 d_safe apart (docs/method.md, "Defaults at larger N") [m]",
+                        "else a sphere, enlarged so that every pair is >= 4 d_safe apart (docs/method.md, 'Defaults at larger N') [m]",
     "box": "initial positions are uniform in the cube [0, box * max(1, n/7)^(1/3)]^3 [m]",
     "min_init_dist": "minimum distance between initial positions [m]",
     "sigma_hat": "std of the initial estimate error per axis, p_hat(0) = p(0) + N(0, sigma_hat^2 I) [m]",
@@ -56,6 +56,12 @@ PARAM_HELP = {
     "formation_task": "formation task: 'oriented' (the paper's, fixed heading) or 'yaw-free' (any rotation "
                       "of the formation about z)",
     "rotation_rate": "rate W of the rotating reference p^d(t) = R_z(W t) p^d [rad/s] (oriented task); 0 = fixed",
+    "fov": "camera's full field of view F [deg], in (0, 360]; 360 = omnidirectional (the paper's sensor)",
+    "sensing_range": "sensing range R_s [m]; 0 = unlimited",
+    "yaw_rate_max": "heading-rate limit |omega_i| [rad/s]; 0 = no limit",
+    "k_psi": "heading gain [1/s]; 0 = fixed headings",
+    "initial_heading": "initial headings: 'centroid' (each camera aims at the start positions' centroid), 'zero', "
+                       "or N comma-separated headings [rad]",
 }
 
 
