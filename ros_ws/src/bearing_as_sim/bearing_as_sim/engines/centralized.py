@@ -27,6 +27,25 @@ this order:
   7. `record`: peak speed every step; when due: lambda4, lambda5 of G(t_k) (AS: as in 3, the tracked ones
      with exact=False; CLF: exact), errors at t_k, max_i |u_i(t_k)|;
   8. `integrate`: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
+Sensing model (docs/method.md, "Sensing constraints"; core.sensing): with a limited camera
+(`Params.sensing_limited`: fov < 360 or sensing_range > 0), or when the option `sensing=True` forces it,
+each run carries headings psi (R, N), started by core.sensing.initial_headings(Params.initial_heading) at
+the TRUE start positions (a camera is pointed where its neighbours are, before any estimate exists). Then
+  1. `measure` also takes the directed weights w_ij, w_ji from the TRUE bearings, distances and headings
+     (what the camera sees), masked by the edge mask, and the edge weights W_k = 1/2 (w_ij + w_ji);
+  2. and 8. the Gramian (9) and the observer (8) use W_k Pi_k where the unlimited sensor uses the 0/1 mask:
+     the edge block 1/2 (w_ij Pi(beta_ij) + w_ji Pi(beta_ji)) is exactly W_k Pi_k here, because the
+     measured bearing of an edge is drawn once per edge (noise.py), so Pi(beta_ji) = Pi(-beta_ij) = Pi(beta_ij);
+  4. AS: g, h from core.sensing.gradient (the model's weights at the ESTIMATED distances and the measured
+     bearings; the Gramian uses the weights the camera reports), c_i from the position part g only, and
+     omega_i = heading_command(h); CLF-only: omega from centroid_yaw_rate of the estimates;
+  7. when recording: the number of sensing edges (w > 0 in either direction) and whether the sensing
+     framework is infinitesimally bearing rigid at the true positions (sensing_rigidity);
+  8. psi <- heading_step(psi, omega, dt).
+The CBF and the formation task do not change (proximity sensing stays omnidirectional). With the default
+sensor the engine takes the code path without headings, so the results are bit for bit those of the
+unlimited law; the forced path agrees with it to round-off (tests/unit/test_engines_sensing.py).
+
 Steps 1 and 3-7 are also evaluated at t = T by `finish()` (with the input the state at T would get), so `t`
 includes 0 and T. CLF-only runs need no spectrum to act: it is computed only when recording.
 
@@ -52,6 +71,7 @@ from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core import observer as OBS
 from bearing_as_agent.core import qp_clf as QP
+from bearing_as_agent.core import sensing as SEN
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import batch_initial_conditions, circle_formation
@@ -148,6 +168,24 @@ class BatchSim:
         self.Q = GR.translation_complement(n)
         # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
         self.cbf_filter = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
+        self.init_sensing(graphs, opt("sensing"))
+
+    def init_sensing(self, graphs, force) -> None:
+        """Headings and sensing records when the camera is limited (or `force` is True); otherwise
+        `self.sensing` is False and the unlimited law's code path runs."""
+        P = self.P
+        self.sensing = P.sensing_limited or bool(force)
+        self.Wk = self.ew   # the observer's and the Gramian's edge weight: the 0/1 mask without sensing
+        if not self.sensing:
+            return
+        self.camera = SEN.Camera(P.fov, P.sensing_range)
+        # each run's own graph (not the batch's union of edges) chooses where its cameras start
+        self.psi = np.stack([SEN.initial_headings(P.initial_heading, self.p[r], g.edges)
+                             for r, g in enumerate(graphs)])
+        self.omega = np.zeros((self.R, self.n))
+        self.ew_clf = None if self.ew is None else self.ew[self.ic]
+        for key in ("sensing_edges", "sensing_rigid"):
+            self.rec[key] = np.zeros((self.R, len(self.rec_steps)))
 
     @property
     def recording(self) -> bool:
@@ -182,6 +220,12 @@ class BatchSim:
         """True bearings, measured bearings, per-edge estimate differences and the formation terms."""
         self.beta, self.d = B.bearings(self.p, self.edges)
         self.beta_m = self.beta if self.noise is None else self.noise.apply(self.beta, self.k)
+        if self.sensing:
+            # what the cameras see: the true geometry and headings
+            self.w_ij, self.w_ji = SEN.directed_weights(self.beta, self.d, self.psi, self.edges, self.camera)
+            if self.ew is not None:
+                self.w_ij, self.w_ji = self.w_ij * self.ew, self.w_ji * self.ew
+            self.Wk = SEN.edge_weights(self.w_ij, self.w_ji)
         # per-edge estimate differences, shared by the formation terms, the distances and the observer
         self.z_hat = B.edge_vectors(self.p_hat, self.edges)
         self.a, self.b = QP.formation_terms_from_edges(self.z_hat - self.task_edges(), self.E, self.P.gamma,
@@ -207,7 +251,10 @@ class BatchSim:
         # a fresh temporary, filled in place
         bb = self.beta_m[..., :, None] * self.beta_m[..., None, :]
         bb *= -self.P.dt
-        if self.ew is None:
+        if self.sensing:   # dt W_k Pi_k, W_k = 1/2 (w_ij + w_ji) (already masked)
+            bb += self.P.dt * np.eye(3)
+            bb *= self.Wk[..., None, None]
+        elif self.ew is None:
             bb += self.P.dt * np.eye(3)
         else:
             bb *= self.ew[..., None, None]
@@ -244,12 +291,21 @@ class BatchSim:
             d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
             kc = self.kc
             Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(Ra, n, 3, kc)
-            g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
-                                           P.d_min, self.ew_as, self.E)
-            c = AS.direction(g, scale, P.grad_eps)
+            if self.sensing:
+                # the model's weights at the estimated distances; the heading part h turns the camera
+                g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera,
+                                           P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E)
+                self.omega[ia] = SEN.heading_command(h, P.k_psi, P.yaw_rate_max)
+            else:
+                g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
+                                               P.d_min, self.ew_as, self.E)
+            c = AS.direction(g, scale, P.grad_eps)   # from the position part only
             self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
             self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
+            if self.sensing:
+                self.omega[ic] = SEN.centroid_yaw_rate(self.p_hat[ic], self.psi[ic], self.edges, P.k_psi,
+                                                       P.yaw_rate_max, self.ew_clf)
         if self.u_ff is not None:   # rotating reference: the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
             self.u += self.u_ff
 
@@ -291,6 +347,10 @@ class BatchSim:
             rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
             rec["formation_error_yawfree"][:, ri] = MET.formation_error_yawfree(self.p, self.p_des)
             rec["max_speed"][:, ri] = speed
+            if self.sensing:
+                rigid, count = SEN.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
+                rec["sensing_edges"][:, ri] = count
+                rec["sensing_rigid"][:, ri] = rigid
             self.ri += 1
 
     # 8.
@@ -298,11 +358,13 @@ class BatchSim:
         """Explicit Euler, all rates from the t_k values; t_k -> t_k + dt."""
         dt = self.P.dt
         self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, self.u, self.beta_m, self.E,
-                                                                    self.P.k_e, self.ew)
+                                                                    self.P.k_e, self.Wk)
         # W += dt (-rho W + Pi) (9), fused and in place (W is not referenced elsewhere)
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
         self.p = self.p + dt * self.u
+        if self.sensing:
+            self.psi = SEN.heading_step(self.psi, self.omega, dt)
         self.k += 1
 
     def result(self) -> dict:
@@ -324,6 +386,10 @@ class BatchSim:
         out["cbf_active_fraction"] = self.cbf_active_steps / (steps + 1)
         out["cbf_infeasible_count"] = self.cbf_infeasible
         out["tie_fraction"] = self.tie_steps / np.maximum(self.spec_steps, 1)
+        if self.sensing:   # per run, over the recorded times (t = 0 and T included)
+            out["sensing_edges_mean"] = rec["sensing_edges"].mean(axis=1)
+            out["rigid_fraction"] = rec["sensing_rigid"].mean(axis=1)
+            out["psi_final"] = self.psi
         out["p_final"] = self.p
         out["p_hat_final"] = self.p_hat
         return out
@@ -347,7 +413,9 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     `exact=True`: exact eigh of G every step (reference path). `progress`: callable(k) called with the
     number of steps just completed. `workers` > 1 splits the runs over processes.
     Options: `block`, `refresh`, `shift`, `iters` (fast eigen tracking, tracker.py), `compiled` (False:
-    the numpy forms of the tracker step and of the CBF filter even when numba is installed)."""
+    the numpy forms of the tracker step and of the CBF filter even when numba is installed), `sensing`
+    (True: the sensing model's code path even with the default sensor, which it must reproduce; a limited
+    sensor, `params.sensing_limited`, always takes it)."""
     return simulate_many([(graph, method, seeds)], params, record_every, exact, progress, workers, **options)[0]
 
 
