@@ -2,7 +2,8 @@
 
 - `experiment_figure`: the paper's Figures 2-4 for one graph, five panels left to right: (a) lambda4(t),
   (b) estimation error(t), (c) formation error(t) as mean ± std bands across runs, (d), (e) violin plots of
-  the final estimation and formation errors; AS against CLF-only.
+  the final estimation and formation errors; AS against CLF-only; with limited sensing (f) the sensing
+  edges and (g) the fraction of runs whose sensing framework is rigid, over time.
 - `run_figure`: one run's series (used by the ROS bringup after a single run).
 - `dt_study_figure`: final metrics against the step, AS and CLF-only, one row per graph.
 Figures are saved as small PNGs (dpi 100).
@@ -56,9 +57,19 @@ def _violins(ax, by_method: dict, key: str, ylabel: str, title: str):
     ax.set_ylim(bottom=0)
 
 
+# Limited sensing (the runs carry these series only then): the sensing framework over time.
+SENSING_SERIES = (("sensing_edges", "sensing edges", "(f) edges seen"),
+                  ("sensing_rigid", "fraction of runs IBR", "(g) sensing framework rigid"))
+
+
 def experiment_figure(graph_name: str, by_method: dict, path: str) -> None:
-    """by_method: {"as": result, "clf": result}, each a simulate() dict ('t' and (R, T_rec) series)."""
-    fig, axes = plt.subplots(1, 5, figsize=(16, 3.2), gridspec_kw={"width_ratios": [3, 3, 3, 1.6, 1.6]})
+    """by_method: {"as": result, "clf": result}, each a simulate() dict ('t' and (R, T_rec) series). With
+    limited sensing two more panels: the number of sensing edges (mean ± std) and the fraction of runs whose
+    sensing framework is infinitesimally bearing rigid."""
+    sensing = all("sensing_edges" in r and "sensing_rigid" in r for r in by_method.values())
+    ratios = [3, 3, 3, 1.6, 1.6] + ([3, 3] if sensing else [])
+    fig, axes = plt.subplots(1, len(ratios), figsize=(16 + (9 if sensing else 0), 3.2),
+                             gridspec_kw={"width_ratios": ratios})
     for ax, (key, ylabel, title) in zip(axes[:3], SERIES):
         for m in ("as", "clf"):
             if m in by_method:
@@ -73,6 +84,22 @@ def experiment_figure(graph_name: str, by_method: dict, path: str) -> None:
     axes[0].legend(fontsize=8, loc="best")
     _violins(axes[3], by_method, "estimation_error_final", "final estimation error [m]", "(d) est. error at T")
     _violins(axes[4], by_method, "formation_error_final", "final formation error [m]", "(e) form. error at T")
+    if sensing:
+        for ax, (key, ylabel, title) in zip(axes[5:], SENSING_SERIES):
+            for m in ("as", "clf"):
+                if m in by_method:
+                    res = by_method[m]
+                    if key == "sensing_rigid":   # a 0/1 series: the fraction of runs, no band
+                        ax.plot(res["t"], np.atleast_2d(res[key]).mean(axis=0), color=COLORS[m], lw=1.4,
+                                label=LABELS[m])
+                    else:
+                        _band(ax, np.asarray(res["t"]), res[key], COLORS[m], LABELS[m])
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(ylabel)
+            ax.set_title(title, fontsize=9)
+            ax.grid(alpha=0.3)
+            ax.set_ylim(bottom=0)
+        axes[6].set_ylim(-0.05, 1.05)
     runs = next(iter(by_method.values()))["lambda4_final"].shape[0]
     fig.suptitle(f"{graph_name} graph: AS vs CLF-only, {runs} runs (mean ± std)", fontsize=10)
     fig.tight_layout()

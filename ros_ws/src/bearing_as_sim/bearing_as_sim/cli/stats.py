@@ -8,7 +8,9 @@ import numpy as np
 REQUIRED_STATS = ("lambda4_final", "estimation_error_final", "formation_error_final", "peak_speed")
 # Extra per-run scalars reported when the backend provides them (same {"mean", "std"} layout).
 EXTRA_STATS = ("formation_error_yawfree_final", "cbf_active_fraction", "cbf_infeasible_count", "tie_fraction",
-               "chatter", "over_u_max_fraction", "over_u_max_peak", "yaw_fit_held_count")
+               "chatter", "over_u_max_fraction", "over_u_max_peak", "yaw_fit_held_count",
+               # limited sensing only (docs/method.md, "Sensing constraints"): over the recorded times
+               "sensing_edges_mean", "rigid_fraction")
 
 
 def stat(x) -> dict:
