@@ -13,7 +13,7 @@ from bearing_as_sim.cli import study as S
 
 KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_final", "formation_error_final",
         "formation_error_yawfree_final", "lambda4_final", "peak_speed", "chatter", "paired_vs_clf",
-        "paired_vs_rotating_clf")
+        "paired_vs_rotating_clf", "fov", "sensing_range", "sensing_edges_mean", "rigid_fraction")
 
 
 def run(*argv):
@@ -33,8 +33,11 @@ def test_tiny_study_writes_the_contract(tmp_path):
     for c in cells:
         assert set(KEYS) <= set(c), set(KEYS) - set(c)
         assert c["runs"] == 2
-        for key in ("estimation_error_final", "lambda4_final", "chatter"):
+        for key in ("estimation_error_final", "lambda4_final", "chatter", "sensing_edges_mean", "rigid_fraction"):
             assert set(c[key]) == {"mean", "std"}
+        # the default sensor: every edge of the 7-cycle seen, never rigid (14 < 3N - 4 = 17)
+        assert (c["fov"], c["sensing_range"]) == (360.0, 0.0)
+        assert c["sensing_edges_mean"] == {"mean": 7.0, "std": 0.0} and c["rigid_fraction"]["mean"] == 0.0
         if c["method"] == "clf":
             assert c["paired_vs_clf"] is None and c["paired_vs_rotating_clf"] is None
         else:
@@ -53,6 +56,40 @@ def test_tiny_study_writes_the_contract(tmp_path):
             c["estimation_error_final"]["mean"] - base["estimation_error_final"]["mean"], abs=1e-12)
     assert (out / "study.png").stat().st_size > 1000
     assert "| cycle | realistic | 0.005 | rotating | AS |" in (out / "study.md").read_text()
+    assert "rigid fraction" not in (out / "study.md").read_text()   # no sensor columns without a sweep
+
+
+def test_sensor_sweep_cells(tmp_path):
+    """--fovs / --sensing-ranges: one cell per sensor; limited cameras report the engine's records, the
+    default sensor the whole graph (rbr: 11 edges, rigid)."""
+    out = tmp_path / "s"
+    r = run("--graphs", "rbr", "--runs", "2", "--duration", "2", "--dts", "0.01", "--profiles", "paper",
+            "--tasks", "oriented", "--fovs", "360,90", "--sensing-ranges", "0,3", "--out", str(out),
+            "--no-progress", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["schema"] == 1 and doc["config"]["fovs"] == [360.0, 90.0] and doc["config"]["sensing_ranges"] == [0.0, 3.0]
+    cells = doc["cells"]
+    assert sorted({(c["fov"], c["sensing_range"]) for c in cells}) == [(90.0, 0.0), (90.0, 3.0), (360.0, 0.0),
+                                                                         (360.0, 3.0)]
+    assert len(cells) == 4 * 2
+    for c in cells:
+        assert set(KEYS) <= set(c)
+        if (c["fov"], c["sensing_range"]) == (360.0, 0.0):
+            assert c["sensing_edges_mean"] == {"mean": 11.0, "std": 0.0}
+            assert c["rigid_fraction"] == {"mean": 1.0, "std": 0.0}
+        else:
+            assert 0.0 <= c["sensing_edges_mean"]["mean"] <= 11.0
+            assert 0.0 <= c["rigid_fraction"]["mean"] <= 1.0
+        if c["method"] == "as":   # paired with CLF-only of the same sensor
+            base = next(b for b in cells if b["method"] == "clf" and (b["fov"], b["sensing_range"]) ==
+                        (c["fov"], c["sensing_range"]))
+            assert c["paired_vs_clf"]["estimation_error_diff"]["mean"] == pytest.approx(
+                c["estimation_error_final"]["mean"] - base["estimation_error_final"]["mean"], abs=1e-12)
+    # a 90 deg camera does lose edges
+    assert min(c["sensing_edges_mean"]["mean"] for c in cells if c["fov"] == 90.0) < 11.0
+    text = (out / "study.md").read_text()
+    assert "| F [deg] | R_s [m] | sensing edges | rigid fraction |" in text and "| 90 | 3 |" in text
 
 
 def test_paired_against_hand_computation():
@@ -78,6 +115,9 @@ def test_paired_against_hand_computation():
     (["--runs", "0"], "--runs"),
     (["--dts", "0.01,0.003"], "whole number of steps"),
     (["--graphs", "custom"], "unknown 'custom'"),
+    (["--fovs", "0"], "--fovs: fov must be in (0, 360]"),
+    (["--fovs", "360,wide"], "--fovs: 'wide' is not a number"),
+    (["--sensing-ranges", "-1"], "--sensing-ranges: sensing_range must be a non-negative"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, text, tmp_path):
     r = run(*argv, "--duration", "1", "--out", str(tmp_path / "x"))

@@ -1,12 +1,20 @@
 """Which mode localizes: `python -m bearing_as_sim.study` (batched centralized simulator).
 
-Cells: every graph x step dt x method (AS, CLF-only) x task x profile, from the same seeds. Tasks:
+Cells: every graph x step dt x method (AS, CLF-only) x task x profile x sensor, from the same seeds. Tasks:
   oriented   the paper's task (fixed desired formation, fixed orientation);
   yaw-free   the orientation about z is free (docs/method.md, "Formation tasks");
   rotating   the paper's task against a reference rotating at W rad/s about z (feed-forward + QP/CLF).
 Profiles:
   paper      the paper's parameters (no speed limit, exact bearings);
   realistic  u_max = 1 m/s and 0.01 rad of bearing noise.
+Sensors (--fovs, --sensing-ranges): every cell above for each camera field of view F [deg] and range R_s [m]
+(docs/method.md, "Sensing constraints"); the default is the paper's omnidirectional, unlimited sensor only.
+Each cell carries `fov`, `sensing_range`, `sensing_edges_mean` (edges seen in either direction, mean over
+the recorded times) and `rigid_fraction` (fraction of the recorded times at which the sensing framework is
+infinitesimally bearing rigid), each as {"mean", "std"} across runs. With F = 360, R_s = 0 the engine records
+no sensing series (its bit-identical path): every edge is seen at every time, so sensing_edges_mean is the
+graph's number of edges, and rigid_fraction is the rank test of the whole graph at each run's final true
+positions (at generic positions: 0 for the cycle, 1 for rbr and the complete graph).
 CLF-only with the rotating task is the scripted-motion baseline: it excites the bearings with no
 eigenvector at all. Every AS cell is paired by seed with CLF-only of the same task (`paired_vs_clf`) and
 with CLF-only rotating (`paired_vs_rotating_clf`).
@@ -23,6 +31,7 @@ import time
 
 import numpy as np
 
+from bearing_as_agent.core.graphs import bearing_rank
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
@@ -54,6 +63,10 @@ def build_parser():
     p.add_argument("--tasks", default=",".join(TASKS), help=f"tasks (default: {','.join(TASKS)})")
     p.add_argument("--rotation-rate", dest="rotation_rate", type=float, default=DEFAULT_ROTATION_RATE,
                    help=f"W of the rotating task [rad/s] (default: {DEFAULT_ROTATION_RATE:g})")
+    p.add_argument("--fovs", default="360", metavar="F1,F2",
+                   help="camera fields of view F [deg], in (0, 360] (default: 360, omnidirectional)")
+    p.add_argument("--sensing-ranges", dest="sensing_ranges", default="0", metavar="R1,R2",
+                   help="sensing ranges R_s [m], 0 = unlimited (default: 0)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes the runs are split over (default: min(2, CPUs))")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
@@ -72,6 +85,19 @@ def _items(text: str, flag: str, allowed=None) -> list[str]:
     if len(set(items)) != len(items):
         raise CliError(f"{flag} {text!r} names an item twice")
     return items
+
+
+def _number(item: str, flag: str, field: str) -> float:
+    """A sensor value of --fovs / --sensing-ranges, checked by Params (one-line error naming the flag)."""
+    try:
+        x = float(item)
+    except ValueError:
+        raise CliError(f"{flag}: {item!r} is not a number") from None
+    try:
+        Params(**{field: x}).validate()
+    except ParamError as exc:
+        raise CliError(f"{flag}: {exc}") from None
+    return x
 
 
 def parse_args(argv):
@@ -94,7 +120,9 @@ def parse_args(argv):
             raise CliError(f"--dts: {item!r} is not a number") from None
         cli_common.check_whole_steps(Params(duration=a.duration, dt=h).validate())
         dts.append(h)
-    opts = dict(runs=a.runs, dts=dts, duration=a.duration, seed=a.seed, out=a.out, workers=a.workers,
+    fovs = [_number(x, "--fovs", "fov") for x in _items(a.fovs, "--fovs")]
+    ranges = [_number(x, "--sensing-ranges", "sensing_range") for x in _items(a.sensing_ranges, "--sensing-ranges")]
+    opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed, out=a.out, workers=a.workers,
                 profiles=_items(a.profiles, "--profiles", list(PROFILES)), tasks=_items(a.tasks, "--tasks", TASKS),
                 rotation_rate=a.rotation_rate, progress=a.progress, figures=a.figures)
     if os.path.exists(a.out) and not os.path.isdir(a.out):
@@ -102,11 +130,12 @@ def parse_args(argv):
     return graphs, opts
 
 
-def cell_params(opts: dict, profile: str, dt: float, task: str) -> Params:
+def cell_params(opts: dict, profile: str, dt: float, task: str, fov: float = 360.0,
+                sensing_range: float = 0.0) -> Params:
     task_fields = {"oriented": {}, "yaw-free": {"formation_task": "yaw-free"},
                    "rotating": {"rotation_rate": opts["rotation_rate"]}}[task]
-    return Params(duration=opts["duration"], dt=dt, seed=opts["seed"], **PROFILES[profile],
-                  **task_fields).validate()
+    return Params(duration=opts["duration"], dt=dt, seed=opts["seed"], fov=fov, sensing_range=sensing_range,
+                  **PROFILES[profile], **task_fields).validate()
 
 
 # ---------------------------------------------------------------------------------------- statistics
@@ -137,19 +166,33 @@ def paired(res: dict, task: str, base: dict, base_task: str) -> dict:
             "wins": int(np.sum(est < 0))}
 
 
-def make_cells(results: dict, opts: dict) -> list[dict]:
-    """results[(profile, dt, task)][graph][method] -> the cells of study.json."""
+def sensing_stats(res: dict, edges: np.ndarray | None) -> dict:
+    """sensing_edges_mean and rigid_fraction as {"mean", "std"}: from the engine's records (limited sensing),
+    or, for the default sensor (no records: every edge is seen at every time), the graph's number of edges
+    and the rank test of the whole graph at each run's final true positions."""
+    if "rigid_fraction" in res:
+        return {key: stat(res[key]) for key in ("sensing_edges_mean", "rigid_fraction")}
+    p = np.asarray(res["p_final"])
+    n = p.shape[-2]
+    rigid = [float(bearing_rank(edges, n, p[r][None]) == 3 * n - 4) for r in range(p.shape[0])]
+    return {"sensing_edges_mean": stat(np.full(p.shape[0], float(len(edges)))), "rigid_fraction": stat(rigid)}
+
+
+def make_cells(results: dict, opts: dict, edges: dict | None = None) -> list[dict]:
+    """results[(profile, dt, task, fov, sensing_range)][graph][method] -> the cells of study.json; `edges`
+    {graph: (M, 2)} for the default sensor's sensing statistics (sensing_stats)."""
     cells = []
-    for (profile, dt, task), by_graph in results.items():
+    for (profile, dt, task, fov, rs), by_graph in results.items():
         for graph, by_method in by_graph.items():
             for method, res in by_method.items():
                 cell = {"graph": graph, "dt": dt, "method": method, "task": task, "profile": profile,
-                        "runs": int(np.asarray(res["lambda4_final"]).size)}
+                        "fov": fov, "sensing_range": rs, "runs": int(np.asarray(res["lambda4_final"]).size)}
                 for key in CELL_STATS:
                     cell[key] = stat(res[key])
+                cell.update(sensing_stats(res, None if edges is None else edges.get(graph)))
                 cell["paired_vs_clf"] = (paired(res, task, by_method["clf"], task)
                                          if method == "as" and "clf" in by_method else None)
-                rot = results.get((profile, dt, "rotating"), {}).get(graph, {}).get("clf")
+                rot = results.get((profile, dt, "rotating", fov, rs), {}).get(graph, {}).get("clf")
                 cell["paired_vs_rotating_clf"] = paired(res, task, rot, "rotating") \
                     if method == "as" and rot is not None else None
                 cells.append(cell)
@@ -172,7 +215,10 @@ def format_table(cells: list[dict]) -> str:
     """The markdown table of study.md: one row per cell."""
     head = ("| graph | profile | dt | task | method | est. err(T) [m] | task form. err(T) [m] | λ4(T) | peak |u| "
             "| chatter | Δest vs CLF same task (wins) | Δest vs CLF rotating (wins) |")
-    rows = [head, "|" + "---|" * 12]
+    sensors = any(c.get("fov", 360.0) < 360.0 or c.get("sensing_range", 0.0) > 0.0 for c in cells)
+    if sensors:   # a sensor sweep: the camera and its sensing framework, as four more columns
+        head += " F [deg] | R_s [m] | sensing edges | rigid fraction |"
+    rows = [head, "|" + "---|" * (16 if sensors else 12)]
     for c in cells:
         fe = c["formation_error_final" if c["task"] == "oriented" else "formation_error_yawfree_final"]
         rows.append(f"| {c['graph']} | {c['profile']} | {c['dt']:g} | {c['task']} | "
@@ -180,6 +226,9 @@ def format_table(cells: list[dict]) -> str:
                     f"{_pm(fe)} | {_pm(c['lambda4_final'])} | {_pm(c['peak_speed'])} | "
                     f"{_pm(c['chatter'], '{:.2g}')} | {_diff(c['paired_vs_clf'])} | "
                     f"{_diff(c['paired_vs_rotating_clf'])} |")
+        if sensors:
+            rows[-1] += (f" {c['fov']:g} | {c['sensing_range']:g} | {_pm(c['sensing_edges_mean'])} | "
+                         f"{_pm(c['rigid_fraction'], '{:.2f}')} |")
     return "\n".join(rows)
 
 
@@ -191,7 +240,9 @@ def study_figure(cells: list[dict], path: str) -> None:
 
     profiles = sorted({c["profile"] for c in cells}, key=list(PROFILES).index)
     graphs = list(dict.fromkeys(c["graph"] for c in cells))
-    groups = list(dict.fromkeys((c["task"], c["dt"]) for c in cells))
+    groups = list(dict.fromkeys((c["task"], c["dt"], c.get("fov", 360.0), c.get("sensing_range", 0.0))
+                                for c in cells))
+    sweep = len({g[2:] for g in groups}) > 1
     fig, axes = plt.subplots(len(profiles), len(graphs), figsize=(4.2 * len(graphs), 3.2 * len(profiles)),
                              squeeze=False, sharey=True)
     for r, prof in enumerate(profiles):
@@ -199,15 +250,17 @@ def study_figure(cells: list[dict], path: str) -> None:
             ax = axes[r][g]
             for off, (method, color) in enumerate((("clf", "tab:orange"), ("as", "tab:blue"))):
                 xs, ys, es = [], [], []
-                for x, (task, dt) in enumerate(groups):
-                    c = next((c for c in cells if (c["profile"], c["graph"], c["method"], c["task"], c["dt"])
-                              == (prof, graph, method, task, dt)), None)
+                for x, group in enumerate(groups):
+                    c = next((c for c in cells if (c["profile"], c["graph"], c["method"], c["task"], c["dt"],
+                                                   c.get("fov", 360.0), c.get("sensing_range", 0.0))
+                              == (prof, graph, method) + group), None)
                     if c is not None:
                         xs.append(x + 0.2 * (2 * off - 1))
                         ys.append(c["estimation_error_final"]["mean"])
                         es.append(c["estimation_error_final"]["std"] or 0.0)
                 ax.bar(xs, ys, width=0.4, yerr=es, color=color, label="AS" if method == "as" else "CLF-only")
-            ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" for t, d in groups], fontsize=7)
+            ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" + (f"\nF={f:g} R={r:g}" if sweep else "")
+                                               for t, d, f, r in groups], fontsize=7)
             ax.set_title(f"{graph}, {prof}", fontsize=9)
             if g == 0:
                 ax.set_ylabel("estimation error(T) [m]")
@@ -226,7 +279,8 @@ def _progress_bar(enabled: bool, total: int):
 
 def study(graphs, opts: dict) -> dict:
     seeds = [opts["seed"] + r for r in range(opts["runs"])]
-    combos = [(prof, dt, task) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]]
+    combos = [(prof, dt, task, fov, rs) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]
+              for fov in opts["fovs"] for rs in opts["sensing_ranges"]]
     total = sum(len(graphs) * 2 * cell_params(opts, *c).steps for c in combos)
     prov = provenance()
     simulate_many = backends.load("centralized").simulate_many
@@ -234,27 +288,30 @@ def study(graphs, opts: dict) -> dict:
     results = {}
     t0 = time.perf_counter()
     try:
-        for prof, dt, task in combos:
-            params = cell_params(opts, prof, dt, task)
+        for combo in combos:
+            prof, dt, task, fov, rs = combo
+            params = cell_params(opts, *combo)
             if bar is not None:
-                bar.set_description(f"{prof} dt={dt:g} {task}")
+                bar.set_description(f"{prof} dt={dt:g} {task}" + (f" F={fov:g} R_s={rs:g}" if params.sensing_limited
+                                                                  else ""))
             jobs = [(g, m, seeds) for g in graphs for m in ("as", "clf")]
             progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
             out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))), workers=opts["workers"],
                                 progress=progress)
-            results[(prof, dt, task)] = {}
+            results[combo] = {}
             for (g, m, _), res in zip(jobs, out):
-                results[(prof, dt, task)].setdefault(g.name, {})[m] = res
+                results[combo].setdefault(g.name, {})[m] = res
     finally:
         if bar is not None:
             bar.close()
     prov["wall_time_s"] = round(time.perf_counter() - t0, 3)
-    cells = make_cells(results, opts)
+    cells = make_cells(results, opts, {g.name: g.edges for g in graphs})
     doc = {"schema": SCHEMA, "provenance": prov,
            "config": {"graphs": [g.name for g in graphs], "runs": opts["runs"], "seeds": seeds,
                       "dts": opts["dts"], "duration": opts["duration"], "profiles": {p: PROFILES[p] for p in
                                                                                      opts["profiles"]},
                       "tasks": opts["tasks"], "rotation_rate": opts["rotation_rate"],
+                      "fovs": opts["fovs"], "sensing_ranges": opts["sensing_ranges"],
                       "params": Params(duration=opts["duration"]).to_dict()},
            "cells": cells}
     table = format_table(cells)
