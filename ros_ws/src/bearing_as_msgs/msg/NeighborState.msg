@@ -17,3 +17,11 @@ float64[3] x
 # Sender's dynamic-average-consensus states, flattened float64; the layout (which sums, in which order) is
 # documented in bearing_as_agent.distributed.messages and checked for length by the receiver.
 float64[] consensus
+# Sender's heading psi_i [rad] at step `step` (0 before its first measurement: the initial heading).
+float64 heading
+# The sender's own measurements of step `step` (empty in round 0 and with the paper's sensor), shared so that
+# both ends of a link weigh it with the same pair (w_ij, w_ji): the neighbours j it senses (w_ij > 0, sorted),
+# their weights and the bearings beta_ij (3 numbers per entry, flattened in seen_ids order).
+uint32[] seen_ids
+float64[] seen_weights
+float64[] seen_bearings

@@ -22,3 +22,5 @@ float64[3] p_hat
 float64 lambda4_hat
 # Number of neighbour messages the agent rejected so far (stale, wrong sender, wrong size, non-finite).
 uint32 rejected_messages
+# The agent's heading-rate command omega_i [rad/s] for step t (the simulator integrates psi += dt omega).
+float64 omega

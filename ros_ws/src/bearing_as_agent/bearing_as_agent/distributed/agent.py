@@ -27,6 +27,17 @@ Formation tasks (core/formation.py, docs/method.md "Formation tasks"):
           to a common scale, so the averages serve as the sums). The fit of step t uses the estimates after
           the last round of step t-1 (they hold the inputs up to step t-1: a_i is needed before this step's
           consensus round, whose QP inputs it enters); step 0 has no estimate yet and uses theta = 0.
+Sensing model (core/sensing.py; sensing_links.py; docs/sensing_distributed.md), with a limited camera
+(Params.sensing_limited) or `sensing=True`:
+  r = 0:  the measurements hold only the neighbours sensed now (w_ij > 0), with their weights, and the drone's
+          heading psi_i(t); its messages of step t share them (heading, seen ids, weights, bearings).
+          AS: (g_i, h_i) = core.sensing.gradient_i over the links with a bearing now, with the neighbours'
+          headings from their latest messages; c_i from g_i alone; omega_i = clip(k_psi h_i, +-yaw_rate_max).
+          CLF: omega_i = core.sensing.centroid_yaw_rate_i of the neighbours' estimates.
+  r = R-1: the observer and the Gramian use the blocks W_ij Pi_ij of sensing_links.SensingLinks (both ends the
+          same pair of weights); a drone that senses nobody integrates its own motion only.
+  `omega` holds the heading rate of the step just answered (the owner applies it: psi += dt omega).
+  Without it (the default sensor) omega = 0 and every number is that of the model without headings.
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
@@ -50,12 +61,14 @@ import numpy as np
 
 from ..core import active_sensing, cbf, gramian, observer
 from ..core import formation as FT
+from ..core import sensing as SE
 from ..core.params import METHODS, ParamError, Params
 from . import fastmath as fm
 from . import power_iteration as pi
 from .config import DistParams
 from .consensus import EdgeFlowConsensus, metropolis_weights
 from .messages import Inbox, Measurements, NeighborMessage
+from .sensing_links import SensingLinks, blocks_step_weighted_i_fast, observer_rate_weighted_i_fast
 
 CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den",
                     "yaw_A", "yaw_B", "yaw_S")
@@ -72,13 +85,15 @@ class Agent:
     neighbor_degrees ({j: deg_j}) and lap_bound (>= largest Laplacian eigenvalue) are fixed by the graph;
     `make_agent(graph, i, ...)` computes them. Defaults: neighbours' degrees = own degree, lap_bound = 2(n-1).
     p_des_centroid (3,), the centroid of the whole desired formation, is needed by the rotating reference's
-    feed-forward only (required when params.rotation_rate != 0).
+    feed-forward only (required when params.rotation_rate != 0). psi0: the initial heading (what the handshake
+    carries); sensing: None = the sensing model iff params.sensing_limited, True forces it.
     """
 
     def __init__(self, i: int, neighbors: Sequence[int], params: Params, p_des_i, p_des_neighbors: dict,
                  p_hat0_i, method: str = "as", n: int | None = None, rounds: int | None = None, seed: int = 0,
                  dist: DistParams | None = None, neighbor_degrees: dict | None = None,
-                 lap_bound: float | None = None, p_des_centroid=None):
+                 lap_bound: float | None = None, p_des_centroid=None, psi0: float = 0.0,
+                 sensing: bool | None = None):
         if method not in METHODS:
             raise ParamError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         self.i = int(i)
@@ -141,12 +156,27 @@ class Agent:
         self.speed_limited_steps = 0
         self.started = False
         self.p_hat_used = list(self.p_hat)
+        if sensing is False and params.sensing_limited:
+            raise ParamError(f"drone {i}: the sensing model cannot be turned off with fov {params.fov:g} and "
+                             f"sensing_range {params.sensing_range:g}")
+        self.sensing = params.sensing_limited if sensing is None else bool(sensing)
+        self.camera = SE.Camera(params.fov, params.sensing_range)
+        self.links = SensingLinks(self.i, self.nbrs) if self.sensing else None
+        self.psi = float(psi0)             # heading psi_i of the step being processed (measured)
+        self.omega = 0.0                   # heading rate of the last answered step
+        self.h = 0.0                       # heading part h_i of the sensing gradient (AS)
+        self._nb = None
 
     # ----------------------------------------------------------------------------------------- messages
     def _message(self, step: int, rnd: int) -> NeighborMessage:
         self.last_tag = (step, rnd)
+        if self.links is not None and rnd >= 1:
+            ids, ws, bs = self.links.shared()
+            return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
+                                   x=tuple(self.pi.x), consensus=tuple(self.cons.payload()), heading=self.psi,
+                                   seen_ids=ids, seen_weights=ws, seen_bearings=bs)
         return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
-                               x=tuple(self.pi.x), consensus=tuple(self.cons.payload()))
+                               x=tuple(self.pi.x), consensus=tuple(self.cons.payload()), heading=self.psi)
 
     def initial_message(self) -> NeighborMessage:
         """The message sent once before step 0 (step 0, round 0): p_hat_i(0), x_i(0), consensus(0)."""
@@ -217,6 +247,7 @@ class Agent:
         if self.r == 0:
             self._begin(measurements)
         nb = self._neighbor_values()
+        self._nb = nb
         if self.r == 0:
             self._p_hat_nbrs = [m.p_hat for m in nb]
         r_pi = self.pi.inputs([m.x for m in nb], self.W)
@@ -248,10 +279,11 @@ class Agent:
     def _begin(self, m: Measurements) -> None:
         if m is None:
             raise ValueError(f"drone {self.i}: measurements are required on the first round of step {self.t}")
-        if tuple(int(j) for j in m.neighbor_ids) != self.nbrs:
+        ids = tuple(int(j) for j in m.neighbor_ids)
+        if ids != self.nbrs and not (self.sensing and _sorted_subset(ids, self.nbrs)):
             raise ValueError(f"drone {self.i}: bearings for neighbours {list(m.neighbor_ids)}, "
-                             f"expected {list(self.nbrs)}")
-        beta = np.asarray(m.bearings, dtype=float).reshape(len(self.nbrs), 3).tolist()
+                             f"expected {list(self.nbrs)}{' or a sorted subset' if self.sensing else ''}")
+        beta = np.asarray(m.bearings, dtype=float).reshape(len(ids), 3).tolist()
         u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
         prox = np.asarray(m.prox_rel, dtype=float).reshape(-1, 3)
         if not (math.isfinite(sum(u_applied)) and math.isfinite(sum(map(sum, beta)))
@@ -261,6 +293,13 @@ class Agent:
         if self.t > 0:
             dt = self.params.dt
             self.p_hat = [self.p_hat[c] + dt * (u_applied[c] - self.u_cmd[c]) for c in range(3)]
+        if self.sensing:
+            w = np.ones(len(ids)) if m.weights is None else np.asarray(m.weights, dtype=float).reshape(len(ids))
+            psi = float(m.heading)
+            if not (math.isfinite(psi) and np.all(np.isfinite(w))):
+                raise ValueError(f"drone {self.i}: non-finite heading or weight at step {self.t}")
+            self.links.measure(self.t, ids, beta, w.tolist())
+            self.psi = psi
         self._beta = beta
         self._prox = prox
         self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
@@ -299,9 +338,15 @@ class Agent:
         a, b = self._formation_terms()
         self._a = a
         if self.method == "clf":
+            if self.sensing:
+                self.omega = float(SE.centroid_yaw_rate_i(np.array(self.p_hat), np.array(self._p_hat_nbrs),
+                                                          self.psi, p.k_psi, p.yaw_rate_max))
             return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
         q = pi.centred_moment(self.cons.z)
-        if q > 0.0:
+        if self.sensing:
+            self.c, self.h = self._sensing_direction(nb, q)
+            self.omega = float(SE.heading_command(self.h, p.k_psi, p.yaw_rate_max))
+        elif q > 0.0:
             # v4_i - v4_j = (x_i - x_j) / sqrt(N q_c): one normalisation (this drone's) for both ends
             scale_v = 1.0 / math.sqrt(self.n * q)
             self.c, _, _ = active_sensing.direction_i_fast(self.pi.x_used, [m.x for m in nb], scale_v, self._beta,
@@ -311,6 +356,31 @@ class Agent:
         Hc, Ha, num, den = fm.as_terms(a, b, self.c, p.k, p.eta)
         self._Hc, self._Ha = Hc, Ha
         return [num, den]
+
+    def _sensing_direction(self, nb, q: float) -> tuple:
+        """(c_i, h_i) from core.sensing.gradient_i over the links with a bearing now (sensing_links.py), the
+        neighbours' latest headings, v4_i - v4_j = (x_i - x_j) / sqrt(N q_c); c_i normalised from g_i alone."""
+        p = self.params
+        if q <= 0.0:
+            return (0.0, 0.0, 0.0), 0.0
+        scale_v = 1.0 / math.sqrt(self.n * q)
+        xi, ph = self.pi.x_used, self.p_hat
+        vd, bt, dh, pj = [], [], [], []
+        for a, m in enumerate(nb):
+            b = self.links.gradient_bearing(a, m)
+            if b is None:
+                continue
+            vd.append([(xi[c] - m.x[c]) * scale_v for c in range(3)])
+            bt.append(b)
+            qj = self._p_hat_nbrs[a]
+            dh.append(math.sqrt(sum((qj[c] - ph[c]) ** 2 for c in range(3))))
+            pj.append(float(m.heading))
+        if not vd:                  # nobody in view at either end: no information to steer for
+            return (0.0, 0.0, 0.0), 0.0
+        g, h, scale = SE.gradient_i(np.array(vd), np.array(bt), np.array(dh), self.psi, np.array(pj), self.camera,
+                                    p.d_min)
+        c = active_sensing.direction(g, scale, p.grad_eps)
+        return (float(c[0]), float(c[1]), float(c[2])), float(h)
 
     def _command(self):
         """u_i from (28) / CLF-only with the consensus sums (core.qp_clf.as_input_from_sums /
@@ -349,15 +419,24 @@ class Agent:
         """Observer (8) and Gramian (9) Euler steps for t -> t+1 with the measured bearings of step t."""
         p = self.params
         dt = p.dt
-        rate = observer.observer_rate_i_fast(self.p_hat, self._p_hat_nbrs, self._beta, u, p.k_e)
+        if self.sensing:
+            Wk, beta = self.links.blocks(self._nb)
+            rate = observer_rate_weighted_i_fast(self.p_hat, self._p_hat_nbrs, beta, Wk, u, p.k_e)
+            self.W = blocks_step_weighted_i_fast(self.W, beta, Wk, p.rho, dt)
+        else:
+            rate = observer.observer_rate_i_fast(self.p_hat, self._p_hat_nbrs, self._beta, u, p.k_e)
+            self.W = gramian.blocks_step_i_fast(self.W, self._beta, p.rho, dt)
         self.p_hat = [self.p_hat[c] + dt * rate[c] for c in range(3)]
-        self.W = gramian.blocks_step_i_fast(self.W, self._beta, p.rho, dt)
         self.w_bar = pi.w_bar_next(self.w_bar, p.rho, dt)
         self.u_cmd = u
 
 
+def _sorted_subset(ids: tuple, nbrs: tuple) -> bool:
+    return list(ids) == sorted(set(ids)) and set(ids) <= set(nbrs)
+
+
 def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist: DistParams | None = None,
-               seed: int = 0, p_des=None) -> Agent:
+               seed: int = 0, p_des=None, psi0: float = 0.0, sensing: bool | None = None) -> Agent:
     """Drone i's Agent for a fixed graph: neighbours, their degrees and the Laplacian bound from the graph,
     the desired formation from core.scenario (circle) unless `p_des` (N, 3) is given (checked against the
     formation task: core.formation.check_formation_task) and its centroid."""
@@ -368,4 +447,5 @@ def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist
     deg = [len(nb) for nb in graph.neighbors]
     return Agent(i, nbrs, params, p_des[i], {j: p_des[j] for j in nbrs}, p_hat0_i, method=method, n=graph.n,
                  seed=seed, dist=dist, neighbor_degrees={j: deg[j] for j in nbrs},
-                 lap_bound=pi.lap_bound(deg, graph.edges), p_des_centroid=p_des.mean(axis=0))
+                 lap_bound=pi.lap_bound(deg, graph.edges), p_des_centroid=p_des.mean(axis=0), psi0=psi0,
+                 sensing=sensing)

@@ -1,7 +1,9 @@
 """What a drone receives (Measurements, from its sensors / the simulator) and what drones exchange
 (NeighborMessage, mirrors bearing_as_msgs/NeighborState field for field), and the receiver's audit.
 
-NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x[3], consensus (flat float64).
+NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x[3], consensus (flat float64),
+heading, seen_ids, seen_weights, seen_bearings (the sender's measurements of `step`, shared with the measured
+drones; empty in round 0 and without the sensing model: docs/sensing_distributed.md).
 Round numbering: round 0 of step 0 is the initial message every agent sends once before the first control
 step; the r-th exchange (r = 1..R) of control step t carries (step=t, round=r). A receiver only accepts a
 message whose (step, round) is lexicographically newer than the last one it accepted from that sender.
@@ -20,7 +22,9 @@ import numpy as np
 class Measurements:
     """Drone i's sensor data at control step `step` (taken at p(step)).
 
-    neighbor_ids: its graph neighbours, sorted; bearings: (K, 3) unit vectors beta_ij in that order;
+    neighbor_ids: the graph neighbours it senses (all of them with the paper's sensor; with the sensing model
+    those with w_ij > 0), sorted; bearings: (K, 3) unit vectors beta_ij in that order; weights (K,): w_ij;
+    heading: psi_i [rad];
     applied_velocity: (3,) the velocity the drone actually flew during the previous step (0 at step 0);
     prox_ids / prox_rel: the drones sensed within r_prox (any drone, not only neighbours), sorted by id,
     with their relative positions p_j - p_i (P, 3)."""
@@ -31,6 +35,8 @@ class Measurements:
     applied_velocity: np.ndarray
     prox_ids: tuple = ()
     prox_rel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    weights: np.ndarray | None = None      # None: 1 for every bearing
+    heading: float = 0.0
 
 
 @dataclass
@@ -42,6 +48,10 @@ class NeighborMessage:
     p_hat: Sequence[float]
     x: Sequence[float]
     consensus: Sequence[float]
+    heading: float = 0.0
+    seen_ids: Sequence[int] = ()
+    seen_weights: Sequence[float] = ()
+    seen_bearings: Sequence[float] = ()
 
     @property
     def sender_id(self) -> int:
@@ -100,8 +110,13 @@ class Inbox:
         try:
             if len(msg.p_hat) != 3 or len(msg.x) != 3 or not self._consensus_shape_ok(sender, msg.consensus):
                 return "size"
+            k = len(msg.seen_ids)
+            if len(msg.seen_weights) != k or len(msg.seen_bearings) != 3 * k:
+                return "size"
             tag = (int(msg.step), int(msg.round))
-            if not (_all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)):
+            if not (_all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)
+                    and math.isfinite(msg.heading) and _all_finite(msg.seen_weights)
+                    and _all_finite(msg.seen_bearings)):
                 return "non_finite"
         except (TypeError, ValueError, OverflowError):
             return "size"

@@ -26,6 +26,11 @@ Extra keys (R = runs, T_rec = recorded times):
                                  step against theta* = atan2(B, A) of the exact sums (consensus error and the
                                  fit's one-step lag together) [rad];
   yaw_fit_held_count (R,)        sum over drones of the steps their fit was ill-conditioned (held theta);
+- with the sensing model (Params.sensing_limited, or sensing=True; docs/sensing_distributed.md):
+  sensing_edges (R, T_rec)      edges seen in either direction (max(w_ij, w_ji) > 0) at the recorded steps;
+  sensing_rigid (R, T_rec)      1.0 where that framework is infinitesimally bearing rigid (rank test), else 0;
+  psi_final (R, N)              the headings at T;
+  pair_fallbacks (R,)           edge blocks whose neighbour half was not available (the handshake step);
 - rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
   uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
   drone reported a silent neighbour.
@@ -51,8 +56,10 @@ __all__ = ["Network", "simulate"]
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
              rounds: int | None = None, delay: int = 0, drop: float = 0.0, dist: DistParams | None = None,
-             progress=None, workers: int = 1, **dist_fields) -> dict:
+             progress=None, workers: int = 1, sensing: bool | None = None, **dist_fields) -> dict:
     """Run len(seeds) distributed runs of `method` on `graph` (run r from seed seeds[r]); see module doc.
+    `sensing`: None = the sensing model iff params.sensing_limited; True forces it (World and Agents), which at
+    fov 360, sensing_range 0 reproduces the default path.
     `dist` (DistParams) and/or keyword overrides of its fields (e.g. qp_filter=10) set the estimator gains;
     `rounds` overrides dist.rounds. `workers` > 1 splits the runs over processes (results identical)."""
     params.validate()
@@ -72,12 +79,12 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     seeds = [int(s) for s in seeds]
     workers = max(1, min(int(workers), len(seeds)))
     if workers == 1:
-        runs = [_run(graph, params, s, method, record_every, dist, delay, drop, progress) for s in seeds]
+        runs = [_run(graph, params, s, method, record_every, dist, delay, drop, progress, sensing) for s in seeds]
     else:
         import concurrent.futures as cf
         import multiprocessing as mp
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            futs = [ex.submit(_run, graph, params, s, method, record_every, dist, delay, drop, None)
+            futs = [ex.submit(_run, graph, params, s, method, record_every, dist, delay, drop, None, sensing)
                     for s in seeds]
             runs = []
             for f in futs:
@@ -93,10 +100,11 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     return out
 
 
-def _run(graph, params, seed, method, record_every, dist, delay, drop, progress) -> dict:
+def _run(graph, params, seed, method, record_every, dist, delay, drop, progress, sensing=None) -> dict:
     n, steps, R = graph.n, params.steps, dist.rounds
-    world = World(graph, params, seed)
-    agents = [make_agent(graph, i, params, world.p_hat0[i], method=method, dist=dist, seed=seed)
+    world = World(graph, params, seed, sensing=sensing)
+    agents = [make_agent(graph, i, params, world.p_hat0[i], method=method, dist=dist, seed=seed,
+                         psi0=float(world.psi[i]), sensing=world.sensing)
               for i in range(n)]
     net = Network(graph, R, delay, drop, seed)
     net.handshake([a.initial_message() for a in agents])
@@ -108,6 +116,9 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     yaw_free = params.formation_task == "yaw-free"
     if yaw_free:
         keys += ("yaw_consensus_error", "yaw_angle_error")
+    if world.sensing:
+        keys += ("sensing_edges", "sensing_rigid")
+    omega = np.zeros(n)
     rec = {k: np.zeros(len(rec_steps)) for k in keys}
     peak = 0.0
     chatter, chatter_steps, u_last = 0.0, 0, None          # as the centralized engine's BatchSim.record
@@ -130,6 +141,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
             k += 1
         for i in range(n):
             u[i] = outs[i][0]
+            omega[i] = agents[i].omega
         cbf_active += any(a.cbf_active_last for a in agents)
         speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
         peak = max(peak, speed)
@@ -150,6 +162,9 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
             rec["formation_error"][ri] = m["formation_error"]
             rec["formation_error_yawfree"][ri] = m["formation_error_yawfree"]
             rec["max_speed"][ri] = speed
+            if world.sensing:
+                rec["sensing_edges"][ri] = m["sensing_edges"]
+                rec["sensing_rigid"][ri] = float(m["sensing_rigid"])
             ties += int(m["tied"])
             lam = np.array([a.lambda4_hat for a in agents])
             rec["lambda4_hat"][ri] = float(np.mean(lam))
@@ -179,7 +194,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
             ri += 1
         if step == steps:
             break
-        world.step(u)
+        world.step(u, omega if world.sensing else None)
         if progress is not None and step + 1 - last_report >= 200:
             progress(step + 1 - last_report)
             last_report = step + 1
@@ -203,6 +218,9 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress)
     out["p_hat_final"] = p_hat_t                       # p_hat(T), before the agents' last update
     if yaw_free:
         out["yaw_fit_held_count"] = sum(a.yaw_held_count for a in agents)
+    if world.sensing:
+        out["psi_final"] = world.psi.copy()
+        out["pair_fallbacks"] = sum(a.links.fallbacks for a in agents)
     out["rejected_count"] = sum(a.inbox.rejected_total for a in agents)
     out["stale_uses"] = sum(a.inbox.stale_uses for a in agents)
     out["dropped_count"] = net.dropped

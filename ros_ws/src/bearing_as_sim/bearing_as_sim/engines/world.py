@@ -9,6 +9,16 @@ Conventions are those of the centralized simulator (centralized.py), step for st
 - `step(u)` integrates p += dt u (explicit Euler) and the exact Gramian W += dt (-rho W + Pi(measured, t));
 - `metrics(p_hat)`: lambda4, lambda5 of that Gramian (exact eigh off the translations), the estimation error
   for the agents' estimates and the formation error.
+
+Sensing model (core/sensing.py; docs/sensing_distributed.md). The graph is the set of candidate links. Each
+drone has a heading psi_i (initial: core.sensing.initial_headings of Params.initial_heading at the initial
+estimates, as the centralized engine), integrated by `step(u, omega)` as psi <- wrap(psi + dt omega). With a
+limited camera (Params.sensing_limited, or `sensing=True`) the weights w_ij = sigma_r(d_ij) sigma_f(a(psi_i) .
+beta_ij) of step t are computed from the true p(t), psi(t); drone i is given only the measurements with
+w_ij > 0, with their weights; the exact Gramian integrates the blocks 1/2 (w_ij Pi_ij + w_ji Pi_ji)
+(core.sensing.weighted_blocks) and the metrics add the sensing framework (sensing_edges, sensing_rigid).
+With the paper's sensor (the default) every weight is 1 and none of this is computed: the bypass keeps every
+number bit-identical to the model without headings.
 """
 from __future__ import annotations
 
@@ -17,6 +27,7 @@ import numpy as np
 from bearing_as_agent.core import bearings as B
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
+from bearing_as_agent.core import sensing as SE
 from bearing_as_agent.core.formation import check_formation_task
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
@@ -29,7 +40,9 @@ from bearing_as_sim.engines.noise import BearingNoise
 class World:
     """World(graph, params, seed): run `seed`'s initial conditions (core.scenario), advanced by `step`."""
 
-    def __init__(self, graph: Graph, params: Params, seed: int, p_des=None):
+    def __init__(self, graph: Graph, params: Params, seed: int, p_des=None, sensing: bool | None = None):
+        """`sensing`: None = the sensing model iff params.sensing_limited; True forces it (also at F = 360,
+        R_s = 0, where it must reproduce the bypass); False is refused with a limited camera."""
         params.validate()
         if graph.n != params.n:
             raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
@@ -55,6 +68,14 @@ class World:
         if params.bearing_noise > 0:   # the centralized run's noise stream, so both backends see the same
             self._noise = BearingNoise([self.seed], self.n, self.edges, params.bearing_noise)
         self._cache_step = -1
+        if sensing is False and params.sensing_limited:
+            raise ParamError(f"the sensing model cannot be turned off with fov {params.fov:g} and sensing_range "
+                             f"{params.sensing_range:g}")
+        self.sensing = params.sensing_limited if sensing is None else bool(sensing)
+        self.camera = SE.Camera(params.fov, params.sensing_range)
+        self.psi = SE.initial_headings(params.initial_heading, self.p_hat0, self.edges)
+        self.w_ij = np.ones(graph.m)   # weights of the current step's measurements (edge k: i -> j, j -> i)
+        self.w_ji = np.ones(graph.m)
 
     # ------------------------------------------------------------------------------------ measurements
     def _measure(self):
@@ -65,6 +86,9 @@ class World:
             if self._noise is not None:
                 beta = self._noise.apply(beta[None], self.steps_done)[0]
             self._beta_m = beta
+            if self.sensing:   # what the cameras see: the true geometry and headings of step t
+                beta_true, d = B.bearings(self.p, self.edges)
+                self.w_ij, self.w_ji = SE.directed_weights(beta_true, d, self.psi, self.edges, self.camera)
             rel = self.p[None, :, :] - self.p[:, None, :]            # rel[i, j] = p_j - p_i
             d2 = np.einsum("ijx,ijx->ij", rel, rel)
             near = d2 < self.params.r_prox ** 2
@@ -73,30 +97,50 @@ class World:
             rl = rel.tolist()
             nl = near.tolist()
             self._per_drone = []
+            wl = (self.w_ij.tolist(), self.w_ji.tolist()) if self.sensing else None
             for i in range(self.n):
                 k, sign = self._nbr_edges_list[i]
                 b_i = [bl[q] if s > 0 else [-bl[q][0], -bl[q][1], -bl[q][2]] for q, s in zip(k, sign)]
                 ids = [j for j in range(self.n) if nl[i][j]]
-                self._per_drone.append((b_i, tuple(ids), [rl[i][j] for j in ids]))
+                if wl is None:
+                    seen, w_i = self._nbr_ids[i], None
+                else:   # only the measurements with w_ij > 0 are delivered (s > 0: drone i is the edge's first end)
+                    w_all = [wl[0][q] if s > 0 else wl[1][q] for q, s in zip(k, sign)]
+                    keep = [a for a, w in enumerate(w_all) if w > 0.0]
+                    seen = tuple(self._nbr_ids[i][a] for a in keep)
+                    b_i = [b_i[a] for a in keep]
+                    w_i = [w_all[a] for a in keep]
+                self._per_drone.append((b_i, tuple(ids), [rl[i][j] for j in ids], seen, w_i))
             self._cache_step = self.steps_done
         return self._beta_m
 
     def measurements(self, i: int) -> Measurements:
         self._measure()
-        b_i, ids, rel_i = self._per_drone[i]
-        return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=self._nbr_ids[i],
-                            bearings=np.array(b_i), applied_velocity=self.u_applied[i].copy(),
-                            prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3))
+        b_i, ids, rel_i, seen, w_i = self._per_drone[i]
+        return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
+                            bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.u_applied[i].copy(),
+                            prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3),
+                            weights=np.ones(len(seen)) if w_i is None else np.array(w_i),
+                            heading=float(self.psi[i]))
 
     # ------------------------------------------------------------------------------------------- step
-    def step(self, commands) -> None:
-        """Apply the velocities (N, 3) for one dt: p += dt u, W += dt (-rho W + Pi_measured)."""
+    def step(self, commands, omega=None) -> None:
+        """Apply the velocities (N, 3) and heading rates omega (N,) (None: 0) for one dt: p += dt u,
+        psi <- wrap(psi + dt omega), W += dt (-rho W + B) with B = Pi_measured, or the weighted blocks of the
+        sensing model."""
         u = np.asarray(commands, dtype=float).reshape(self.n, 3)
         if not np.all(np.isfinite(u)):
             raise ValueError(f"non-finite velocity command at step {self.steps_done}")
+        if omega is not None:
+            omega = np.asarray(omega, dtype=float).reshape(self.n)
+            if not np.all(np.isfinite(omega)):
+                raise ValueError(f"non-finite heading rate at step {self.steps_done}")
         beta = self._measure()
         dt = self.params.dt
-        self.W = self.W + dt * GR.blocks_rate(self.W, B.projectors(beta), self.params.rho)
+        blocks = SE.weighted_blocks(beta, self.w_ij, self.w_ji) if self.sensing else B.projectors(beta)
+        self.W = self.W + dt * GR.blocks_rate(self.W, blocks, self.params.rho)
+        if omega is not None:
+            self.psi = SE.heading_step(self.psi, omega, dt)
         self.p = self.p + dt * u
         self.u_applied = u.copy()
         self.steps_done += 1
@@ -112,10 +156,18 @@ class World:
 
     def metrics(self, p_hat=None) -> dict:
         """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error,
-        tied = lambda5 within tie_tol of lambda4."""
+        tied = lambda5 within tie_tol of lambda4, sensing_edges (edges seen in either direction at this step) and
+        sensing_rigid (that framework infinitesimally bearing rigid: rank test, core.sensing.sensing_rigidity)."""
         w, _ = self.spectrum()
         est = float("nan") if p_hat is None else float(MET.estimation_error(np.asarray(p_hat, float), self.p))
         return {"lambda4": float(w[0]), "lambda5": float(w[1]), "estimation_error": est,
                 "formation_error": float(MET.formation_error(self.p, self.p_des)),
                 "formation_error_yawfree": float(MET.formation_error_yawfree(self.p, self.p_des)),
-                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1)}
+                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1), **self.sensing_framework()}
+
+    def sensing_framework(self) -> dict:
+        """{"sensing_edges": edges seen in either direction at this step, "sensing_rigid": that framework IBR at
+        p(t)}; without the sensing model every edge is seen (rank of the whole graph at p(t))."""
+        self._measure()
+        rigid, count = SE.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
+        return {"sensing_edges": int(count), "sensing_rigid": bool(rigid)}
