@@ -42,6 +42,8 @@ def _random_messages(rng):
         b.neighbor_ids = [int(v) for v in rng.integers(0, 2**32, size=nb)]
         b.bearings = rng.normal(size=3 * nb)
         b.applied_velocity = rng.normal(size=3)
+        b.weights = rng.uniform(size=int(rng.integers(0, 5)))
+        b.heading = float(rng.normal())
         yield "Bearings", b
         p = Proximity(id=int(rng.integers(0, 100)), step=k)
         p.header.frame_id = frame
@@ -54,12 +56,18 @@ def _random_messages(rng):
         s.consensus = rng.normal(size=CONSENSUS_SIZES[k % len(CONSENSUS_SIZES)])
         if k % 5 == 0:
             s.p_hat[1] = math.nan
+        s.heading = float(rng.normal())
+        ns = int(rng.integers(0, 4))
+        s.seen_ids = [int(v) for v in rng.integers(0, 2**32, size=ns)]
+        s.seen_weights = rng.uniform(size=ns)
+        s.seen_bearings = rng.normal(size=3 * ns + int(rng.integers(0, 2)))   # off-layout lengths decode too
         yield "NeighborState", s
         d = StepDone(id=k, step=k, status=int(rng.integers(0, 2)))
         d.header.frame_id = frame
         d.velocity, d.p_hat = rng.normal(size=3), rng.normal(size=3)
         d.lambda4_hat = math.nan if k % 3 == 0 else float(rng.normal())
         d.rejected_messages = int(rng.integers(0, 2**32))
+        d.omega = float(rng.normal())
         yield "StepDone", d
 
 
@@ -85,7 +93,7 @@ def test_agent_messages_survive_the_wire():
     from bearing_as_agent.distributed.messages import Inbox
 
     g = make_graph("rbr", 7)
-    for task in ({}, {"formation_task": "yaw-free"}, {"rotation_rate": 0.2}):
+    for task in ({}, {"formation_task": "yaw-free"}, {"rotation_rate": 0.2}, {"fov": 120.0, "sensing_range": 5.0}):
         P = Params(**task)
         agents = [make_agent(g, i, P, np.zeros(3) + i) for i in range(7)]
         for a in agents:
@@ -110,3 +118,43 @@ def test_malformed_buffers_raise_value_error():
             ros_cdr.DECODERS["Bearings"](bad)
         with pytest.raises(ValueError):
             ros_cdr.GENERAL["Bearings"](bad)
+
+
+def test_sensing_messages_survive_the_wire():
+    """With the sensing model: a stepped Agent's message of step 0 carries its heading and its measurements
+    (ids, weights, bearings); through NeighborState, CDR and ros_cdr it arrives unchanged and is accepted.
+    Bearings (subset of the neighbours, weights, heading) and StepDone's omega make the same trip."""
+    from rclpy.serialization import serialize_message
+
+    from bearing_as_agent import ros_transport as rt
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_agent.distributed.messages import Inbox
+    from bearing_as_agent.distributed.agent import make_agent
+    from bearing_as_sim.engines.world import World
+
+    g = make_graph("rbr", 7)
+    P = Params(fov=120.0, sensing_range=5.0, duration=1.0)
+    world = World(g, P, 4)
+    agents = [make_agent(g, i, P, world.p_hat0[i], psi0=float(world.psi[i])) for i in range(7)]
+    first = [a.initial_message() for a in agents]
+    seen_any = False
+    for a in agents:
+        meas = world.measurements(a.i)
+        wire = ros_cdr.DECODERS["Bearings"](serialize_message(rt.bearings_msg(
+            a.i, 0, 0.0, meas.neighbor_ids, meas.bearings, meas.applied_velocity, weights=meas.weights,
+            heading=meas.heading)))
+        assert rt.check_measurement(wire, a.i, a.nbrs) is None
+        back = rt.measurements_from_msgs(wire, None)
+        assert back.neighbor_ids == meas.neighbor_ids and np.array_equal(back.weights, meas.weights)
+        assert back.heading == meas.heading and np.array_equal(back.bearings, meas.bearings)
+        _, msg = a.step(back, [m for m in first if m.sender in a.nbrs])
+        assert msg.heading == world.psi[a.i] and tuple(msg.seen_ids) == meas.neighbor_ids
+        seen_any |= 0 < len(msg.seen_ids) < len(a.nbrs)
+        got = rt.message_from_state(ros_cdr.DECODERS["NeighborState"](serialize_message(rt.state_msg(msg, 0.0))))
+        assert got.heading == msg.heading and list(got.seen_ids) == list(msg.seen_ids)
+        assert np.array_equal(got.seen_weights, msg.seen_weights)
+        assert np.array_equal(got.seen_bearings, msg.seen_bearings)
+        for j in a.nbrs:
+            assert Inbox(j, g.neighbors[j], N_CONSENSUS, 50).reason(got) is None
+    assert seen_any   # the 120 deg camera sees some neighbours and not others

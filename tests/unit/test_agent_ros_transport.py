@@ -35,21 +35,26 @@ def test_measurements_roundtrip_exact():
     beta = rng.normal(size=(2, 3))
     beta /= np.linalg.norm(beta, axis=1, keepdims=True)
     meas = Measurements(drone=3, step=11, neighbor_ids=(2, 4), bearings=beta, applied_velocity=rng.normal(size=3),
-                        prox_ids=(1, 4), prox_rel=rng.normal(size=(2, 3)))
-    ids, b, v, pids, prel = rt.measurement_arrays(meas)
-    bm = rt.bearings_msg(3, 11, 0.11, ids, b, v)
+                        prox_ids=(1, 4), prox_rel=rng.normal(size=(2, 3)), weights=np.array([0.25, 1.0]),
+                        heading=-2.5)
+    ids, b, v, pids, prel, w, psi = rt.measurement_arrays(meas)
+    bm = rt.bearings_msg(3, 11, 0.11, ids, b, v, weights=w, heading=psi)
     pm = rt.proximity_msg(3, 11, 0.11, pids, prel)
     assert rt.check_measurement(bm, 3, [2, 4]) is None and rt.check_measurement(pm, 3, [2, 4]) is None
     back = rt.measurements_from_msgs(bm, pm)
     assert back.drone == 3 and back.step == 11 and back.neighbor_ids == (2, 4) and back.prox_ids == (1, 4)
     assert np.array_equal(back.bearings, beta) and np.array_equal(back.prox_rel, meas.prox_rel)
     assert np.array_equal(back.applied_velocity, meas.applied_velocity)
+    assert np.array_equal(back.weights, meas.weights) and back.heading == -2.5
     assert bm.header.frame_id == "world" and bm.header.stamp.sec == 0 and bm.header.stamp.nanosec == 110_000_000
 
 
 @pytest.mark.parametrize("edit, words", [
     (lambda m: setattr(m, "id", 5), "drone 5"),
     (lambda m: setattr(m, "neighbor_ids", [2, 5]), "neighbours"),
+    (lambda m: setattr(m, "neighbor_ids", [4, 2]), "sorted subset"),
+    (lambda m: setattr(m, "weights", [1.0]), "weights"),
+    (lambda m: setattr(m, "heading", math.nan), "non-finite"),
     (lambda m: setattr(m, "bearings", [1.0, 0.0, 0.0]), "bearing numbers"),
     (lambda m: m.bearings.__setitem__(1, math.nan), "non-finite"),
     (lambda m: m.applied_velocity.__setitem__(0, math.inf), "non-finite"),
@@ -59,6 +64,14 @@ def test_bad_bearings_are_rejected(edit, words):
     edit(m)
     why = rt.check_measurement(m, 3, [2, 4])
     assert why is not None and words in why
+
+
+def test_a_sensed_subset_is_accepted():
+    """With a limited camera the simulator delivers only the neighbours seen: a sorted subset (or none)."""
+    for ids in ((4,), ()):
+        m = rt.bearings_msg(3, 0, 0.0, ids, np.tile([1.0, 0.0, 0.0], (len(ids), 1)), np.zeros(3),
+                            weights=[0.5] * len(ids), heading=1.0)
+        assert rt.check_measurement(m, 3, [2, 4]) is None
 
 
 def test_bad_proximity_is_rejected():

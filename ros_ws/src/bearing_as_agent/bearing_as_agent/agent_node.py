@@ -4,8 +4,8 @@ One OS process per drone, node `agent` in namespace `/drone_<id>`. It subscribes
 measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neighbours' /drone_<j>/state;
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
-velocity command a vehicle's flight stack takes; angular.z is the yaw rate, 0 while the drones have no
-heading) and /drone_<id>/estimate (PointStamped, ~10 Hz).
+velocity command a vehicle's flight stack takes; angular.z is the yaw rate omega_i of the sensing model, 0
+with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped, ~10 Hz).
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
@@ -75,10 +75,13 @@ class AgentNode(Node):
                              f"{graph.name} (neighbours {self.neighbors})")
         p_des = None if formation is None else np.asarray(formation, dtype=float).reshape(n, 3)
         _, p_hat0 = initial_conditions(params.seed, params)
+        from bearing_as_agent.core.sensing import initial_headings
+        # the World's initial headings (the same rule, from the same initial estimates)
+        psi0 = float(initial_headings(params.initial_heading, p_hat0, graph.edges)[self.id])
         self.rounds = dist.rounds if self.mode == "lockstep" else 1
         # make_agent adds what the graph fixes (neighbours' degrees, the Laplacian bound) to the contract
         self.agent = make_agent(graph, self.id, params, p_hat0[self.id], method=self.method,
-                                dist=dist.replace(rounds=self.rounds), seed=params.seed, p_des=p_des)
+                                dist=dist.replace(rounds=self.rounds), seed=params.seed, p_des=p_des, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
         self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
@@ -217,11 +220,13 @@ class AgentNode(Node):
         done.p_hat[:] = p_hat
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
+        done.omega = float(self.agent.omega)
         self.publish(self.pub_done, done)
         cmd = self.msg_cmd
         cmd.header.stamp = done.header.stamp
         lin = cmd.twist.linear
-        lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])  # angular stays 0: no yaw yet
+        lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])
+        cmd.twist.angular.z = float(self.agent.omega)
         self.publish(self.pub_cmd, cmd)
         if step % self.monitor_every:
             return

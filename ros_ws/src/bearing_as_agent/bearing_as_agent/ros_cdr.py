@@ -167,7 +167,11 @@ def bearings(raw) -> SimpleNamespace:
     m, p = _seq_len(buf, p, 8)
     b, p = _f8(buf, p, m)
     v, p = _f8(buf, p, 3)
-    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, applied_velocity=v)
+    m, p = _seq_len(buf, p, 8)
+    w, p = _f8(buf, p, m)
+    psi, p = _f8(buf, p, 1)
+    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, applied_velocity=v, weights=w,
+                           heading=float(psi[0]))
 
 
 def proximity(raw) -> SimpleNamespace:
@@ -188,8 +192,14 @@ def neighbor_state(raw) -> SimpleNamespace:
     px, p = _f8(buf, p, 6)
     m, p = _seq_len(buf, p, 8)
     cons, p = _f8(buf, p, m)
+    psi, p = _f8(buf, p, 1)
+    seen, p = _u32_seq(buf, p)
+    m, p = _seq_len(buf, p, 8)
+    sw, p = _f8(buf, p, m)
+    m, p = _seq_len(buf, p, 8)
+    sb, p = _f8(buf, p, m)
     return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=px[:3], x=px[3:],
-                           consensus=cons)
+                           consensus=cons, heading=float(psi[0]), seen_ids=seen, seen_weights=sw, seen_bearings=sb)
 
 
 READY, DONE = 0, 1
@@ -204,8 +214,10 @@ def step_done(raw) -> SimpleNamespace:
     status = buf[p]
     vals, p = _f8(buf, p + 1, 7)
     rej, p = _u32(buf, p)
+    om, p = _f8(buf, p, 1)
     return SimpleNamespace(header=h, id=i, step=step, status=status, velocity=vals[:3], p_hat=vals[3:6],
-                           lambda4_hat=float(vals[6]), rejected_messages=rej, READY=READY, DONE=DONE)
+                           lambda4_hat=float(vals[6]), rejected_messages=rej, omega=float(om[0]), READY=READY,
+                           DONE=DONE)
 
 
 def _general(kind):
@@ -215,15 +227,17 @@ def _general(kind):
         h = r.header()
         if kind == "Bearings":
             return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), neighbor_ids=r.u32_seq(),
-                                   bearings=r.f64_seq(), applied_velocity=r.f64_array(3))
+                                   bearings=r.f64_seq(), applied_velocity=r.f64_array(3), weights=r.f64_seq(),
+                                   heading=r.f64())
         if kind == "Proximity":
             return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), ids=r.u32_seq(), rel_positions=r.f64_seq())
         if kind == "NeighborState":
             return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
-                                   x=r.f64_array(3), consensus=r.f64_seq())
+                                   x=r.f64_array(3), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
+                                   seen_weights=r.f64_seq(), seen_bearings=r.f64_seq())
         return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), status=r.u8(), velocity=r.f64_array(3),
                                p_hat=r.f64_array(3), lambda4_hat=r.f64(), rejected_messages=r.u32(),
-                               READY=READY, DONE=DONE)
+                               omega=r.f64(), READY=READY, DONE=DONE)
     return decode
 
 

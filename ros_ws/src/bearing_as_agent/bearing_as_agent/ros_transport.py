@@ -206,15 +206,20 @@ def _new(cls):
     return m
 
 
-def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, msg=None):
+def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, msg=None, weights=None,
+                 heading: float = 0.0):
+    """Bearings of the sensed neighbours (weights None: 1 each) and the heading."""
     from bearing_as_msgs.msg import Bearings
 
     m = msg if msg is not None else _new(Bearings)
     set_stamp(m.header.stamp, t)
     m.id = int(i)
     m.step = int(step)
-    if len(m.neighbor_ids) != len(neighbor_ids):  # fixed by the graph: set once on a reused message
+    if list(m.neighbor_ids) != list(neighbor_ids):  # fixed by the graph unless the cameras lose some
         m.neighbor_ids = [int(j) for j in neighbor_ids]
+    m.weights = (np.ones(len(neighbor_ids)) if weights is None
+                 else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
+    m.heading = float(heading)
     m.bearings = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1)
     m.applied_velocity = np.ascontiguousarray(applied_velocity, dtype=np.float64).reshape(3)
     return m
@@ -238,12 +243,16 @@ def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
     if int(msg.id) != int(own_id):
         return f"measurement for drone {msg.id} on drone {own_id}'s topic"
     if hasattr(msg, "bearings"):
-        if list(msg.neighbor_ids) != list(neighbor_ids):
-            return f"bearings for neighbours {list(msg.neighbor_ids)}, expected {list(neighbor_ids)}"
-        if len(msg.bearings) != 3 * len(neighbor_ids):
-            return f"{len(msg.bearings)} bearing numbers for {len(neighbor_ids)} neighbours"
-        if not (finite(msg.bearings) and finite(msg.applied_velocity)):
-            return "non-finite bearing or velocity"
+        ids = [int(j) for j in msg.neighbor_ids]
+        # the sensing model delivers only the neighbours seen (w_ij > 0): a sorted subset of the graph's
+        if ids != sorted(set(ids)) or not set(ids) <= set(int(j) for j in neighbor_ids):
+            return f"bearings for neighbours {ids}, expected a sorted subset of {list(neighbor_ids)}"
+        if len(msg.bearings) != 3 * len(ids) or len(msg.weights) != len(ids):
+            return (f"{len(msg.bearings)} bearing numbers and {len(msg.weights)} weights for {len(ids)} "
+                    f"neighbours")
+        if not (finite(msg.bearings) and finite(msg.applied_velocity) and finite(msg.weights)
+                and finite([msg.heading])):
+            return "non-finite bearing, weight, heading or velocity"
     else:
         if len(msg.rel_positions) != 3 * len(msg.ids):
             return f"{len(msg.rel_positions)} proximity numbers for {len(msg.ids)} drones"
@@ -264,6 +273,10 @@ def state_msg(message, t: float, msg=None):
     m.p_hat[:] = message.p_hat
     m.x[:] = message.x
     m.consensus = [float(v) for v in message.consensus]
+    m.heading = float(message.heading)
+    m.seen_ids = [int(j) for j in message.seen_ids]
+    m.seen_weights = [float(v) for v in message.seen_weights]
+    m.seen_bearings = [float(v) for v in message.seen_bearings]
     return m
 
 
@@ -274,13 +287,17 @@ def message_from_state(msg):
     return NeighborMessage(sender=int(msg.sender_id), step=int(msg.step), round=int(msg.round),
                            p_hat=np.array(msg.p_hat, dtype=np.float64),
                            x=np.array(msg.x, dtype=np.float64),
-                           consensus=np.array(msg.consensus, dtype=np.float64))
+                           consensus=np.array(msg.consensus, dtype=np.float64), heading=float(msg.heading),
+                           seen_ids=tuple(int(j) for j in msg.seen_ids),
+                           seen_weights=np.array(msg.seen_weights, dtype=np.float64),
+                           seen_bearings=np.array(msg.seen_bearings, dtype=np.float64))
 
 
 def measurement_arrays(meas):
     """Measurements (distributed.messages) -> (neighbor_ids, bearings (K,3), applied_velocity (3,),
-    prox_ids, prox_rel (P,3)): what Bearings and Proximity carry."""
-    return (meas.neighbor_ids, meas.bearings, meas.applied_velocity, meas.prox_ids, meas.prox_rel)
+    prox_ids, prox_rel (P,3), weights (K,), heading): what Bearings and Proximity carry."""
+    w = np.ones(len(meas.neighbor_ids)) if meas.weights is None else meas.weights
+    return (meas.neighbor_ids, meas.bearings, meas.applied_velocity, meas.prox_ids, meas.prox_rel, w, meas.heading)
 
 
 def measurements_from_msgs(bearings, proximity):
@@ -296,7 +313,8 @@ def measurements_from_msgs(bearings, proximity):
                         neighbor_ids=tuple(int(j) for j in bearings.neighbor_ids),
                         bearings=np.array(bearings.bearings, dtype=np.float64).reshape(-1, 3),
                         applied_velocity=np.array(bearings.applied_velocity, dtype=np.float64),
-                        prox_ids=prox_ids, prox_rel=prox_rel)
+                        prox_ids=prox_ids, prox_rel=prox_rel,
+                        weights=np.array(bearings.weights, dtype=np.float64), heading=float(bearings.heading))
 
 
 def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_malformed=None):

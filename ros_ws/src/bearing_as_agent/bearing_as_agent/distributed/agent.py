@@ -370,10 +370,13 @@ class Agent:
             b = self.links.gradient_bearing(a, m)
             if b is None:
                 continue
-            vd.append([(xi[c] - m.x[c]) * scale_v for c in range(3)])
+            vd.append([(xi[c] - float(m.x[c])) * scale_v for c in range(3)])
             bt.append(b)
             qj = self._p_hat_nbrs[a]
-            dh.append(math.sqrt(sum((qj[c] - ph[c]) ** 2 for c in range(3))))
+            # products, not ** 2: Python's float pow and numpy's square may round differently, and the values
+            # are floats in process but numpy scalars after the wire
+            e0, e1, e2 = float(qj[0]) - ph[0], float(qj[1]) - ph[1], float(qj[2]) - ph[2]
+            dh.append(math.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
             pj.append(float(m.heading))
         if not vd:                  # nobody in view at either end: no information to steer for
             return (0.0, 0.0, 0.0), 0.0

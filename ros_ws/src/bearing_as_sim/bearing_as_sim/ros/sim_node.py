@@ -12,6 +12,11 @@ Modes (parameter `mode`):
   answer that has not arrived by the next tick is a missed deadline (the previous command is held). An
   agent silent for `liveness_timeout` s is named and the run stops (exit code 3).
 
+Sensing model (fov < 360 or a sensing range): each drone's Bearings hold only the neighbours it sees (w > 0)
+with their weights, and its heading; the headings advance with the omega of the StepDone answers (held like
+the command when an answer is missed) and appear as the orientations of /sim/ground_truth; /sim/markers add
+each camera's field of view.
+
 At the end (duration reached, a fault, or SIGINT/SIGTERM) `finish()` writes `<out_dir>/series.npz` and
 `<out_dir>/sim_result.json` with what was simulated so far; the bringup turns them into summary.json.
 
@@ -87,6 +92,7 @@ class SimNode(Node):
         self.latency = Latency(LATE_WINDOW if self.mode == "realtime" else 0)
         self.results = Results(Recorder(self.n, record_every), self.steps_total, self.dt)
         self.ticker = None
+        self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
 
         qos = rt.qos_for(self.mode)
         from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
@@ -136,8 +142,9 @@ class SimNode(Node):
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
         for i in range(self.n):
-            ids, bearings, vel, prox_ids, prox_rel = rt.measurement_arrays(self.world.measurements(i))
-            self.publish(self.pub_bearings[i], rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i]))
+            ids, bearings, vel, prox_ids, prox_rel, w, psi = rt.measurement_arrays(self.world.measurements(i))
+            self.publish(self.pub_bearings[i], rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i],
+                                                               weights=w, heading=psi))
             self.publish(self.pub_prox[i], rt.proximity_msg(i, step, t, prox_ids, prox_rel, self.msg_p[i]))
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
@@ -164,9 +171,11 @@ class SimNode(Node):
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
             p_hat = self.schedule.p_hat
-            self.publish(self.pub_truth, ros_visuals.pose_array(self.world.p, t))
+            self.publish(self.pub_truth, ros_visuals.pose_array(self.world.p, t, self.world.psi))
             self.publish(self.pub_est, ros_visuals.pose_array(p_hat, t))
-            self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t))
+            cam = self.world.camera if self.world.sensing else None
+            self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
+                                                               psi=self.world.psi, camera=cam))
         if now - self.t_last_progress >= self.progress_period:
             self.t_last_progress = now
             print(f"progress t={t:.2f}/{self.steps_total * self.dt:.2f} s lambda4={m['lambda4']:.4g} "
@@ -202,7 +211,7 @@ class SimNode(Node):
         if t >= self.steps_total:
             self.end("completed", 0)
             return
-        self.world.step(cmds)
+        self.world.step(cmds, self.omega if self.world.sensing else None)
         if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
             self.recorder_wait = (t + 1, time.monotonic())
             self.schedule.deadline = None  # waiting for the recorder, not for the agents
@@ -237,6 +246,8 @@ class SimNode(Node):
         step = int(msg.step)
         due = self.schedule.step
         used = self.schedule.answer(i, step, msg.velocity, msg.p_hat, msg.lambda4_hat, msg.rejected_messages)
+        if used:
+            self.omega[i] = float(msg.omega) if rt.finite([msg.omega]) else 0.0
         self.latency.step(step, now, due, used)
         if used and self.mode == "lockstep" and self.schedule.complete:
             self.close_step()
