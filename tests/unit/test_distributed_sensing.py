@@ -156,7 +156,7 @@ def test_world_delivers_only_what_the_cameras_see():
 def test_forced_sensing_path_equals_the_bypass():
     """fov 360, sensing_range 0 with the sensing path forced on: the same run as the bypass. CLF (with bearing
     noise): bit for bit. AS: to 1e-12 over a short run (the gradient is summed in another order, ~1e-16, and
-    AS amplifies rounding within seconds: docs/method.md, "Ties are normal")."""
+    AS amplifies rounding within seconds: docs/method.md, "Pitfalls")."""
     g = make_graph("rbr", 6)
     P = Params(n=6, duration=2.0, seed=1, bearing_noise=0.01)
     a = simulate(g, P, [1], "clf", record_every=10)
