@@ -30,7 +30,8 @@ this order:
 Sensing model (docs/method.md, "Sensing constraints"; core.sensing): with a limited camera
 (`Params.sensing_limited`: fov < 360 or sensing_range > 0), or when the option `sensing=True` forces it,
 each run carries headings psi (R, N), started by core.sensing.initial_headings(Params.initial_heading) at
-the TRUE start positions (a camera is pointed where its neighbours are, before any estimate exists). Then
+the initial ESTIMATES p_hat(0) (what a drone knows at start; the World and the agent nodes use the same, so
+every backend starts from the same headings). Then
   1. `measure` also takes the directed weights w_ij, w_ji from the TRUE bearings, distances and headings
      (what the camera sees), masked by the edge mask, and the edge weights W_k = 1/2 (w_ij + w_ji);
   2. and 8. the Gramian (9) and the observer (8) use W_k Pi_k where the unlimited sensor uses the 0/1 mask:
@@ -180,7 +181,7 @@ class BatchSim:
             return
         self.camera = SEN.Camera(P.fov, P.sensing_range)
         # each run's own graph (not the batch's union of edges) chooses where its cameras start
-        self.psi = np.stack([SEN.initial_headings(P.initial_heading, self.p[r], g.edges)
+        self.psi = np.stack([SEN.initial_headings(P.initial_heading, self.p_hat[r], g.edges)
                              for r, g in enumerate(graphs)])
         self.omega = np.zeros((self.R, self.n))
         self.ew_clf = None if self.ew is None else self.ew[self.ic]
