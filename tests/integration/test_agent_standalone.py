@@ -20,7 +20,7 @@ import yaml
 N = 3
 RATE = 50.0            # the agents' control rate (dt = 1 / RATE)
 STEPS = 25             # measurement steps the stand-in publishes
-FIRST_STEP, STRIDE = 7, 3   # steps 7, 10, 13, ...: strictly increasing, not consecutive
+STRIDE = 3             # steps ..., s, s + 3, s + 6, ...: strictly increasing, not consecutive
 PERIOD_S = 0.05        # the stand-in's publishing period (a modest 20 Hz)
 READY_WAIT_S = 60.0
 ANSWER_WAIT_S = 20.0
@@ -145,21 +145,39 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
             ex.spin_once(timeout_sec=0.02)
         return pred()
 
+    sent_by = {i: {} for i in range(N)}        # step -> (bearings, proximity) published for drone i
+
     def publish(i, step, u_applied):
         b, q = measurement_msgs(i, step, step / RATE, p, nbrs[i], u_applied)
         pubs[i][0].publish(b)
         pubs[i][1].publish(q)
+        sent_by[i][step] = (b, q)
         return b, q
 
     try:
-        assert spin_until(lambda: ready == set(range(N)), READY_WAIT_S), f"READY from {sorted(ready)} only"
-        assert spin_until(lambda: all(pb.get_subscription_count() >= 1 and pq.get_subscription_count() >= 1
-                                      for pb, pq in pubs), 10.0)
+        # like a camera detector, publish from the start: an agent ignores measurements until it is READY
+        # (an agent that is READY before its neighbours may answer some of these: the replica takes them too)
+        step = 0
+        last = time.monotonic() - PERIOD_S
+
+        def publish_early():
+            nonlocal step, last
+            if time.monotonic() - last >= PERIOD_S:
+                last = time.monotonic()
+                for i in range(N):
+                    publish(i, step, np.zeros(3))
+                step += 1
+
+        end = time.monotonic() + READY_WAIT_S
+        while ready != set(range(N)) and time.monotonic() < end:
+            publish_early()
+            spin_until(lambda: False, 0.02)
+        assert ready == set(range(N)), f"READY from {sorted(ready)} only"
         u_prev = np.zeros((N, 3))
         sent = []                                # (step, [(bearings, proximity) per drone])
-        last = time.monotonic() - PERIOD_S
+        first = step + STRIDE
         for k in range(STEPS):
-            step = FIRST_STEP + STRIDE * k
+            step = first + STRIDE * k
             spin_until(lambda: time.monotonic() - last >= PERIOD_S, PERIOD_S)
             last = time.monotonic()
             sent.append((step, [publish(i, step, u_prev[i]) for i in range(N)]))
@@ -181,8 +199,10 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
         # the in-process replicas: the same measurements, and one of each neighbour's recent messages
         for i in range(N):
             agent = agents[i]
-            for k, (s, msgs) in enumerate(sent):
-                meas = rt.measurements_from_msgs(*msgs[i])
+            answered = sorted(s for (j, s) in done if j == i)
+            for k, s in enumerate(answered):
+                assert s in sent_by[i], f"drone {i} answered step {s}, never published"
+                meas = rt.measurements_from_msgs(*sent_by[i][s])
                 # NeighborState tags count the sender's answered steps (0, 1, ...), not the measurement steps
                 cands = [[m for m in states[j] if m.step <= k][-3:] for j in nbrs[i]]
                 assert all(cands), f"drone {i} step {s}: no message of a neighbour seen"

@@ -118,6 +118,7 @@ class AgentNode(Node):
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds) if self.mode == "lockstep" else Realtime())
         self.initial_sent = False
+        self.ready_sent = False
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
         self.get_logger().info(f"drone {i}: neighbours {self.neighbors}, method {self.method}, mode "
@@ -155,20 +156,40 @@ class AgentNode(Node):
             self.initial = msg
             self.initial_sent = True
             self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state))
-        if all(j in self.gate.latest for j in self.neighbors):
-            ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
-            ready.lambda4_hat = float("nan")
-            self.publish(self.pub_done, ready)
+        if self.ready():
+            self.announce_ready()
+
+    def announce_ready(self) -> None:
+        ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
+        ready.lambda4_hat = float("nan")
+        self.publish(self.pub_done, ready)
+        self.ready_sent = True
 
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
         self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
 
+    def ready(self) -> bool:
+        """Our initial message is out and every neighbour's is here: the Agent can take a step."""
+        return self.initial_sent and all(j in self.gate.latest for j in self.neighbors)
+
+    def too_early(self, what: str) -> bool:
+        """A measurement before READY (a measurement node that does not wait for it): ignored, not counted."""
+        if self.ready():
+            return False
+        self.get_logger().warn(f"ignored {what} before READY (neighbours not heard yet)",
+                               throttle_duration_sec=1.0)
+        return True
+
     def on_bearings(self, msg) -> None:
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"bearings: {why}")
+        if self.too_early("bearings"):
+            return
+        if not self.ready_sent:   # a measurement came before the READY timer: READY still precedes DONE
+            self.announce_ready()
         self.started = True
         self.protocol.sense(int(msg.step), "bearings", msg)
         self.advance()
@@ -177,6 +198,8 @@ class AgentNode(Node):
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"proximity: {why}")
+        if self.too_early("proximity"):
+            return
         self.protocol.sense(int(msg.step), "proximity", msg)
         self.advance()
 
