@@ -16,6 +16,7 @@ SUITES = {
     "cpu": ("bearing_as_sim.bench.cpu", "CPU time of the experiment's job list, compiled vs numpy kernels"),
     "fidelity": ("bearing_as_sim.bench.fidelity", "distributed vs centralized controller, run for run"),
     "study": ("bearing_as_sim.bench.study", "wall time of the mode study (python -m bearing_as_sim.study)"),
+    "animate": ("bearing_as_sim.bench.animate", "render time of a 60 s run's animation to GIF and MP4"),
 }
 
 
