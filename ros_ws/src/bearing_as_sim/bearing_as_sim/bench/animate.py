@@ -70,7 +70,8 @@ def main(argv=None) -> int:
         run_dir = os.path.join(base, "run")
         try:
             wall, _ = run(["bearing_as_sim.bringup", "--n", str(args.n),
-                           "--duration", str(args.duration), "--out", run_dir, "--quiet"])
+                           "--duration", str(args.duration), "--step-timeout", "30",  # a loaded machine
+                           "--out", run_dir, "--quiet"])
             print(f"run: {args.n} drones, {args.duration:g} simulated s, made in {wall:.1f} s")
             gif = render(run_dir, os.path.join(base, "run.gif"), args.fps)
             print(f"GIF: {gif['frames']} frames in {gif['seconds']:.1f} s, {gif['mb']:.2f} MB")
