@@ -51,7 +51,9 @@ def test_dense_formation_refused_through_the_entry_point(tmp_path):
 
 def test_non_ibr_user_graph_gets_one_warning_line(capsys):
     parser = cli_common.make_parser("t", "t")
-    _, graphs, _ = cli_common.parse(["--graphs", "line,rbr"], parser)
+    _, graphs, ex = cli_common.parse(["--graphs", "line,rbr"], parser)
+    assert capsys.readouterr().err == ""          # printed by the command once every flag is checked
+    cli_common.print_warnings(ex["warnings"])
     err = capsys.readouterr().err.strip().splitlines()
     assert [g.name for g in graphs] == ["line", "rbr"]
     assert err == ["warning: graph 'line' is not bearing rigid at the desired formation (rank L_beta = 12 < "
@@ -74,3 +76,11 @@ def test_rbr_at_large_n_is_a_one_line_error(tmp_path, capsys):
                             + SHORT)
     assert rc == 2
     assert "too large for graph 'rbr'" in _one_error_line(capsys.readouterr().err)
+
+
+def test_bad_input_after_a_warned_graph_is_still_one_line(tmp_path):
+    """The rigidity warning waits until every flag is checked: a refused run answers with one error line."""
+    r = subprocess.run([sys.executable, "-m", "bearing_as_sim.experiment", "--graphs", "line", "--runs", "0",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "--runs" in _one_error_line(r.stderr)

@@ -118,6 +118,7 @@ def parse_args(argv):
                 record_every=ex.get("record_every") or max(1, int(round(0.1 * rate))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"))
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
+    cli_common.print_warnings(ex["warnings"])
     return params, graph, dist, opts
 
 

@@ -360,9 +360,9 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
     check_formation_spacing(p_des, params.d_safe, "--formation" if formation is not None else
                             f"default formation (n = {params.n}, --formation-radius {params.formation_radius:g})")
     graphs = build_graphs(names, params.n, edges, positions=p_des)
-    if spec is not None or edges is not None:   # the user's choice; the default list is the paper's comparison
-        for line in rigidity_warnings(graphs, p_des):
-            print(line, file=sys.stderr)
+    # the user's choice only (the default list is the paper's comparison); printed by the command once every
+    # flag has been checked (`print_warnings`), so that bad input still answers with exactly one line
+    warnings = rigidity_warnings(graphs, p_des) if spec is not None or edges is not None else []
     initial = None
     if values.get("initial") is not None:
         initial = parse_points(values["initial"], params.n, "--initial")
@@ -370,9 +370,16 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
 
     extras = {k: v for k, v in values.items() if k not in pnames and not k.startswith("_")
               and k not in ("params", "graphs", "edges", "formation", "initial")}
+    extras["warnings"] = warnings
     extras.update(formation=formation, initial=initial, graph_names=names, config_file=config_path,
                   edges=edges)
     return params, graphs, extras
+
+
+def print_warnings(lines) -> None:
+    """The warnings `parse` collected, one line each on stderr."""
+    for line in lines:
+        print(line, file=sys.stderr)
 
 
 def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None = None) -> int:

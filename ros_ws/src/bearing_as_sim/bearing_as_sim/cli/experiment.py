@@ -108,6 +108,7 @@ def parse_experiment_args(argv):
                 progress=not ex.get("no_progress"), figures=not ex.get("no_figures"),
                 formation=ex.get("formation"), initial=ex.get("initial"), edges=ex.get("edges"),
                 config_file=ex.get("config_file"))
+    cli_common.print_warnings(ex["warnings"])
     return params, graphs, opts
 
 
