@@ -49,6 +49,30 @@ def test_agent_death_is_detected_and_named(mode, ros_env, rclpy_context, spawn, 
 
 
 @pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_death_of_a_composed_process_names_all_its_drones(ros_env, rclpy_context, spawn, tmp_path):
+    """--agents-per-process 3 at N = 5: processes {0, 1, 2} and {3, 4}; SIGKILL of the first is all three."""
+    out = tmp_path / "run"
+    shm_before = shm_snapshot()
+    bringup = spawn(bringup_cmd(out, "--n", 5, "--mode", "lockstep", "--duration", 600,
+                                "--agents-per-process", 3), env=ros_env, name="bringup")
+    assert wait_for_text(bringup, "discovery done", 60), bringup.stderr_text()
+    procs = read_json(out / "processes.json")
+    assert procs["drone_0"] == procs["drone_1"] == procs["drone_2"] == procs["drones_0-2"] != procs["drone_3"]
+    assert wait_for_sim_step(rclpy_context, 30, 30) >= 30, "the run did not get going"
+    os.kill(procs["drones_0-2"], signal.SIGKILL)
+    assert bringup.wait(timeout=30) == 1, bringup.stderr_text()
+    err = bringup.stderr_text()
+    assert "drone(s) 0, 1, 2 " in err, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "agent_dead" and s["fault"]["drones"] == [0, 1, 2], s["fault"]
+    assert s["fault"]["silent_s"] < DETECT_S
+    assert [a["exit_code"] for a in s["agents"]][:3] == [-signal.SIGKILL] * 3
+    assert wait_gone([v for k, v in procs.items() if k not in ("bringup", "pgid")], 5) == []
+    assert stale_shm(shm_before, ros_env["ROS_DOMAIN_ID"]) == []
+
+
+@pytest.mark.ros
 @pytest.mark.timeout(90)
 def test_sigkill_of_bringup_takes_children_along(ros_env, spawn, tmp_path):
     out = tmp_path / "run"
@@ -91,6 +115,7 @@ def run_bringup(args, env, tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["--k", "-1"], "k must be"),
+    (["--agents-per-process", "0"], "agents-per-process"),
     (["--n", "1"], "n must be"),
     (["--graph", "star"], "unknown graph"),
     (["--edges", "0-1,1-9", "--n", "4"], "9"),

@@ -20,11 +20,11 @@ SRC = {"bearing_as_agent": ROOT / "ros_ws/src/bearing_as_agent/bearing_as_agent"
 MAX_DEPTH = 4
 COMMANDS = ("bearing_as_sim.bringup", "bearing_as_sim.experiment", "bearing_as_sim.inspect", "bearing_as_sim.study",
             "bearing_as_sim.figures", "bearing_as_sim.sim_node", "bearing_as_sim.bench.__main__",
-            "bearing_as_agent.agent_node", "bearing_as_sim.replay", "bearing_as_sim.animate",
+            "bearing_as_agent.agent_node", "bearing_as_agent.agent_group", "bearing_as_sim.replay", "bearing_as_sim.animate",
             "bearing_as_sim.ros.recorder_node")
 ROS_FREE = ("bearing_as_agent.core", "bearing_as_agent.distributed", "bearing_as_sim.engines")
 ROS_MODULES = ("rclpy", "bearing_as_msgs", "geometry_msgs", "std_msgs", "visualization_msgs",
-               "rosgraph_msgs", "bearing_as_agent.ros_transport", "bearing_as_agent.agent_node",
+               "rosgraph_msgs", "bearing_as_agent.ros_transport", "bearing_as_agent.agent_node", "bearing_as_agent.agent_group",
                "bearing_as_agent.ros_cdr", "bearing_as_sim.ros")
 
 

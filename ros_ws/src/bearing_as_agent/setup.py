@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "agent_node = bearing_as_agent.agent_node:main",
+            "agent_group = bearing_as_agent.agent_group:main",
         ],
     },
 )

@@ -1,6 +1,7 @@
 """ROS 2 node of one drone: wiring around `bearing_as_agent.distributed.agent.Agent` (no maths here).
 
-One OS process per drone, node `agent` in namespace `/drone_<id>`. It subscribes only to its own
+Node `agent` in namespace `/drone_<id>`: one OS process per drone, or several drones' nodes in one process
+(agent_group.py, the bringup's --agents-per-process). It subscribes only to its own
 measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neighbours' /drone_<j>/state;
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
@@ -37,8 +38,8 @@ from bearing_as_agent import ros_transport as rt
 
 
 class AgentNode(Node):
-    def __init__(self):
-        super().__init__("agent")
+    def __init__(self, namespace: str | None = None):
+        super().__init__("agent", namespace=namespace)  # None: the process's `-r __ns:=` remap decides
         from rclpy.parameter import Parameter
 
         from bearing_as_agent.core.graphs import make_graph, parse_edges

@@ -180,6 +180,52 @@ def proximity(raw) -> SimpleNamespace:
     return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel)
 
 
+# --- encoders (the simulator publishes its measurements pre-serialized: rclpy's conversion of a Python
+# message to its C form costs more than building the same bytes here; measured in docs/performance.md).
+# The bytes equal rclpy.serialization.serialize_message of the same message (tests/unit/test_agent_ros_cdr.py).
+def _pad(out: bytearray, n: int) -> None:
+    out += bytes((-(len(out) - _HDR)) % n)
+
+
+def _encode_head(sec: int, nanosec: int, frame: str, i: int, step: int, ids) -> bytearray:
+    """Encapsulation, Header, uint32 id, uint64 step and a sequence<uint32> (what Bearings and Proximity
+    begin with)."""
+    f = frame.encode("utf-8") + b"\0"
+    out = bytearray(b"\x00\x01\x00\x00")
+    out += struct.pack("<iII", sec, nanosec, len(f))
+    out += f
+    _pad(out, 4)
+    out += _U32.pack(i)
+    _pad(out, 8)
+    out += _Q.pack(step)
+    out += struct.pack(f"<I{len(ids)}I", len(ids), *ids)  # 4-aligned after the uint64
+    return out
+
+
+def _encode_f8(out: bytearray, values, sequence: bool) -> None:
+    a = np.ascontiguousarray(values, dtype=_F8).reshape(-1)
+    if sequence:
+        _pad(out, 4)
+        out += _U32.pack(a.size)
+    if a.size:
+        _pad(out, 8)
+        out += a.tobytes()
+
+
+def encode_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbor_ids, bearings,
+                    applied_velocity) -> bytes:
+    out = _encode_head(sec, nanosec, frame, i, step, neighbor_ids)
+    _encode_f8(out, bearings, True)
+    _encode_f8(out, applied_velocity, False)
+    return bytes(out)
+
+
+def encode_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, rel_positions) -> bytes:
+    out = _encode_head(sec, nanosec, frame, i, step, ids)
+    _encode_f8(out, rel_positions, True)
+    return bytes(out)
+
+
 def neighbor_state(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)

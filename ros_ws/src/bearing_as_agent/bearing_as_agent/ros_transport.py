@@ -65,7 +65,7 @@ def qos_visual():
 # ------------------------------------------------------------------------------------------- executor
 def make_executor(context=None):
     """The EventsExecutor where present (measured ~5x cheaper per message than the default one,
-    ../shared/ROS2_ON_PIP.md); the SingleThreadedExecutor otherwise. Returns (executor, name)."""
+    docs/performance.md); the SingleThreadedExecutor otherwise. Returns (executor, name)."""
     try:
         from rclpy.experimental import EventsExecutor
 
@@ -98,29 +98,42 @@ def set_parent_death_signal(sig: int = signal.SIGTERM, check_parent: bool = True
 
 
 def run_node(make_node: Callable[[], Any], args=None) -> int:
-    """Process lifetime of one node (STYLE.md): init, spin with the fastest executor, clean exit.
+    """Process lifetime of one node: run_nodes with a list of one."""
+    return run_nodes(lambda: [make_node()], args)
 
-    Exit codes: 0 after a normal end (the node called `request_exit(0)`), the node's own code if it set
-    one (e.g. the simulator after a dead agent), 0 on SIGINT/SIGTERM (an ordered stop by the bringup),
-    2 on bad parameters (one line on stderr). The node may define `finish()`, called once before shutdown
-    whatever the reason, to flush results."""
+
+def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
+    """Process lifetime of one or more nodes (STYLE.md): init, spin them all on one executor (the fastest),
+    clean exit.
+
+    Exit codes: 0 after a normal end (a node called `request_exit(0)`), a node's own code if it set one
+    (e.g. the simulator after a dead agent; the first node to set one ends the process), 0 on SIGINT/SIGTERM
+    (an ordered stop by the bringup), 2 on bad parameters (one line on stderr). A node may define `finish()`,
+    called once before shutdown whatever the reason, to flush results."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     set_parent_death_signal()
     rclpy.init(args=args)
-    node = None
+    nodes: list = []
     code = 0
+
+    def exit_code():
+        codes = [c for c in (getattr(n, "exit_code", None) for n in nodes) if c is not None]
+        return codes[0] if codes else None
+
     try:
         try:
-            node = make_node()
+            for node in make_nodes():  # a generator or list: nodes made so far are cleaned up on an error
+                nodes.append(node)
         except ValueError as exc:  # ParamError / GraphError / bad ROS parameter: one line, exit 2
             print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
         executor, _ = make_executor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         if not os.environ.get("BEARING_AS_NO_GC_FREEZE"):
-            # Everything allocated so far (rclpy, numpy, the node) lives as long as the process: move it out
+            # Everything allocated so far (rclpy, numpy, the nodes) lives as long as the process: move it out
             # of the collector's reach so that a full collection during the run is short (a long pause is
             # a missed deadline in realtime mode).
             import gc
@@ -135,23 +148,25 @@ def run_node(make_node: Callable[[], Any], args=None) -> int:
             prof = cProfile.Profile()
             prof.enable()
         try:
-            while rclpy.ok() and getattr(node, "exit_code", None) is None:
+            while rclpy.ok() and exit_code() is None:
                 executor.spin_once(timeout_sec=0.2)
         finally:
             if prof is not None:
                 prof.disable()
-                prof.dump_stats(os.path.join(prof_dir, f"{node.get_name()}_{os.getpid()}.prof"))
-        code = int(getattr(node, "exit_code", None) or 0)
+                name = nodes[0].get_namespace().strip("/").replace("/", "_") + "_" + nodes[0].get_name()
+                prof.dump_stats(os.path.join(prof_dir, f"{name.strip('_')}_{os.getpid()}.prof"))
+        code = int(exit_code() or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = int(getattr(node, "exit_code", None) or 0) if node is not None else 0
+        code = int(exit_code() or 0)
     finally:
-        if node is not None:
+        for node in nodes:
             finish = getattr(node, "finish", None)
             if finish is not None:
                 try:
                     finish()
                 except Exception as exc:  # noqa: BLE001 - flushing must not hide the exit
                     print(f"error: while flushing results: {exc}", file=sys.stderr)
+        for node in nodes:
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - context may already be shut down
@@ -171,9 +186,13 @@ def stamp_from_seconds(t: float):
 
 
 def set_stamp(stamp, t: float) -> None:
+    stamp.sec, stamp.nanosec = stamp_parts(t)
+
+
+def stamp_parts(t: float) -> tuple[int, int]:
+    """t [s] -> (sec, nanosec) of a builtin_interfaces/Time."""
     sec = math.floor(t)
-    stamp.sec = int(sec)
-    stamp.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+    return int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
 
 
 def seconds_from_stamp(stamp) -> float:
@@ -230,6 +249,25 @@ def proximity_msg(i: int, step: int, t: float, ids, rel_positions, msg=None):
     m.ids = [int(j) for j in ids]
     m.rel_positions = np.ascontiguousarray(rel_positions, dtype=np.float64).reshape(-1)
     return m
+
+
+def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity) -> bytes:
+    """The serialized Bearings message that bearings_msg would fill (for publisher.publish: ~2x cheaper than
+    filling and converting a Python message)."""
+    from . import ros_cdr
+
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
+                                   bearings, applied_velocity)
+
+
+def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:
+    """The serialized Proximity message that proximity_msg would fill."""
+    from . import ros_cdr
+
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.encode_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in ids],
+                                    rel_positions)
 
 
 def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|cpu|fidelity|study`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -15,6 +15,8 @@ SUITES = {
     "ros": ("bearing_as_sim.bench.ros", "ROS 2 lockstep/realtime throughput, CPU, max N at 50 Hz"),
     "cpu": ("bearing_as_sim.bench.cpu", "CPU time of the experiment's job list, compiled vs numpy kernels"),
     "fidelity": ("bearing_as_sim.bench.fidelity", "distributed vs centralized controller, run for run"),
+    "scale": ("bearing_as_sim.bench.scale", "cost against N (7..112, rigid graph): in-process, lockstep DDS, "
+                                            "50 Hz realtime with agents composed K per process"),
     "study": ("bearing_as_sim.bench.study", "wall time of the mode study (python -m bearing_as_sim.study)"),
 }
 

@@ -1,7 +1,8 @@
 """Bring up N drones over ROS 2: `python -m bearing_as_sim.bringup --n 7 --graph cycle --method as
 --mode lockstep --duration 60 --seed 0 --out DIR`.
 
-Starts one agent process per drone and the simulator (one process group, parent-death signal), waits for
+Starts the agents (one process per drone, or K drones' nodes per process with --agents-per-process K) and
+the simulator (one process group, parent-death signal), waits for
 discovery, relays progress, stops after --duration simulated seconds, shuts every process down and writes
 into --out: summary.json, series.npz, trajectory.npz, run.png, params.yaml (the ROS parameter file the
 nodes were started with) and logs/ (one log per process). `--record [DIR]` also records the run's topics
@@ -45,6 +46,10 @@ def build_parser():
     g.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, 50 realtime)")
     g.add_argument("--transport", choices=("dds", "inproc"), default=None, help="default: dds")
+    g.add_argument("--agents-per-process", dest="agents_per_process", type=int, default=None, metavar="K",
+                   help="run K drones' agent nodes in one process, on one executor (each keeps its node name "
+                        "and /drone_<i> namespace; a dead process is reported as all of its drones; lockstep "
+                        "results are the same for every K). Default 1: one process per drone")
     g.add_argument("--domain-id", dest="domain_id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 0)")
     g.add_argument("--out", default=None, help="output folder (default: results/run-<date>-<mode>)")
@@ -103,6 +108,9 @@ def parse_args(argv):
             raise CliError(f"--{name.replace('_', '-')} must be positive, got {v!r}")
     if ex.get("record_every") is not None and ex["record_every"] < 1:
         raise CliError(f"--record-every must be at least 1, got {ex['record_every']}")
+    k = ex.get("agents_per_process")
+    if k is not None and k < 1:
+        raise CliError(f"--agents-per-process must be at least 1, got {k}")
     domain = ex.get("domain_id")
     if domain is None:
         env_domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
@@ -116,7 +124,8 @@ def parse_args(argv):
                 domain_id=domain, out=out, step_timeout=ex.get("step_timeout") or 1.5,
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
                 record_every=ex.get("record_every") or max(1, int(round(0.1 * rate))),
-                quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"))
+                quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
+                agents_per_process=k or 1)
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
     return params, graph, dist, opts
 
@@ -156,16 +165,21 @@ BACKSTOP_S = 5.0  # an agent dead this long without the simulator naming it: sto
 
 
 class Bringup:
-    """One run over ROS 2: the simulator and one process per drone in one process group, watched until the
-    simulator exits (or a signal arrives), then stopped, and summary.json written."""
+    """One run over ROS 2: the simulator and the agent processes (one per drone, or one per block of K drones)
+    in one process group, watched until the simulator exits (or a signal arrives), then stopped, and
+    summary.json written."""
 
     def __init__(self, params, graph, dist, opts):
+        from bearing_as_agent.agent_groups import groups, process_name
+
         from bearing_as_sim.ros import processes as ros_processes
 
         self.params, self.graph, self.dist, self.opts = params, graph, dist, opts
         self.out = opts["out"]
         self.group = ros_processes.Group()
-        self.agents = [f"drone_{i}" for i in range(graph.n)]
+        # agent processes by name (drone_<i>, or drones_<a>-<b> for a block) and the drones each one runs
+        self.drones_of = {process_name(ids): ids for ids in groups(graph.n, opts.get("agents_per_process", 1))}
+        self.agents = list(self.drones_of)
         self.signal = None
         self.cpu_start: dict[str, float] = {}
         self.cpu_end: dict[str, float] = {}
@@ -200,18 +214,21 @@ class Bringup:
         sim_log = os.path.join(self.out, "logs", "sim.log")
         self.group.spawn("sim", [py, "-m", "bearing_as_sim.sim_node", "--ros-args", "--params-file", yaml_path],
                          env, sim_log)
-        for i in range(self.graph.n):
-            self.group.spawn(f"drone_{i}", [py, "-m", "bearing_as_agent.agent_node", "--ros-args",
-                                            "-r", f"__ns:=/drone_{i}", "--params-file", yaml_path],
-                             env, os.path.join(self.out, "logs", f"drone_{i}.log"))
+        for name, ids in self.drones_of.items():
+            self.group.spawn(name, rp.agent_command(py, ids, yaml_path), env,
+                             os.path.join(self.out, "logs", f"{name}.log"))
         if self.opts["record"]:
             self.group.spawn("recorder", [py, "-m", "bearing_as_sim.ros.recorder_node", "--ros-args",
                                           "--params-file", yaml_path], env,
                              os.path.join(self.out, "logs", "recorder.log"))
         with open(os.path.join(self.out, "processes.json"), "w", encoding="utf-8") as fh:
+            # every drone by name too (drone_<i>: the pid of the process that runs it)
             json.dump({"bringup": os.getpid(), "pgid": self.group.pgid,
-                       **{k: p.pid for k, p in self.group.procs.items()}}, fh)
-        say(f"started simulator and {self.graph.n} agents (domain {self.opts['domain_id']}, logs in "
+                       **{k: p.pid for k, p in self.group.procs.items()},
+                       **{f"drone_{i}": self.group.procs[k].pid for k, ids in self.drones_of.items() for i in ids}},
+                      fh)
+        say(f"started simulator and {self.graph.n} agents in {len(self.agents)} processes (domain "
+            f"{self.opts['domain_id']}, logs in "
             f"{os.path.join(self.out, 'logs')}); waiting for discovery")
         return t0, sim_log
 
@@ -245,7 +262,7 @@ class Bringup:
                 agent_death_seen = time.monotonic()
             if agent_death_seen is not None and time.monotonic() - agent_death_seen > BACKSTOP_S:
                 # backstop: the simulator should have named the drone by now (it watches the messages)
-                self.backstop_error = (f"{', '.join(dead)} exited (code "
+                self.backstop_error = (f"{', '.join(self.drone_names(dead))} exited (code "
                                        f"{', '.join(str(self.group.procs[a].returncode) for a in dead)}) and "
                                        f"the simulator did not notice within {BACKSTOP_S:g} s")
                 say(f"error: {self.backstop_error}; stopping", err=True)
@@ -305,8 +322,7 @@ class Bringup:
         res = run_summary.read_sim_result(self.out)
         sim = self.group.procs["sim"]
         status, error, code = run_summary.outcome(res, sim.returncode, sig, self.backstop_error)
-        agents = run_summary.agent_entries(self.graph, self.group.procs, killed, res, self.cpu_start,
-                                           self.cpu_end)
+        agents = self.agent_entries(res, killed)
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
@@ -319,6 +335,26 @@ class Bringup:
             say(f"error: {error}", err=True)
         return code
 
+
+    def drone_names(self, procs) -> list[str]:
+        """Agent process names -> the drones they run (a dead block is all of its drones)."""
+        return [f"drone_{i}" for k in procs for i in self.drones_of[k]]
+
+    def agent_entries(self, res: dict, killed) -> list[dict]:
+        """summary.json's per-drone entries; a drone's CPU is its process's CPU divided by the drones it runs."""
+        proc_of = {i: k for k, ids in self.drones_of.items() for i in ids}
+        procs = {}
+        start, end = ({"_t": d["_t"]} if "_t" in d else {} for d in (self.cpu_start, self.cpu_end))
+        for i, k in proc_of.items():
+            procs[f"drone_{i}"] = self.group.procs[k]
+            for src, dst in ((self.cpu_start, start), (self.cpu_end, end)):
+                if k in src:
+                    dst[f"drone_{i}"] = src[k] / len(self.drones_of[k])
+        agents = run_summary.agent_entries(self.graph, procs, self.drone_names(killed), res, start, end)
+        for a in agents:
+            k = proc_of[a["id"]]
+            a["log"], a["process_drones"] = os.path.join("logs", f"{k}.log"), len(self.drones_of[k])
+        return agents
 
     def record_summary(self, res: dict | None) -> tuple[dict, dict]:
         """{topic: {published, recorded}} and the recording's facts. Published counts come from the
@@ -345,14 +381,15 @@ class Bringup:
 
 
 def agent_published(log_path: str) -> dict:
-    """The last `published {...}` line of an agent's log (written when it exits)."""
+    """The `published {...}` lines of an agent process's log (one per node, written when it exits), merged
+    (the topics of different drones are different)."""
     out = {}
     try:
         with open(log_path, encoding="utf-8", errors="replace") as fh:
             for line in fh:
                 if line.startswith("published {"):
                     try:
-                        out = json.loads(line[len("published "):])
+                        out.update(json.loads(line[len("published "):]))
                     except ValueError:
                         pass
     except OSError:

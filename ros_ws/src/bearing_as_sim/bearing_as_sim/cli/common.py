@@ -34,7 +34,7 @@ PARAM_HELP = {
     "dt": "explicit Euler step [s] (also the control period)",
     "seed": "base seed s: run r starts from seed s + r, the same for every graph and method",
     "formation_radius": "radius of the default desired formation: a circle in the plane z = 0 for n <= 7, "
-                        "else a sphere, enlarged so that every pair is >= 4 d_safe apart (docs/method.md, "Defaults at larger N") [m]",
+                        "else a sphere, enlarged so that every pair is >= 4 d_safe apart (docs/method.md, \"Defaults at larger N\") [m]",
     "box": "initial positions are uniform in the cube [0, box * max(1, n/7)^(1/3)]^3 [m]",
     "min_init_dist": "minimum distance between initial positions [m]",
     "sigma_hat": "std of the initial estimate error per axis, p_hat(0) = p(0) + N(0, sigma_hat^2 I) [m]",

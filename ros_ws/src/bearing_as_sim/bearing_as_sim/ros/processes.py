@@ -23,8 +23,26 @@ def ros_env(domain_id: int | None, log_dir: str | None = None) -> dict:
         env["ROS_LOG_DIR"] = log_dir
     env.setdefault("HOME", "/tmp")  # rclpy.init needs HOME or ROS_LOG_DIR
     env["PYTHONUNBUFFERED"] = "1"
+    # one BLAS thread per process: every ROS process is one of many on few cores, and OpenBLAS's threads
+    # spin-wait for each other there (measured: the simulator's 84 x 84 eigh at N = 28 took 53 ms of CPU
+    # with its default threads on a loaded 2-core machine, 0.7 ms with one)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")
     env["BEARING_AS_PARENT_PID"] = str(os.getpid())
     return env
+
+
+def agent_command(python: str, ids, params_file: str) -> list[str]:
+    """The command of an agent process: agent_node for one drone (in namespace /drone_<i> by remapping),
+    agent_group for several (each node gets its namespace in the process)."""
+    from bearing_as_agent.agent_groups import format_ids
+
+    ids = list(ids)
+    if len(ids) == 1:
+        return [python, "-m", "bearing_as_agent.agent_node", "--ros-args", "-r", f"__ns:=/drone_{ids[0]}",
+                "--params-file", params_file]
+    return [python, "-m", "bearing_as_agent.agent_group", "--ids", format_ids(ids), "--ros-args",
+            "--params-file", params_file]
 
 
 class Group:

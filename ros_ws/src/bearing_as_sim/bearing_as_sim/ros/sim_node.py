@@ -102,8 +102,6 @@ class SimNode(Node):
             rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
                          rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
                          lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0))
-        self.msg_b = [Bearings() for _ in range(self.n)]  # reused every step (ros_transport: why)
-        self.msg_p = [Proximity() for _ in range(self.n)]
         self.msg_clock = Clock()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
@@ -136,9 +134,10 @@ class SimNode(Node):
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
         for i in range(self.n):
+            # pre-serialized: 2N messages per step, each ~2x cheaper as bytes than as a Python message
             ids, bearings, vel, prox_ids, prox_rel = rt.measurement_arrays(self.world.measurements(i))
-            self.publish(self.pub_bearings[i], rt.bearings_msg(i, step, t, ids, bearings, vel, self.msg_b[i]))
-            self.publish(self.pub_prox[i], rt.proximity_msg(i, step, t, prox_ids, prox_rel, self.msg_p[i]))
+            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, vel))
+            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel))
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
         self.publish(self.pub_clock, self.msg_clock)

@@ -1,0 +1,35 @@
+"""Several drones' agent nodes in one OS process, on one executor: `python -m bearing_as_agent.agent_group
+--ids 0,1,2 --ros-args --params-file params.yaml` (what the bringup starts with --agents-per-process K > 1).
+
+Each node is the usual `agent` node in namespace `/drone_<i>` with its own parameters (`/drone_<i>/agent` in
+the parameter file), so its topics, node name and `inspect list` are those of a process of its own.
+"""
+from __future__ import annotations
+
+import sys
+
+from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.agent_groups import parse_ids
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ours = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    if "-h" in ours or "--help" in ours:
+        print(__doc__.split("\n\n")[0].replace("`", ""))
+        return 0
+    if len(ours) != 2 or ours[0] != "--ids":
+        print("error: usage: python -m bearing_as_agent.agent_group --ids I,J,... [--ros-args ...]", file=sys.stderr)
+        return 2
+    try:
+        ids = parse_ids(ours[1])
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from bearing_as_agent.agent_node import AgentNode
+
+    return rt.run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
