@@ -30,6 +30,9 @@ def test_encoded_measurements_equal_rclpy_serialization(seed):
         prox_ids = [int(j) for j in rng.integers(0, 2**32, m)]
         rel = rng.normal(size=(m, 3))
         same(rt.bearings_bytes(i, step, t, ids, bearings, vel), rt.bearings_msg(i, step, t, ids, bearings, vel))
+        w, psi = rng.uniform(0, 1, k), float(rng.normal())
+        same(rt.bearings_bytes(i, step, t, ids, bearings, vel, w, psi),
+             rt.bearings_msg(i, step, t, ids, bearings, vel, weights=w, heading=psi))
         same(rt.proximity_bytes(i, step, t, prox_ids, rel), rt.proximity_msg(i, step, t, prox_ids, rel))
         assert isinstance(rt.bearings_msg(i, step, t, ids, bearings, vel), Bearings)
         assert isinstance(rt.proximity_msg(i, step, t, prox_ids, rel), Proximity)

@@ -217,10 +217,12 @@ def _encode_f8(out: bytearray, values, sequence: bool) -> None:
 
 
 def encode_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbor_ids, bearings,
-                    applied_velocity) -> bytes:
+                    applied_velocity, weights=(), heading: float = 0.0) -> bytes:
     out = _encode_head(sec, nanosec, frame, i, step, neighbor_ids)
     _encode_f8(out, bearings, True)
     _encode_f8(out, applied_velocity, False)
+    _encode_f8(out, weights, True)
+    _encode_f8(out, [heading], False)
     return bytes(out)
 
 

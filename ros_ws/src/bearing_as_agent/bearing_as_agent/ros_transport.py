@@ -256,14 +256,16 @@ def proximity_msg(i: int, step: int, t: float, ids, rel_positions, msg=None):
     return m
 
 
-def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity) -> bytes:
+def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, weights=None,
+                   heading: float = 0.0) -> bytes:
     """The serialized Bearings message that bearings_msg would fill (for publisher.publish: ~2x cheaper than
     filling and converting a Python message)."""
     from . import ros_cdr
 
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
-                                   bearings, applied_velocity)
+                                   bearings, applied_velocity,
+                                   np.ones(len(neighbor_ids)) if weights is None else weights, float(heading))
 
 
 def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:

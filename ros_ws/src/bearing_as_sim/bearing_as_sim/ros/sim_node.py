@@ -141,10 +141,8 @@ class SimNode(Node):
         t = step * self.dt
         for i in range(self.n):
             ids, bearings, vel, prox_ids, prox_rel, w, psi = rt.measurement_arrays(self.world.measurements(i))
-            # Proximity pre-serialized (~2x cheaper as bytes than as a Python message); Bearings as a message,
-            # since it carries the sensing model's weights and heading, which the byte encoder does not write
-            self.publish(self.pub_bearings[i], rt.bearings_msg(i, step, t, ids, bearings, vel,
-                                                               weights=w, heading=psi))
+            # pre-serialized: 2N messages per step, each ~2x cheaper as bytes than as a Python message
+            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, vel, w, psi))
             self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel))
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
