@@ -1,4 +1,4 @@
-"""The sensing model in the distributed system (docs/sensing_distributed.md): the Agent's gradient against the
+"""The sensing model in the distributed system (docs/ros.md, "Sensing constraints in the distributed system"): the Agent's gradient against the
 batched core.sensing.gradient, the link pairing, the weighted fast forms, the World, and the bypass."""
 import math
 

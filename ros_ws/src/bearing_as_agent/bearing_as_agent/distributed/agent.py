@@ -27,7 +27,7 @@ Formation tasks (core/formation.py, docs/method.md "Formation tasks"):
           to a common scale, so the averages serve as the sums). The fit of step t uses the estimates after
           the last round of step t-1 (they hold the inputs up to step t-1: a_i is needed before this step's
           consensus round, whose QP inputs it enters); step 0 has no estimate yet and uses theta = 0.
-Sensing model (core/sensing.py; sensing_links.py; docs/sensing_distributed.md), with a limited camera
+Sensing model (core/sensing.py; sensing_links.py; docs/ros.md, "Sensing constraints in the distributed system"), with a limited camera
 (Params.sensing_limited) or `sensing=True`:
   r = 0:  the measurements hold only the neighbours sensed now (w_ij > 0), with their weights, and the drone's
           heading psi_i(t); its messages of step t share them (heading, seen ids, weights, bearings).

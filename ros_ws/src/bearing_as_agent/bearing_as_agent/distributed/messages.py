@@ -3,7 +3,7 @@
 
 NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x[3], consensus (flat float64),
 heading, seen_ids, seen_weights, seen_bearings (the sender's measurements of `step`, shared with the measured
-drones; empty in round 0 and without the sensing model: docs/sensing_distributed.md).
+drones; empty in round 0 and without the sensing model: docs/ros.md, "Sensing constraints in the distributed system").
 Round numbering: round 0 of step 0 is the initial message every agent sends once before the first control
 step; the r-th exchange (r = 1..R) of control step t carries (step=t, round=r). A receiver only accepts a
 message whose (step, round) is lexicographically newer than the last one it accepted from that sender.

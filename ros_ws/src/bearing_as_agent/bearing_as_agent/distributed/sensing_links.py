@@ -1,4 +1,4 @@
-"""Drone i's candidate links under the sensing model (core/sensing.py; docs/sensing_distributed.md).
+"""Drone i's candidate links under the sensing model (core/sensing.py; docs/ros.md, "Sensing constraints in the distributed system").
 
 Every graph link carries messages; drone i senses neighbour j at step t only if w_ij(t) > 0, and then the
 simulator (or the camera) delivers the bearing with its weight. The edge's block is

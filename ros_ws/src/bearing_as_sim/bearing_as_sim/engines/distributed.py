@@ -26,7 +26,7 @@ Extra keys (R = runs, T_rec = recorded times):
                                  step against theta* = atan2(B, A) of the exact sums (consensus error and the
                                  fit's one-step lag together) [rad];
   yaw_fit_held_count (R,)        sum over drones of the steps their fit was ill-conditioned (held theta);
-- with the sensing model (Params.sensing_limited, or sensing=True; docs/sensing_distributed.md):
+- with the sensing model (Params.sensing_limited, or sensing=True; docs/ros.md, "Sensing constraints in the distributed system"):
   sensing_edges (R, T_rec)      edges seen in either direction (max(w_ij, w_ji) > 0) at the recorded steps;
   sensing_rigid (R, T_rec)      1.0 where that framework is infinitesimally bearing rigid (rank test), else 0;
   psi_final (R, N)              the headings at T;

@@ -11,7 +11,7 @@ Conventions are those of the centralized simulator (centralized.py), step for st
   for the agents' estimates and the formation error. The eigh of the 3N x 3N Gramian is O(N^3) (docs/performance.md, "Scaling with N":
   about 24 ms at N = 112), so callers take metrics only at recorded steps; `spectrum()` caches it per step.
 
-Sensing model (core/sensing.py; docs/sensing_distributed.md). The graph is the set of candidate links. Each
+Sensing model (core/sensing.py; docs/ros.md, "Sensing constraints in the distributed system"). The graph is the set of candidate links. Each
 drone has a heading psi_i (initial: core.sensing.initial_headings of Params.initial_heading at the initial
 estimates, as the centralized engine), integrated by `step(u, omega)` as psi <- wrap(psi + dt omega). With a
 limited camera (Params.sensing_limited, or `sensing=True`) the weights w_ij = sigma_r(d_ij) sigma_f(a(psi_i) .
