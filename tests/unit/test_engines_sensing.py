@@ -114,10 +114,11 @@ def test_one_step_of_a_limited_camera_is_the_core_formulas(method):
     np.testing.assert_allclose(sim.psi, SEN.wrap_angle(psi0 + P.dt * om_ref), atol=1e-12)
 
 
-def test_initial_headings_aim_at_the_true_neighbours_centroid():
+def test_initial_headings_aim_at_the_estimated_neighbours_centroid():
+    """At the initial estimates, as World and the agent nodes do, so that every backend starts alike."""
     g = make_graph("cycle", 7)
     sim = batch(g, Params(duration=1.0, fov=120.0), "clf")
-    t = sim.p[:, 1] + sim.p[:, 6] - 2 * sim.p[:, 0]              # drone 0's neighbours: 1 and 6
+    t = sim.p_hat[:, 1] + sim.p_hat[:, 6] - 2 * sim.p_hat[:, 0]  # drone 0's neighbours: 1 and 6
     np.testing.assert_allclose(sim.psi[:, 0], np.arctan2(t[:, 1], t[:, 0]), atol=1e-12)
     zero = batch(g, Params(duration=1.0, fov=120.0, initial_heading="zero"), "clf")
     np.testing.assert_array_equal(zero.psi, 0.0)

@@ -16,7 +16,8 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ours = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
     if "-h" in ours or "--help" in ours:
-        print(__doc__.split("\n\n")[0].replace("`", ""))
+        print("usage: python -m bearing_as_agent.agent_group --ids I,J,... [--ros-args ...]\n")
+        print(__doc__.replace("`", ""))
         return 0
     if len(ours) != 2 or ours[0] != "--ids":
         print("error: usage: python -m bearing_as_agent.agent_group --ids I,J,... [--ros-args ...]", file=sys.stderr)
