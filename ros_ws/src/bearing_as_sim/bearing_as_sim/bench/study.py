@@ -3,8 +3,8 @@
 Runs `python -m bearing_as_sim.study` with --runs R and --duration T (default 5 runs x 20 s, both steps,
 every task and profile, the three default graphs) in a temporary folder, times it, and extrapolates to the
 default study (50 runs x 200 s) by the ratio of run-steps. The extrapolation is linear in runs x steps: the
-batch's fixed costs (numba start-up, worker fork, per-call overhead) make it an overestimate for small R and
-T. `--full` runs the default study itself instead (about half an hour on 2 cores). Ends with one JSON line
+batch's fixed costs (numba start-up, worker fork) and the per-call overhead of small batches (a batch of 5
+runs costs far more per run than one of 50) make it an overestimate for small R and T. `--full` runs the default study itself instead (about half an hour on 2 cores). Ends with one JSON line
 {"measured_s", "runs", "duration", "default_study_s", "extrapolated", "target_s"}. Target: the default
 study in at most 30 minutes on 2 cores; reported, never asserted.
 """
@@ -44,7 +44,7 @@ def _main(argv) -> int:
         raise CliError(f"--runs must be at least 1 and --duration positive, got {runs}, {duration}")
     with tempfile.TemporaryDirectory(prefix="bench_study_") as out:
         cmd = [sys.executable, "-m", "bearing_as_sim.study", "--runs", str(runs), "--duration", f"{duration:g}",
-               "--out", out, "--no-figures"] + ([] if args.workers is None else ["--workers", str(args.workers)])
+               "--out", out, "--no-figures", "--no-progress"] + ([] if args.workers is None else ["--workers", str(args.workers)])
         print("bench study: " + " ".join(cmd[1:]), flush=True)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=sys.stderr)
