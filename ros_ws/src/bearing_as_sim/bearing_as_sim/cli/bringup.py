@@ -412,9 +412,12 @@ def finish(out: str, summary: dict) -> None:
             with np.load(series_path) as z:
                 series = {k: z[k] for k in z.files}
             if series["t"].size > 1:
+                from bearing_as_agent.core.params import Params
+
                 run_figure(series, os.path.join(out, "run.png"),
                            title=f"{summary['method']} on {summary['graph']} (n={summary['n']}, "
-                                 f"{summary['mode']}, {summary['transport']})")
+                                 f"{summary['mode']}, {summary['transport']})",
+                           sensing=Params.from_mapping(summary["params"]).sensing_limited)
         except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
             say(f"warning: no figure: {exc}", err=True)
     say(run_summary.result_line(run_summary.write(out, summary), summary))
@@ -446,6 +449,8 @@ def run_inproc(params, graph, dist, opts) -> int:
            "formation_error_yawfree_final": float(res["formation_error_yawfree_final"][0]),
            "lambda5_final": float(series["lambda5"][-1]) if "lambda5" in series else None,
            "peak_speed": float(res["peak_speed"][0]),
+           "sensing_edges_mean": float(res["sensing_edges_mean"][0]),
+           "rigid_fraction": float(res["rigid_fraction"][0]),
            "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,
            "missed_deadline_rate": 0.0, "latency_ms": None,
            "p_final": res["p_final"][0].tolist(), "p_hat_final": res["p_hat_final"][0].tolist()}

@@ -109,16 +109,29 @@ def experiment_figure(graph_name: str, by_method: dict, path: str) -> None:
     plt.close(fig)
 
 
-def run_figure(series: dict, path: str, title: str = "") -> None:
+def run_figure(series: dict, path: str, title: str = "", sensing: bool = False) -> None:
     """One run: lambda4 (and lambda5 / the distributed estimate lambda4_hat if present), the errors, the
-    largest speed. `series` maps names to (T,) or (1, T) arrays and must hold 't'."""
+    largest speed; with `sensing` (a limited camera) and the series present, a fifth panel: the sensing edges
+    over time, the steps at which that framework is not IBR shaded. `series` maps names to (T,) or (1, T)
+    arrays and must hold 't'."""
     t = np.asarray(series["t"], dtype=float)
 
     def get(key):
         v = series.get(key)
         return None if v is None else np.asarray(v, dtype=float).reshape(-1)
 
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.0))
+    edges, rigid = get("sensing_edges"), get("sensing_rigid")
+    panel = sensing and edges is not None and rigid is not None and edges.size == rigid.size == t.size
+    fig, axes = plt.subplots(1, 5 if panel else 4, figsize=(17.5 if panel else 14, 3.0))
+    if panel:
+        ax = axes[4]
+        ax.step(t, edges, where="post", lw=1.2, color="tab:green")
+        ax.fill_between(t, 0, 1, where=rigid < 0.5, step="post", transform=ax.get_xaxis_transform(),
+                        color="tab:red", alpha=0.15, lw=0, label="not IBR")
+        ax.set_title(f"sensing edges (IBR at {100.0 * rigid.mean():.0f}% of steps)", fontsize=9)
+        ax.set_ylim(bottom=0)
+        if np.any(rigid < 0.5):
+            ax.legend(fontsize=8)
     ax = axes[0]
     for key, label, style in (("lambda4", "λ4", "-"), ("lambda5", "λ5", ":"),
                               ("lambda4_hat", "λ4 estimate (distributed)", "--")):

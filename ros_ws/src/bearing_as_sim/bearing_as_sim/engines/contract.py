@@ -9,7 +9,9 @@ from bearing_as_agent.core.params import METHODS, ParamError, Params
 
 # Per-step series of one run, in this order (summary/series.npz layout of the bringup and inproc runs).
 SERIES_KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
-               "formation_error_yawfree")
+               "formation_error_yawfree",
+               # the sensing framework at the step (World.metrics): edges seen, 1.0 if it is IBR (else 0.0)
+               "sensing_edges", "sensing_rigid")
 
 
 def check_job(graph: Graph, params: Params, method: str, seeds) -> None:

@@ -30,6 +30,8 @@ Extra keys (R = runs, T_rec = recorded times):
   sensing_edges (R, T_rec)      edges seen in either direction (max(w_ij, w_ji) > 0) at the recorded steps;
   sensing_rigid (R, T_rec)      1.0 where that framework is infinitesimally bearing rigid (rank test), else 0;
   psi_final (R, N)              the headings at T;
+- sensing_edges_mean, rigid_fraction (R,): the means of those two over the recorded steps, also with the default
+  sensor (then the number of edges and the fraction of steps at which the whole graph is IBR, World.metrics);
   pair_fallbacks (R,)           edge blocks whose neighbour half was not available (the handshake step);
 - rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
   uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
@@ -49,6 +51,7 @@ from bearing_as_agent.distributed.config import DistParams
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.network import Network
+from bearing_as_sim.engines.record import sensing_means
 from bearing_as_sim.engines.world import World
 
 __all__ = ["Network", "simulate"]
@@ -120,6 +123,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
         keys += ("sensing_edges", "sensing_rigid")
     omega = np.zeros(n)
     rec = {k: np.zeros(len(rec_steps)) for k in keys}
+    framework = np.zeros((2, len(rec_steps)))     # sensing_edges, sensing_rigid of every run (summary means)
     peak = 0.0
     chatter, chatter_steps, u_last = 0.0, 0, None          # as the centralized engine's BatchSim.record
     over_steps, over_peak = 0, 0.0
@@ -162,6 +166,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             rec["formation_error"][ri] = m["formation_error"]
             rec["formation_error_yawfree"][ri] = m["formation_error_yawfree"]
             rec["max_speed"][ri] = speed
+            framework[:, ri] = m["sensing_edges"], float(m["sensing_rigid"])
             if world.sensing:
                 rec["sensing_edges"][ri] = m["sensing_edges"]
                 rec["sensing_rigid"][ri] = float(m["sensing_rigid"])
@@ -221,6 +226,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     if world.sensing:
         out["psi_final"] = world.psi.copy()
         out["pair_fallbacks"] = sum(a.links.fallbacks for a in agents)
+    out.update(sensing_means(*framework))
     out["rejected_count"] = sum(a.inbox.rejected_total for a in agents)
     out["stale_uses"] = sum(a.inbox.stale_uses for a in agents)
     out["dropped_count"] = net.dropped

@@ -26,7 +26,8 @@ class Recorder:
         # plain mean over drones, as distributed_backend records it (NaN if a drone has no estimate)
         self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
                           metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat)),
-                          metrics["formation_error_yawfree"]))
+                          metrics["formation_error_yawfree"], float(metrics["sensing_edges"]),
+                          float(metrics["sensing_rigid"])))
 
     def arrays(self) -> dict:
         a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))
@@ -34,3 +35,12 @@ class Recorder:
 
     def save(self, path: str) -> None:
         np.savez(path, **self.arrays())
+
+
+def sensing_means(sensing_edges, sensing_rigid) -> dict:
+    """{"sensing_edges_mean", "rigid_fraction"}: the means over the recorded steps of a run's sensing_edges
+    and sensing_rigid (0/1) series (None when nothing was recorded); with the default sensor these are the
+    number of edges and the fraction of steps at which the whole graph is IBR."""
+    e, r = np.asarray(sensing_edges, dtype=float), np.asarray(sensing_rigid, dtype=float)
+    return {"sensing_edges_mean": float(np.mean(e)) if e.size else None,
+            "rigid_fraction": float(np.mean(r)) if r.size else None}

@@ -1,6 +1,6 @@
 """What the simulator node writes at the end of a run (ROS-free): `<out_dir>/series.npz` (the recorded time
-series, engines.record), `<out_dir>/trajectory.npz` (positions and estimates at the recorded steps, for
-`animate`) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns them into
+series, engines.record), `<out_dir>/trajectory.npz` (positions, estimates and headings at the recorded
+steps, and the camera, for `animate`) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns them into
 summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 
+from bearing_as_sim.engines.record import sensing_means
 from bearing_as_sim.ros import latency as lat
 
 FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree")
@@ -26,6 +27,8 @@ class Results:
         self.traj_t: list[float] = []
         self.traj_p: list[np.ndarray] = []
         self.traj_p_hat: list[np.ndarray] = []
+        self.traj_psi: list[np.ndarray] = []
+        self.camera = (360.0, 0.0)   # (fov [deg], sensing_range [m]) of the world, set at the first step
 
     def step(self, t: int, cmds: np.ndarray, world, p_hat: np.ndarray, lambda4_hat: np.ndarray) -> dict | None:
         """Step t is closed with commands u(t): its speed counts for the peak; at a recorded step the exact
@@ -39,6 +42,8 @@ class Results:
         self.traj_t.append(t * self.dt)
         self.traj_p.append(self.p_final)
         self.traj_p_hat.append(self.p_hat_final)
+        self.traj_psi.append(np.array(world.psi, dtype=float))
+        self.camera = (float(world.params.fov), float(world.params.sensing_range))
         return m
 
     def final(self, world, p_hat: np.ndarray) -> dict:
@@ -48,6 +53,7 @@ class Results:
         last = {k: rows[k][-1] for k in FINAL_KEYS} if rows["t"].size else world.metrics(p_hat)
         out = {k: float(last[k]) for k in FINAL_KEYS}
         out["peak_speed"] = float(self.record.peak_speed)
+        out.update(sensing_means(rows["sensing_edges"], rows["sensing_rigid"]))
         out["p_final"] = world.p if self.p_final is None else self.p_final
         out["p_hat_final"] = p_hat if self.p_hat_final is None else self.p_hat_final
         return out
@@ -64,12 +70,15 @@ class Results:
 
 
     def save_trajectory(self, path: str) -> None:
-        """t [s] (T,), p and p_hat [m] (T, N, 3) at the recorded steps; float32 positions (0.1 mm is plenty
+        """t [s] (T,), p and p_hat [m] (T, N, 3), the headings psi [rad] (T, N) at the recorded steps, and the
+        camera: fov [deg] and sensing_range [m] (0: unlimited) as scalars; float32 positions (0.1 mm is plenty
         for a picture) keep a 60 s run of 7 drones near 100 kB."""
         shape = (0, self.record.n, 3)
         p = np.asarray(self.traj_p, dtype=np.float32) if self.traj_p else np.zeros(shape, np.float32)
         p_hat = np.asarray(self.traj_p_hat, dtype=np.float32) if self.traj_p_hat else np.zeros(shape, np.float32)
-        np.savez_compressed(path, t=np.asarray(self.traj_t, dtype=float), p=p, p_hat=p_hat)
+        psi = np.asarray(self.traj_psi, dtype=np.float32) if self.traj_psi else np.zeros(shape[:2], np.float32)
+        np.savez_compressed(path, t=np.asarray(self.traj_t, dtype=float), p=p, p_hat=p_hat, psi=psi,
+                            fov=self.camera[0], sensing_range=self.camera[1])
 
 
 def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,
@@ -89,6 +98,7 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         "formation_error_final": final["formation_error"],
         "formation_error_yawfree_final": final["formation_error_yawfree"],
         "peak_speed": final["peak_speed"],
+        "sensing_edges_mean": final["sensing_edges_mean"], "rigid_fraction": final["rigid_fraction"],
         "rejected_messages": int(np.sum(rejected)),
         "rejected_by_drone": [int(v) for v in rejected],
         "missed_deadlines": int(missed.sum()),
