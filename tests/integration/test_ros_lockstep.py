@@ -48,12 +48,18 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
     assert a["status"] == "completed" and a["steps"] == b["steps"] == 150
     for key in FINALS:
         assert abs(a[key] - b[key]) <= TOL * max(1.0, abs(b[key])), (key, a[key], b[key])
+    # the sensing framework's means over the recorded steps (every edge with the default sensor): the same counts
+    for key in ("sensing_edges_mean", "rigid_fraction"):
+        assert a[key] is not None and a[key] == b[key], (key, a[key], b[key])
     assert np.max(np.abs(np.array(a["p_final"]) - np.array(b["p_final"]))) <= TOL
     assert np.max(np.abs(np.array(a["p_hat_final"]) - np.array(b["p_hat_final"]))) <= TOL
     sa, sb = np.load(tmp_path / "dds" / "series.npz"), np.load(tmp_path / "inproc" / "series.npz")
     for key in ("t", "lambda4", "estimation_error", "formation_error", "max_speed", "lambda4_hat"):
         assert sa[key].shape == sb[key].shape == (31,), key
         np.testing.assert_allclose(sa[key], sb[key], rtol=0, atol=TOL, err_msg=key)
+    if "fov" in fields:   # inproc records the sensing series only with the sensing model
+        for key in ("sensing_edges", "sensing_rigid"):
+            np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
     # the run is not trivial: the drones moved and the estimate improved
     assert a["estimation_error_final"] < sa["estimation_error"][0]
     assert a["rejected_messages"] == 0
