@@ -4,6 +4,8 @@ Backends of `experiment` (centralized, distributed) and the simulator node all f
 results can be compared file for file (docs/DESIGN.md, "Simulator result contract")."""
 from __future__ import annotations
 
+import numpy as np
+
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import METHODS, ParamError, Params
 
@@ -45,3 +47,12 @@ def is_record_step(step: int, steps: int, record_every: int) -> bool:
 def record_steps(steps: int, record_every: int) -> list[int]:
     """The recorded steps of a run of `steps` steps, ascending (0 and `steps` included)."""
     return [k for k in range(steps + 1) if is_record_step(k, steps, record_every)]
+
+
+def sensing_means(sensing_edges, sensing_rigid) -> dict:
+    """{"sensing_edges_mean", "rigid_fraction"}: the means over the recorded steps of a run's sensing_edges
+    and sensing_rigid (0/1) series (None when nothing was recorded); with the default sensor these are the
+    number of edges and the fraction of steps at which the whole graph is IBR."""
+    e, r = np.asarray(sensing_edges, dtype=float), np.asarray(sensing_rigid, dtype=float)
+    return {"sensing_edges_mean": float(np.mean(e)) if e.size else None,
+            "rigid_fraction": float(np.mean(r)) if r.size else None}

@@ -49,9 +49,8 @@ from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.config import DistParams
 
-from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
+from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every, sensing_means
 from bearing_as_sim.engines.network import Network
-from bearing_as_sim.engines.record import sensing_means
 from bearing_as_sim.engines.world import World
 
 __all__ = ["Network", "simulate"]

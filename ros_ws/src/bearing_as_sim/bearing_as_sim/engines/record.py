@@ -36,11 +36,3 @@ class Recorder:
     def save(self, path: str) -> None:
         np.savez(path, **self.arrays())
 
-
-def sensing_means(sensing_edges, sensing_rigid) -> dict:
-    """{"sensing_edges_mean", "rigid_fraction"}: the means over the recorded steps of a run's sensing_edges
-    and sensing_rigid (0/1) series (None when nothing was recorded); with the default sensor these are the
-    number of edges and the fraction of steps at which the whole graph is IBR."""
-    e, r = np.asarray(sensing_edges, dtype=float), np.asarray(sensing_rigid, dtype=float)
-    return {"sensing_edges_mean": float(np.mean(e)) if e.size else None,
-            "rigid_fraction": float(np.mean(r)) if r.size else None}

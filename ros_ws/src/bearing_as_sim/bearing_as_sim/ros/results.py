@@ -1,7 +1,7 @@
 """What the simulator node writes at the end of a run (ROS-free): `<out_dir>/series.npz` (the recorded time
 series, engines.record), `<out_dir>/trajectory.npz` (positions, estimates and headings at the recorded
-steps, and the camera, for `animate`) and `<out_dir>/sim_result.json` (the run's outcome and statistics); the bringup turns them into
-summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
+steps, and the camera, for `animate`) and `<out_dir>/sim_result.json` (the run's outcome and statistics);
+the bringup turns them into summary.json. Written also after a fault or SIGINT/SIGTERM, with what was simulated so far."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 
-from bearing_as_sim.engines.record import sensing_means
+from bearing_as_sim.engines.contract import sensing_means
 from bearing_as_sim.ros import latency as lat
 
 FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree")
