@@ -120,3 +120,27 @@ def test_animation_of_a_limited_camera_run_draws_the_wedges(tmp_path):
         scene.close()
     r = animate.animate(str(tmp_path), str(tmp_path / "a.gif"), fps=5.0, progress=False)
     assert r["frames"] == 6 and (tmp_path / "a.gif").stat().st_size > 1000
+
+
+def test_bag_track_reads_headings_and_camera(monkeypatch):
+    """From a bag: the headings are the yaw of /sim/ground_truth, the camera the angle and length of the `fov`
+    marker (the simulator node's messages, built by ros.visuals; the bag reader replaced by a list)."""
+    from bearing_as_agent.core.sensing import Camera
+    from bearing_as_sim.cli import bag as bag_io
+    from bearing_as_sim.ros import visuals
+
+    rng = np.random.default_rng(0)
+    g = make_graph("cycle", 4)
+    rows = []
+    for t in (0.0, 0.1, 0.2):
+        p, psi = rng.normal(size=(4, 3)), rng.uniform(-np.pi, np.pi, 4)
+        rows.append((t, p, psi))
+    data = {"/sim/markers": [(0, visuals.markers(p, p, g.edges, t, psi=psi, camera=Camera(90.0, 4.0)))
+                             for t, p, psi in rows],
+            "/sim/ground_truth": [(0, visuals.pose_array(p, t, psi)) for t, p, psi in rows],
+            bag_io.METRICS: []}
+    monkeypatch.setattr(bag_io, "read_bag", lambda bag, topics: {k: data[k] for k in topics})
+    track = animate.track_from_bag("unused")
+    assert track.cameras and np.isclose(track.fov, 90.0) and np.isclose(track.reach, 4.0)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (track.psi - np.array([r[2] for r in rows])))), 0.0,
+                               atol=1e-9)
