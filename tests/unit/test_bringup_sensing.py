@@ -54,7 +54,7 @@ def _ros_free_run(out, fov=120.0, sensing_range=5.0):
     g = make_graph("cycle", 5)
     P = Params(n=5, duration=1.0, fov=fov, sensing_range=sensing_range)
     w = World(g, P, 0)
-    res = Results(Recorder(5, 10), P.steps, P.dt)
+    res = Results(Recorder(5, 10, w.sensing), P.steps, P.dt)
     seen = []
     for t in range(P.steps + 1):
         m = res.step(t, np.zeros((5, 3)), w, w.p_hat0, np.zeros(5))
@@ -67,6 +67,15 @@ def _ros_free_run(out, fov=120.0, sensing_range=5.0):
                          "rigid_fraction": final["rigid_fraction"]})
     (out / "summary.json").write_text(json.dumps({"edges": g.edge_list()}))
     return seen, final
+
+
+def test_default_sensor_series_keep_the_inproc_layout(tmp_path):
+    """Without the sensing model series.npz holds the keys of the in-process backend (no sensing series), and
+    the summary means are still computed from the recorded framework."""
+    _, final = _ros_free_run(tmp_path, fov=360.0, sensing_range=0.0)
+    with np.load(tmp_path / "series.npz") as z:
+        assert "sensing_edges" not in z.files and "lambda4" in z.files
+    assert final["sensing_edges_mean"] == 5.0 and final["rigid_fraction"] == 0.0
 
 
 def test_results_record_headings_camera_and_sensing_series(tmp_path):

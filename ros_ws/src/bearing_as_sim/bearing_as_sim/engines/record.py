@@ -1,16 +1,21 @@
 """Time series of one simulated run, as the simulator node records it (the layout of `simulate`'s result for
-one run, 1-D arrays): engines.contract.SERIES_KEYS."""
+one run, 1-D arrays): engines.contract.SERIES_KEYS. The sensing framework's series (sensing_edges,
+sensing_rigid) are recorded with every sensor, for the summary's means, but saved to series.npz only with the
+sensing model: the files of the default path are those of the in-process backend, key for key."""
 from __future__ import annotations
 
 import numpy as np
 
 from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS, is_record_step
 
+SENSING_KEYS = ("sensing_edges", "sensing_rigid")
+
 
 class Recorder:
-    def __init__(self, n: int, record_every: int = 1):
+    def __init__(self, n: int, record_every: int = 1, sensing: bool = False):
         self.n = n
         self.record_every = int(record_every)
+        self.sensing = bool(sensing)
         self.rows: list[tuple] = []
         self.peak_speed = 0.0      # max over drones and over every step (not only recorded ones)
         self.last_speed = 0.0      # max_i |u_i| of the latest step
@@ -34,5 +39,6 @@ class Recorder:
         return {k: a[:, c] for c, k in enumerate(KEYS)}
 
     def save(self, path: str) -> None:
-        np.savez(path, **self.arrays())
+        rows = self.arrays()
+        np.savez(path, **{k: v for k, v in rows.items() if self.sensing or k not in SENSING_KEYS})
 

@@ -90,7 +90,7 @@ class SimNode(Node):
         self.watchdog = Watchdog(self.n, self.mode == "lockstep", step_timeout, liveness_timeout,
                                  discovery_timeout, now)
         self.latency = Latency(LATE_WINDOW if self.mode == "realtime" else 0)
-        self.results = Results(Recorder(self.n, record_every), self.steps_total, self.dt)
+        self.results = Results(Recorder(self.n, record_every, self.world.sensing), self.steps_total, self.dt)
         self.ticker = None
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
 
