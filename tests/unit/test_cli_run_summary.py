@@ -63,3 +63,17 @@ def test_log_tail_gives_complete_lines_only(tmp_path):
     with open(path, "ab") as fh:
         fh.write(b"o\nthree\n")
     assert tail.lines() == ["two", "three"] and tail.lines() == []
+
+
+def test_a_dead_composed_process_is_all_of_its_drones():
+    """The simulator named drone 2 (0 and 1 had answered the step before their shared process died)."""
+    res = {"status": "agent_dead", "error": "drone(s) 2 did not answer step 141 within 1.5 s (agent dead?)",
+           "fault": {"drones": [2], "silent_s": 1.6}}
+    out = run_summary.with_dead_processes(res, [0, 1, 2])
+    assert out["fault"] == {"drones": [0, 1, 2], "silent_s": 1.6}
+    assert out["error"].startswith("drone(s) 0, 1, 2 did not answer step 141") and "process exited" in out["error"]
+    assert res["fault"]["drones"] == [2]                      # the input is left as it was
+    assert run_summary.with_dead_processes(res, [2]) is res   # nothing to add
+    assert run_summary.with_dead_processes(res, []) is res
+    done = {"status": "completed", "error": ""}
+    assert run_summary.with_dead_processes(done, [0]) is done

@@ -186,6 +186,7 @@ class Bringup:
         self.cpu_end: dict[str, float] = {}
         self.t_run = None
         self.backstop_error = ""
+        self.dead_at_sim_exit: list[str] = []   # agent processes already gone when the simulator stopped
 
     def on_signal(self, signum, _frame):
         self.signal = signum
@@ -257,6 +258,7 @@ class Bringup:
             for line in tail.lines():
                 self.relay(line)
             if self.signal is not None or self.group.procs["sim"].poll() is not None:
+                self.dead_at_sim_exit = [a for a in self.agents if self.group.procs[a].poll() is not None]
                 return
             dead = [a for a in self.agents if self.group.procs[a].poll() is not None]
             if dead and agent_death_seen is None:
@@ -321,6 +323,7 @@ class Bringup:
 
     def write_summary(self, wall: float, killed, sig) -> int:
         res = run_summary.read_sim_result(self.out)
+        res = run_summary.with_dead_processes(res, [i for a in self.dead_at_sim_exit for i in self.drones_of[a]])
         sim = self.group.procs["sim"]
         status, error, code = run_summary.outcome(res, sim.returncode, sig, self.backstop_error)
         agents = self.agent_entries(res, killed)

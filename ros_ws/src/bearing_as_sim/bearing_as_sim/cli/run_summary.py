@@ -29,6 +29,22 @@ def read_sim_result(out: str) -> dict:
         return json.load(fh)
 
 
+def with_dead_processes(res: dict, dead: list[int]) -> dict:
+    """The simulator's agent_dead fault widened to every drone whose process had exited when the simulator
+    stopped: a composed process runs several drones, and the simulator sees only which of them fell silent
+    first (the others may have answered the step just before the process died)."""
+    fault = res.get("fault")
+    if res.get("status") != "agent_dead" or not fault or not dead:
+        return res
+    named = [int(i) for i in fault["drones"]]
+    drones = sorted(set(named) | {int(i) for i in dead})
+    if drones == sorted(named):
+        return res
+    old, new = ", ".join(map(str, named)), ", ".join(map(str, drones))
+    error = res.get("error", "").replace(f"drone(s) {old} ", f"drone(s) {new} ", 1)
+    return {**res, "fault": {**fault, "drones": drones}, "error": error + "; their process exited"}
+
+
 def outcome(res: dict, sim_code: int | None, sig: int | None, backstop_error: str = "") -> tuple[str, str, int]:
     """(status, error, exit code): 128 + signal after a signal (status "interrupted"), 0 when the simulator
     completed and exited cleanly, else 1. `backstop_error`: an agent died and the simulator did not say so."""
