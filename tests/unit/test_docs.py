@@ -205,7 +205,7 @@ def test_cited_doc_sections_exist():
 
 # ----------------------------------------------------------------------- the rules can fail
 @pytest.mark.parametrize("text, bad", [
-    ("see " + "/wo" + "rk/shared/paper.md", True),
+    ("see " + "/wo" + "rk/notes/paper.md", True),
     ("results in `" + "/t" + "mp/exp`", True),
     ("out_dir:=" + "/t" + "mp/run", True),
     ("cd " + "/ho" + "me/alice/bearing-as", True),
@@ -225,7 +225,7 @@ def test_rule_issue_refs():
 
 
 def test_rule_method_refs():
-    assert bad_method_refs("conventions: ../shared/" + METHOD_MD, in_docs=False)
+    assert bad_method_refs("conventions: ../notes/" + METHOD_MD, in_docs=False)
     assert bad_method_refs("(" + METHOD_MD + "; the paper writes 1/d)", in_docs=False)
     assert bad_method_refs("see " + METHOD_MD + " here", in_docs=True)
     assert not bad_method_refs("(docs/" + METHOD_MD + ", \"Defaults\")", in_docs=False)
