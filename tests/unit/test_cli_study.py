@@ -92,6 +92,29 @@ def test_sensor_sweep_cells(tmp_path):
     assert "| F [deg] | R_s [m] | sensing edges | rigid fraction |" in text and "| 90 | 3 |" in text
 
 
+def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path):
+    """A sensor sweep defaults to the tasks oriented, yaw-free and the paper profile; its cells of the paper's
+    sensor come from their own batch on the unlimited law's code path, so they equal the study without a
+    sweep bit for bit."""
+    common = ("--graphs", "cycle", "--runs", "2", "--duration", "1", "--dts", "0.01", "--no-progress",
+              "--no-figures")
+    r = run(*common, "--fovs", "360,120", "--out", str(tmp_path / "sweep"))
+    assert r.returncode == 0, r.stderr
+    sweep = json.loads((tmp_path / "sweep" / "study.json").read_text())
+    assert sweep["config"]["tasks"] == ["oriented", "yaw-free"] and list(sweep["config"]["profiles"]) == ["paper"]
+    assert {(c["task"], c["profile"], c["fov"]) for c in sweep["cells"]} == {
+        (t, "paper", f) for t in ("oriented", "yaw-free") for f in (360.0, 120.0)}
+    r = run(*common, "--tasks", "oriented,yaw-free", "--profiles", "paper", "--out", str(tmp_path / "plain"))
+    assert r.returncode == 0, r.stderr
+    plain = json.loads((tmp_path / "plain" / "study.json").read_text())
+    assert [c for c in sweep["cells"] if c["fov"] == 360.0] == plain["cells"]
+    assert plain["config"]["tasks"] == ["oriented", "yaw-free"]
+    r = run(*common, "--out", str(tmp_path / "default"), "--duration", "0.05")   # no sweep: all tasks, profiles
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((tmp_path / "default" / "study.json").read_text())["config"]
+    assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.PROFILES)
+
+
 def test_paired_against_hand_computation():
     a = {"estimation_error_final": np.array([0.1, 0.5, 0.2]), "lambda4_final": np.array([2.0, 3.0, 8.0]),
          "formation_error_final": np.array([1.0, 1.0, 1.0]), "formation_error_yawfree_final": np.array([0.1, 0.2, 0.3])}

@@ -531,3 +531,43 @@ def test_check_sensing_refuses_with_one_line(args, word):
         S.check_sensing(*args)
     msg = str(err.value)
     assert word in msg and "\n" not in msg
+
+
+# --- one camera per run ------------------------------------------------------------------------------------
+
+def test_per_run_cameras_equal_each_runs_own_camera():
+    """A batch of runs with different cameras (Camera.per_run: (R, 1) fields, omnidirectional and unlimited
+    ones included) gives every run exactly, bit for bit, what its own scalar camera gives: the weights, their
+    derivatives and the weighted gradient with its heading part."""
+    rng = np.random.default_rng(11)
+    g = graphs.complete(6)
+    cams = [S.Camera(120.0, 3.0), S.Camera(360.0, 0.0), S.Camera(90.0, 0.0), S.Camera(360.0, 2.5),
+            S.Camera(20.0, 3.0), S.Camera(120.0, 3.0)]
+    scenes = [scene(rng, 6, 3.0, c) for c in cams]
+    p = np.stack([s[0] for s in scenes])
+    psi = np.stack([s[1] for s in scenes])
+    beta, d = B.bearings(p, g.edges)
+    V = rng.normal(size=(len(cams), 6, 3, 2))
+    wts = np.array([0.5, 0.5])
+    many = S.Camera.per_run([c.fov for c in cams], [c.sensing_range for c in cams])
+    assert many.fov.shape == (len(cams), 1)
+    w_many = S.directed_weights(beta, d, psi, g.edges, many)
+    wg_many = S.measurement_weight_grad(beta, d, psi[:, g.edges[:, 0]], many)
+    grad_many = S.gradient(V, beta, d, psi, g.edges, many, 1e-9, weights=np.broadcast_to(wts, (len(cams), 2)))
+    for r, cam in enumerate(cams):
+        w_one = S.directed_weights(beta[r], d[r], psi[r], g.edges, cam)
+        for a, b in zip(w_many, w_one):
+            np.testing.assert_array_equal(a[r], b)
+        for a, b in zip(wg_many, S.measurement_weight_grad(beta[r], d[r], psi[r, g.edges[:, 0]], cam)):
+            np.testing.assert_array_equal(a[r], b)
+        for a, b in zip(grad_many, S.gradient(V[r], beta[r], d[r], psi[r], g.edges, cam, 1e-9, weights=wts)):
+            np.testing.assert_allclose(a[r], b, rtol=0, atol=1e-15)
+    assert np.all(w_many[0][1] == 1.0) and not np.all(w_many[0][0] == 1.0)   # omni, unlimited; limited
+    assert many.rows(slice(2, 4)) == S.Camera.per_run([90.0, 360.0], [0.0, 2.5])
+
+
+def test_per_run_cameras_are_checked():
+    with pytest.raises(ParamError, match="one field of view per sensing range"):
+        S.Camera.per_run([120.0, 90.0], [0.0])
+    with pytest.raises(ParamError, match="fov"):
+        S.Camera.per_run([120.0, 400.0], [0.0, 0.0])

@@ -1,13 +1,16 @@
 """The simulator's compiled kernels (numba) against the numpy forms they replace: the CBF filter's first
-stage against cbf_filter_reference, the eigen-tracker step against EigenTracker's numpy step."""
+stage against cbf_filter_reference, the eigen-tracker step against EigenTracker's numpy step, the sensing weights against core.sensing."""
 import numpy as np
 import pytest
 
+from bearing_as_agent.core import bearings as B
 from bearing_as_agent.core import cbf
+from bearing_as_agent.core import sensing as S
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_sim.engines.kernels import jit as _numba
 from bearing_as_sim.engines.kernels import cbf as cbf_kernel
+from bearing_as_sim.engines.kernels import sensing as sensing_kernel
 from bearing_as_sim.engines.kernels import tracker as tracker_kernel
 from bearing_as_sim.engines.tracker import EigenTracker
 
@@ -94,3 +97,35 @@ def test_simulator_compiled_equals_numpy_forms(name):
     assert a["cbf_active_fraction"].max() > 0
     for k in ("lambda4", "lambda5", "estimation_error", "formation_error", "max_speed"):
         np.testing.assert_allclose(a[k], b[k], rtol=1e-8, err_msg=k)
+
+
+@pytest.mark.parametrize("cams", [[S.Camera(120.0, 3.0)], [S.Camera(20.0, 0.0)], [S.Camera()],
+                                  [S.Camera(120.0, 3.0), S.Camera(360.0, 0.0), S.Camera(90.0, 0.0),
+                                   S.Camera(360.0, 2.5)]],
+                         ids=["F120R3", "F20", "omni", "per-run"])
+def test_compiled_sensing_weights_equal_core(cams):
+    """kernels.sensing against core.sensing: both directions' weights and derivatives on scenes whose
+    measurements sit in the ramps, with one camera or one per run."""
+    rng = np.random.default_rng(41)
+    g = make_graph("complete", 7)
+    R = 8
+    p = rng.uniform(0, 3.5, (R, 7, 3)) * np.array([1.0, 1.0, 0.1])
+    psi = rng.uniform(-np.pi, np.pi, (R, 7))
+    beta, d = B.bearings(p, g.edges)
+    cam = cams[0] if len(cams) == 1 else S.Camera.per_run([cams[r % len(cams)].fov for r in range(R)],
+                                                           [cams[r % len(cams)].sensing_range for r in range(R)])
+    ref = S.directed_weight_grads(beta, d, psi, g.edges, cam)
+    got = sensing_kernel.directed_weight_grads(beta, d, psi, g.edges, cam)
+    for a, b in zip(got, ref):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    for a, b in zip(sensing_kernel.directed_weights(beta, d, psi, g.edges, cam),
+                    S.directed_weights(beta, d, psi, g.edges, cam)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    w = ref[0]
+    if cams[0].fov < 360.0:   # the samples reach the ramps, and below them (and above, but for a 20 deg camera)
+        assert np.any((w > 0) & (w < 1)) and np.any(w == 0) and (cams[0].fov < 30.0 or np.any(w == 1))
+        assert np.abs(ref[1]).max() > 1e-3 and np.abs(ref[2]).max() > 1e-3
+    # unbatched input keeps its shape
+    one = sensing_kernel.directed_weight_grads(beta[0], d[0], psi[0], g.edges, cams[0])
+    for a, b in zip(one, S.directed_weight_grads(beta[0], d[0], psi[0], g.edges, cams[0])):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

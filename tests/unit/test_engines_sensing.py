@@ -13,7 +13,7 @@ from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core import sensing as SEN
 from bearing_as_agent.core.graphs import make_graph
-from bearing_as_agent.core.params import Params
+from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_sim.engines.centralized import BatchSim, simulate, simulate_many
 
 SENSING_KEYS = ("sensing_edges", "sensing_rigid", "sensing_edges_mean", "rigid_fraction", "psi_final")
@@ -224,3 +224,26 @@ def test_mixed_graph_batch_equals_separate_batches():
         alone = simulate_many([job], P, record_every=10, exact=True, compiled=False)[0]
         for key in ("p_final", "p_hat_final", "psi_final", "lambda4", "sensing_edges", "rigid_fraction"):
             np.testing.assert_allclose(res[key], alone[key], rtol=1e-9, atol=1e-9, err_msg=key)
+
+
+def test_mixed_sensor_batch_equals_separate_batches():
+    """Jobs with their own cameras (a sensor sweep in one batch: per-run Camera fields) match a batch of each
+    camera alone, set through the params; an unlimited camera mixed with limited ones goes through the
+    sensing path, which reproduces the unlimited law. Same horizon and tolerance as the mixed-graph test."""
+    base = Params(duration=0.5)
+    sensors = [(120.0, 5.0), (90.0, 0.0), (360.0, 3.0), (360.0, 0.0)]
+    jobs = [(make_graph(g, 7), m, [0, 1], s) for s in sensors for g in ("cycle", "rbr") for m in ("as", "clf")]
+    together = simulate_many(jobs, base, record_every=10, exact=True, compiled=False)
+    for (g, m, seeds, (fov, rs)), res in zip(jobs, together):
+        own = Params(duration=0.5, fov=fov, sensing_range=rs)
+        alone = simulate_many([(g, m, seeds)], own, record_every=10, exact=True, compiled=False,
+                              sensing=True)[0]
+        for key in ("p_final", "p_hat_final", "psi_final", "lambda4", "sensing_edges", "rigid_fraction"):
+            np.testing.assert_allclose(res[key], alone[key], rtol=1e-9, atol=1e-9, err_msg=key)
+    limited = [r["sensing_edges_mean"].mean() for r, j in zip(together, jobs) if j[3] == (90.0, 0.0)]
+    assert min(limited) < max(r["sensing_edges_mean"].mean() for r in together)   # the cameras did differ
+
+
+def test_a_job_camera_is_checked():
+    with pytest.raises(ParamError, match="fov"):
+        simulate_many([(make_graph("cycle", 7), "as", [0], (0.0, 5.0))], Params(duration=0.1))

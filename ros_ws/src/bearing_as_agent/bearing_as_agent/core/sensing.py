@@ -39,20 +39,46 @@ DEFAULT_K_PSI = 1.0            # [1/s] for the centroid law
 INITIAL_HEADINGS = ("centroid", "zero")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Camera:
     """The camera every drone carries: full field of view `fov` [deg] (360 = omnidirectional), range
-    `sensing_range` [m] (0 = unlimited) and FoV ramp width `delta` [deg]."""
-    fov: float = 360.0
-    sensing_range: float = 0.0
+    `sensing_range` [m] (0 = unlimited) and FoV ramp width `delta` [deg].
+
+    In a batch of runs with different cameras (`Camera.per_run`) `fov` and `sensing_range` are (R, 1) arrays,
+    one camera per run, which broadcast against the (R, M) measurements; each run then gets bit for bit what its
+    own scalar camera gives (the same floats: the band of each distinct F comes from the scalar `fov_band`)."""
+    fov: float | np.ndarray = 360.0
+    sensing_range: float | np.ndarray = 0.0
     delta: float = FOV_RAMP_DEG
+
+    @classmethod
+    def per_run(cls, fovs: Sequence[float], sensing_ranges: Sequence[float], delta: float = FOV_RAMP_DEG) -> "Camera":
+        """One camera per run: fovs[r], sensing_ranges[r] (each checked as check_sensing does)."""
+        fovs, ranges = np.asarray(fovs, dtype=float), np.asarray(sensing_ranges, dtype=float)
+        if fovs.ndim != 1 or fovs.shape != ranges.shape:
+            raise ParamError(f"one field of view per sensing range is needed, got {fovs.size} and {ranges.size}")
+        for f, r in zip(fovs.tolist(), ranges.tolist()):
+            check_sensing(f, r, 0.0, 0.0, "zero", 1)
+        return cls(fovs[:, None], ranges[:, None], delta)
+
+    def rows(self, rows) -> "Camera":
+        """The cameras of a subset of the runs (a per-run camera; a scalar one is everyone's)."""
+        if np.ndim(self.fov) == 0:
+            return self
+        return Camera(self.fov[rows], self.sensing_range[rows], self.delta)
+
+    def __eq__(self, other) -> bool:
+        return (isinstance(other, Camera) and self.delta == other.delta
+                and np.array_equal(self.fov, other.fov) and np.array_equal(self.sensing_range, other.sensing_range))
+
+    __hash__ = None
 
 
 # --- activations -------------------------------------------------------------------------------------------
 
-def ramp(x: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+def ramp(x: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """(S, dS/dx) of the C1 cosine ramp S(x; lo, hi) = 1/2 (1 - cos(pi (x - lo)/(hi - lo))) on [lo, hi], 0 below,
-    1 above; lo < hi. dS vanishes at both ends, so S is C1 (not C2)."""
+    1 above; lo < hi (floats, or arrays that broadcast against x). dS vanishes at both ends, so S is C1 (not C2)."""
     x = np.asarray(x, dtype=float)
     width = hi - lo
     t = np.clip((x - lo) / width, 0.0, 1.0)
@@ -62,13 +88,19 @@ def ramp(x: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
     return s, ds
 
 
-def range_activation(d: np.ndarray, sensing_range: float) -> tuple[np.ndarray, np.ndarray]:
-    """(sigma_r, sigma_r') with sigma_r(d) = 1 - S(d; 0.8 R_s, R_s); R_s = 0 means sigma_r == 1."""
+def range_activation(d: np.ndarray, sensing_range) -> tuple[np.ndarray, np.ndarray]:
+    """(sigma_r, sigma_r') with sigma_r(d) = 1 - S(d; 0.8 R_s, R_s); R_s = 0 means sigma_r == 1. sensing_range: a
+    float, or an array that broadcasts against d (one range per run, Camera.per_run)."""
     d = np.asarray(d, dtype=float)
-    if sensing_range <= 0.0:
-        return np.ones_like(d), np.zeros_like(d)
-    s, ds = ramp(d, RANGE_RAMP_START * sensing_range, sensing_range)
-    return 1.0 - s, -ds
+    if np.ndim(sensing_range) == 0:
+        if sensing_range <= 0.0:
+            return np.ones_like(d), np.zeros_like(d)
+        s, ds = ramp(d, RANGE_RAMP_START * sensing_range, sensing_range)
+        return 1.0 - s, -ds
+    limited = np.asarray(sensing_range) > 0.0
+    rs = np.where(limited, sensing_range, 1.0)   # any band for the unlimited runs: their values are replaced
+    s, ds = ramp(d, RANGE_RAMP_START * rs, rs)
+    return np.where(limited, 1.0 - s, 1.0), np.where(limited, -ds, 0.0)
 
 
 def fov_band(fov: float, delta: float = FOV_RAMP_DEG) -> tuple[float, float] | None:
@@ -82,14 +114,28 @@ def fov_band(fov: float, delta: float = FOV_RAMP_DEG) -> tuple[float, float] | N
     return math.cos(half), math.cos(max(half - math.radians(delta), 0.0))
 
 
-def fov_activation(c: np.ndarray, fov: float, delta: float = FOV_RAMP_DEG) -> tuple[np.ndarray, np.ndarray]:
+def fov_activation(c: np.ndarray, fov, delta: float = FOV_RAMP_DEG) -> tuple[np.ndarray, np.ndarray]:
     """(sigma_f, sigma_f') with sigma_f(c) = S(c; cos(F/2), cos(F/2 - delta)); F = 360 means sigma_f == 1 (a ramp
-    ending at cos 180 deg = -1 would still cut the bearings straight behind)."""
+    ending at cos 180 deg = -1 would still cut the bearings straight behind). fov: a float, or an array that
+    broadcasts against c (one field of view per run, Camera.per_run)."""
     c = np.asarray(c, dtype=float)
-    band = fov_band(fov, delta)
-    if band is None:
-        return np.ones_like(c), np.zeros_like(c)
-    return ramp(c, *band)
+    if np.ndim(fov) == 0:
+        band = fov_band(fov, delta)
+        if band is None:
+            return np.ones_like(c), np.zeros_like(c)
+        return ramp(c, *band)
+    lo, hi, omni = fov_bands(fov, delta)
+    s, ds = ramp(c, lo, hi)
+    return np.where(omni, 1.0, s), np.where(omni, 0.0, ds)
+
+
+def fov_bands(fov, delta: float = FOV_RAMP_DEG) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """fov_band of every entry of the array fov: (lo, hi, omni) arrays of fov's shape, the floats of the scalar
+    rule; omnidirectional entries (omni True) get the placeholder band (-2, -1), whose values are not used."""
+    values, index = np.unique(fov, return_inverse=True)
+    bands = np.array([fov_band(float(f), delta) or (-2.0, -1.0) for f in values])
+    lo, hi = (bands[:, col][index].reshape(np.shape(fov)) for col in (0, 1))
+    return lo, hi, np.asarray(fov) >= 360.0
 
 
 def camera_axis(psi: np.ndarray) -> np.ndarray:
@@ -116,21 +162,26 @@ def measurement_weight_grad(b: np.ndarray, d: np.ndarray, psi: np.ndarray, camer
     """
     b = np.asarray(b, dtype=float)
     d = np.asarray(d, dtype=float)
-    a = camera_axis(psi)
-    c = np.einsum("...x,...x->...", a, b)
+    psi = np.asarray(psi, dtype=float)
+    # a and a^perp are horizontal: their dot products need only b's x, y and one cos, sin per measurement
+    cs, sn = np.cos(psi), np.sin(psi)
+    bx, by = b[..., 0], b[..., 1]
+    c = cs * bx + sn * by                                                 # a . b
     sr, dsr = range_activation(d, camera.sensing_range)
     sf, dsf = fov_activation(c, camera.fov, camera.delta)
+    a = np.stack([cs, sn, np.zeros_like(cs)], axis=-1)
     pi_a = a - b * c[..., None]                                           # Pi(b) a without forming Pi
     q = -(dsr * sf)[..., None] * b - (sr * dsf / d)[..., None] * pi_a
-    r = sr * dsf * np.einsum("...x,...x->...", camera_axis_perp(psi), b)
+    r = sr * dsf * (cs * by - sn * bx)                                    # a^perp . b
     return sr * sf, q, r
 
 
 def measurement_weight(b: np.ndarray, d: np.ndarray, psi: np.ndarray, camera: Camera) -> np.ndarray:
     """w = sigma_r(d) sigma_f(a(psi) . b) for measurements with bearings b (..., 3), distances d, headings psi."""
+    b = np.asarray(b, dtype=float)
+    psi = np.asarray(psi, dtype=float)
     sr, _ = range_activation(d, camera.sensing_range)
-    sf, _ = fov_activation(np.einsum("...x,...x->...", camera_axis(psi), np.asarray(b, dtype=float)),
-                           camera.fov, camera.delta)
+    sf, _ = fov_activation(np.cos(psi) * b[..., 0] + np.sin(psi) * b[..., 1], camera.fov, camera.delta)
     return sr * sf
 
 
@@ -149,6 +200,16 @@ def directed_weights_i(beta_nbrs: np.ndarray, d_nbrs: np.ndarray, psi_i, psi_nbr
     psi_i = np.asarray(psi_i, dtype=float)[..., None]
     return (measurement_weight(beta_nbrs, d_nbrs, psi_i, camera),
             measurement_weight(-np.asarray(beta_nbrs), d_nbrs, psi_nbrs, camera))
+
+
+def directed_weight_grads(beta: np.ndarray, d: np.ndarray, psi: np.ndarray, edges: np.ndarray, camera: Camera):
+    """measurement_weight_grad of both directions of every edge k = (i, j): (w_ij, q_ij, r_ij, w_ji, q_ji, r_ji),
+    from beta (..., M, 3) = beta_ij, d (..., M) and the headings psi (..., N). The engines' compiled form
+    (bearing_as_sim.engines.kernels.sensing) has the same contract."""
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    psi = np.asarray(psi, dtype=float)
+    return (*measurement_weight_grad(beta, d, psi[..., edges[:, 0]], camera),
+            *measurement_weight_grad(-np.asarray(beta), d, psi[..., edges[:, 1]], camera))
 
 
 def edge_weights(w_ij, w_ji):
@@ -184,14 +245,15 @@ def information_rate(p: np.ndarray, psi: np.ndarray, V: np.ndarray, edges: np.nd
 
 def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, psi: np.ndarray, edges: np.ndarray,
              camera: Camera, d_min: float, weights: np.ndarray | None = None,
-             edge_mask: np.ndarray | None = None, E: np.ndarray | None = None):
+             edge_mask: np.ndarray | None = None, E: np.ndarray | None = None, weight_grads=directed_weight_grads):
     """(g (..., N, 3), h (..., N), scale (..., N)): d/dp_i and d/dpsi_i of f = sum_k W_k tr(Pi_k S_k) and a bound
     of |g_i| for active_sensing.direction.
 
     V = v4 (..., N, 3), or a basis of the tied cluster (..., N, 3, K) with weights (..., K) as in
     active_sensing.gradient; beta (..., M, 3) measured bearings; d_hat (..., M) estimated distances, floored at
     d_min (the weights, their derivatives and the 2/d factor all use the floored value); psi (..., N);
-    edge_mask (..., M) in {0, 1} drops absent edges. With s_k = tr(Pi_k S_k) and edge k = (i, j):
+    edge_mask (..., M) in {0, 1} drops absent edges; weight_grads: directed_weight_grads or a form with its
+    contract (the engines' compiled one). With s_k = tr(Pi_k S_k) and edge k = (i, j):
 
         g_i = sum_k W_k (2/d) Pi_k S_k beta_k  [active_sensing]  +  s_k dW_k/dp_i,
         dW_k/dp_i = 1/2 (q_ij - q_ji), dW_k/dp_j = -dW_k/dp_i,
@@ -203,8 +265,7 @@ def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, psi: np.ndarray
     E = incidence(n, edges) if E is None else E
     psi = np.asarray(psi, dtype=float)
     d = np.maximum(d_hat, d_min)
-    w_ij, q_ij, r_ij = measurement_weight_grad(beta, d, psi[..., edges[:, 0]], camera)
-    w_ji, q_ji, r_ji = measurement_weight_grad(-beta, d, psi[..., edges[:, 1]], camera)
+    w_ij, q_ij, r_ij, w_ji, q_ji, r_ji = weight_grads(beta, d, psi, edges, camera)
     W = edge_weights(w_ij, w_ji)
     dW = 0.5 * (q_ij - q_ji)
     if edge_mask is not None:

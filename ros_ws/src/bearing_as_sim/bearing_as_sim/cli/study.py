@@ -9,6 +9,9 @@ Profiles:
   realistic  u_max = 1 m/s and 0.01 rad of bearing noise.
 Sensors (--fovs, --sensing-ranges): every cell above for each camera field of view F [deg] and range R_s [m]
 (docs/method.md, "Sensing constraints"); the default is the paper's omnidirectional, unlimited sensor only.
+A sweep (any other camera) defaults to the tasks oriented,yaw-free and the paper profile, since it multiplies
+the cells by the number of cameras (--tasks and --profiles still choose); all limited cameras of a (profile,
+dt, task) run as one batch, the paper's sensor as another (its cells are the default study's exactly).
 Each cell carries `fov`, `sensing_range`, `sensing_edges_mean` (edges seen in either direction, mean over
 the recorded times) and `rigid_fraction` (fraction of the recorded times at which the sensing framework is
 infinitesimally bearing rigid), each as {"mean", "std"} across runs. With F = 360, R_s = 0 the engine records
@@ -43,6 +46,12 @@ from bearing_as_sim.cli.stats import stat
 SCHEMA = 1
 TASKS = ("oriented", "yaw-free", "rotating")
 PROFILES = {"paper": {}, "realistic": {"u_max": 1.0, "bearing_noise": 0.01}}
+# A sensor sweep (any camera other than the default one) multiplies the cells by the number of cameras; its
+# defaults keep the comparison it is for (CLF-only against AS, oriented and yaw-free, at both steps) within
+# about half an hour on two cores. --tasks and --profiles still choose anything.
+SWEEP_TASKS = ("oriented", "yaw-free")
+SWEEP_PROFILES = ("paper",)
+UNLIMITED = (360.0, 0.0)   # the paper's sensor: omnidirectional, unlimited range
 # W of the rotating task: the 2 m circle's rim then moves at 0.2 m/s, a fifth of the realistic profile's
 # speed limit (room left for the formation task), and the formation turns about 3 times in T = 200 s.
 DEFAULT_ROTATION_RATE = 0.1
@@ -59,8 +68,10 @@ def build_parser():
     p.add_argument("--duration", type=float, default=200.0, help="horizon T [s] (default: 200)")
     p.add_argument("--seed", type=int, default=0, help="first seed; run r uses seed + r (default: 0)")
     p.add_argument("--out", default=os.path.join("results", "study"), help="output folder (default: results/study)")
-    p.add_argument("--profiles", default="paper,realistic", help="profiles (default: paper,realistic)")
-    p.add_argument("--tasks", default=",".join(TASKS), help=f"tasks (default: {','.join(TASKS)})")
+    p.add_argument("--profiles", default=None,
+                   help="profiles (default: paper,realistic; with a sensor sweep: paper)")
+    p.add_argument("--tasks", default=None,
+                   help=f"tasks (default: {','.join(TASKS)}; with a sensor sweep: {','.join(SWEEP_TASKS)})")
     p.add_argument("--rotation-rate", dest="rotation_rate", type=float, default=DEFAULT_ROTATION_RATE,
                    help=f"W of the rotating task [rad/s] (default: {DEFAULT_ROTATION_RATE:g})")
     p.add_argument("--fovs", default="360", metavar="F1,F2",
@@ -122,9 +133,13 @@ def parse_args(argv):
         dts.append(h)
     fovs = [_number(x, "--fovs", "fov") for x in _items(a.fovs, "--fovs")]
     ranges = [_number(x, "--sensing-ranges", "sensing_range") for x in _items(a.sensing_ranges, "--sensing-ranges")]
-    opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed, out=a.out, workers=a.workers,
-                profiles=_items(a.profiles, "--profiles", list(PROFILES)), tasks=_items(a.tasks, "--tasks", TASKS),
-                rotation_rate=a.rotation_rate, progress=a.progress, figures=a.figures)
+    sweep = any((f, r) != UNLIMITED for f in fovs for r in ranges)
+    profiles = a.profiles or ",".join(SWEEP_PROFILES if sweep else PROFILES)
+    tasks = a.tasks or ",".join(SWEEP_TASKS if sweep else TASKS)
+    opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
+                out=a.out, workers=a.workers, profiles=_items(profiles, "--profiles", list(PROFILES)),
+                tasks=_items(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
+                figures=a.figures)
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise CliError(f"--out {a.out!r} exists and is not a folder")
     return graphs, opts
@@ -285,22 +300,25 @@ def study(graphs, opts: dict) -> dict:
     prov = provenance()
     simulate_many = backends.load("centralized").simulate_many
     bar = _progress_bar(opts["progress"], total)
-    results = {}
+    results = {combo: {} for combo in combos}   # the cells' order
+    sensors = list(dict.fromkeys((fov, rs) for *_, fov, rs in combos))
+    # one batch for the paper's sensor (the unlimited law's code path, the default study's cells exactly) and
+    # one for every limited camera together (per-run cameras): the step's cost is mostly per batch, not per run
+    groups = [g for g in ([s for s in sensors if s == UNLIMITED], [s for s in sensors if s != UNLIMITED]) if g]
     t0 = time.perf_counter()
     try:
-        for combo in combos:
-            prof, dt, task, fov, rs = combo
-            params = cell_params(opts, *combo)
-            if bar is not None:
-                bar.set_description(f"{prof} dt={dt:g} {task}" + (f" F={fov:g} R_s={rs:g}" if params.sensing_limited
-                                                                  else ""))
-            jobs = [(g, m, seeds) for g in graphs for m in ("as", "clf")]
-            progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
-            out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))), workers=opts["workers"],
-                                progress=progress)
-            results[combo] = {}
-            for (g, m, _), res in zip(jobs, out):
-                results[combo].setdefault(g.name, {})[m] = res
+        for prof, dt, task in dict.fromkeys(c[:3] for c in combos):
+            params = cell_params(opts, prof, dt, task)
+            for group in groups:
+                if bar is not None:
+                    bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if group[0] == UNLIMITED else
+                                                                      f" {len(group)} cameras"))
+                jobs = [(g, m, seeds, s) for s in group for g in graphs for m in ("as", "clf")]
+                progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
+                out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))),
+                                    workers=opts["workers"], progress=progress)
+                for (g, m, _, s), res in zip(jobs, out):
+                    results[(prof, dt, task) + s].setdefault(g.name, {})[m] = res
     finally:
         if bar is not None:
             bar.close()

@@ -43,6 +43,8 @@ every backend starts from the same headings). Then
   7. when recording: the number of sensing edges (w > 0 in either direction) and whether the sensing
      framework is infinitesimally bearing rigid at the true positions (sensing_rigidity);
   8. psi <- heading_step(psi, omega, dt).
+A batch may give its runs different cameras (jobs with their own (fov, sensing_range), `simulate_many`):
+the camera's fields are then per-run arrays (core.sensing.Camera.per_run), so a sensor sweep is one batch.
 The CBF and the formation task do not change (proximity sensing stays omnidirectional). With the default
 sensor the engine takes the code path without headings, so the results are bit for bit those of the
 unlimited law; the forced path agrees with it to round-off (tests/unit/test_engines_sensing.py).
@@ -54,13 +56,13 @@ Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py
 within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
 distribution (docs/performance.md, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
-the tracker step and the first stage of the CBF filter run compiled (kernels/); `compiled=False` or
-BEARING_AS_NUMBA=0 keeps the numpy forms.
+the tracker step, the first stage of the CBF filter and the sensing weights run compiled (kernels/);
+`compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -79,6 +81,7 @@ from bearing_as_agent.core.scenario import batch_initial_conditions, desired_for
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
+from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.noise import BearingNoise
 from bearing_as_sim.engines.tracker import (DEFAULT_BLOCK, DEFAULT_ITERS, DEFAULT_REFRESH, DEFAULT_SHIFT,
@@ -109,7 +112,7 @@ class BatchSim:
     graphs, methods, seeds: one per run, the AS runs first. Options as for `simulate`."""
 
     def __init__(self, graphs, methods, seeds, params: Params, record_every: int, exact: bool = False,
-                 **options):
+                 sensors=None, **options):
         P = self.P = params
         n = self.n = P.n
         R = self.R = len(graphs)
@@ -169,17 +172,26 @@ class BatchSim:
         self.Q = GR.translation_complement(n)
         # compiled CBF first stage when numba is there (same results, tests/unit/test_engines_kernels.py)
         self.cbf_filter = CK.cbf_filter if options.get("compiled") is not False else CBF.cbf_filter
-        self.init_sensing(graphs, opt("sensing"))
+        # and the sensing weights (kernels/sensing.py, the same contract as core.sensing's)
+        fast = options.get("compiled") is not False
+        self.directed_weights = SK.directed_weights if fast else SEN.directed_weights
+        self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
+        self.init_sensing(graphs, opt("sensing"), sensors)
 
-    def init_sensing(self, graphs, force) -> None:
-        """Headings and sensing records when the camera is limited (or `force` is True); otherwise
-        `self.sensing` is False and the unlimited law's code path runs."""
+    def init_sensing(self, graphs, force, sensors=None) -> None:
+        """Headings and sensing records when a camera is limited (or `force` is True); otherwise
+        `self.sensing` is False and the unlimited law's code path runs. sensors: None (every run has the
+        params' camera) or one (fov, sensing_range) per run, None for the params' camera."""
         P = self.P
-        self.sensing = P.sensing_limited or bool(force)
+        own = (P.fov, P.sensing_range)
+        pairs = [own if s is None else (float(s[0]), float(s[1])) for s in (sensors or [None] * self.R)]
+        self.sensing = any(f < 360.0 or r > 0.0 for f, r in pairs) or bool(force)
         self.Wk = self.ew   # the observer's and the Gramian's edge weight: the 0/1 mask without sensing
         if not self.sensing:
             return
-        self.camera = SEN.Camera(P.fov, P.sensing_range)
+        # one scalar camera when the runs share it (the same floats as Params' camera), else one per run
+        self.camera = SEN.Camera(*pairs[0]) if len(set(pairs)) == 1 else SEN.Camera.per_run(*zip(*pairs))
+        self.camera_as = self.camera.rows(self.ia)
         # each run's own graph (not the batch's union of edges) chooses where its cameras start
         self.psi = np.stack([SEN.initial_headings(P.initial_heading, self.p_hat[r], g.edges)
                              for r, g in enumerate(graphs)])
@@ -223,7 +235,7 @@ class BatchSim:
         self.beta_m = self.beta if self.noise is None else self.noise.apply(self.beta, self.k)
         if self.sensing:
             # what the cameras see: the true geometry and headings
-            self.w_ij, self.w_ji = SEN.directed_weights(self.beta, self.d, self.psi, self.edges, self.camera)
+            self.w_ij, self.w_ji = self.directed_weights(self.beta, self.d, self.psi, self.edges, self.camera)
             if self.ew is not None:
                 self.w_ij, self.w_ji = self.w_ij * self.ew, self.w_ji * self.ew
             self.Wk = SEN.edge_weights(self.w_ij, self.w_ji)
@@ -294,8 +306,9 @@ class BatchSim:
             Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(Ra, n, 3, kc)
             if self.sensing:
                 # the model's weights at the estimated distances; the heading part h turns the camera
-                g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera,
-                                           P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E)
+                g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
+                                           P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
+                                           weight_grads=self.weight_grads)
                 self.omega[ia] = SEN.heading_command(h, P.k_psi, P.yaw_rate_max)
             else:
                 g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
@@ -404,6 +417,7 @@ class _Job:
     graph: Graph
     method: str
     seeds: list
+    sensor: tuple | None = None   # (fov, sensing_range) of this job's cameras; None: the params' camera
 
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
@@ -423,11 +437,16 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
 def simulate_many(jobs, params: Params, record_every: int | None = None, exact: bool = False,
                   progress=None, workers: int = 1, **options) -> list[dict]:
     """Several (graph, method, seeds) jobs advanced together in one batch (or split over `workers`
-    processes, each a batch with a balanced share of AS and CLF runs). Returns one result dict per job."""
+    processes, each a batch with a balanced share of AS and CLF runs). Returns one result dict per job.
+    A job (graph, method, seeds, (fov, sensing_range)) has its own camera instead of the params' (a sensor
+    sweep in one batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py)."""
     params.validate()
-    jobs = [_Job(g, m, [int(s) for s in seeds]) for g, m, seeds in jobs]
+    jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 or j[3] is None else tuple(j[3]))
+            for j in jobs]
     for j in jobs:
         check_job(j.graph, params, j.method, j.seeds)
+        if j.sensor is not None:
+            replace(params, fov=float(j.sensor[0]), sensing_range=float(j.sensor[1])).validate()
     if len({j.graph.n for j in jobs}) != 1:
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = resolve_record_every(params, record_every)
@@ -436,6 +455,8 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     if options.get("compiled") is not False:
         TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
         CK.warm_up()
+        if params.sensing_limited or options.get("sensing") or any(j.sensor is not None for j in jobs):
+            SK.warm_up()
     if workers == 1:
         out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
     else:
@@ -505,8 +526,10 @@ def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, p
 
 
 def _simulate_sorted(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
+    sensors = [jobs[j].sensor for j, _ in runs]
     sim = BatchSim([jobs[j].graph for j, _ in runs], [jobs[j].method for j, _ in runs],
-                   [jobs[j].seeds[r] for j, r in runs], params, record_every, exact, **options)
+                   [jobs[j].seeds[r] for j, r in runs], params, record_every, exact,
+                   sensors=None if all(x is None for x in sensors) else sensors, **options)
     last_report = 0
     for k in range(sim.steps):
         sim.step()
