@@ -19,7 +19,7 @@ of v4 and of the distances, and rejects the normalized round-off that an (almost
 would otherwise turn into a unit vector.
 
 The rule (2/d with d floored at d_min, the projection, the incidence sum) is written once, in
-_gradient_from_products; the batched forms and the per-drone form (drone i and its neighbours as a star) only
+gradient_from_products; the batched forms and the per-drone form (drone i and its neighbours as a star) only
 compute the products S_k beta_k and tr S_k it needs. direction_i_fast is the per-drone gradient and direction
 in plain floats for the distributed agent, tested against gradient_i and direction.
 """
@@ -56,7 +56,7 @@ def edge_moments(V: np.ndarray, weights: np.ndarray | None, edges: np.ndarray) -
     return _moments(edge_vectors(V, edges), None)
 
 
-def _gradient_from_products(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_hat: np.ndarray,
+def gradient_from_products(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_hat: np.ndarray,
                             E: np.ndarray, d_min: float, edge_weight: np.ndarray | None):
     """(g, scale) from S_k beta_k (..., M, 3) and tr S_k (..., M): edge k = (i, j) adds
     q_k = (2/d) Pi_k S_k beta_k to g_i and -q_k to g_j (the derivative with respect to p_j has the opposite
@@ -76,7 +76,7 @@ def gradient_from_moments(S: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, ed
     and estimated distances d_hat (..., M) (the plain form: S_k formed)."""
     E = incidence(n, edges) if E is None else E
     Sb = np.matmul(S, beta[..., None])[..., 0]
-    return _gradient_from_products(Sb, np.trace(S, axis1=-2, axis2=-1), beta, d_hat, E, d_min, edge_weight)
+    return gradient_from_products(Sb, np.trace(S, axis1=-2, axis2=-1), beta, d_hat, E, d_min, edge_weight)
 
 
 def gradient_cluster(V: np.ndarray, weights: np.ndarray, beta: np.ndarray, d_hat: np.ndarray,
@@ -86,12 +86,20 @@ def gradient_cluster(V: np.ndarray, weights: np.ndarray, beta: np.ndarray, d_hat
     S_k beta_k = sum_a weights_a w_k^a (w_k^a . beta_k) and tr S_k = sum_a weights_a |w_k^a|^2.
     V (..., N, 3, K), weights (..., K). (The simulator's hot path; tested against the plain form.)"""
     E = incidence(n, edges) if E is None else E
+    Sb, trS, _ = cluster_products(V, weights, beta, edges)
+    return gradient_from_products(Sb, trS, beta, d_hat, E, d_min, edge_weight)
+
+
+def cluster_products(V: np.ndarray, weights: np.ndarray, beta: np.ndarray, edges: np.ndarray):
+    """(S_k beta_k (..., M, 3), tr S_k (..., M), w_k^a . beta_k (..., M, K)) of the tied cluster's moments
+    S_k = sum_a weights_a w_k^a w_k^a^T, w_k^a = V_j^a - V_i^a, without forming S_k (gradient_cluster;
+    core.sensing also needs tr(Pi_k S_k) = tr S_k - sum_a weights_a (w_k^a . beta_k)^2)."""
     edges = np.asarray(edges, dtype=int)
     Wd = V[..., edges[:, 1], :, :] - V[..., edges[:, 0], :, :]            # (..., M, 3, K)
-    proj = np.einsum("...mxa,...mx->...ma", Wd, beta) * weights[..., None, :]
-    Sb = np.einsum("...mxa,...ma->...mx", Wd, proj)
+    proj = np.einsum("...mxa,...mx->...ma", Wd, beta)
+    Sb = np.einsum("...mxa,...ma->...mx", Wd, proj * weights[..., None, :])
     trS = np.einsum("...mxa,...mxa,...a->...m", Wd, Wd, weights)
-    return _gradient_from_products(Sb, trS, beta, d_hat, E, d_min, edge_weight)
+    return Sb, trS, proj
 
 
 def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, edges: np.ndarray, d_min: float,

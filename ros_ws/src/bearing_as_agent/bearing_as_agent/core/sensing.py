@@ -278,10 +278,8 @@ def gradient(V: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, psi: np.ndarray
         trS = np.einsum("...mx,...mx->...m", Wd, Wd)
         s = trS - np.einsum("...mx,...mx->...m", Wd, beta) ** 2
     else:
-        g, scale = active_sensing.gradient_cluster(V, weights, beta, d_hat, edges, n, d_min, edge_weight=W, E=E)
-        Wd = V[..., edges[:, 1], :, :] - V[..., edges[:, 0], :, :]        # (..., M, 3, K)
-        trS = np.einsum("...mxa,...mxa,...a->...m", Wd, Wd, weights)
-        proj = np.einsum("...mxa,...mx->...ma", Wd, beta)
+        Sb, trS, proj = active_sensing.cluster_products(V, weights, beta, edges)   # as gradient_cluster
+        g, scale = active_sensing.gradient_from_products(Sb, trS, beta, d_hat, E, d_min, W)
         s = trS - np.einsum("...ma,...a->...m", proj * proj, weights)
     g = g - np.matmul(E, s[..., None] * dW)
     first, second = np.maximum(-E, 0.0), np.maximum(E, 0.0)              # i = edges[k, 0], j = edges[k, 1]
