@@ -13,7 +13,7 @@ from bearing_as_sim.cli import study as S
 
 KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_final", "formation_error_final",
         "formation_error_yawfree_final", "lambda4_final", "peak_speed", "chatter", "paired_vs_clf",
-        "paired_vs_rotating_clf", "fov", "sensing_range", "sensing_edges_mean", "rigid_fraction")
+        "paired_vs_rotating_clf", "fov", "sensing_range", "sensing_edges_mean", "rigid_fraction", "yaw_law")
 
 
 def run(*argv):
@@ -115,6 +115,30 @@ def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path):
     assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.PROFILES)
 
 
+def test_yaw_laws_add_as_cells_for_the_limited_cameras(tmp_path):
+    """--yaw-laws gradient,centroid: one AS cell per heading law for each limited camera, each paired with the
+    one CLF-only cell of that camera (CLF-only has one law); the paper's sensor has no heading (yaw_law None)."""
+    out = tmp_path / "y"
+    r = run("--graphs", "rbr", "--runs", "2", "--duration", "1", "--dts", "0.01", "--tasks", "oriented",
+            "--fovs", "360,120", "--yaw-laws", "gradient,centroid", "--out", str(out), "--no-progress",
+            "--no-figures")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["config"]["yaw_laws"] == ["gradient", "centroid"]
+    got = sorted((c["fov"], c["method"], str(c["yaw_law"])) for c in doc["cells"])
+    assert got == [(120.0, "as", "centroid"), (120.0, "as", "gradient"), (120.0, "clf", "centroid"),
+                   (360.0, "as", "None"), (360.0, "clf", "None")]
+    clf = next(c for c in doc["cells"] if c["fov"] == 120.0 and c["method"] == "clf")
+    for c in doc["cells"]:
+        if c["method"] == "as" and c["fov"] == 120.0:
+            assert c["paired_vs_clf"]["estimation_error_diff"]["mean"] == pytest.approx(
+                c["estimation_error_final"]["mean"] - clf["estimation_error_final"]["mean"], abs=1e-12)
+    a, b = (next(c for c in doc["cells"] if c["fov"] == 120.0 and c["yaw_law"] == law and c["method"] == "as")
+            for law in ("gradient", "centroid"))
+    assert a["estimation_error_final"] != b["estimation_error_final"]   # the heading law does act
+    assert "| AS, centroid yaw |" in (out / "study.md").read_text()
+
+
 def test_paired_against_hand_computation():
     a = {"estimation_error_final": np.array([0.1, 0.5, 0.2]), "lambda4_final": np.array([2.0, 3.0, 8.0]),
          "formation_error_final": np.array([1.0, 1.0, 1.0]), "formation_error_yawfree_final": np.array([0.1, 0.2, 0.3])}
@@ -140,6 +164,7 @@ def test_paired_against_hand_computation():
     (["--graphs", "custom"], "unknown 'custom'"),
     (["--fovs", "0"], "--fovs: fov must be in (0, 360]"),
     (["--fovs", "360,wide"], "--fovs: 'wide' is not a number"),
+    (["--yaw-laws", "gradient,north"], "--yaw-laws: unknown 'north'"),
     (["--sensing-ranges", "-1"], "--sensing-ranges: sensing_range must be a non-negative"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, text, tmp_path):

@@ -186,3 +186,18 @@ def test_constrained_run_turns_the_cameras_and_loses_links():
     blind = Params(n=3, fov=1.0, sensing_range=0.5, duration=0.2, min_init_dist=0.8, k_psi=0.0)
     r = simulate(make_graph("complete", 3), blind, [0], "as", record_every=5)
     assert np.all(r["sensing_edges"] == 0) and np.all(np.isfinite(r["p_hat_final"]))
+
+
+def test_as_with_the_centroid_heading_law_turns_as_clf_does():
+    """yaw_law "centroid": an AS agent aims its camera as CLF-only does (one step from the same start, with the
+    cameras at heading 0, gives the same headings: omega_0 depends only on p_hat(0) and psi(0)); the default
+    gradient law turns otherwise."""
+    g = make_graph("rbr", 7)
+    P = Params(fov=120.0, sensing_range=5.0, duration=0.01, seed=0, initial_heading="zero")
+    clf = simulate(g, P, [0], "clf", record_every=1)["psi_final"]
+    centroid = simulate(g, P.replace(yaw_law="centroid"), [0], "as", record_every=1)["psi_final"]
+    gradient = simulate(g, P, [0], "as", record_every=1)["psi_final"]
+    psi0 = World(g, P, 0).psi
+    assert np.max(np.abs(clf - psi0)) > 1e-4
+    np.testing.assert_allclose(centroid, clf, rtol=0, atol=1e-15)
+    assert np.max(np.abs(gradient - clf)) > 1e-6

@@ -53,12 +53,13 @@ def _neighbours(edges, i):
     return np.array(nb), np.array(ks), np.array(sg)
 
 
-@pytest.mark.parametrize("method", ["as", "clf"])
-def test_one_step_of_a_limited_camera_is_the_core_formulas(method):
+@pytest.mark.parametrize("method, yaw_law", [("as", "gradient"), ("as", "centroid"), ("clf", "gradient")])
+def test_one_step_of_a_limited_camera_is_the_core_formulas(method, yaw_law):
     """F = 120, R_s = 5 after 40 steps (headings and W have moved): u, omega and the next state from the
-    per-drone forms (core.sensing.*_i, observer (8) written out, the Gramian (9) with W_k = 1/2 (w_ij + w_ji))."""
+    per-drone forms (core.sensing.*_i, observer (8) written out, the Gramian (9) with W_k = 1/2 (w_ij + w_ji));
+    AS with either heading law (yaw_law), CLF-only with its centroid law."""
     g = make_graph("rbr", 7)
-    P = Params(duration=2.0, fov=120.0, sensing_range=5.0, cbf=False)
+    P = Params(duration=2.0, fov=120.0, sensing_range=5.0, cbf=False, yaw_law=yaw_law)
     sim = batch(g, P, method, exact=True)
     for _ in range(40):
         sim.step()
@@ -97,7 +98,7 @@ def test_one_step_of_a_limited_camera_is_the_core_formulas(method):
                                             cam, P.d_min, weights=wts[r, :kc])
                 c[r, i] = AS.direction(gi, si, P.grad_eps)
                 om_ref[r, i] = SEN.heading_command(hi, P.k_psi, P.yaw_rate_max)
-            else:
+            if method == "clf" or yaw_law == "centroid":
                 om_ref[r, i] = SEN.centroid_yaw_rate_i(ph0[r, i], ph0[r, nb], psi0[r, i], P.k_psi, P.yaw_rate_max)
     u_ref = QP.as_input(a, b, c, P.k, P.eta)[0] if method == "as" else QP.clf_input(a, b)
     np.testing.assert_allclose(u, u_ref, rtol=1e-9, atol=1e-12)

@@ -32,6 +32,9 @@ from typing import Any, Mapping
 METHODS = ("as", "clf")
 # The formation tasks (core/formation.py): the paper's, and the one that leaves the rotation about z free.
 FORMATION_TASKS = ("oriented", "yaw-free")
+# AS's heading law with a limited camera (docs/method.md, "Heading laws"): the information gradient
+# omega = clip(k_psi dlambda4'/dpsi), or the centroid law that CLF-only always uses
+YAW_LAWS = ("gradient", "centroid")
 
 
 class ParamError(ValueError):
@@ -58,6 +61,7 @@ class Params:
     yaw_rate_max: float = 1.0      # heading-rate limit |omega_i| [rad/s]; 0 = no limit
     k_psi: float = 1.0             # heading gain [1/s]; 0 = fixed headings
     initial_heading: str = "centroid"   # centroid | zero | N comma-separated headings [rad]
+    yaw_law: str = field(default="gradient", metadata={"choices": YAW_LAWS})   # AS's heading law
     # --- method (paper symbols) ---
     k_e: float = 0.1
     rho: float = 0.04

@@ -33,7 +33,8 @@ Sensing model (core/sensing.py; sensing_links.py; docs/ros.md, "Sensing constrai
           heading psi_i(t); its messages of step t share them (heading, seen ids, weights, bearings).
           AS: (g_i, h_i) = core.sensing.gradient_i over the links with a bearing now, with the neighbours'
           headings from their latest messages; c_i from g_i alone; omega_i = clip(k_psi h_i, +-yaw_rate_max).
-          CLF: omega_i = core.sensing.centroid_yaw_rate_i of the neighbours' estimates.
+          CLF (and AS with Params.yaw_law "centroid"): omega_i = core.sensing.centroid_yaw_rate_i of the
+          neighbours' estimates.
   r = R-1: the observer and the Gramian use the blocks W_ij Pi_ij of sensing_links.SensingLinks (both ends the
           same pair of weights); a drone that senses nobody integrates its own motion only.
   `omega` holds the heading rate of the step just answered (the owner applies it: psi += dt omega).
@@ -337,15 +338,17 @@ class Agent:
         p = self.params
         a, b = self._formation_terms()
         self._a = a
+        centroid_law = self.sensing and (self.method == "clf" or p.yaw_law == "centroid")
+        if centroid_law:
+            self.omega = float(SE.centroid_yaw_rate_i(np.array(self.p_hat), np.array(self._p_hat_nbrs),
+                                                      self.psi, p.k_psi, p.yaw_rate_max))
         if self.method == "clf":
-            if self.sensing:
-                self.omega = float(SE.centroid_yaw_rate_i(np.array(self.p_hat), np.array(self._p_hat_nbrs),
-                                                          self.psi, p.k_psi, p.yaw_rate_max))
             return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
         q = pi.centred_moment(self.cons.z)
         if self.sensing:
             self.c, self.h = self._sensing_direction(nb, q)
-            self.omega = float(SE.heading_command(self.h, p.k_psi, p.yaw_rate_max))
+            if not centroid_law:
+                self.omega = float(SE.heading_command(self.h, p.k_psi, p.yaw_rate_max))
         elif q > 0.0:
             # v4_i - v4_j = (x_i - x_j) / sqrt(N q_c): one normalisation (this drone's) for both ends
             scale_v = 1.0 / math.sqrt(self.n * q)

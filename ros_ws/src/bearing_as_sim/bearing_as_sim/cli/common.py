@@ -62,6 +62,8 @@ PARAM_HELP = {
     "k_psi": "heading gain [1/s]; 0 = fixed headings",
     "initial_heading": "initial headings: 'centroid' (each camera aims at the start positions' centroid), 'zero', "
                        "or N comma-separated headings [rad]",
+    "yaw_law": "AS's heading law with a limited camera: 'gradient' (omega = clip(k_psi dlambda4'/dpsi), the "
+               "information gradient) or 'centroid' (aim at the neighbours' estimated centroid, CLF-only's law)",
 }
 
 

@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 from bearing_as_agent.core.graphs import bearing_rank
-from bearing_as_agent.core.params import ParamError, Params
+from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
 from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError
@@ -78,6 +78,9 @@ def build_parser():
                    help="camera fields of view F [deg], in (0, 360] (default: 360, omnidirectional)")
     p.add_argument("--sensing-ranges", dest="sensing_ranges", default="0", metavar="R1,R2",
                    help="sensing ranges R_s [m], 0 = unlimited (default: 0)")
+    p.add_argument("--yaw-laws", dest="yaw_laws", default=YAW_LAWS[0], metavar="L1,L2",
+                   help=f"AS's heading laws with a limited camera, among {', '.join(YAW_LAWS)} (default: "
+                        f"{YAW_LAWS[0]}); CLF-only always aims at the neighbours' centroid")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes the runs are split over (default: min(2, CPUs))")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
@@ -139,18 +142,18 @@ def parse_args(argv):
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
                 out=a.out, workers=a.workers, profiles=_items(profiles, "--profiles", list(PROFILES)),
                 tasks=_items(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
-                figures=a.figures)
+                figures=a.figures, yaw_laws=_items(a.yaw_laws, "--yaw-laws", YAW_LAWS))
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise CliError(f"--out {a.out!r} exists and is not a folder")
     return graphs, opts
 
 
 def cell_params(opts: dict, profile: str, dt: float, task: str, fov: float = 360.0,
-                sensing_range: float = 0.0) -> Params:
+                sensing_range: float = 0.0, yaw_law: str = YAW_LAWS[0]) -> Params:
     task_fields = {"oriented": {}, "yaw-free": {"formation_task": "yaw-free"},
                    "rotating": {"rotation_rate": opts["rotation_rate"]}}[task]
     return Params(duration=opts["duration"], dt=dt, seed=opts["seed"], fov=fov, sensing_range=sensing_range,
-                  **PROFILES[profile], **task_fields).validate()
+                  yaw_law=yaw_law, **PROFILES[profile], **task_fields).validate()
 
 
 # ---------------------------------------------------------------------------------------- statistics
@@ -193,21 +196,28 @@ def sensing_stats(res: dict, edges: np.ndarray | None) -> dict:
     return {"sensing_edges_mean": stat(np.full(p.shape[0], float(len(edges)))), "rigid_fraction": stat(rigid)}
 
 
+CLF_KEY = ("clf", None)
+
+
 def make_cells(results: dict, opts: dict, edges: dict | None = None) -> list[dict]:
-    """results[(profile, dt, task, fov, sensing_range)][graph][method] -> the cells of study.json; `edges`
-    {graph: (M, 2)} for the default sensor's sensing statistics (sensing_stats)."""
+    """results[(profile, dt, task, fov, sensing_range)][graph][(method, yaw_law)] -> the cells of study.json
+    (yaw_law: AS's heading law with a limited camera, else None); `edges` {graph: (M, 2)} for the default
+    sensor's sensing statistics (sensing_stats). A cell's `yaw_law` is its heading law: None without a
+    heading (the paper's sensor), "centroid" for CLF-only."""
     cells = []
     for (profile, dt, task, fov, rs), by_graph in results.items():
+        limited = (fov, rs) != UNLIMITED
         for graph, by_method in by_graph.items():
-            for method, res in by_method.items():
+            for (method, law), res in by_method.items():
                 cell = {"graph": graph, "dt": dt, "method": method, "task": task, "profile": profile,
-                        "fov": fov, "sensing_range": rs, "runs": int(np.asarray(res["lambda4_final"]).size)}
+                        "fov": fov, "sensing_range": rs, "runs": int(np.asarray(res["lambda4_final"]).size),
+                        "yaw_law": (law if method == "as" else "centroid") if limited else None}
                 for key in CELL_STATS:
                     cell[key] = stat(res[key])
                 cell.update(sensing_stats(res, None if edges is None else edges.get(graph)))
-                cell["paired_vs_clf"] = (paired(res, task, by_method["clf"], task)
-                                         if method == "as" and "clf" in by_method else None)
-                rot = results.get((profile, dt, "rotating", fov, rs), {}).get(graph, {}).get("clf")
+                cell["paired_vs_clf"] = (paired(res, task, by_method[CLF_KEY], task)
+                                         if method == "as" and CLF_KEY in by_method else None)
+                rot = results.get((profile, dt, "rotating", fov, rs), {}).get(graph, {}).get(CLF_KEY)
                 cell["paired_vs_rotating_clf"] = paired(res, task, rot, "rotating") \
                     if method == "as" and rot is not None else None
                 cells.append(cell)
@@ -226,6 +236,12 @@ def _diff(p) -> str:
     return f"{d['mean']:+.3f}" + ("" if d["sem"] is None else f" ± {d['sem']:.3f}") + f" ({p['wins']})"
 
 
+def _method_label(c: dict) -> str:
+    if c["method"] != "as":
+        return "CLF-only"
+    return "AS" if c.get("yaw_law") in (None, "gradient") else f"AS, {c['yaw_law']} yaw"
+
+
 def format_table(cells: list[dict]) -> str:
     """The markdown table of study.md: one row per cell."""
     head = ("| graph | profile | dt | task | method | est. err(T) [m] | task form. err(T) [m] | λ4(T) | peak |u| "
@@ -237,7 +253,7 @@ def format_table(cells: list[dict]) -> str:
     for c in cells:
         fe = c["formation_error_final" if c["task"] == "oriented" else "formation_error_yawfree_final"]
         rows.append(f"| {c['graph']} | {c['profile']} | {c['dt']:g} | {c['task']} | "
-                    f"{'AS' if c['method'] == 'as' else 'CLF-only'} | {_pm(c['estimation_error_final'])} | "
+                    f"{_method_label(c)} | {_pm(c['estimation_error_final'])} | "
                     f"{_pm(fe)} | {_pm(c['lambda4_final'])} | {_pm(c['peak_speed'])} | "
                     f"{_pm(c['chatter'], '{:.2g}')} | {_diff(c['paired_vs_clf'])} | "
                     f"{_diff(c['paired_vs_rotating_clf'])} |")
@@ -245,6 +261,9 @@ def format_table(cells: list[dict]) -> str:
             rows[-1] += (f" {c['fov']:g} | {c['sensing_range']:g} | {_pm(c['sensing_edges_mean'])} | "
                          f"{_pm(c['rigid_fraction'], '{:.2f}')} |")
     return "\n".join(rows)
+
+
+COLORS = {"CLF-only": "tab:orange", "AS": "tab:blue"}
 
 
 def study_figure(cells: list[dict], path: str) -> None:
@@ -258,22 +277,24 @@ def study_figure(cells: list[dict], path: str) -> None:
     groups = list(dict.fromkeys((c["task"], c["dt"], c.get("fov", 360.0), c.get("sensing_range", 0.0))
                                 for c in cells))
     sweep = len({g[2:] for g in groups}) > 1
+    series = list(dict.fromkeys(sorted((_method_label(c) for c in cells), key=lambda m: (m != "CLF-only", m != "AS"))))
+    width = 0.8 / len(series)
     fig, axes = plt.subplots(len(profiles), len(graphs), figsize=(4.2 * len(graphs), 3.2 * len(profiles)),
                              squeeze=False, sharey=True)
     for r, prof in enumerate(profiles):
         for g, graph in enumerate(graphs):
             ax = axes[r][g]
-            for off, (method, color) in enumerate((("clf", "tab:orange"), ("as", "tab:blue"))):
+            for off, label in enumerate(series):
                 xs, ys, es = [], [], []
                 for x, group in enumerate(groups):
-                    c = next((c for c in cells if (c["profile"], c["graph"], c["method"], c["task"], c["dt"],
+                    c = next((c for c in cells if (c["profile"], c["graph"], _method_label(c), c["task"], c["dt"],
                                                    c.get("fov", 360.0), c.get("sensing_range", 0.0))
-                              == (prof, graph, method) + group), None)
+                              == (prof, graph, label) + group), None)
                     if c is not None:
-                        xs.append(x + 0.2 * (2 * off - 1))
+                        xs.append(x + width * (off - (len(series) - 1) / 2))
                         ys.append(c["estimation_error_final"]["mean"])
                         es.append(c["estimation_error_final"]["std"] or 0.0)
-                ax.bar(xs, ys, width=0.4, yerr=es, color=color, label="AS" if method == "as" else "CLF-only")
+                ax.bar(xs, ys, width=width, yerr=es, color=COLORS.get(label, "tab:green"), label=label)
             ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" + (f"\nF={f:g} R={r:g}" if sweep else "")
                                                for t, d, f, r in groups], fontsize=7)
             ax.set_title(f"{graph}, {prof}", fontsize=9)
@@ -296,29 +317,35 @@ def study(graphs, opts: dict) -> dict:
     seeds = [opts["seed"] + r for r in range(opts["runs"])]
     combos = [(prof, dt, task, fov, rs) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]
               for fov in opts["fovs"] for rs in opts["sensing_ranges"]]
-    total = sum(len(graphs) * 2 * cell_params(opts, *c).steps for c in combos)
+    laws = opts.get("yaw_laws", [YAW_LAWS[0]])
     prov = provenance()
     simulate_many = backends.load("centralized").simulate_many
-    bar = _progress_bar(opts["progress"], total)
     results = {combo: {} for combo in combos}   # the cells' order
     sensors = list(dict.fromkeys((fov, rs) for *_, fov, rs in combos))
     # one batch for the paper's sensor (the unlimited law's code path, the default study's cells exactly) and
-    # one for every limited camera together (per-run cameras): the step's cost is mostly per batch, not per run
-    groups = [g for g in ([s for s in sensors if s == UNLIMITED], [s for s in sensors if s != UNLIMITED]) if g]
+    # one per AS heading law for every limited camera together (per-run cameras): the step's cost is mostly
+    # per batch, not per run. CLF-only has one heading law: it runs with the first.
+    batches = [(None, ("as", "clf"), [s for s in sensors if s == UNLIMITED])]
+    batches += [(law, ("as", "clf") if k == 0 else ("as",), [s for s in sensors if s != UNLIMITED])
+                for k, law in enumerate(laws)]
+    batches = [b for b in batches if b[2]]
+    plan = [(c, b) for c in dict.fromkeys(c[:3] for c in combos) for b in batches]
+    total = sum(len(group) * len(graphs) * len(methods) * cell_params(opts, *c).steps
+                for c, (_, methods, group) in plan)
+    bar = _progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
-        for prof, dt, task in dict.fromkeys(c[:3] for c in combos):
-            params = cell_params(opts, prof, dt, task)
-            for group in groups:
-                if bar is not None:
-                    bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if group[0] == UNLIMITED else
-                                                                      f" {len(group)} cameras"))
-                jobs = [(g, m, seeds, s) for s in group for g in graphs for m in ("as", "clf")]
-                progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
-                out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))),
-                                    workers=opts["workers"], progress=progress)
-                for (g, m, _, s), res in zip(jobs, out):
-                    results[(prof, dt, task) + s].setdefault(g.name, {})[m] = res
+        for (prof, dt, task), (law, methods, group) in plan:
+            params = cell_params(opts, prof, dt, task, yaw_law=law or YAW_LAWS[0])
+            if bar is not None:
+                bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if law is None else
+                                                                  f" {len(group)} cameras, AS {law} yaw"))
+            jobs = [(g, m, seeds, s) for s in group for g in graphs for m in methods]
+            progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
+            out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))),
+                                workers=opts["workers"], progress=progress)
+            for (g, m, _, s), res in zip(jobs, out):
+                results[(prof, dt, task) + s].setdefault(g.name, {})[(m, law if m == "as" else None)] = res
     finally:
         if bar is not None:
             bar.close()
@@ -329,7 +356,7 @@ def study(graphs, opts: dict) -> dict:
                       "dts": opts["dts"], "duration": opts["duration"], "profiles": {p: PROFILES[p] for p in
                                                                                      opts["profiles"]},
                       "tasks": opts["tasks"], "rotation_rate": opts["rotation_rate"],
-                      "fovs": opts["fovs"], "sensing_ranges": opts["sensing_ranges"],
+                      "fovs": opts["fovs"], "sensing_ranges": opts["sensing_ranges"], "yaw_laws": laws,
                       "params": Params(duration=opts["duration"]).to_dict()},
            "cells": cells}
     table = format_table(cells)

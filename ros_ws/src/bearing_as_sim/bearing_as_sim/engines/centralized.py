@@ -39,7 +39,8 @@ every backend starts from the same headings). Then
      measured bearing of an edge is drawn once per edge (noise.py), so Pi(beta_ji) = Pi(-beta_ij) = Pi(beta_ij);
   4. AS: g, h from core.sensing.gradient (the model's weights at the ESTIMATED distances and the measured
      bearings; the Gramian uses the weights the camera reports), c_i from the position part g only, and
-     omega_i = heading_command(h); CLF-only: omega from centroid_yaw_rate of the estimates;
+     omega_i = heading_command(h) (Params.yaw_law "gradient"; "centroid": CLF-only's law); CLF-only: omega
+     from centroid_yaw_rate of the estimates;
   7. when recording: the number of sensing edges (w > 0 in either direction) and whether the sensing
      framework is infinitesimally bearing rigid at the true positions (sensing_rigidity);
   8. psi <- heading_step(psi, omega, dt).
@@ -309,7 +310,9 @@ class BatchSim:
                 g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
                                            P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
                                            weight_grads=self.weight_grads)
-                self.omega[ia] = SEN.heading_command(h, P.k_psi, P.yaw_rate_max)
+                self.omega[ia] = (SEN.heading_command(h, P.k_psi, P.yaw_rate_max) if P.yaw_law == "gradient" else
+                                  SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
+                                                        P.yaw_rate_max, self.ew_as))
             else:
                 g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
                                                P.d_min, self.ew_as, self.E)
