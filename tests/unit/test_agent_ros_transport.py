@@ -135,3 +135,18 @@ def test_example_ros_params_file_is_accepted_by_the_bringup():
     assert graph.name == "cycle" and params.n == 7 and params.duration == 20.0 and dist.rounds == 1
     assert opts["method"] == "as" and opts["mode"] == "lockstep" and params.dt == 0.01
     assert params.k == 0.25  # the command line wins over the file
+
+
+def test_orphaned_compares_the_parent_with_the_one_that_started_us(monkeypatch):
+    """The spin loop's second line of defence against stray nodes: re-parented means the starter is gone."""
+    import os
+
+    from bearing_as_agent.ros_transport import orphaned
+
+    assert not orphaned(str(os.getppid()))
+    assert orphaned(str(os.getppid() + 100000))
+    assert not orphaned("")            # not started by the bringup: never orphaned
+    monkeypatch.setenv("BEARING_AS_PARENT_PID", str(os.getppid()))
+    assert not orphaned()
+    monkeypatch.setenv("BEARING_AS_PARENT_PID", "1" if os.getppid() != 1 else "2")
+    assert orphaned()

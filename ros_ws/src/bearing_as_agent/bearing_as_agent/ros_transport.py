@@ -97,6 +97,18 @@ def set_parent_death_signal(sig: int = signal.SIGTERM, check_parent: bool = True
     return True
 
 
+def orphaned(expected_parent: str | None = None) -> bool:
+    """Whether the process that started this one (BEARING_AS_PARENT_PID) is gone: we were re-parented. The
+    parent-death signal normally ends the node first; this is the spin loop's second line of defence."""
+    expected = os.environ.get("BEARING_AS_PARENT_PID") if expected_parent is None else expected_parent
+    return bool(expected) and expected.isdigit() and os.getppid() != int(expected)
+
+
+# A node whose clean-up (destroying DDS entities, flushing results) has not ended after this long is killed by
+# the kernel (SIGALRM's default action): a stuck shutdown must not leave a stray process behind.
+CLEANUP_TIMEOUT_S = 30
+
+
 def run_node(make_node: Callable[[], Any], args=None) -> int:
     """Process lifetime of one node: run_nodes with a list of one."""
     return run_nodes(lambda: [make_node()], args)
@@ -109,7 +121,8 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
     Exit codes: 0 after a normal end (a node called `request_exit(0)`), a node's own code if it set one
     (e.g. the simulator after a dead agent; the first node to set one ends the process), 0 on SIGINT/SIGTERM
     (an ordered stop by the bringup), 2 on bad parameters (one line on stderr). A node may define `finish()`,
-    called once before shutdown whatever the reason, to flush results."""
+    called once before shutdown whatever the reason, to flush results. The spin loop also ends when the
+    starting process is gone (`orphaned`), and a clean-up longer than CLEANUP_TIMEOUT_S ends the process."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -148,8 +161,11 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
             prof = cProfile.Profile()
             prof.enable()
         try:
-            while rclpy.ok() and exit_code() is None:
+            parent = os.environ.get("BEARING_AS_PARENT_PID")
+            while rclpy.ok() and exit_code() is None and not orphaned(parent):
                 executor.spin_once(timeout_sec=0.2)
+            if orphaned(parent):
+                print("error: the process that started this node is gone; stopping", file=sys.stderr)
         finally:
             if prof is not None:
                 prof.disable()
@@ -159,6 +175,8 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(exit_code() or 0)
     finally:
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(CLEANUP_TIMEOUT_S)
         for node in nodes:
             finish = getattr(node, "finish", None)
             if finish is not None:
@@ -173,6 +191,7 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
                 pass
         if rclpy.ok():
             rclpy.shutdown()
+        signal.alarm(0)
     return code
 
 
