@@ -264,6 +264,7 @@ def format_table(cells: list[dict]) -> str:
 
 
 COLORS = {"CLF-only": "tab:orange", "AS": "tab:blue"}
+TASK_ABBR = {"oriented": "orient.", "yaw-free": "yaw-free", "rotating": "rotat."}   # sweep panels' ticks
 
 
 def study_figure(cells: list[dict], path: str) -> None:
@@ -279,11 +280,17 @@ def study_figure(cells: list[dict], path: str) -> None:
     sweep = len({g[2:] for g in groups}) > 1
     series = list(dict.fromkeys(sorted((_method_label(c) for c in cells), key=lambda m: (m != "CLF-only", m != "AS"))))
     width = 0.8 / len(series)
-    fig, axes = plt.subplots(len(profiles), len(graphs), figsize=(4.2 * len(graphs), 3.2 * len(profiles)),
-                             squeeze=False, sharey=True)
+    if sweep:   # many groups per panel: one wide panel per row, (profile, graph) down the page
+        fig, axes = plt.subplots(len(profiles) * len(graphs), 1, squeeze=False, sharey=True,
+                                 figsize=(max(6.0, 0.65 * len(groups)), 3.4 * len(profiles) * len(graphs)))
+        panel = {(p, g): axes[r * len(graphs) + g][0] for r, p in enumerate(profiles) for g in range(len(graphs))}
+    else:
+        fig, axes = plt.subplots(len(profiles), len(graphs), figsize=(4.2 * len(graphs), 3.2 * len(profiles)),
+                                 squeeze=False, sharey=True)
+        panel = {(p, g): axes[r][g] for r, p in enumerate(profiles) for g in range(len(graphs))}
     for r, prof in enumerate(profiles):
         for g, graph in enumerate(graphs):
-            ax = axes[r][g]
+            ax = panel[(prof, g)]
             for off, label in enumerate(series):
                 xs, ys, es = [], [], []
                 for x, group in enumerate(groups):
@@ -295,10 +302,11 @@ def study_figure(cells: list[dict], path: str) -> None:
                         ys.append(c["estimation_error_final"]["mean"])
                         es.append(c["estimation_error_final"]["std"] or 0.0)
                 ax.bar(xs, ys, width=width, yerr=es, color=COLORS.get(label, "tab:green"), label=label)
-            ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" + (f"\nF={f:g} R={r:g}" if sweep else "")
+            ax.set_xticks(range(len(groups)), [f"{t}\ndt={d:g}" if not sweep else
+                                               f"{TASK_ABBR.get(t, t)}\ndt {d:g}\n{f:g}°/{r:g} m"
                                                for t, d, f, r in groups], fontsize=7)
             ax.set_title(f"{graph}, {prof}", fontsize=9)
-            if g == 0:
+            if g == 0 or sweep:
                 ax.set_ylabel("estimation error(T) [m]")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
