@@ -63,7 +63,7 @@ the tracker step, the first stage of the CBF filter and the sensing weights run 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -449,7 +449,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     for j in jobs:
         check_job(j.graph, params, j.method, j.seeds)
         if j.sensor is not None:
-            replace(params, fov=float(j.sensor[0]), sensing_range=float(j.sensor[1])).validate()
+            params.replace(fov=float(j.sensor[0]), sensing_range=float(j.sensor[1])).validate()
     if len({j.graph.n for j in jobs}) != 1:
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = resolve_record_every(params, record_every)
