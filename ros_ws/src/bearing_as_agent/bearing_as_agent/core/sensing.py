@@ -163,7 +163,8 @@ def measurement_weight_grad(b: np.ndarray, d: np.ndarray, psi: np.ndarray, camer
     b = np.asarray(b, dtype=float)
     d = np.asarray(d, dtype=float)
     psi = np.asarray(psi, dtype=float)
-    # a and a^perp are horizontal: their dot products need only b's x, y and one cos, sin per measurement
+    # a = camera_axis(psi) and a^perp = camera_axis_perp(psi) are horizontal: their dot products need only
+    # b's x, y and one cos, sin per measurement
     cs, sn = np.cos(psi), np.sin(psi)
     bx, by = b[..., 0], b[..., 1]
     c = cs * bx + sn * by                                                 # a . b
