@@ -18,6 +18,7 @@ from ros_bringup_helpers import (Observer, bringup_cmd, read_json, shm_snapshot,
 
 N = 5
 REJECT_WAIT_S = 60.0   # deadline for the simulator to count the injected messages' rejections
+LIST_WAIT_S = 30.0     # deadline for `inspect list` to show the system's topics
 ALLOWED_EXTRA = {"/clock", "/rosout", "/parameter_events"}
 
 
@@ -106,10 +107,16 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
 
     # 3. inspect: list, echo, hz on the running system (honours --domain-id)
     dom = ros_env["ROS_DOMAIN_ID"]
-    r = inspect(ros_env, "--domain-id", dom, "list", "-t")
-    assert r.returncode == 0, r.stderr
-    assert "/drone_0/bearings [bearing_as_msgs/msg/Bearings]" in r.stdout
-    assert "/sim/metrics [bearing_as_msgs/msg/Metrics]" in r.stdout
+    # a fresh process discovers a dozen participants; on a loaded machine that can outlast list's own wait,
+    # so ask again until both topics are listed or the deadline passes
+    wanted = ("/drone_0/bearings [bearing_as_msgs/msg/Bearings]", "/sim/metrics [bearing_as_msgs/msg/Metrics]")
+    deadline = time.monotonic() + LIST_WAIT_S
+    while True:
+        r = inspect(ros_env, "--domain-id", dom, "list", "-t")
+        assert r.returncode == 0, r.stderr
+        if all(w in r.stdout for w in wanted) or time.monotonic() > deadline:
+            break
+    assert all(w in r.stdout for w in wanted), r.stdout
     r = inspect(ros_env, "--domain-id", dom, "echo", "/sim/metrics", "-n", "1", "--json")
     assert r.returncode == 0, r.stderr
     metrics = json.loads(r.stdout.strip().splitlines()[0])
