@@ -267,16 +267,24 @@ def check_whole_steps(params: Params) -> None:
         raise CliError(f"duration ({params.duration:g} s) is not a whole number of steps dt = {params.dt:g} s")
 
 
+def comma_list(text: str, flag: str, allowed=None, noun: str = "") -> list[str]:
+    """The items of a comma-separated flag value: none empty, none twice, each among `allowed` (if given);
+    otherwise a one-line CliError naming the flag (and the kind of item, `noun`)."""
+    items = [s.strip() for s in str(text).split(",")]
+    what = f"{noun} " if noun else ""
+    if any(not s for s in items):
+        raise CliError(f"{flag} {text!r}: empty {what}item in the comma-separated list")
+    if allowed is not None:
+        bad = [s for s in items if s not in allowed]
+        if bad:
+            raise CliError(f"{flag}: unknown {what}{bad[0]!r}; choose among {', '.join(allowed)}")
+    if len(set(items)) != len(items):
+        raise CliError(f"{flag} {text!r} names {'a ' + noun if noun else 'an item'} twice")
+    return items
+
+
 def _graph_names(spec: str) -> list[str]:
-    names = [s.strip() for s in str(spec).split(",")]
-    if any(not s for s in names):
-        raise CliError(f"--graphs {spec!r}: empty graph name")
-    bad = [s for s in names if s not in GRAPH_NAMES]
-    if bad:
-        raise CliError(f"unknown graph {bad[0]!r}; choose among {', '.join(GRAPH_NAMES)}")
-    if len(set(names)) != len(names):
-        raise CliError(f"--graphs {spec!r} names a graph twice")
-    return names
+    return comma_list(spec, "--graphs", GRAPH_NAMES, noun="graph")
 
 
 def build_graphs(names: Sequence[str], n: int, edges: str | None, positions: np.ndarray | None = None):

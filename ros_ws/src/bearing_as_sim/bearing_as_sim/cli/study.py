@@ -38,7 +38,7 @@ from bearing_as_agent.core.graphs import bearing_rank
 from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
 from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
-from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.common import CliError, comma_list
 from bearing_as_sim.cli.provenance import provenance
 from bearing_as_sim.cli.results_io import Staging, write_json
 from bearing_as_sim.cli.stats import stat
@@ -88,19 +88,6 @@ def build_parser():
     return p
 
 
-def _items(text: str, flag: str, allowed=None) -> list[str]:
-    items = [s.strip() for s in str(text).split(",")]
-    if not items or any(not s for s in items):
-        raise CliError(f"{flag} {text!r}: empty item in the comma-separated list")
-    if allowed is not None:
-        bad = [s for s in items if s not in allowed]
-        if bad:
-            raise CliError(f"{flag}: unknown {bad[0]!r}; choose among {', '.join(allowed)}")
-    if len(set(items)) != len(items):
-        raise CliError(f"{flag} {text!r} names an item twice")
-    return items
-
-
 def _number(item: str, flag: str, field: str) -> float:
     """A sensor value of --fovs / --sensing-ranges, checked by Params (one-line error naming the flag)."""
     try:
@@ -124,25 +111,26 @@ def parse_args(argv):
         raise CliError(f"--workers must be at least 1, got {a.workers}")
     if not math.isfinite(a.rotation_rate) or a.rotation_rate == 0.0:
         raise CliError(f"--rotation-rate must be a finite non-zero number, got {a.rotation_rate}")
-    names = _items(a.graphs, "--graphs", [g for g in cli_common.GRAPH_NAMES if g != "custom"])
+    names = comma_list(a.graphs, "--graphs", [g for g in cli_common.GRAPH_NAMES if g != "custom"])
     graphs = cli_common.build_graphs(names, Params().n, None)
     dts = []
-    for item in _items(a.dts, "--dts"):
+    for item in comma_list(a.dts, "--dts"):
         try:
             h = float(item)
         except ValueError:
             raise CliError(f"--dts: {item!r} is not a number") from None
         cli_common.check_whole_steps(Params(duration=a.duration, dt=h).validate())
         dts.append(h)
-    fovs = [_number(x, "--fovs", "fov") for x in _items(a.fovs, "--fovs")]
-    ranges = [_number(x, "--sensing-ranges", "sensing_range") for x in _items(a.sensing_ranges, "--sensing-ranges")]
+    fovs = [_number(x, "--fovs", "fov") for x in comma_list(a.fovs, "--fovs")]
+    ranges = [_number(x, "--sensing-ranges", "sensing_range")
+              for x in comma_list(a.sensing_ranges, "--sensing-ranges")]
     sweep = any((f, r) != UNLIMITED for f in fovs for r in ranges)
     profiles = a.profiles or ",".join(SWEEP_PROFILES if sweep else PROFILES)
     tasks = a.tasks or ",".join(SWEEP_TASKS if sweep else TASKS)
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
-                out=a.out, workers=a.workers, profiles=_items(profiles, "--profiles", list(PROFILES)),
-                tasks=_items(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
-                figures=a.figures, yaw_laws=_items(a.yaw_laws, "--yaw-laws", YAW_LAWS))
+                out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
+                tasks=comma_list(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
+                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS))
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise CliError(f"--out {a.out!r} exists and is not a folder")
     return graphs, opts

@@ -108,6 +108,17 @@ def union_edges(graphs) -> tuple[np.ndarray, np.ndarray | None]:
     return edges, ew
 
 
+def camera_pairs(params: Params, sensors) -> list[tuple[float, float]]:
+    """(fov, sensing_range) of each run or job: its own camera, or the params' where it has None."""
+    return [(params.fov, params.sensing_range) if s is None else (float(s[0]), float(s[1])) for s in sensors]
+
+
+def sensing_on(params: Params, pairs, force) -> bool:
+    """Whether a batch takes the sensing path: forced, or a limited camera (Params.sensing_limited) among
+    its runs."""
+    return bool(force) or any(params.replace(fov=f, sensing_range=r).sensing_limited for f, r in set(pairs))
+
+
 class BatchSim:
     """The state of a batch of runs at t_k = k dt and one explicit-Euler step (module docstring, steps 1-8).
     graphs, methods, seeds: one per run, the AS runs first. Options as for `simulate`."""
@@ -184,9 +195,8 @@ class BatchSim:
         `self.sensing` is False and the unlimited law's code path runs. sensors: None (every run has the
         params' camera) or one (fov, sensing_range) per run, None for the params' camera."""
         P = self.P
-        own = (P.fov, P.sensing_range)
-        pairs = [own if s is None else (float(s[0]), float(s[1])) for s in (sensors or [None] * self.R)]
-        self.sensing = any(f < 360.0 or r > 0.0 for f, r in pairs) or bool(force)
+        pairs = camera_pairs(P, sensors or [None] * self.R)
+        self.sensing = sensing_on(P, pairs, force)
         self.Wk = self.ew   # the observer's and the Gramian's edge weight: the 0/1 mask without sensing
         if not self.sensing:
             return
@@ -458,7 +468,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     if options.get("compiled") is not False:
         TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
         CK.warm_up()
-        if params.sensing_limited or options.get("sensing") or any(j.sensor is not None for j in jobs):
+        if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
             SK.warm_up()
     if workers == 1:
         out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)

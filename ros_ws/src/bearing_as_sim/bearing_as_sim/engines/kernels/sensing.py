@@ -71,8 +71,7 @@ def _run(beta, d, psi, edges, camera, grads):
     kernel = compiled(_weights)
     d = np.asarray(d, dtype=float)
     batch, M = d.shape[:-1], d.shape[-1]
-    lo, hi, omni = SEN.fov_bands(camera.fov, camera.delta) if np.ndim(camera.fov) else \
-        (SEN.fov_band(camera.fov, camera.delta) or (-2.0, -1.0)) + (camera.fov >= 360.0,)
+    lo, hi, omni = SEN.fov_bands(camera.fov, camera.delta)   # one camera or one per run alike
     R = int(np.prod(batch))
     w = np.empty((2, R, M))
     q = np.empty((2, R, M, 3)) if grads else np.empty((2, 1, 1, 3))
