@@ -77,3 +77,13 @@ def test_a_dead_composed_process_is_all_of_its_drones():
     assert run_summary.with_dead_processes(res, []) is res
     done = {"status": "completed", "error": ""}
     assert run_summary.with_dead_processes(done, [0]) is done
+
+
+def test_a_live_neighbour_that_waited_for_the_dead_one_is_not_named_dead():
+    """Lockstep: drone 3 waited for dead drone 2's state and did not answer either; only 2's process exited."""
+    res = {"status": "agent_dead", "error": "drone(s) 2, 3 did not answer step 54 within 1.5 s (agent dead?)",
+           "fault": {"drones": [2, 3], "silent_s": 1.5}}
+    out = run_summary.with_dead_processes(res, [2])
+    assert out["fault"] == {"drones": [2], "silent_s": 1.5}
+    assert out["error"].startswith("drone(s) 2 did not answer step 54") and "3, alive, waited" in out["error"]
+    assert run_summary.with_dead_processes(res, []) is res    # no process known dead: the simulator's word

@@ -30,19 +30,23 @@ def read_sim_result(out: str) -> dict:
 
 
 def with_dead_processes(res: dict, dead: list[int]) -> dict:
-    """The simulator's agent_dead fault widened to every drone whose process had exited when the simulator
-    stopped: a composed process runs several drones, and the simulator sees only which of them fell silent
-    first (the others may have answered the step just before the process died)."""
+    """The simulator's agent_dead fault made to name the drones whose process had exited when the simulator
+    stopped. The simulator sees only who did not answer: a composed process runs several drones, some of
+    which may have answered the step just before it died; and in lockstep a live neighbour of a dead drone
+    cannot answer either (it waits for the dead one's state). Drones named but alive are said to have waited."""
     fault = res.get("fault")
     if res.get("status") != "agent_dead" or not fault or not dead:
         return res
     named = [int(i) for i in fault["drones"]]
-    drones = sorted(set(named) | {int(i) for i in dead})
+    drones = sorted({int(i) for i in dead})
     if drones == sorted(named):
         return res
     old, new = ", ".join(map(str, named)), ", ".join(map(str, drones))
-    error = res.get("error", "").replace(f"drone(s) {old} ", f"drone(s) {new} ", 1)
-    return {**res, "fault": {**fault, "drones": drones}, "error": error + "; their process exited"}
+    error = res.get("error", "").replace(f"drone(s) {old} ", f"drone(s) {new} ", 1) + "; their process exited"
+    waited = sorted(set(named) - set(drones))
+    if waited:
+        error += f" (drone(s) {', '.join(map(str, waited))}, alive, waited for them)"
+    return {**res, "fault": {**fault, "drones": drones}, "error": error}
 
 
 def outcome(res: dict, sim_code: int | None, sig: int | None, backstop_error: str = "") -> tuple[str, str, int]:
