@@ -30,6 +30,7 @@ def test_formation_and_qp_terms_match_core(seed):
         Hc, Ha, num, den = ref
         S_num, S_den = num * 3.0 + rng.normal(), den * 2.0
         u_ref = qp_clf.as_input_from_sums(Hc, Ha, S_num, S_den, 0.2, eps=1e-9)
-        lam = max(0.0, S_num) / max(S_den, 1e-9)
+        lam = fm.multiplier(S_num, S_den, 1e-9)
+        assert lam == float(qp_clf.multiplier(S_num, S_den, 1e-9))
         np.testing.assert_allclose([0.2 * got[0][q] - lam * got[1][q] for q in range(3)], u_ref, rtol=1e-12,
                                    atol=1e-12)

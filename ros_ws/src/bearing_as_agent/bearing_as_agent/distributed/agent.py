@@ -14,7 +14,7 @@ call is one communication round, consumes the neighbours' messages of the previo
           the estimates for the formation task (below); this drone's inputs to the QP-sum consensus and, with
           the yaw-free task, to the consensus on (A, B, S).
   r = R-1: u_i from (28) with the consensus estimates of the sums (ratio of averages = ratio of sums,
-          denominator floored at s_den_eps), plus the rotating reference's feed-forward u_ff,i, the speed
+          denominator floored at max(den_i / N, s_den_eps): _command), plus the rotating reference's feed-forward u_ff,i, the speed
           limit if any, the drone's own CBF filter over the drones it senses (core.cbf); then the observer (8)
           and Gramian (9) Euler steps, so that the outgoing message carries p_hat_i(t+1).
 Formation tasks (core/formation.py, docs/method.md "Formation tasks"):
@@ -389,16 +389,17 @@ class Agent:
         return (float(c[0]), float(c[1]), float(c[2])), float(h)
 
     def _command(self):
-        """u_i from (28) / CLF-only with the consensus sums (core.qp_clf.as_input_from_sums /
-        clf_input_from_sums with eps = s_den_eps), plus u_ff,i (rotating reference), speed limit, then the
-        drone's own CBF filter -- the order of the centralized engine."""
+        """u_i from (28) / CLF-only with the consensus averages of the sums: lambda = core.qp_clf.multiplier
+        (its plain-float form fastmath.multiplier) of avg(num) and the denominator floored twice, at den_i / N
+        and at s_den_eps; then u_i = k H_i^-1 c_i - lambda H_i^-1 a_i (AS) or -lambda a_i (CLF-only), plus
+        u_ff,i (rotating reference), speed limit, then the drone's own CBF filter -- the order of the
+        centralized engine."""
         p = self.params
         num, den = self.z_qp
         # avg(den) >= den_i / N since every den_j >= 0 (H_j^-1 > 0): a local, exact lower bound that keeps a
         # lagging consensus estimate from dividing by ~0 while the inputs jump (measured: without it one round
         # per step diverges under AS, whose den_i carry the 1/eta = 100 amplification).
-        den = max(den, self._qp_raw[1] / self.n, self.dist.s_den_eps)
-        lam = max(0.0, num) / den
+        lam = fm.multiplier(num, max(den, self._qp_raw[1] / self.n), self.dist.s_den_eps)
         if self.method == "clf":
             a = self._a
             u = [-lam * a[0], -lam * a[1], -lam * a[2]]

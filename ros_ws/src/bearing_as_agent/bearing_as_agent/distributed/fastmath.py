@@ -40,3 +40,8 @@ def as_terms(a, b, c, k, eta):
     num = k * (a[0] * Hc[0] + a[1] * Hc[1] + a[2] * Hc[2]) + b
     den = a[0] * Ha[0] + a[1] * Ha[1] + a[2] * Ha[2]
     return Hc, Ha, num, den
+
+
+def multiplier(num, den, eps):
+    """core.qp_clf.multiplier with eps > 0 (estimated sums): max(0, num) / max(den, eps)."""
+    return max(0.0, num) / max(den, eps)
