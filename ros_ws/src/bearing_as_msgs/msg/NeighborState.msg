@@ -8,7 +8,10 @@ std_msgs/Header header
 uint32 sender_id
 # Control-step index t of this state.
 uint64 step
-# Communication round r within the step, 0 .. rounds-1 (round r uses neighbours' round r-1 values).
+# Tag of the message within the step, 1 .. rounds: the message sent by communication round r - 1 of step
+# `step`. 0 only on the initial message (step 0, round 0) each agent sends once before the first step.
+# Round r of step t consumes the neighbours' (t, r) for r > 0 and (t - 1, rounds) for r = 0
+# (bearing_as_agent.distributed.protocol, consumed_tag).
 uint32 round
 # Sender's position estimate p_hat_i [m] (observer, eq. 8).
 float64[3] p_hat
