@@ -123,3 +123,15 @@ def test_make_vehicle():
     assert (lag.tau, lag.a_max) == (0.3, 4.0)
     with pytest.raises(ParamError, match="vehicle must be one of"):
         VH.make_vehicle("boat")
+
+
+def test_rotorpy_missing_gives_one_line_saying_what_to_install(monkeypatch):
+    import sys
+
+    from bearing_as_agent.core import rotorpy_vehicle as RV
+    for mod in [m for m in sys.modules if m == "rotorpy" or m.startswith("rotorpy.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setitem(sys.modules, "rotorpy", None)       # import rotorpy -> ImportError
+    with pytest.raises(ParamError) as info:
+        RV.RotorPyFleet(np.zeros((2, 3)))
+    assert "pip install rotorpy==3.0.0" in str(info.value) and "\n" not in str(info.value)

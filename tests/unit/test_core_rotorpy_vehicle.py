@@ -1,0 +1,53 @@
+"""RotorPy's Crazyflie fleet (core/rotorpy_vehicle.py) and the fit of the lag model to it (bench/vehicle_fit.py):
+the lag model with its fitted defaults tracks RotorPy on a recorded AS command sequence within the stated error."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bearing_as_agent.core import vehicle as VH
+
+pytest.importorskip("rotorpy", reason="RotorPy is not installed (pip install rotorpy==3.0.0)")
+
+from bearing_as_agent.core.rotorpy_vehicle import RotorPyFleet  # noqa: E402
+from bearing_as_sim.bench import vehicle_fit as FIT  # noqa: E402
+
+FIXTURE = Path(__file__).resolve().parents[1] / "data" / "as_commands_cycle7.npz"
+# The error docs/method.md states for the lag model's defaults on this sequence (fit: 0.27 m/s, 0.18 m)
+AS_VELOCITY_RMS = 0.30     # [m/s]
+AS_POSITION_MAX = 0.20     # [m]
+
+
+def test_fleet_hovers_and_answers_a_step_with_the_se3_controllers_overshoot():
+    fleet = RotorPyFleet(np.array([[0.0, 0.0, 1.0], [2.0, 0.0, 1.0]]), np.array([0.0, 0.5]))
+    for _ in range(50):
+        p, v = fleet.step(np.zeros((2, 3)), None, 0.01)
+    np.testing.assert_allclose(p, [[0.0, 0.0, 1.0], [2.0, 0.0, 1.0]], atol=1e-3)   # hover holds
+    np.testing.assert_allclose(fleet.psi, [0.0, 0.5], atol=1e-3)
+    V = np.array([fleet.step(np.array([[1.0, 0, 0], [0, 0, 0]]), np.array([0.0, 0.2]), 0.01)[1][0]
+                  for _ in range(150)])
+    r = FIT.step_response(V, 0.01, 1.0)
+    assert 0.2 < r["overshoot"] < 0.6 and 0.5 < r["peak_time_s"] < 1.0
+    assert fleet.psi[1] == pytest.approx(0.5 + 0.2 * 1.5, abs=0.02)      # yaw follows the integrated rate
+
+
+def test_fixture_is_a_small_as_command_sequence():
+    assert FIXTURE.stat().st_size < 200_000
+    with np.load(FIXTURE) as f:
+        u, dt = f["u"], float(f["dt"])
+    assert u.shape == (800, 3) and dt == 0.01
+    assert np.linalg.norm(u, axis=1).max() <= 1.0 + 1e-9      # the vehicle profile's speed limit
+
+
+def test_lag_with_fitted_defaults_tracks_rotorpy_on_the_recorded_as_sequence():
+    with np.load(FIXTURE) as f:
+        u, dt = f["u"][None], float(f["dt"])
+    V_r, P_r = FIT.fly_rotorpy(u, dt)
+    V_m, P_m = FIT.fly_lag(VH.TAU_DEFAULT, VH.A_MAX_DEFAULT, u, dt)
+    rms = float(np.sqrt(np.mean(np.sum((V_m - V_r) ** 2, axis=-1))))
+    drift = float(np.linalg.norm(P_m - P_r, axis=-1).max())
+    assert rms <= AS_VELOCITY_RMS, rms
+    assert drift <= AS_POSITION_MAX, drift
+    # and it is a real bound: the integrator (v = u) is much further from RotorPy
+    V_i = u
+    assert np.sqrt(np.mean(np.sum((V_i - V_r) ** 2, axis=-1))) > 1.5 * rms
