@@ -53,8 +53,8 @@ def replicas(shared):
     from dataclasses import fields
 
     params = Params.from_mapping({f.name: shared[f.name] for f in fields(Params)})
-    dist = DistParams(**{f.name: shared[f.name] for f in fields(DistParams)}).validate()
-    params = params.replace(dt=1.0 / float(shared["rate"])).validate()
+    dist = DistParams(**{f.name: shared[f.name] for f in fields(DistParams)})
+    params = params.replace(dt=1.0 / float(shared["rate"]))
     graph = make_graph(shared["graph"], N)
     p0, p_hat0 = initial_conditions(params.seed, params)
     agents = [make_agent(graph, i, params, p_hat0[i], method=shared["method"], dist=dist.replace(rounds=1),

@@ -3,6 +3,8 @@ central differences, the per-drone and consensus forms, the held fit, the rotati
 feed-forward, the yaw-free metric, and the parameter checks."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
@@ -390,16 +392,29 @@ def test_formation_error_yawfree_batched_invariant_and_equal_at_zero_rotation():
 def test_params_defaults_and_validation():
     p = Params()
     assert p.formation_task == "oriented" and p.rotation_rate == 0.0
-    Params(formation_task="yaw-free").validate()
-    Params(rotation_rate=-0.2).validate()
+    assert Params(formation_task="yaw-free").yaw_free and not p.yaw_free
+    Params(rotation_rate=-0.2)
     bad = [dict(formation_task="yawfree"), dict(rotation_rate=float("nan")), dict(rotation_rate=float("inf")),
            dict(formation_task="yaw-free", rotation_rate=0.1), dict(u_max=-1.0), dict(bearing_noise=-0.01),
            dict(u_max=float("nan")), dict(bearing_noise=float("inf"))]
     for kw in bad:
         with pytest.raises(ParamError) as exc:
-            Params(**kw).validate()
+            Params(**kw)
         msg = str(exc.value)
         assert "\n" not in msg and any(name in msg for name in kw)
+
+
+
+def test_params_are_valid_by_construction_and_frozen():
+    """Checked once where made: replace builds a new Params, checked again; no field can change afterwards."""
+    p = Params()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.dt = 1.0
+    with pytest.raises(ParamError, match="dt"):
+        p.replace(dt=-0.01)
+    with pytest.raises(ParamError, match="rotation_rate"):
+        p.replace(formation_task="yaw-free", rotation_rate=0.1)
+    assert p.replace(formation_task="yaw-free").yaw_free and p.formation_task == "oriented"
 
 
 def test_params_from_mapping_coerces_strings():
@@ -412,13 +427,15 @@ def test_params_from_mapping_coerces_strings():
 
 def test_check_formation_task():
     circ = circle_formation(7, 2.0)
-    F.check_formation_task("oriented", circ)
-    F.check_formation_task("yaw-free", circ)
+    oriented, yaw_free = Params(), Params(formation_task="yaw-free")
+    F.check_formation_task(oriented, circ)
+    F.check_formation_task(yaw_free, circ)
     vertical = np.column_stack([np.full(5, 1.0), np.full(5, -2.0), np.arange(5.0)])
-    F.check_formation_task("oriented", vertical)       # the oriented task is defined for any formation
-    for task, pd in (("yaw-free", vertical), ("yaw-free", vertical + 1e-13 * np.arange(15).reshape(5, 3)),
-                     ("sideways", circ)):
+    F.check_formation_task(oriented, vertical)       # the oriented task is defined for any formation
+    for pd in (vertical, vertical + 1e-13 * np.arange(15).reshape(5, 3)):
         with pytest.raises(ParamError) as exc:
-            F.check_formation_task(task, pd)
+            F.check_formation_task(yaw_free, pd)
         assert "\n" not in str(exc.value)
-    F.check_formation_task("yaw-free", vertical + np.array([[1e-3, 0, 0]] + [[0, 0, 0]] * 4))
+    with pytest.raises(ParamError, match="formation_task"):   # an unknown task: refused where Params is made
+        Params(formation_task="sideways")
+    F.check_formation_task(yaw_free, vertical + np.array([[1e-3, 0, 0]] + [[0, 0, 0]] * 4))

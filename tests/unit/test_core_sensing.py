@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bearing_as_agent.core import active_sensing as AS, bearings as B, gramian as Gr, graphs, sensing as S
-from bearing_as_agent.core.params import ParamError
+from bearing_as_agent.core.params import ParamError, Params
 
 
 # --- an independent transcription of the model -------------------------------------------------------------
@@ -509,28 +509,35 @@ def test_sensing_rigidity_batched_and_from_range():
 
 # --- parameters --------------------------------------------------------------------------------------------
 
-def test_check_sensing_accepts_defaults_and_lists():
-    S.check_sensing(360.0, 0.0, S.DEFAULT_YAW_RATE_MAX, S.DEFAULT_K_PSI, "centroid", 7)
-    S.check_sensing(20.0, 3.0, 0.0, 0.0, "zero", 3)
-    S.check_sensing(120.0, 3.0, 1.0, 1.0, "0,1,2", 3)
-    S.check_sensing(120.0, 3.0, 1.0, 1.0, [0.0, 1.0, 2.0], 3)
+def test_sensing_params_accept_defaults_and_lists():
+    """The sensing model's parameters are Params' (checked where a Params is made)."""
+    Params(fov=360.0, sensing_range=0.0, initial_heading="centroid")
+    Params(n=3, fov=20.0, sensing_range=3.0, yaw_rate_max=0.0, k_psi=0.0, initial_heading="zero")
+    Params(n=3, fov=120.0, sensing_range=3.0, initial_heading="0,1,2")
+    Params(n=3, fov=120.0, sensing_range=3.0, initial_heading=(0.0, 1.0, 2.0))
 
 
-@pytest.mark.parametrize("args, word", [
-    ((0.0, 0.0, 1.0, 1.0, "zero", 3), "fov"), ((361.0, 0.0, 1.0, 1.0, "zero", 3), "fov"),
-    ((float("nan"), 0.0, 1.0, 1.0, "zero", 3), "fov"), ((90.0, -1.0, 1.0, 1.0, "zero", 3), "sensing_range"),
-    ((90.0, float("inf"), 1.0, 1.0, "zero", 3), "sensing_range"),
-    ((90.0, 1.0, -0.1, 1.0, "zero", 3), "yaw_rate_max"), ((90.0, 1.0, 1.0, -1.0, "zero", 3), "k_psi"),
-    ((90.0, 1.0, 1.0, float("nan"), "zero", 3), "k_psi"),
-    ((90.0, 1.0, 1.0, 1.0, "0,1", 3), "initial_heading"), ((90.0, 1.0, 1.0, 1.0, [0, 1, 2, 3], 3), "initial_heading"),
-    ((90.0, 1.0, 1.0, 1.0, "0,nan,1", 3), "initial_heading"), ((90.0, 1.0, 1.0, 1.0, "north", 3), "initial_heading"),
-    ((90.0, 1.0, 1.0, 1.0, [0, float("inf"), 1], 3), "initial_heading"),
+@pytest.mark.parametrize("kw, word", [
+    (dict(fov=0.0), "fov"), (dict(fov=361.0), "fov"), (dict(fov=float("nan")), "fov"),
+    (dict(sensing_range=-1.0), "sensing_range"), (dict(sensing_range=float("inf")), "sensing_range"),
+    (dict(yaw_rate_max=-0.1), "yaw_rate_max"), (dict(k_psi=-1.0), "k_psi"), (dict(k_psi=float("nan")), "k_psi"),
+    (dict(initial_heading="0,1"), "initial_heading"), (dict(initial_heading=[0, 1, 2, 3]), "initial_heading"),
+    (dict(initial_heading="0,nan,1"), "initial_heading"), (dict(initial_heading="north"), "initial_heading"),
+    (dict(initial_heading=[0, float("inf"), 1]), "initial_heading"),
 ])
-def test_check_sensing_refuses_with_one_line(args, word):
+def test_sensing_params_refused_with_one_line(kw, word):
     with pytest.raises(ParamError) as err:
-        S.check_sensing(*args)
+        Params(n=3, **{"fov": 90.0, "sensing_range": 1.0, **kw})
     msg = str(err.value)
-    assert word in msg and "\n" not in msg
+    assert word in msg and "\n" not in msg and err.value.field == word
+
+
+def test_a_camera_is_checked_where_it_is_made():
+    for kw, word in ((dict(fov=400.0), "fov"), (dict(fov=0.0), "fov"), (dict(sensing_range=-1.0), "sensing_range")):
+        with pytest.raises(ParamError) as err:
+            S.Camera(**kw)
+        assert err.value.field == word and "\n" not in str(err.value)
+    assert not S.Camera().limited and S.Camera(120.0).limited and S.Camera(360.0, 2.0).limited
 
 
 # --- one camera per run ------------------------------------------------------------------------------------
@@ -549,7 +556,7 @@ def test_per_run_cameras_equal_each_runs_own_camera():
     beta, d = B.bearings(p, g.edges)
     V = rng.normal(size=(len(cams), 6, 3, 2))
     wts = np.array([0.5, 0.5])
-    many = S.Camera.per_run([c.fov for c in cams], [c.sensing_range for c in cams])
+    many = S.Camera.per_run(cams)
     assert many.fov.shape == (len(cams), 1)
     w_many = S.directed_weights(beta, d, psi, g.edges, many)
     wg_many = S.measurement_weight_grad(beta, d, psi[:, g.edges[:, 0]], many)
@@ -563,11 +570,11 @@ def test_per_run_cameras_equal_each_runs_own_camera():
         for a, b in zip(grad_many, S.gradient(V[r], beta[r], d[r], psi[r], g.edges, cam, 1e-9, weights=wts)):
             np.testing.assert_allclose(a[r], b, rtol=0, atol=1e-15)
     assert np.all(w_many[0][1] == 1.0) and not np.all(w_many[0][0] == 1.0)   # omni, unlimited; limited
-    assert many.rows(slice(2, 4)) == S.Camera.per_run([90.0, 360.0], [0.0, 2.5])
+    assert many.rows(slice(2, 4)) == S.Camera.per_run(cams[2:4])
 
 
-def test_per_run_cameras_are_checked():
-    with pytest.raises(ParamError, match="one field of view per sensing range"):
-        S.Camera.per_run([120.0, 90.0], [0.0])
-    with pytest.raises(ParamError, match="fov"):
-        S.Camera.per_run([120.0, 400.0], [0.0, 0.0])
+def test_per_run_cameras_come_from_scalar_cameras():
+    with pytest.raises(ParamError, match="scalar camera"):
+        S.Camera.per_run([S.Camera(120.0), S.Camera.per_run([S.Camera(90.0)])])
+    with pytest.raises(ParamError, match="ramp width"):
+        S.Camera.per_run([S.Camera(120.0), S.Camera(90.0, delta=5.0)])

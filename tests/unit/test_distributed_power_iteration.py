@@ -98,6 +98,6 @@ def test_tie_converges_into_tied_eigenspace():
                                  dict(cons_leak=-0.1), dict(rounds=0), dict(pi_k1=float("nan"))])
 def test_bad_gains_refused(bad):
     with pytest.raises(ParamError) as err:
-        DistParams(**bad).validate()
+        DistParams(**bad)
     msg = str(err.value)
     assert "\n" not in msg and list(bad)[0] in msg

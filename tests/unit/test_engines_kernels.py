@@ -112,8 +112,7 @@ def test_compiled_sensing_weights_equal_core(cams):
     p = rng.uniform(0, 3.5, (R, 7, 3)) * np.array([1.0, 1.0, 0.1])
     psi = rng.uniform(-np.pi, np.pi, (R, 7))
     beta, d = B.bearings(p, g.edges)
-    cam = cams[0] if len(cams) == 1 else S.Camera.per_run([cams[r % len(cams)].fov for r in range(R)],
-                                                           [cams[r % len(cams)].sensing_range for r in range(R)])
+    cam = cams[0] if len(cams) == 1 else S.Camera.per_run([cams[r % len(cams)] for r in range(R)])
     ref = S.directed_weight_grads(beta, d, psi, g.edges, cam)
     got = sensing_kernel.directed_weight_grads(beta, d, psi, g.edges, cam)
     for a, b in zip(got, ref):

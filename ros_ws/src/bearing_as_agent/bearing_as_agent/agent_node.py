@@ -68,7 +68,7 @@ class AgentNode(Node):
         if self.method not in ("as", "clf"):
             raise ValueError(f"method must be as or clf, got {self.method!r}")
         if rate > 0:
-            params = params.replace(dt=1.0 / rate).validate()
+            params = params.replace(dt=1.0 / rate)
         graph = make_graph("custom", n, parse_edges(edges, n)) if edges else make_graph(graph_name, n)
         self.neighbors = list(graph.neighbors[self.id])
         if nb is not None and sorted(int(j) for j in nb) != self.neighbors:

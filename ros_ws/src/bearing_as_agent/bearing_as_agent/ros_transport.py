@@ -433,7 +433,7 @@ def declare_method_parameters(node) -> tuple:
         if cls is Params:
             out.append(Params.from_mapping(values))
         else:
-            out.append(DistParams(**values).validate())
+            out.append(DistParams(**values))
     return tuple(out)
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .bearings import edge_vectors
-from .params import ParamError, check_choice
+from .params import ParamError, Params
 from .qp_clf import formation_terms, formation_terms_rel
 
 # theta* is trusted when |(A, B)| > FIT_TOL * S. |(A, B)| / S is in [0, 1] (Cauchy-Schwarz) and is invariant
@@ -134,11 +134,10 @@ def feedforward(p_des: np.ndarray, W: float, t) -> np.ndarray:
     return W * np.stack([-q[..., 1], q[..., 0], np.zeros_like(q[..., 2])], axis=-1)
 
 
-def check_formation_task(task: str, p_des: np.ndarray) -> None:
-    """Raise ParamError (one line) for an unknown task, or for the yaw-free task with a desired formation
-    on one vertical line (S = 0 for every estimate: no rotation about z is defined)."""
-    check_choice("formation_task", task)
-    if task == "yaw-free":
+def check_formation_task(params: Params, p_des: np.ndarray) -> None:
+    """Raise ParamError (one line) for the yaw-free task with a desired formation on one vertical line (S = 0
+    for every estimate: no rotation about z is defined); `params` itself is valid by construction."""
+    if params.yaw_free:
         c = np.asarray(p_des, dtype=float)
         c = c - c.mean(axis=0)
         xy = np.max(np.hypot(c[:, 0], c[:, 1]))

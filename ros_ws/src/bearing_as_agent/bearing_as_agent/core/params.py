@@ -20,10 +20,15 @@ Symbols follow the paper:
   heading-rate limit, heading gain and initial headings (core/sensing.py)
 
 A str field lists its values in the field's metadata ("choices"); the CLI offers them as argparse choices.
+
+A `Params` is valid by construction: every rule below is checked once, where it is made (`Params(...)`,
+`replace`, `from_mapping`), and it is frozen, so no layer downstream checks it again. This module imports
+nothing from the package: every other module may import it.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -35,13 +40,25 @@ FORMATION_TASKS = ("oriented", "yaw-free")
 # AS's heading law with a limited camera (docs/method.md, "Heading laws"): the information gradient
 # omega = clip(k_psi dlambda4'/dpsi), or the centroid law that CLF-only always uses
 YAW_LAWS = ("gradient", "centroid")
+# The named initial headings (core/sensing.py, initial_headings); otherwise n headings [rad].
+INITIAL_HEADINGS = ("centroid", "zero")
+
+# Rules of one field alone (check_field); the rules between fields are in Params.__post_init__.
+POSITIVE = ("duration", "dt", "formation_radius", "box", "k_e", "rho", "g0", "k", "eta", "gamma", "d_min",
+            "tie_tol", "d_safe", "gamma_c", "r_prox")
+NON_NEGATIVE = ("min_init_dist", "sigma_hat", "u_max", "bearing_noise", "grad_eps", "sensing_range",
+                "yaw_rate_max", "k_psi")
 
 
 class ParamError(ValueError):
-    """A parameter is out of range; the message is one line that names it."""
+    """A parameter is out of range; the message is one line that names it (`field`, when it is one field's)."""
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
-@dataclass
+@dataclass(frozen=True)
 class Params:
     # --- scenario ---
     n: int = 7
@@ -98,33 +115,16 @@ class Params:
         kwargs = {}
         for name, value in values.items():
             kwargs[name] = _coerce(name, known[name].type, value)
-        p = cls(**kwargs)
-        p.validate()
-        return p
+        return cls(**kwargs)
 
-    def validate(self) -> "Params":
-        positive = ["duration", "dt", "formation_radius", "box", "k_e", "rho", "g0", "k", "eta",
-                    "gamma", "d_min", "tie_tol", "d_safe", "gamma_c", "r_prox"]
-        for name in positive:
-            v = getattr(self, name)
-            if not (v > 0) or v != v or v == float("inf"):
-                raise ParamError(f"{name} must be a positive finite number, got {v!r}")
-        for name in ["min_init_dist", "sigma_hat", "u_max", "bearing_noise", "grad_eps"]:
-            v = getattr(self, name)
-            if not (v >= 0) or v == float("inf"):
-                raise ParamError(f"{name} must be a non-negative finite number, got {v!r}")
+    def __post_init__(self) -> None:
+        """Every rule, once: a ParamError (one line, naming the field) for the first one broken."""
         for f in fields(self):
-            if "choices" in f.metadata:
-                check_choice(f.name, getattr(self, f.name))
-        if not (abs(self.rotation_rate) < float("inf")):
-            raise ParamError(f"rotation_rate must be a finite number, got {self.rotation_rate!r}")
-        if self.formation_task == "yaw-free" and self.rotation_rate != 0.0:
+            check_field(f.name, getattr(self, f.name))
+        if self.yaw_free and self.rotation_rate != 0.0:
             raise ParamError(f"rotation_rate ({self.rotation_rate}) must be 0 with formation_task yaw-free: "
-                             f"that task fixes no heading to rotate")
-        if self.n < 2:
-            raise ParamError(f"n must be at least 2, got {self.n}")
-        from .sensing import check_sensing   # sensing imports this module's ParamError
-        check_sensing(self.fov, self.sensing_range, self.yaw_rate_max, self.k_psi, self.initial_heading, self.n)
+                             f"that task fixes no heading to rotate", "rotation_rate")
+        parse_initial_heading(self.initial_heading, self.n)
         if self.dt > self.duration:
             raise ParamError(f"dt ({self.dt}) is longer than the duration ({self.duration})")
         if self.gamma_c * self.dt > 1.0:
@@ -139,23 +139,70 @@ class Params:
         # lambda_max(L_beta) <= 2 * max degree <= 2 (n - 1).
         if self.k_e * 2 * (self.n - 1) * self.dt >= 2.0:
             raise ParamError(f"dt = {self.dt} is too large for the observer (k_e = {self.k_e}, n = {self.n})")
-        return self
 
     @property
     def sensing_limited(self) -> bool:
         """Whether the camera model cuts any bearing (F < 360 or a finite range): the paper's model otherwise."""
-        return self.fov < 360.0 or self.sensing_range > 0.0
+        return camera_limited(self.fov, self.sensing_range)
+
+    @property
+    def yaw_free(self) -> bool:
+        """Whether the formation task leaves the rotation about z free (core/formation.py)."""
+        return self.formation_task == "yaw-free"
 
     @property
     def steps(self) -> int:
         return int(round(self.duration / self.dt))
 
 
-def check_choice(name: str, value: Any) -> None:
-    """Raise ParamError unless `value` is one of the choices of the str field `name`."""
-    choices = {f.name: f for f in fields(Params)}[name].metadata["choices"]
-    if value not in choices:
-        raise ParamError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+def check_field(name: str, value: Any) -> None:
+    """Raise ParamError (one line, naming the field) unless `value` keeps the rules of the field `name` alone:
+    positive or non-negative and finite, one of its choices, 0 < fov <= 360 [deg], n >= 2. The rules between
+    fields (initial_heading against n, dt against the gains, ...) are Params'."""
+    if name in POSITIVE:
+        if not (0.0 < value < math.inf):
+            raise ParamError(f"{name} must be a positive finite number, got {value!r}", name)
+    elif name in NON_NEGATIVE:
+        if not (0.0 <= value < math.inf):
+            raise ParamError(f"{name} must be a non-negative finite number, got {value!r}", name)
+    elif name == "rotation_rate":
+        if not math.isfinite(value):
+            raise ParamError(f"rotation_rate must be a finite number, got {value!r}", name)
+    elif name == "fov":
+        if not (0.0 < value <= 360.0):
+            raise ParamError(f"fov must be in (0, 360] degrees, got {value!r}", name)
+    elif name == "n":
+        if value < 2:
+            raise ParamError(f"n must be at least 2, got {value}", name)
+    else:
+        choices = _FIELDS[name].metadata.get("choices")
+        if choices is not None and value not in choices:
+            raise ParamError(f"{name} must be one of {', '.join(choices)}, got {value!r}", name)
+
+
+def camera_limited(fov: float, sensing_range: float) -> bool:
+    """Whether a camera (F [deg], R_s [m], both checked) cuts any bearing: F < 360 or a finite range."""
+    return fov < 360.0 or sensing_range > 0.0
+
+
+def parse_initial_heading(value, n: int):
+    """"centroid", "zero", or a tuple of n finite headings [rad] from a sequence or a comma-separated string."""
+    if isinstance(value, str):
+        if value.strip() in INITIAL_HEADINGS:
+            return value.strip()
+        parts = value.split(",")
+    else:
+        parts = list(value)
+    try:
+        angles = tuple(float(x) for x in parts)
+    except (TypeError, ValueError):
+        raise ParamError(f"initial_heading must be one of {', '.join(INITIAL_HEADINGS)} or {n} comma-separated "
+                         f"headings [rad], got {value!r}", "initial_heading") from None
+    if len(angles) != n:
+        raise ParamError(f"initial_heading has {len(angles)} headings, expected n = {n}", "initial_heading")
+    if not all(math.isfinite(x) for x in angles):
+        raise ParamError(f"initial_heading must hold finite headings, got {value!r}", "initial_heading")
+    return angles
 
 
 def _coerce(name: str, typ: Any, value: Any) -> Any:
@@ -180,4 +227,7 @@ def _coerce(name: str, typ: Any, value: Any) -> Any:
             return int(value)
         return float(value)
     except (TypeError, ValueError):
-        raise ParamError(f"{name} must be of type {typ.__name__}, got {value!r}") from None
+        raise ParamError(f"{name} must be of type {typ.__name__}, got {value!r}", name) from None
+
+
+_FIELDS = {f.name: f for f in fields(Params)}

@@ -27,16 +27,12 @@ import numpy as np
 
 from . import active_sensing, graphs
 from .bearings import bearings, edge_vectors, incidence, projectors
-from .params import ParamError
+from .params import ParamError, camera_limited, check_field, parse_initial_heading
 
 # Width of the FoV ramp [deg]: sigma_f rises from 0 at F/2 off the axis to 1 at F/2 - delta.
 FOV_RAMP_DEG = 10.0
 # The range ramp falls from 1 at RANGE_RAMP_START * R_s to 0 at R_s.
 RANGE_RAMP_START = 0.8
-# Proposed defaults of the yaw loop (docs/method.md, "Sensing parameters").
-DEFAULT_YAW_RATE_MAX = 1.0     # [rad/s]
-DEFAULT_K_PSI = 1.0            # [1/s] for the centroid law
-INITIAL_HEADINGS = ("centroid", "zero")
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,22 +40,34 @@ class Camera:
     """The camera every drone carries: full field of view `fov` [deg] (360 = omnidirectional), range
     `sensing_range` [m] (0 = unlimited) and FoV ramp width `delta` [deg].
 
-    In a batch of runs with different cameras (`Camera.per_run`) `fov` and `sensing_range` are (R, 1) arrays,
-    one camera per run, which broadcast against the (R, M) measurements; each run then gets bit for bit what its
-    own scalar camera gives (the same floats: the band of each distinct F comes from the scalar `fov_band`)."""
+    A scalar camera is valid by construction (core.params.check_field: 0 < fov <= 360, sensing_range >= 0,
+    finite). In a batch of runs with different cameras (`Camera.per_run`) `fov` and `sensing_range` are (R, 1)
+    arrays, one checked camera per run, which broadcast against the (R, M) measurements; each run then gets bit
+    for bit what its own scalar camera gives (the same floats: the band of each distinct F comes from the
+    scalar `fov_band`)."""
     fov: float | np.ndarray = 360.0
     sensing_range: float | np.ndarray = 0.0
     delta: float = FOV_RAMP_DEG
 
+    def __post_init__(self) -> None:
+        if np.ndim(self.fov) == 0:
+            check_field("fov", self.fov)
+            check_field("sensing_range", self.sensing_range)
+
     @classmethod
-    def per_run(cls, fovs: Sequence[float], sensing_ranges: Sequence[float], delta: float = FOV_RAMP_DEG) -> "Camera":
-        """One camera per run: fovs[r], sensing_ranges[r] (each checked as check_sensing does)."""
-        fovs, ranges = np.asarray(fovs, dtype=float), np.asarray(sensing_ranges, dtype=float)
-        if fovs.ndim != 1 or fovs.shape != ranges.shape:
-            raise ParamError(f"one field of view per sensing range is needed, got {fovs.size} and {ranges.size}")
-        for f, r in zip(fovs.tolist(), ranges.tolist()):
-            check_sensing(f, r, 0.0, 0.0, "zero", 1)
-        return cls(fovs[:, None], ranges[:, None], delta)
+    def per_run(cls, cameras: Sequence["Camera"]) -> "Camera":
+        """One camera per run from the runs' own scalar cameras (already checked; they share one ramp width)."""
+        deltas = {c.delta for c in cameras}
+        if len(deltas) != 1 or any(np.ndim(c.fov) != 0 for c in cameras):
+            raise ParamError("Camera.per_run needs one scalar camera per run, all with one ramp width")
+        fovs = np.array([c.fov for c in cameras], dtype=float)
+        ranges = np.array([c.sensing_range for c in cameras], dtype=float)
+        return cls(fovs[:, None], ranges[:, None], deltas.pop())
+
+    @property
+    def limited(self) -> bool:
+        """Whether this scalar camera cuts any bearing (Params.sensing_limited's rule)."""
+        return camera_limited(self.fov, self.sensing_range)
 
     def rows(self, rows) -> "Camera":
         """The cameras of a subset of the runs (a per-run camera; a scalar one is everyone's)."""
@@ -394,38 +402,3 @@ def sensing_rigidity(p: np.ndarray, edges: np.ndarray, w_ij: np.ndarray, w_ji: n
     if ibr.ndim == 0:
         return bool(ibr), int(count)
     return ibr, count
-
-
-# --- parameters --------------------------------------------------------------------------------------------
-
-def parse_initial_heading(value, n: int):
-    """"centroid", "zero", or a tuple of n finite headings [rad] from a sequence or a comma-separated string."""
-    if isinstance(value, str):
-        if value.strip() in INITIAL_HEADINGS:
-            return value.strip()
-        parts = value.split(",")
-    else:
-        parts = list(value)
-    try:
-        angles = tuple(float(x) for x in parts)
-    except (TypeError, ValueError):
-        raise ParamError(f"initial_heading must be one of {', '.join(INITIAL_HEADINGS)} or {n} comma-separated "
-                         f"headings [rad], got {value!r}") from None
-    if len(angles) != n:
-        raise ParamError(f"initial_heading has {len(angles)} headings, expected n = {n}")
-    if not all(math.isfinite(x) for x in angles):
-        raise ParamError(f"initial_heading must hold finite headings, got {value!r}")
-    return angles
-
-
-def check_sensing(fov: float, sensing_range: float, yaw_rate_max: float, k_psi: float,
-                  initial_heading, n: int) -> None:
-    """Raise ParamError (one line, naming the parameter) unless 0 < fov <= 360 [deg], sensing_range >= 0 [m]
-    (0 = unlimited), yaw_rate_max >= 0 [rad/s] (0 = no limit), k_psi >= 0 (0 = fixed headings), all finite, and
-    initial_heading is "centroid", "zero" or n finite headings."""
-    if not (0.0 < fov <= 360.0):
-        raise ParamError(f"fov must be in (0, 360] degrees, got {fov!r}")
-    for name, v in (("sensing_range", sensing_range), ("yaw_rate_max", yaw_rate_max), ("k_psi", k_psi)):
-        if not (0.0 <= v < math.inf):
-            raise ParamError(f"{name} must be a non-negative finite number, got {v!r}")
-    parse_initial_heading(initial_heading, n)

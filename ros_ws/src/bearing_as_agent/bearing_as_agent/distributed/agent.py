@@ -106,7 +106,7 @@ class Agent:
         dist = DistParams() if dist is None else dist
         if rounds is not None:
             dist = dist.replace(rounds=int(rounds))
-        self.dist = dist.validate()
+        self.dist = dist
         self.method = method
         self.R = self.dist.rounds
         deg = len(self.nbrs)
@@ -117,7 +117,7 @@ class Agent:
         self.p_des_nbrs = [np.asarray(p_des_neighbors[j], dtype=float).reshape(3).tolist() for j in self.nbrs]
         self.p_hat = np.asarray(p_hat0_i, dtype=float).reshape(3).tolist()
         # formation task: the yaw-free fit, or the rotating reference's rate and centred p^d_i
-        self.yaw_free = params.formation_task == "yaw-free"
+        self.yaw_free = params.yaw_free
         self.rot_W = float(params.rotation_rate)
         self._rel_des = np.array([[self.p_des_i[c] - d[c] for c in range(3)] for d in self.p_des_nbrs])
         self.yaw_fit = FT.YawFit(0.0) if self.yaw_free else None
@@ -448,7 +448,7 @@ def make_agent(graph, i: int, params: Params, p_hat0_i, method: str = "as", dist
     formation task: core.formation.check_formation_task) and its centroid."""
     from ..core.scenario import desired_formation
     p_des = desired_formation(params) if p_des is None else np.asarray(p_des, float)
-    FT.check_formation_task(params.formation_task, p_des)
+    FT.check_formation_task(params, p_des)
     nbrs = list(graph.neighbors[i])
     deg = [len(nb) for nb in graph.neighbors]
     return Agent(i, nbrs, params, p_des[i], {j: p_des[j] for j in nbrs}, p_hat0_i, method=method, n=graph.n,

@@ -2,7 +2,8 @@
 
 They are kept apart from `core.params.Params` (the method's own parameters) because only the distributed
 backends use them. Every range below is a stability condition derived in the module that uses the gain;
-`DistParams.validate()` refuses anything outside with a one-line `ParamError`.
+a `DistParams` is valid by construction (and frozen): anything outside is refused with a one-line
+`ParamError` where it is made, so no layer downstream checks it again.
 
 - ``rounds``     communication rounds per control step (round r uses the neighbours' round r-1 values).
 - ``cons_eps``   consensus mixing gain in (0, 1]: edge weight cons_eps / (1 + max(deg_i, deg_j))
@@ -53,7 +54,7 @@ class DistParams:
     def replace(self, **changes) -> "DistParams":
         return dataclasses.replace(self, **changes)
 
-    def validate(self) -> "DistParams":
+    def __post_init__(self) -> None:
         def in_range(name, lo, hi, lo_open=True, hi_open=False):
             v = getattr(self, name)
             ok = v == v and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
@@ -71,5 +72,4 @@ class DistParams:
         in_range("qp_filter", 0.0, 1000.0, lo_open=False)
         if not isinstance(self.silent_steps, int) or self.silent_steps < 1:
             raise ParamError(f"silent_steps must be a positive integer, got {self.silent_steps!r}")
-        return self
 

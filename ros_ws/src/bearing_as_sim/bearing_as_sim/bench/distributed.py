@@ -39,7 +39,6 @@ def _main(argv) -> int:
     args = build_parser().parse_args(argv)
     params = cli_common.horizon_params(args)
     dist = DistParams() if args.rounds is None else DistParams(rounds=args.rounds)
-    dist.validate()
     graph = make_graph(args.graph, params.n)
     print(f"one run: N = {params.n}, T = {params.duration:g} s, dt = {params.dt:g} s ({params.steps} steps), "
           f"{args.method} on {graph.name}, rounds = {dist.rounds}", flush=True)

@@ -77,7 +77,6 @@ def _main(argv) -> int:
     a = build_parser().parse_args(argv)
     params = cli_common.horizon_params(a)
     dist = DistParams() if a.rounds is None else DistParams(rounds=a.rounds)
-    dist.validate()
     seeds = list(range(a.seed, a.seed + a.runs))
     graphs = [make_graph(g, params.n) for g in a.graphs.split(",")]
     methods = a.methods.split(",")

@@ -139,7 +139,7 @@ def main(argv=None) -> int:
             res["inproc_agent_steps_per_s"].append(None)
             res["centralized_run_steps_per_s"].append(None)
             continue
-        params = Params(n=n, duration=args.inproc_duration).validate()
+        params = Params(n=n, duration=args.inproc_duration)
         graph = make_graph("rigid", n)
         t0 = time.perf_counter()
         distributed_backend.simulate(graph, params, [0], "as")

@@ -97,9 +97,8 @@ def parse_args(argv):
     if not any(a == "--duration" or a.startswith("--duration=") for a in argv_list) \
             and not _in_file(ex.get("config_file"), "duration"):
         params = params.replace(duration=DEFAULT_DURATION)  # a bringup is a demo: 60 s, not the paper's 200 s
-    params = params.replace(dt=1.0 / rate).validate()
+    params = params.replace(dt=1.0 / rate)
     dist = DistParams(**{f.name: ex[f.name] for f in fields(DistParams) if ex.get(f.name) is not None})
-    dist.validate()
     if ex.get("formation") is not None or ex.get("initial") is not None:
         raise CliError("--formation / --initial are not supported by the bringup yet (use the defaults)")
     for name in ("step_timeout", "discovery_timeout"):

@@ -18,7 +18,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from bearing_as_agent.core.graphs import GRAPH_NAMES
+from bearing_as_agent.core.graphs import GRAPH_NAMES, GraphError
 from bearing_as_agent.core.params import ParamError, Params
 DEFAULT_GRAPHS = "line,cycle,rbr"
 
@@ -258,7 +258,7 @@ def add_horizon_arguments(parser: argparse.ArgumentParser) -> None:
 def horizon_params(args: argparse.Namespace) -> Params:
     """Default Params with the --duration / --dt given, validated."""
     changes = {k: v for k, v in (("duration", args.duration), ("dt", args.dt)) if v is not None}
-    return Params().replace(**changes).validate()
+    return Params().replace(**changes)
 
 
 def check_whole_steps(params: Params) -> None:
@@ -394,17 +394,9 @@ def print_warnings(lines) -> None:
 
 def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None = None) -> int:
     """Run `main`, turning the one-line errors of bad input into `error: ...` on stderr and exit code 2."""
-    from bearing_as_agent.core.params import ParamError as _PE
-
-    error_types: tuple = (CliError, _PE)
-    try:
-        from bearing_as_agent.core.graphs import GraphError
-        error_types += (GraphError,)
-    except ImportError:  # pragma: no cover - core not installed
-        pass
     try:
         return int(main(argv) or 0)
-    except error_types as exc:
+    except (CliError, ParamError, GraphError) as exc:
         msg = " ".join(str(exc).split()) or type(exc).__name__
         print(f"error: {msg}", file=sys.stderr)
         return 2

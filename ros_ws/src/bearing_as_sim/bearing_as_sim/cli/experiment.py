@@ -96,7 +96,7 @@ def parse_experiment_args(argv):
                 h = float(item)
             except ValueError:
                 raise CliError(f"--dt-study: {item!r} is not a number") from None
-            cli_common.check_whole_steps(params.replace(dt=h).validate())  # positive, stable, T/h whole
+            cli_common.check_whole_steps(params.replace(dt=h))  # positive, stable, T/h whole
             dts.append(h)
     workers = min(2, os.cpu_count() or 1) if ex.get("workers") is None else ex["workers"]
     if workers < 1:
@@ -212,7 +212,7 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
     by_dt, walls = [], []
     try:
         for h in opts["dts"]:
-            p = params.replace(dt=h).validate()
+            p = params.replace(dt=h)
             t0 = time.perf_counter()
             res = backends.run_all(backend, p, graphs, seeds, opts["methods"],
                                    backends.record_every_for(p, opts["record_dt"]), kwargs, bar, opts["workers"])

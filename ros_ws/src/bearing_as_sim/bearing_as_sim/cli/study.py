@@ -36,12 +36,14 @@ import numpy as np
 
 from bearing_as_agent.core.graphs import bearing_rank
 from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
+from bearing_as_agent.core.sensing import Camera
 from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError, comma_list
 from bearing_as_sim.cli.provenance import provenance
 from bearing_as_sim.cli.results_io import Staging, write_json
 from bearing_as_sim.cli.stats import stat
+from bearing_as_sim.engines.contract import default_record_every
 
 SCHEMA = 1
 TASKS = ("oriented", "yaw-free", "rotating")
@@ -88,17 +90,21 @@ def build_parser():
     return p
 
 
-def _number(item: str, flag: str, field: str) -> float:
-    """A sensor value of --fovs / --sensing-ranges, checked by Params (one-line error naming the flag)."""
+def _number(item: str, flag: str) -> float:
     try:
-        x = float(item)
+        return float(item)
     except ValueError:
         raise CliError(f"{flag}: {item!r} is not a number") from None
+
+
+def _cameras(fovs, ranges) -> dict:
+    """{(F, R_s): Camera} of every sensor, each checked once, by making its Camera (one-line error naming the
+    flag)."""
+    flags = {"fov": "--fovs", "sensing_range": "--sensing-ranges"}
     try:
-        Params(**{field: x}).validate()
+        return {(f, r): Camera(f, r) for f in fovs for r in ranges}
     except ParamError as exc:
-        raise CliError(f"{flag}: {exc}") from None
-    return x
+        raise CliError(f"{flags.get(exc.field, '--fovs')}: {exc}") from None
 
 
 def parse_args(argv):
@@ -113,35 +119,37 @@ def parse_args(argv):
         raise CliError(f"--rotation-rate must be a finite non-zero number, got {a.rotation_rate}")
     names = comma_list(a.graphs, "--graphs", [g for g in cli_common.GRAPH_NAMES if g != "custom"])
     graphs = cli_common.build_graphs(names, Params().n, None)
-    dts = []
-    for item in comma_list(a.dts, "--dts"):
-        try:
-            h = float(item)
-        except ValueError:
-            raise CliError(f"--dts: {item!r} is not a number") from None
-        cli_common.check_whole_steps(Params(duration=a.duration, dt=h).validate())
-        dts.append(h)
-    fovs = [_number(x, "--fovs", "fov") for x in comma_list(a.fovs, "--fovs")]
-    ranges = [_number(x, "--sensing-ranges", "sensing_range")
-              for x in comma_list(a.sensing_ranges, "--sensing-ranges")]
-    sweep = any((f, r) != UNLIMITED for f in fovs for r in ranges)
+    dts = [_number(x, "--dts") for x in comma_list(a.dts, "--dts")]
+    fovs = [_number(x, "--fovs") for x in comma_list(a.fovs, "--fovs")]
+    ranges = [_number(x, "--sensing-ranges") for x in comma_list(a.sensing_ranges, "--sensing-ranges")]
+    cameras = _cameras(fovs, ranges)
+    sweep = any(s != UNLIMITED for s in cameras)
     profiles = a.profiles or ",".join(SWEEP_PROFILES if sweep else PROFILES)
     tasks = a.tasks or ",".join(SWEEP_TASKS if sweep else TASKS)
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
                 out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
                 tasks=comma_list(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
-                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS))
+                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS), cameras=cameras)
+    opts["base"] = Params(duration=a.duration)
+    opts["cells"] = cells = {}
+    for prof in opts["profiles"]:
+        for dt in dts:
+            for task in opts["tasks"]:
+                for law in dict.fromkeys([YAW_LAWS[0], *opts["yaw_laws"]]):
+                    cells[(prof, dt, task, law)] = cell_params(opts, prof, dt, task, law)
+    for p in cells.values():
+        cli_common.check_whole_steps(p)
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise CliError(f"--out {a.out!r} exists and is not a folder")
     return graphs, opts
 
 
-def cell_params(opts: dict, profile: str, dt: float, task: str, fov: float = 360.0,
-                sensing_range: float = 0.0, yaw_law: str = YAW_LAWS[0]) -> Params:
+def cell_params(opts: dict, profile: str, dt: float, task: str, yaw_law: str = YAW_LAWS[0]) -> Params:
+    """The parameters of one (profile, dt, task, AS heading law) cell, from the study's base parameters (the
+    cameras travel with the jobs)."""
     task_fields = {"oriented": {}, "yaw-free": {"formation_task": "yaw-free"},
                    "rotating": {"rotation_rate": opts["rotation_rate"]}}[task]
-    return Params(duration=opts["duration"], dt=dt, seed=opts["seed"], fov=fov, sensing_range=sensing_range,
-                  yaw_law=yaw_law, **PROFILES[profile], **task_fields).validate()
+    return opts["base"].replace(dt=dt, seed=opts["seed"], yaw_law=yaw_law, **PROFILES[profile], **task_fields)
 
 
 # ---------------------------------------------------------------------------------------- statistics
@@ -326,21 +334,23 @@ def study(graphs, opts: dict) -> dict:
                 for k, law in enumerate(laws)]
     batches = [b for b in batches if b[2]]
     plan = [(c, b) for c in dict.fromkeys(c[:3] for c in combos) for b in batches]
-    total = sum(len(group) * len(graphs) * len(methods) * cell_params(opts, *c).steps
+    cells = opts["cells"]
+    total = sum(len(group) * len(graphs) * len(methods) * cells[c + (YAW_LAWS[0],)].steps
                 for c, (_, methods, group) in plan)
     bar = _progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
         for (prof, dt, task), (law, methods, group) in plan:
-            params = cell_params(opts, prof, dt, task, yaw_law=law or YAW_LAWS[0])
+            params = cells[(prof, dt, task, law or YAW_LAWS[0])]
             if bar is not None:
                 bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if law is None else
                                                                   f" {len(group)} cameras, AS {law} yaw"))
-            jobs = [(g, m, seeds, s) for s in group for g in graphs for m in methods]
+            keys = [(s, g, m) for s in group for g in graphs for m in methods]
+            jobs = [(g, m, seeds, opts["cameras"][s]) for s, g, m in keys]
             progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
-            out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))),
+            out = simulate_many(jobs, params, record_every=default_record_every(params),
                                 workers=opts["workers"], progress=progress)
-            for (g, m, _, s), res in zip(jobs, out):
+            for (s, g, m), res in zip(keys, out):
                 results[(prof, dt, task) + s].setdefault(g.name, {})[(m, law if m == "as" else None)] = res
     finally:
         if bar is not None:
@@ -353,7 +363,7 @@ def study(graphs, opts: dict) -> dict:
                                                                                      opts["profiles"]},
                       "tasks": opts["tasks"], "rotation_rate": opts["rotation_rate"],
                       "fovs": opts["fovs"], "sensing_ranges": opts["sensing_ranges"], "yaw_laws": laws,
-                      "params": Params(duration=opts["duration"]).to_dict()},
+                      "params": opts["base"].to_dict()},
            "cells": cells}
     table = format_table(cells)
     with Staging(opts["out"], "study.json") as stage:

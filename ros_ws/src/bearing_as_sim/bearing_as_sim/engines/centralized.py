@@ -44,7 +44,7 @@ every backend starts from the same headings). Then
   7. when recording: the number of sensing edges (w > 0 in either direction) and whether the sensing
      framework is infinitesimally bearing rigid at the true positions (sensing_rigidity);
   8. psi <- heading_step(psi, omega, dt).
-A batch may give its runs different cameras (jobs with their own (fov, sensing_range), `simulate_many`):
+A batch may give its runs different cameras (jobs with their own camera, `simulate_many`):
 the camera's fields are then per-run arrays (core.sensing.Camera.per_run), so a sensor sweep is one batch.
 The CBF and the formation task do not change (proximity sensing stays omnidirectional). With the default
 sensor the engine takes the code path without headings, so the results are bit for bit those of the
@@ -108,15 +108,16 @@ def union_edges(graphs) -> tuple[np.ndarray, np.ndarray | None]:
     return edges, ew
 
 
-def camera_pairs(params: Params, sensors) -> list[tuple[float, float]]:
-    """(fov, sensing_range) of each run or job: its own camera, or the params' where it has None."""
-    return [(params.fov, params.sensing_range) if s is None else (float(s[0]), float(s[1])) for s in sensors]
+def run_cameras(params: Params, sensors) -> list[SEN.Camera]:
+    """The camera (core.sensing.Camera, checked where it was made) of each run or job: its own, or the params'
+    where it has None."""
+    own = SEN.Camera(params.fov, params.sensing_range)
+    return [own if s is None else s for s in sensors]
 
 
-def sensing_on(params: Params, pairs, force) -> bool:
-    """Whether a batch takes the sensing path: forced, or a limited camera (Params.sensing_limited) among
-    its runs."""
-    return bool(force) or any(params.replace(fov=f, sensing_range=r).sensing_limited for f, r in set(pairs))
+def sensing_on(cameras, force) -> bool:
+    """Whether a batch takes the sensing path: forced, or a limited camera (Camera.limited) among its runs."""
+    return bool(force) or any(c.limited for c in cameras)
 
 
 class BatchSim:
@@ -145,11 +146,11 @@ class BatchSim:
         self.k = 0
         self.p, self.p_hat = batch_initial_conditions(seeds, P)
         self.p_des = desired_formation(P)
-        FT.check_formation_task(P.formation_task, self.p_des)
+        FT.check_formation_task(P, self.p_des)
         self.z_des = B.edge_vectors(self.p_des, self.edges)
         # formation task (docs/method.md, "Formation tasks"): the yaw-free fit's last theta per run, and the
         # rotating reference's feed-forward (zero for the paper's fixed, oriented task)
-        self.yaw_free = P.formation_task == "yaw-free"
+        self.yaw_free = P.yaw_free
         self.yaw_fit = FT.YawFit(np.zeros(R)) if self.yaw_free else None
         self.u_ff = None
         self.W = GR.initial_blocks(M, P.g0, (R,))
@@ -193,15 +194,16 @@ class BatchSim:
     def init_sensing(self, graphs, force, sensors=None) -> None:
         """Headings and sensing records when a camera is limited (or `force` is True); otherwise
         `self.sensing` is False and the unlimited law's code path runs. sensors: None (every run has the
-        params' camera) or one (fov, sensing_range) per run, None for the params' camera."""
+        params' camera) or one core.sensing.Camera per run, None for the params' camera."""
         P = self.P
-        pairs = camera_pairs(P, sensors or [None] * self.R)
-        self.sensing = sensing_on(P, pairs, force)
+        cameras = run_cameras(P, sensors or [None] * self.R)
+        self.sensing = sensing_on(cameras, force)
         self.Wk = self.ew   # the observer's and the Gramian's edge weight: the 0/1 mask without sensing
         if not self.sensing:
             return
         # one scalar camera when the runs share it (the same floats as Params' camera), else one per run
-        self.camera = SEN.Camera(*pairs[0]) if len(set(pairs)) == 1 else SEN.Camera.per_run(*zip(*pairs))
+        same = all(c == cameras[0] for c in cameras)
+        self.camera = cameras[0] if same else SEN.Camera.per_run(cameras)
         self.camera_as = self.camera.rows(self.ia)
         # each run's own graph (not the batch's union of edges) chooses where its cameras start
         self.psi = np.stack([SEN.initial_headings(P.initial_heading, self.p_hat[r], g.edges)
@@ -430,7 +432,7 @@ class _Job:
     graph: Graph
     method: str
     seeds: list
-    sensor: tuple | None = None   # (fov, sensing_range) of this job's cameras; None: the params' camera
+    sensor: SEN.Camera | None = None   # this job's cameras; None: the params' camera
 
 
 def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int | None = None,
@@ -451,15 +453,12 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
                   progress=None, workers: int = 1, **options) -> list[dict]:
     """Several (graph, method, seeds) jobs advanced together in one batch (or split over `workers`
     processes, each a batch with a balanced share of AS and CLF runs). Returns one result dict per job.
-    A job (graph, method, seeds, (fov, sensing_range)) has its own camera instead of the params' (a sensor
-    sweep in one batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py)."""
-    params.validate()
-    jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 or j[3] is None else tuple(j[3]))
-            for j in jobs]
+    A job (graph, method, seeds, camera) has its own camera instead of the params' (a sensor sweep in one
+    batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py): a
+    core.sensing.Camera, or (fov, sensing_range), which is checked here by making its Camera."""
+    jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 else _camera(j[3])) for j in jobs]
     for j in jobs:
         check_job(j.graph, params, j.method, j.seeds)
-        if j.sensor is not None:
-            params.replace(fov=float(j.sensor[0]), sensing_range=float(j.sensor[1])).validate()
     if len({j.graph.n for j in jobs}) != 1:
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = resolve_record_every(params, record_every)
@@ -468,13 +467,19 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     if options.get("compiled") is not False:
         TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
         CK.warm_up()
-        if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
+        if sensing_on(run_cameras(params, [j.sensor for j in jobs]), options.get("sensing")):
             SK.warm_up()
     if workers == 1:
         out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
     else:
         out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
     return _split_results(jobs, runs, out)
+
+
+def _camera(sensor) -> SEN.Camera | None:
+    if sensor is None or isinstance(sensor, SEN.Camera):
+        return sensor
+    return SEN.Camera(float(sensor[0]), float(sensor[1]))
 
 
 def _parallel(jobs, runs, params, record_every, exact, progress, options, workers):

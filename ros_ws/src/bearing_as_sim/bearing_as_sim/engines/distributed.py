@@ -64,7 +64,6 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
     fov 360, sensing_range 0 reproduces the default path.
     `dist` (DistParams) and/or keyword overrides of its fields (e.g. qp_filter=10) set the estimator gains;
     `rounds` overrides dist.rounds. `workers` > 1 splits the runs over processes (results identical)."""
-    params.validate()
     check_job(graph, params, method, seeds)
     dist = DistParams() if dist is None else dist
     known = {f.name for f in fields(DistParams)}
@@ -75,7 +74,6 @@ def simulate(graph: Graph, params: Params, seeds, method: str, record_every: int
         dist = dist.replace(**dist_fields)
     if rounds is not None:
         dist = dist.replace(rounds=int(rounds))
-    dist.validate()
     record_every = resolve_record_every(params, record_every)
     Network(graph, dist.rounds, delay, drop)            # validates delay and drop before any work
     seeds = [int(s) for s in seeds]
@@ -115,7 +113,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree",
             "max_speed", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
-    yaw_free = params.formation_task == "yaw-free"
+    yaw_free = params.yaw_free
     if yaw_free:
         keys += ("yaw_consensus_error", "yaw_angle_error")
     if world.sensing:

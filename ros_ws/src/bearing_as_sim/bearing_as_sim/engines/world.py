@@ -44,7 +44,6 @@ class World:
     def __init__(self, graph: Graph, params: Params, seed: int, p_des=None, sensing: bool | None = None):
         """`sensing`: None = the sensing model iff params.sensing_limited; True forces it (also at F = 360,
         R_s = 0, where it must reproduce the bypass); False is refused with a limited camera."""
-        params.validate()
         if graph.n != params.n:
             raise ParamError(f"graph '{graph.name}' has {graph.n} drones but params.n = {params.n}")
         self.graph, self.params, self.seed = graph, params, int(seed)
@@ -52,7 +51,7 @@ class World:
         self.p0, self.p_hat0 = initial_conditions(self.seed, params)
         self.p = self.p0.copy()
         self.p_des = desired_formation(params) if p_des is None else np.asarray(p_des)
-        check_formation_task(params.formation_task, self.p_des)
+        check_formation_task(params, self.p_des)
         self.edges = graph.edges
         self.W = GR.initial_blocks(graph.m, params.g0)
         self.u_applied = np.zeros((self.n, 3))

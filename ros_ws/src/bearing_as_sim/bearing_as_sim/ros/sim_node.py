@@ -82,7 +82,7 @@ class SimNode(Node):
         self.n = p.n
         self.dt = 1.0 / self.rate
         if abs(self.dt - p.dt) > 1e-12:  # the control period is the Euler step
-            self.params = p = p.replace(dt=self.dt).validate()
+            self.params = p = p.replace(dt=self.dt)
         self.steps_total = p.steps
         self.world = World(graph, p, p.seed)
         now = time.monotonic()
