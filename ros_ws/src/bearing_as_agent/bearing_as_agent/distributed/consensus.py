@@ -21,7 +21,7 @@ Why this law:
 - Weights: Metropolis w_ij = eps / (1 + max(deg_i, deg_j)), symmetric and local (a drone needs its
   neighbours' degrees, fixed by the graph). For eps <= 1 the matrix I - L_w is doubly stochastic with a
   diagonal >= 1/(1 + deg_i) > 0, hence its spectrum lies in (-1, 1]: the mixing is a contraction on the
-  disagreement for any graph. eps > 1 may diverge and is refused (DistParams.validate).
+  disagreement for any graph. eps > 1 may diverge and is refused (where a DistParams is made).
 
 The Agent runs this law through EdgeFlowConsensus (below), which computes the same mixing as edge flows
 with cumulative totals so that lost or late messages cannot break sum z = sum r; `consensus_round` is the
