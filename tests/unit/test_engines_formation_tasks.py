@@ -68,8 +68,11 @@ def test_chatter_and_speed_excess_follow_their_definitions(method):
     """chatter = mean over the second half (steps k with 2k >= K, the final evaluation included) of
     max_i |u_i(t_k) - u_i(t_k - dt)|; over_u_max = steps whose filtered speed exceeds u_max."""
     g = make_graph("cycle", 7)
-    P = Params(duration=2.0, u_max=0.5, d_safe=1.0, r_prox=3.0)   # a crowded CBF: filtered speeds can exceed u_max
+    # a crowded CBF: drone 1 starts 0.6 m from drone 0, inside d_safe (Params keeps d_safe below the sampled
+    # starts' min_init_dist, so the test moves it), and the filtered speeds exceed u_max
+    P = Params(duration=2.0, u_max=0.5, d_safe=1.0, min_init_dist=1.1, r_prox=3.0)
     sim = batch(g, P, method)
+    sim.p[:, 1] = sim.p[:, 0] + np.array([0.6, 0.0, 0.0])
     us = []
     for _ in range(sim.steps):
         sim.step()
@@ -84,6 +87,7 @@ def test_chatter_and_speed_excess_follow_their_definitions(method):
     speed = np.linalg.norm(us, axis=-1).max(axis=-1)
     np.testing.assert_allclose(res["over_u_max_fraction"], (speed > P.u_max * (1 + 1e-9)).mean(axis=0))
     np.testing.assert_allclose(res["over_u_max_peak"], np.maximum(speed.max(axis=0) - P.u_max, 0))
+    assert np.all(res["over_u_max_fraction"] > 0)
 
 
 def test_result_keys_and_yawfree_metric_is_rotation_invariant():
