@@ -18,8 +18,12 @@ Symbols follow the paper:
 - ``fov``, ``sensing_range``, ``yaw_rate_max``, ``k_psi``, ``initial_heading``  the sensing model: camera
   field of view F [deg] and range R_s [m] (F = 360, R_s = 0: the paper's omnidirectional, unlimited sensor),
   heading-rate limit, heading gain and initial headings (core/sensing.py)
+- ``vehicle``, ``vehicle_tau``, ``a_max``  the vehicle model (core/vehicle.py): "integrator" (p' = u, the
+  paper's), "lag" (v' = sat_{a_max}((u - v)/tau), p' = v) or "rotorpy" (core/rotorpy_vehicle.py); tau [s] and
+  a_max [m/s^2] are the lag's, fitted to RotorPy's Crazyflie (TAU_DEFAULT, A_MAX_DEFAULT)
 
-A str field lists its values in the field's metadata ("choices"); the CLI offers them as argparse choices.
+A str field lists its values in the field's metadata ("choices"); the CLI offers them as argparse choices. A
+"metavar" in a field's metadata names its unit in the CLI's help.
 
 A `Params` is valid by construction: every rule below is checked once, where it is made (`Params(...)`,
 `replace`, `from_mapping`), and it is frozen, so no layer downstream checks it again. This module imports
@@ -29,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -42,10 +47,20 @@ FORMATION_TASKS = ("oriented", "yaw-free")
 YAW_LAWS = ("gradient", "centroid")
 # The named initial headings (core/sensing.py, initial_headings); otherwise n headings [rad].
 INITIAL_HEADINGS = ("centroid", "zero")
+# The vehicle models a run can fly (docs/method.md, "Vehicle models"); "integrator" keeps every result of the
+# paper's p' = u bit for bit.
+VEHICLES = ("integrator", "lag", "rotorpy")
+# The lag's defaults, fitted to RotorPy 3.0.0's Crazyflie (crazyflie_params, SE3Control, velocity command with an
+# integrated position set-point): velocity steps of 0.25..1.5 m/s and a recorded AS command sequence
+# (python -m bearing_as_sim.bench vehicle-fit: tau = 0.163 s, a_max = 3.15 m/s^2, rounded here). A first-order
+# lag fits RotorPy only roughly (it cannot overshoot; RotorPy overshoots a 1 m/s step by 43 %): velocity RMS error
+# 0.17 m/s on the steps, 0.27 m/s on the AS sequence (docs/method.md, "Vehicle models").
+TAU_DEFAULT = 0.16     # vehicle_tau [s]
+A_MAX_DEFAULT = 3.1    # a_max [m/s^2]
 
 # Rules of one field alone (check_field); the rules between fields are in Params.__post_init__.
 POSITIVE = ("duration", "dt", "formation_radius", "box", "k_e", "rho", "g0", "k", "eta", "gamma", "d_min",
-            "tie_tol", "d_safe", "gamma_c", "r_prox")
+            "tie_tol", "d_safe", "gamma_c", "r_prox", "vehicle_tau", "a_max")
 NON_NEGATIVE = ("min_init_dist", "sigma_hat", "u_max", "bearing_noise", "grad_eps", "sensing_range",
                 "yaw_rate_max", "k_psi")
 
@@ -98,6 +113,10 @@ class Params:
     # --- robustness options (off by default) ---
     u_max: float = 0.0             # speed limit [m/s]; 0 = none
     bearing_noise: float = 0.0     # angular std of bearing noise [rad]; 0 = none
+    # --- vehicle model (core/vehicle.py; docs/method.md, "Vehicle models") ---
+    vehicle: str = field(default="integrator", metadata={"choices": VEHICLES})
+    vehicle_tau: float = field(default=TAU_DEFAULT, metadata={"metavar": "S"})        # lag's tau [s]
+    a_max: float = field(default=A_MAX_DEFAULT, metadata={"metavar": "M_PER_S2"})    # lag's a_max [m/s^2]
 
     def replace(self, **changes: Any) -> "Params":
         return dataclasses.replace(self, **changes)
@@ -160,10 +179,10 @@ def check_field(name: str, value: Any) -> None:
     positive or non-negative and finite, one of its choices, 0 < fov <= 360 [deg], n >= 2. The rules between
     fields (initial_heading against n, dt against the gains, ...) are Params'."""
     if name in POSITIVE:
-        if not (0.0 < value < math.inf):
+        if not (isinstance(value, numbers.Real) and 0.0 < value < math.inf):
             raise ParamError(f"{name} must be a positive finite number, got {value!r}", name)
     elif name in NON_NEGATIVE:
-        if not (0.0 <= value < math.inf):
+        if not (isinstance(value, numbers.Real) and 0.0 <= value < math.inf):
             raise ParamError(f"{name} must be a non-negative finite number, got {value!r}", name)
     elif name == "rotation_rate":
         if not math.isfinite(value):

@@ -32,6 +32,11 @@ def _rotorpy():
     return Multirotor, SE3Control, quad_params
 
 
+def check_available() -> None:
+    """A one-line ParamError saying what to install when RotorPy is not importable (checked before a run)."""
+    _rotorpy()
+
+
 def hover_rotor_speed(quad_params) -> float:
     """Rotor speed [rad/s] at which the four rotors carry the weight, sqrt(m g / (4 k_eta))."""
     return float(np.sqrt(quad_params["mass"] * 9.81 / (quad_params["num_rotors"] * quad_params["k_eta"])))

@@ -20,32 +20,22 @@ SE3 controller (bench/vehicle_fit.py; docs/method.md gives the fit and its resid
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
-from .params import ParamError
+from .params import A_MAX_DEFAULT, TAU_DEFAULT, VEHICLES, ParamError, Params, check_field
 
-# The vehicle models a run can fly ("rotorpy" is the full quadrotor, core/rotorpy_vehicle.py, not a core model).
-VEHICLES = ("integrator", "lag", "rotorpy")
-# Fitted to RotorPy 3.0.0's Crazyflie (crazyflie_params, SE3Control, velocity command with an integrated
-# position set-point): velocity steps of 0.25..1.5 m/s and a recorded AS command sequence
-# (python -m bearing_as_sim.bench vehicle-fit: tau = 0.163 s, a_max = 3.15 m/s^2, rounded here). A first-order
-# lag fits RotorPy only roughly (it cannot overshoot; RotorPy overshoots a 1 m/s step by 43 %): velocity RMS error
-# 0.17 m/s on the steps, 0.27 m/s on the AS sequence (docs/method.md, "Vehicle models").
-TAU_DEFAULT = 0.16     # vehicle_tau [s]
-A_MAX_DEFAULT = 3.1    # a_max [m/s^2]
+# VEHICLES, TAU_DEFAULT and A_MAX_DEFAULT (the lag's defaults fitted to RotorPy) live with the other parameters.
 
 
 def check_lag(tau: float, a_max: float) -> None:
-    """One-line ParamError naming the field when tau or a_max is not a finite positive number."""
+    """One-line ParamError naming the field when tau or a_max is not a finite positive number (Params' rule)."""
     for name, value in (("vehicle_tau", tau), ("a_max", a_max)):
         try:
             x = float(value)
         except (TypeError, ValueError):
-            raise ParamError(f"{name} must be a finite number > 0, got {value!r}") from None
-        if not (math.isfinite(x) and x > 0):
-            raise ParamError(f"{name} must be a finite number > 0, got {value!r}")
+            raise ParamError(f"{name} must be a positive finite number, got {value!r}", name) from None
+        check_field(name, x)
 
 
 def _norm(x: np.ndarray) -> np.ndarray:
@@ -96,6 +86,12 @@ class Lag:
         decay = np.exp(-t2 / tau)
         e1 = u - v1
         return p1 + u * t2 - (tau * (1.0 - decay)) * e1, u - decay * e1
+
+
+def vehicle_of(params: Params):
+    """The core model a run's Params fly in the core engines: Integrator or Lag(vehicle_tau, a_max); "rotorpy"
+    is refused here (core/rotorpy_vehicle.py flies it)."""
+    return make_vehicle(params.vehicle, params.vehicle_tau, params.a_max)
 
 
 def make_vehicle(name: str, tau: float = TAU_DEFAULT, a_max: float = A_MAX_DEFAULT):

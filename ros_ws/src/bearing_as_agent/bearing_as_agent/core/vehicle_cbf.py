@@ -41,7 +41,17 @@ import math
 import numpy as np
 
 from . import cbf as CBF
+from .params import Params
 from .vehicle import Integrator, Lag
+
+
+def filter_model(params: Params):
+    """The vehicle model the safety filter assumes for a run: Integrator for "integrator" (today's CBF), the
+    Lag(vehicle_tau, a_max) for "lag" and for "rotorpy" (the lag fitted to RotorPy stands for the quadrotor)."""
+    if params.vehicle == "integrator":
+        return Integrator()
+    return Lag(params.vehicle_tau, params.a_max)
+
 
 def step_tau(tau: float, dt: float) -> float:
     """tau_d = dt/(1 - exp(-dt/tau)): the unsaturated lag's velocity change over one step is dt (u - v)/tau_d."""

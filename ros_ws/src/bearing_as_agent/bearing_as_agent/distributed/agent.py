@@ -7,7 +7,10 @@ and sees other drones only through NeighborMessages. The ROS node (agent_node.py
 Control step t with R rounds (DistParams.rounds): the owner calls `step(measurements, inbox)` R times; each
 call is one communication round, consumes the neighbours' messages of the previous round and returns
 (command or None, message). The command comes with the last round. Round r of step t:
-  r = 0:  take the measurements (bearings beta_ij(t), proximity, applied u(t-1)); neighbours' p_hat_j(t).
+  r = 0:  take the measurements (bearings beta_ij(t), proximity, odometry v_i(t)); neighbours' p_hat_j(t);
+          the observer step of t-1, taken with the command u_i(t-1), is corrected to the velocity the drone
+          measured at the end of that step: p_hat_i(t) += dt (v_i(t) - u_i(t-1)) (eq. (8) integrates the
+          measured velocity; with the integrator v_i(t) = u_i(t-1) and the correction is exactly 0).
   every r: power-iteration round on G(t) (power_iteration.py) and a consensus round on all channels.
   r = 0:  from v4_i, v4_j ~ (x_i - x_j) / sqrt(N q_c) (x of the same iterate; q_c the centred moment estimate)
           and d_hat_ij = max(|p_hat_j - p_hat_i|, d_min): g_i, c_i (core.active_sensing); a_i, b_i from
@@ -15,7 +18,9 @@ call is one communication round, consumes the neighbours' messages of the previo
           the yaw-free task, to the consensus on (A, B, S).
   r = R-1: u_i from (28) with the consensus estimates of the sums (ratio of averages = ratio of sums,
           denominator floored at max(den_i / N, s_den_eps): _command), plus the rotating reference's feed-forward u_ff,i, the speed
-          limit if any, the drone's own CBF filter over the drones it senses (core.cbf); then the observer (8)
+          limit if any, the drone's own CBF filter over the drones it senses (core.cbf; with a vehicle with
+          dynamics, lag or rotorpy, the braking-distance filter of core.vehicle_cbf for the lag of Params,
+          from its odometry and the relative velocities in proximity); then the observer (8)
           and Gramian (9) Euler steps, so that the outgoing message carries p_hat_i(t+1).
 Formation tasks (core/formation.py, docs/method.md "Formation tasks"):
   oriented, W = 0 (the paper's): a_i, b_i against p^d.
@@ -39,6 +44,9 @@ Sensing model (core/sensing.py; sensing_links.py; docs/ros.md, "Sensing constrai
           same pair of weights); a drone that senses nobody integrates its own motion only.
   `omega` holds the heading rate of the step just answered (the owner applies it: psi += dt omega).
   Without it (the default sensor) omega = 0 and every number is that of the model without headings.
+Odometry missing for a step (Measurements.applied_velocity None): counted in `odometry_missing_steps`; the drone
+assumes it flew its command u_i(t-1) -- the observer's step of t-1 stands uncorrected and the filter takes
+v_i(t) = u_i(t-1) -- and never reuses an older odometry reading.
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
@@ -60,7 +68,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..core import active_sensing, cbf, gramian, observer
+from ..core import active_sensing, cbf, gramian, observer, vehicle_cbf
 from ..core import formation as FT
 from ..core import sensing as SE
 from ..core.params import METHODS, ParamError, Params
@@ -155,6 +163,10 @@ class Agent:
         self.cbf_active_last = False
         self.cbf_infeasible_steps = 0
         self.speed_limited_steps = 0
+        self.odometry_missing_steps = 0    # steps without odometry (the drone assumed it flew its command)
+        safety = vehicle_cbf.filter_model(params)
+        self.lag = None if params.vehicle == "integrator" else safety   # the vehicle filter's model
+        self.v_meas = [0.0, 0.0, 0.0]      # odometry v_i(t) of the current step
         self.started = False
         self.p_hat_used = list(self.p_hat)
         if sensing is False and params.sensing_limited:
@@ -285,15 +297,23 @@ class Agent:
             raise ValueError(f"drone {self.i}: bearings for neighbours {list(m.neighbor_ids)}, "
                              f"expected {list(self.nbrs)}{' or a sorted subset' if self.sensing else ''}")
         beta = np.asarray(m.bearings, dtype=float).reshape(len(ids), 3).tolist()
-        u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
+        odometry = m.applied_velocity is not None
+        if odometry:
+            u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
+        else:      # missing: counted; the drone assumes it flew its command (module docstring)
+            self.odometry_missing_steps += 1
+            u_applied = list(self.u_cmd)
         prox = np.asarray(m.prox_rel, dtype=float).reshape(-1, 3)
         if not (math.isfinite(sum(u_applied)) and math.isfinite(sum(map(sum, beta)))
                 and np.all(np.isfinite(prox))):   # sums: a NaN/inf anywhere makes them non-finite
             raise ValueError(f"drone {self.i}: non-finite measurement at step {self.t}")
-        # The observer step of t-1 used the command; correct it if the drone flew something else.
-        if self.t > 0:
+        if self.lag is not None:
+            self._prox_rel_v = self._relative_velocities(m, len(prox))
+        # The observer step of t-1 used the command; correct it to the velocity the drone measured.
+        if self.t > 0 and odometry:
             dt = self.params.dt
             self.p_hat = [self.p_hat[c] + dt * (u_applied[c] - self.u_cmd[c]) for c in range(3)]
+        self.v_meas = u_applied
         if self.sensing:
             w = np.ones(len(ids)) if m.weights is None else np.asarray(m.weights, dtype=float).reshape(len(ids))
             psi = float(m.heading)
@@ -304,6 +324,19 @@ class Agent:
         self._beta = beta
         self._prox = prox
         self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
+
+    def _relative_velocities(self, m: Measurements, count: int) -> np.ndarray:
+        """v_j - v_i (count, 3) of the drones in proximity, required by the vehicle's safety filter."""
+        if m.prox_rel_v is None:
+            if count == 0:
+                return np.zeros((0, 3))
+            raise ValueError(f"drone {self.i}: vehicle {self.params.vehicle!r} needs the relative velocities of "
+                             f"the drones in proximity (Measurements.prox_rel_v) at step {self.t}")
+        rel_v = np.asarray(m.prox_rel_v, dtype=float).reshape(-1, 3)
+        if len(rel_v) != count or not np.all(np.isfinite(rel_v)):
+            raise ValueError(f"drone {self.i}: {len(rel_v)} relative velocities for {count} drones in proximity, "
+                             f"or a non-finite one, at step {self.t}")
+        return rel_v
 
     def _formation_terms(self) -> tuple:
         """(a_i, b_i) of the formation task at this step (module docstring); sets theta and the yaw-free
@@ -414,7 +447,15 @@ class Agent:
                 u = [v * (p.u_max / s) for v in u]
                 self.speed_limited_steps += 1
         self.cbf_active_last = False
-        if p.cbf and len(self._prox) and cbf.violated_i_fast(u, self._prox.tolist(), p.d_safe, p.gamma_c):
+        if p.cbf and len(self._prox) and self.lag is not None:
+            uf, active, infeasible = vehicle_cbf.lag_filter_i(self.lag, np.array(u)[None], np.array(self.v_meas)[None],
+                                                              self._prox[None], self._prox_rel_v[None], p.d_safe,
+                                                              p.gamma_c, p.dt)
+            u = uf[0].tolist()
+            self.cbf_active_last = bool(active[0])
+            self.cbf_active_steps += int(self.cbf_active_last)
+            self.cbf_infeasible_steps += int(infeasible[0])
+        elif p.cbf and len(self._prox) and cbf.violated_i_fast(u, self._prox.tolist(), p.d_safe, p.gamma_c):
             uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox, p.d_safe, p.gamma_c)
             u = np.asarray(uf, dtype=float).reshape(3).tolist()
             self.cbf_active_last = bool(np.any(active))

@@ -25,16 +25,22 @@ class Measurements:
     neighbor_ids: the graph neighbours it senses (all of them with the paper's sensor; with the sensing model
     those with w_ij > 0), sorted; bearings: (K, 3) unit vectors beta_ij in that order; weights (K,): w_ij;
     heading: psi_i [rad];
-    applied_velocity: (3,) the velocity the drone actually flew during the previous step (0 at step 0);
+    applied_velocity: (3,) the drone's odometry: its measured velocity v_i(t) in the world frame at the step's
+    measurement time, i.e. at the end of the previous step (0 at step 0, the drones start at rest; with the
+    integrator the command of step t-1); None: no odometry for this step (the Agent counts it as missing and
+    assumes it flew its command);
     prox_ids / prox_rel: the drones sensed within r_prox (any drone, not only neighbours), sorted by id,
-    with their relative positions p_j - p_i (P, 3)."""
+    with their relative positions p_j - p_i (P, 3);
+    prox_rel_v: (P, 3) their relative velocities v_j - v_i, which the safety filter of a vehicle with dynamics
+    needs (core/vehicle_cbf.py); None with the integrator, whose filter does not use them."""
     drone: int
     step: int
     neighbor_ids: tuple
     bearings: np.ndarray
-    applied_velocity: np.ndarray
+    applied_velocity: np.ndarray | None
     prox_ids: tuple = ()
     prox_rel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    prox_rel_v: np.ndarray | None = None
     weights: np.ndarray | None = None      # None: 1 for every bearing
     heading: float = 0.0
 

@@ -62,6 +62,10 @@ PARAM_HELP = {
     "k_psi": "heading gain [1/s]; 0 = fixed headings",
     "initial_heading": "initial headings: 'centroid' (each camera aims at the start positions' centroid), 'zero', "
                        "or N comma-separated headings [rad]",
+    "vehicle": "vehicle model: 'integrator' (p' = u, the paper's), 'lag' (v' = sat_a_max((u - v)/tau), p' = v) "
+               "or 'rotorpy' (RotorPy Crazyflies; World-based backends only, needs RotorPy)",
+    "vehicle_tau": "the lag's velocity time constant tau [s] (default fitted to RotorPy's Crazyflie)",
+    "a_max": "the lag's acceleration limit a_max [m/s^2] (default fitted to RotorPy's Crazyflie)",
     "yaw_law": "AS's heading law with a limited camera: 'gradient' (omega = clip(k_psi dlambda4'/dpsi), the "
                "information gradient) or 'centroid' (aim at the neighbours' estimated centroid, CLF-only's law)",
 }
@@ -126,7 +130,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, multi_graph: bool = Tr
                            metavar="|".join(choices) if choices else "STR", help=f"{text} (default: {default})")
         else:
             typ = int if isinstance(default, int) else float
-            g.add_argument(flag, dest=f.name, default=None, type=typ, metavar=typ.__name__.upper(),
+            g.add_argument(flag, dest=f.name, default=None, type=typ,
+                           metavar=f.metadata.get("metavar", typ.__name__.upper()),
                            help=f"{text} (default: {default})")
 
 

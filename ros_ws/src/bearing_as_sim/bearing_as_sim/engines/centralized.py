@@ -23,10 +23,21 @@ this order:
   4. `nominal_input`: u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or
      CLF-only, both from the estimates p_hat;
   5. `saturate`: optional |u_i| <= u_max (u_max > 0);
-  6. `cbf`: CBF filter on the *true* relative positions of drones within r_prox (core.cbf);
-  7. `record`: peak speed every step; when due: lambda4, lambda5 of G(t_k) (AS: as in 3, the tracked ones
-     with exact=False; CLF: exact), errors at t_k, max_i |u_i(t_k)|;
+  6. `cbf`: CBF filter on the *true* relative positions of drones within r_prox (core.cbf); with the `lag`
+     vehicle, the braking-distance filter of core.vehicle_cbf on the true relative positions and flown
+     velocities;
+  7. `record`: peak speed and the smallest pairwise distance every step; when due: lambda4, lambda5 of G(t_k)
+     (AS: as in 3, the tracked ones with exact=False; CLF: exact), errors at t_k, max_i |u_i(t_k)|, the
+     smallest pairwise distance;
   8. `integrate`: p += dt u, p_hat += dt (u - k_e L_beta p_hat), W += dt W'   (all from the t_k values).
+Vehicle (Params.vehicle; docs/method.md, "Vehicle models"): `integrator` is the step above, bit for bit. With
+`lag` the batch also holds the flown velocities v (R, N, 3), zero at t = 0; step 8 flies the lag's exact
+zero-order-hold step, (p, v) <- Lag.step(p, v, u, dt), and the observer (8) integrates the velocity the drone
+measures at the end of the step, p_hat += dt (v(t_k + dt) - k_e L_beta p_hat) -- what a distributed agent
+does with its odometry (distributed/agent.py); with the integrator v(t_k + dt) = u, today's step. The flown
+acceleration |v(t_k + dt) - v(t_k)| / dt is recorded every step (peak and mean over steps and drones; for the
+integrator it is |u(t_k) - u(t_k - dt)| / dt, unbounded as dt -> 0). `rotorpy` is refused: the batch has no
+quadrotor model (engines/world.py flies it).
 Sensing model (docs/method.md, "Sensing constraints"; core.sensing): with a limited camera
 (`Params.sensing_limited`: fov < 360 or sensing_range > 0), or when the option `sensing=True` forces it,
 each run carries headings psi (R, N), started by core.sensing.initial_headings(Params.initial_heading) at
@@ -76,9 +87,11 @@ from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core import observer as OBS
 from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core import sensing as SEN
+from bearing_as_agent.core import vehicle_cbf as VCBF
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import batch_initial_conditions, desired_formation
+from bearing_as_agent.core.vehicle import Lag
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
@@ -115,6 +128,24 @@ def run_cameras(params: Params, sensors) -> list[SEN.Camera]:
     return [own if s is None else s for s in sensors]
 
 
+def check_vehicle(params: Params) -> None:
+    """One-line ParamError for a vehicle the batch cannot fly (rotorpy)."""
+    if params.vehicle not in ("integrator", "lag"):
+        raise ParamError(f"vehicle {params.vehicle!r} cannot run in the batched centralized engine (it flies "
+                         f"integrator and lag): use the distributed backend or the bringup", "vehicle")
+
+
+def pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) of every unordered pair i < j of n drones."""
+    return np.triu_indices(n, 1)
+
+
+def min_pair_distance(p: np.ndarray, pairs) -> np.ndarray:
+    """Smallest |p_j - p_i| over the pairs, per run: p (..., N, 3) -> (...)."""
+    d = p[..., pairs[1], :] - p[..., pairs[0], :]
+    return np.sqrt(np.einsum("...kx,...kx->...k", d, d).min(axis=-1))
+
+
 def sensing_on(cameras, force) -> bool:
     """Whether a batch takes the sensing path: forced, or a limited camera (Camera.limited) among its runs."""
     return bool(force) or any(c.limited for c in cameras)
@@ -127,6 +158,7 @@ class BatchSim:
     def __init__(self, graphs, methods, seeds, params: Params, record_every: int, exact: bool = False,
                  sensors=None, **options):
         P = self.P = params
+        check_vehicle(P)
         n = self.n = P.n
         R = self.R = len(graphs)
         is_as = np.array([m == "as" for m in methods])
@@ -176,6 +208,16 @@ class BatchSim:
         self.chatter_steps = 0
         self.over_u_max_steps = np.zeros(R)
         self.over_u_max = np.zeros(R)
+        # vehicle: the lag (None: the integrator, today's step), the flown velocities and their acceleration;
+        # separation: the smallest pairwise distance and the steps with a pair below d_safe
+        self.lag = Lag(P.vehicle_tau, P.a_max) if P.vehicle == "lag" else None
+        self.v = np.zeros_like(self.p)
+        self.accel_peak = np.zeros(R)
+        self.accel_sum = np.zeros(R)
+        self.pairs = pair_index(n)
+        self.min_distance = np.full(R, np.inf)
+        self.below_ds_steps = np.zeros(R, dtype=np.int64)
+        self.rec["min_distance"] = np.zeros((R, len(self.rec_steps)))
 
         opt = options.get
         self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
@@ -349,16 +391,24 @@ class BatchSim:
     def cbf(self) -> None:
         """The CBF filter on the true positions; counts the steps it acted and the infeasible instances."""
         P = self.P
-        if P.cbf:
+        if P.cbf and self.lag is not None:
+            self.u, active, infeas = VCBF.vehicle_cbf_filter(self.lag, self.u, self.p, self.v, P.d_safe, P.gamma_c,
+                                                             P.r_prox, P.dt)
+            self.cbf_active_steps += active.any(axis=-1)
+            self.cbf_infeasible += infeas.sum(axis=-1)
+        elif P.cbf:
             self.u, active, infeas = self.cbf_filter(self.u, self.p, P.d_safe, P.gamma_c, P.r_prox)
             self.cbf_active_steps += active.any(axis=-1)
             self.cbf_infeasible += infeas.sum(axis=-1)
 
     # 7.
     def record(self) -> None:
-        """Peak speed (every step); the series at t_k when it is a recorded time."""
+        """Peak speed and separation (every step); the series at t_k when it is a recorded time."""
         speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
         self.peak = np.maximum(self.peak, speed)
+        dmin = min_pair_distance(self.p, self.pairs)
+        self.min_distance = np.minimum(self.min_distance, dmin)
+        self.below_ds_steps += dmin < self.P.d_safe
         if self.P.u_max > 0:
             excess = speed - self.P.u_max
             self.over_u_max_steps += excess > 1e-9 * self.P.u_max
@@ -376,6 +426,7 @@ class BatchSim:
             rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
             rec["formation_error_yawfree"][:, ri] = MET.formation_error_yawfree(self.p, self.p_des)
             rec["max_speed"][:, ri] = speed
+            rec["min_distance"][:, ri] = dmin
             if self.sensing:
                 rigid, count = SEN.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
                 rec["sensing_edges"][:, ri] = count
@@ -384,14 +435,24 @@ class BatchSim:
 
     # 8.
     def integrate(self) -> None:
-        """Explicit Euler, all rates from the t_k values; t_k -> t_k + dt."""
+        """Explicit Euler, all rates from the t_k values (the lag: its exact step); t_k -> t_k + dt."""
         dt = self.P.dt
-        self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, self.u, self.beta_m, self.E,
+        if self.lag is None:
+            v = self.u                               # the integrator flies its command
+        else:
+            p, v = self.lag.step(self.p, self.v, self.u, dt)
+        # the observer integrates the velocity the drone measures (module docstring, "Vehicle")
+        self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, v, self.beta_m, self.E,
                                                                     self.P.k_e, self.Wk)
         # W += dt (-rho W + Pi) (9), fused and in place (W is not referenced elsewhere)
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
-        self.p = self.p + dt * self.u
+        self.p = self.p + dt * self.u if self.lag is None else p
+        dv = v - self.v
+        accel = np.sqrt(np.einsum("rix,rix->ri", dv, dv)) / dt
+        self.accel_peak = np.maximum(self.accel_peak, accel.max(axis=-1))
+        self.accel_sum += accel.mean(axis=-1)
+        self.v = v
         if self.sensing:
             self.psi = SEN.heading_step(self.psi, self.omega, dt)
         self.k += 1
@@ -412,6 +473,10 @@ class BatchSim:
         if self.yaw_free:
             out["yaw_fit_held_count"] = self.yaw_fit.held_count
         out["peak_speed"] = self.peak
+        out["min_distance"] = self.min_distance
+        out["below_ds_steps"] = self.below_ds_steps
+        out["accel_peak"] = self.accel_peak
+        out["accel_mean"] = self.accel_sum / max(steps, 1)
         out["cbf_active_fraction"] = self.cbf_active_steps / (steps + 1)
         out["cbf_infeasible_count"] = self.cbf_infeasible
         out["tie_fraction"] = self.tie_steps / np.maximum(self.spec_steps, 1)
@@ -421,6 +486,7 @@ class BatchSim:
             out["psi_final"] = self.psi
         out["p_final"] = self.p
         out["p_hat_final"] = self.p_hat
+        out["v_final"] = self.v
         return out
 
 
@@ -456,6 +522,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     A job (graph, method, seeds, camera) has its own camera instead of the params' (a sensor sweep in one
     batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py): a
     core.sensing.Camera, or (fov, sensing_range), which is checked here by making its Camera."""
+    check_vehicle(params)
     jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 else _camera(j[3])) for j in jobs]
     for j in jobs:
         check_job(j.graph, params, j.method, j.seeds)

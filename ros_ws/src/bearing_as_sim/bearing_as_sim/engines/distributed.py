@@ -35,7 +35,12 @@ Extra keys (R = runs, T_rec = recorded times):
   pair_fallbacks (R,)           edge blocks whose neighbour half was not available (the handshake step);
 - rejected_count, stale_uses, dropped_count, silent_reports (R,): messages rejected by the receivers' audit,
   uses of a held (not previous-round) neighbour value, messages the network dropped, and steps at which some
-  drone reported a silent neighbour.
+  drone reported a silent neighbour;
+- odometry_missing_count (R,): steps at which an agent had no odometry (0 here: the World always delivers it).
+Vehicle (Params.vehicle): the World flies it (integrator, lag or rotorpy) and delivers each drone's odometry
+and the relative velocities in proximity in its Measurements; min_distance, below_ds_steps (R,) come from the
+World (every state t = 0..T), accel_peak, accel_mean (R,) from its flown velocities, as the centralized
+engine's.
 """
 from __future__ import annotations
 
@@ -111,7 +116,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     rec_steps = record_steps(steps, record_every)
     rec_set = set(rec_steps)
     keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree",
-            "max_speed", "lambda4_hat",
+            "max_speed", "min_distance", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
     yaw_free = params.yaw_free
     if yaw_free:
@@ -131,6 +136,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     k = 0
     last_report = 0
     u = np.zeros((n, 3))
+    accel_peak, accel_sum = 0.0, 0.0
     scale_max = np.zeros(2)
     for step in range(steps + 1):
         p_hat_t = np.array([a.p_hat for a in agents])
@@ -163,6 +169,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             rec["formation_error"][ri] = m["formation_error"]
             rec["formation_error_yawfree"][ri] = m["formation_error_yawfree"]
             rec["max_speed"][ri] = speed
+            rec["min_distance"][ri] = m["min_distance"]
             framework[:, ri] = m["sensing_edges"], float(m["sensing_rigid"])
             if world.sensing:
                 rec["sensing_edges"][ri] = m["sensing_edges"]
@@ -196,7 +203,10 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             ri += 1
         if step == steps:
             break
+        v_before = world.v
         world.step(u, omega if world.sensing else None)
+        accel = np.sqrt(np.sum((world.v - v_before) ** 2, axis=1)) / params.dt
+        accel_peak, accel_sum = max(accel_peak, float(accel.max())), accel_sum + float(accel.mean())
         if progress is not None and step + 1 - last_report >= 200:
             progress(step + 1 - last_report)
             last_report = step + 1
@@ -213,10 +223,15 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
         out["over_u_max_fraction"] = over_steps / (steps + 1)
         out["over_u_max_peak"] = over_peak
     out["peak_speed"] = peak
+    out["min_distance"] = world.min_distance
+    out["below_ds_steps"] = world.below_ds_steps
+    out["accel_peak"] = accel_peak
+    out["accel_mean"] = accel_sum / max(steps, 1)
     out["cbf_active_fraction"] = cbf_active / (steps + 1)
     out["cbf_infeasible_count"] = sum(a.cbf_infeasible_steps for a in agents)
     out["tie_fraction"] = ties / len(rec_steps)
     out["p_final"] = world.p.copy()
+    out["v_final"] = world.v.copy()
     out["p_hat_final"] = p_hat_t                       # p_hat(T), before the agents' last update
     if yaw_free:
         out["yaw_fit_held_count"] = sum(a.yaw_held_count for a in agents)
@@ -228,4 +243,5 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     out["stale_uses"] = sum(a.inbox.stale_uses for a in agents)
     out["dropped_count"] = net.dropped
     out["silent_reports"] = silent_reports
+    out["odometry_missing_count"] = sum(a.odometry_missing_steps for a in agents)
     return out

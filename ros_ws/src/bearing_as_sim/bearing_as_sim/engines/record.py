@@ -31,8 +31,8 @@ class Recorder:
         # plain mean over drones, as distributed_backend records it (NaN if a drone has no estimate)
         self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
                           metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat)),
-                          metrics["formation_error_yawfree"], float(metrics["sensing_edges"]),
-                          float(metrics["sensing_rigid"])))
+                          metrics["formation_error_yawfree"], metrics["min_distance"],
+                          float(metrics["sensing_edges"]), float(metrics["sensing_rigid"])))
 
     def arrays(self) -> dict:
         a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))

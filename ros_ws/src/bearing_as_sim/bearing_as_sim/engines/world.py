@@ -5,8 +5,10 @@ simulator node (ros/sim_node.py) both drive this class, so lockstep over DDS rep
 Conventions are those of the centralized simulator (centralized.py), step for step:
 - measurements at step t are taken at p(t): bearings beta_ij to the graph neighbours (sorted by id; with
   `bearing_noise` > 0 the same noisy edge bearings as the centralized run of that seed, beta_ji = -beta_ij),
-  the relative positions p_j - p_i of every drone closer than r_prox, and the velocity applied in step t-1;
-- `step(u)` integrates p += dt u (explicit Euler) and the exact Gramian W += dt (-rho W + Pi(measured, t));
+  the relative positions p_j - p_i of every drone closer than r_prox, and the drone's odometry: its flown
+  velocity v_i(t) (with the integrator, the velocity applied in step t-1), and with another vehicle the
+  relative velocities v_j - v_i of the drones in proximity (the vehicle's safety filter needs them);
+- `step(u)` flies the vehicle (below) and integrates the exact Gramian W += dt (-rho W + Pi(measured, t));
 - `metrics(p_hat)`: lambda4, lambda5 of that Gramian (exact eigh off the translations), the estimation error
   for the agents' estimates and the formation error. The eigh of the 3N x 3N Gramian is O(N^3) (docs/performance.md, "Scaling with N":
   about 24 ms at N = 112), so callers take metrics only at recorded steps; `spectrum()` caches it per step.
@@ -20,6 +22,13 @@ w_ij > 0, with their weights; the exact Gramian integrates the blocks 1/2 (w_ij 
 (core.sensing.weighted_blocks) and the metrics add the sensing framework (sensing_edges, sensing_rigid).
 With the paper's sensor (the default) every weight is 1 and none of this is computed: the bypass keeps every
 number bit-identical to the model without headings.
+
+Vehicle (Params.vehicle; docs/method.md, "Vehicle models"): "integrator" steps p += dt u, v = u (explicit
+Euler, as the centralized engine); "lag" the exact zero-order-hold step of core.vehicle.Lag, the centralized
+engine's; "rotorpy" one RotorPy Crazyflie per drone (core.rotorpy_vehicle.RotorPyFleet: position, velocity and,
+with the sensing model, the yaw come from the quadrotor, which tracks the heading rate omega). All start at rest.
+`odometry(i)` is what a drone's odometry reports at step t: (p_i, v_i, psi_i). The run's separation,
+`min_distance` and `below_ds_steps` (states with a pair closer than d_safe), is tracked at every state t = 0..T.
 """
 from __future__ import annotations
 
@@ -33,6 +42,7 @@ from bearing_as_agent.core.formation import check_formation_task
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import desired_formation, initial_conditions
+from bearing_as_agent.core.vehicle import make_vehicle
 from bearing_as_agent.distributed.messages import Measurements
 
 from bearing_as_sim.engines.noise import BearingNoise
@@ -54,7 +64,7 @@ class World:
         check_formation_task(params, self.p_des)
         self.edges = graph.edges
         self.W = GR.initial_blocks(graph.m, params.g0)
-        self.u_applied = np.zeros((self.n, 3))
+        self.v = np.zeros((self.n, 3))     # flown velocities (odometry); at rest at t = 0
         self.steps_done = 0
         # (edge index, sign) of each drone's neighbours in sorted order: beta_ij = sign * beta_edge
         index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.edges)}
@@ -77,6 +87,17 @@ class World:
         self.psi = SE.initial_headings(params.initial_heading, self.p_hat0, self.edges)
         self.w_ij = np.ones(graph.m)   # weights of the current step's measurements (edge k: i -> j, j -> i)
         self.w_ji = np.ones(graph.m)
+        self.fleet = None
+        if params.vehicle == "rotorpy":
+            from bearing_as_agent.core.rotorpy_vehicle import RotorPyFleet
+            self.fleet = RotorPyFleet(self.p0, self.psi)
+            self.vehicle = None
+        else:
+            self.vehicle = make_vehicle(params.vehicle, params.vehicle_tau, params.a_max)
+        self._pairs = np.triu_indices(self.n, 1)
+        self.min_distance = np.inf
+        self.below_ds_steps = 0
+        self._track_separation()
 
     # ------------------------------------------------------------------------------------ measurements
     def _measure(self):
@@ -114,8 +135,9 @@ class World:
         self._measure()
         b_i, ids, rel_i, seen, w_i = self._per_drone[i]
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
-                            bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.u_applied[i].copy(),
+                            bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.v[i].copy(),
                             prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3),
+                            prox_rel_v=None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i],
                             weights=np.ones(len(seen)) if w_i is None else np.array(w_i),
                             heading=float(self.psi[i]))
 
@@ -137,9 +159,37 @@ class World:
         self.W = self.W + dt * GR.blocks_rate(self.W, blocks, self.params.rho)
         if omega is not None:
             self.psi = SE.heading_step(self.psi, omega, dt)
-        self.p = self.p + dt * u
-        self.u_applied = u.copy()
+        self._fly(u, omega, dt)
         self.steps_done += 1
+        self._track_separation()
+
+    def _fly(self, u, omega, dt) -> None:
+        """The vehicle's step under the command (u, omega) held for dt: p, v (and psi with RotorPy)."""
+        if self.fleet is not None:
+            self.p, self.v = self.fleet.step(u, omega, dt)
+            if omega is not None:
+                self.psi = self.fleet.psi           # the heading the quadrotor flew
+        elif self.vehicle_is_integrator:
+            self.p = self.p + dt * u                # explicit Euler, bit for bit the centralized step
+            self.v = u.copy()
+        else:
+            self.p, self.v = self.vehicle.step(self.p, self.v, u, dt)
+
+    @property
+    def vehicle_is_integrator(self) -> bool:
+        return self.params.vehicle == "integrator"
+
+    def odometry(self, i: int) -> tuple:
+        """Drone i's odometry at the current step: (position p_i (3,), velocity v_i (3,), heading psi_i), in the
+        world frame (what /drone_<i>/odom carries)."""
+        return self.p[i].copy(), self.v[i].copy(), float(self.psi[i])
+
+    def _track_separation(self) -> None:
+        d = self.p[self._pairs[1]] - self.p[self._pairs[0]]
+        dmin = float(np.sqrt(np.min(np.einsum("kx,kx->k", d, d))))
+        self.min_distance = min(self.min_distance, dmin)
+        self.below_ds_steps += dmin < self.params.d_safe
+        self._dmin_now = dmin
 
     @property
     def t(self) -> float:
@@ -154,7 +204,8 @@ class World:
         return self._spectrum
 
     def metrics(self, p_hat=None) -> dict:
-        """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error,
+        """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error, the
+        smallest pairwise distance at this step (min_distance),
         tied = lambda5 within tie_tol of lambda4, sensing_edges (edges seen in either direction at this step) and
         sensing_rigid (that framework infinitesimally bearing rigid: rank test, core.sensing.sensing_rigidity)."""
         w, _ = self.spectrum()
@@ -162,7 +213,8 @@ class World:
         return {"lambda4": float(w[0]), "lambda5": float(w[1]), "estimation_error": est,
                 "formation_error": float(MET.formation_error(self.p, self.p_des)),
                 "formation_error_yawfree": float(MET.formation_error_yawfree(self.p, self.p_des)),
-                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1), **self.sensing_framework()}
+                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1), "min_distance": self._dmin_now,
+                **self.sensing_framework()}
 
     def sensing_framework(self) -> dict:
         """{"sensing_edges": edges seen in either direction at this step, "sensing_rigid": that framework IBR at
