@@ -112,7 +112,7 @@ def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path):
     r = run(*common, "--out", str(tmp_path / "default"), "--duration", "0.05")   # no sweep: all tasks, profiles
     assert r.returncode == 0, r.stderr
     cfg = json.loads((tmp_path / "default" / "study.json").read_text())["config"]
-    assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.PROFILES)
+    assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.DEFAULT_PROFILES)
 
 
 def test_yaw_laws_add_as_cells_for_the_limited_cameras(tmp_path):

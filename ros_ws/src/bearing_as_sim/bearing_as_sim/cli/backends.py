@@ -28,13 +28,15 @@ class Declaration:
     `options`: the experiment's own keywords it accepts, among exact (--exact), progress (callable(k) after k
     steps), workers (runs split over processes), p_des (--formation) and p0 (--initial); --backend-option
     values are passed as given. `batched`: the module has `simulate_many(jobs, params, record_every=,
-    workers=, progress=, **options)`, with the same options."""
+    workers=, progress=, **options)`, with the same options. `vehicles`: the Params.vehicle values it flies."""
     options: frozenset[str]
     batched: bool
+    vehicles: frozenset[str] = frozenset({"integrator", "lag", "rotorpy"})
 
 
 DECLARED = {
-    "centralized": Declaration(frozenset({"exact", "progress", "workers"}), batched=True),
+    "centralized": Declaration(frozenset({"exact", "progress", "workers"}), batched=True,
+                               vehicles=frozenset({"integrator", "lag"})),
     "distributed": Declaration(frozenset({"progress", "workers"}), batched=False),
 }
 
@@ -87,6 +89,16 @@ def simulate_options(backend: Backend, opts: dict) -> dict:
     return kwargs
 
 
+def check_vehicle(name: str, params: Params) -> None:
+    """One-line error, before any work, for a vehicle the backend `name` cannot fly or whose library is missing."""
+    if params.vehicle not in DECLARED[name].vehicles:
+        raise CliError(f"--vehicle {params.vehicle} is not supported by the {name} backend (it flies "
+                       f"{', '.join(sorted(DECLARED[name].vehicles))}); use --backend distributed")
+    if params.vehicle == "rotorpy":
+        from bearing_as_agent.core.rotorpy_vehicle import check_available
+        check_available()
+
+
 def record_every_for(params: Params, record_dt: float) -> int:
     """Steps between recorded samples: the recording interval is fixed in seconds so that a dt study
     records the same instants at every step."""
@@ -99,6 +111,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
 
     With simulate_many every (graph, method) job is advanced in one batch split over `workers` processes;
     otherwise job by job (the runs of one job split over `workers` when the backend takes it)."""
+    check_vehicle(backend.name, params)
     results: dict = {}
     if backend.simulate_many is not None:
         jobs = [(g, m, list(seeds)) for g in graphs for m in methods]

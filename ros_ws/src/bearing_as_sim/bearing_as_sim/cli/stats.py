@@ -9,6 +9,9 @@ REQUIRED_STATS = ("lambda4_final", "estimation_error_final", "formation_error_fi
 # Extra per-run scalars reported when the backend provides them (same {"mean", "std"} layout).
 EXTRA_STATS = ("formation_error_yawfree_final", "cbf_active_fraction", "cbf_infeasible_count", "tie_fraction",
                "chatter", "over_u_max_fraction", "over_u_max_peak", "yaw_fit_held_count",
+               # separation over the run (every state t = 0..T) and the flown acceleration (docs/method.md,
+               # "Vehicle models")
+               "min_distance", "below_ds_steps", "accel_peak", "accel_mean",
                # limited sensing only (docs/method.md, "Sensing constraints"): over the recorded times
                "sensing_edges_mean", "rigid_fraction")
 

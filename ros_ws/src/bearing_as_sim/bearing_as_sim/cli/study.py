@@ -6,7 +6,13 @@ Cells: every graph x step dt x method (AS, CLF-only) x task x profile x sensor, 
   rotating   the paper's task against a reference rotating at W rad/s about z (feed-forward + QP/CLF).
 Profiles:
   paper      the paper's parameters (no speed limit, exact bearings);
-  realistic  u_max = 1 m/s and 0.01 rad of bearing noise.
+  realistic  u_max = 1 m/s and 0.01 rad of bearing noise;
+  vehicle    the realistic profile flown by the `lag` vehicle with its defaults fitted to RotorPy's Crazyflie
+             (docs/method.md, "Vehicle models"), with the vehicle's safety filter (not in the default study:
+             --profiles vehicle).
+Every cell reports, besides the errors, min_distance (smallest pairwise distance over the run),
+below_ds_steps (steps with a pair closer than D_s), the command's chatter and the flown acceleration's peak
+and mean (accel_peak, accel_mean [m/s^2]).
 Sensors (--fovs, --sensing-ranges): every cell above for each camera field of view F [deg] and range R_s [m]
 (docs/method.md, "Sensing constraints"); the default is the paper's omnidirectional, unlimited sensor only.
 A sweep (any other camera) defaults to the tasks oriented,yaw-free and the paper profile, since it multiplies
@@ -47,7 +53,9 @@ from bearing_as_sim.engines.contract import default_record_every
 
 SCHEMA = 1
 TASKS = ("oriented", "yaw-free", "rotating")
-PROFILES = {"paper": {}, "realistic": {"u_max": 1.0, "bearing_noise": 0.01}}
+PROFILES = {"paper": {}, "realistic": {"u_max": 1.0, "bearing_noise": 0.01},
+            "vehicle": {"u_max": 1.0, "bearing_noise": 0.01, "vehicle": "lag"}}
+DEFAULT_PROFILES = ("paper", "realistic")
 # A sensor sweep (any camera other than the default one) multiplies the cells by the number of cameras; its
 # defaults keep the comparison it is for (CLF-only against AS, oriented and yaw-free, at both steps) within
 # about half an hour on two cores. --tasks and --profiles still choose anything.
@@ -58,7 +66,7 @@ UNLIMITED = (360.0, 0.0)   # the paper's sensor: omnidirectional, unlimited rang
 # speed limit (room left for the formation task), and the formation turns about 3 times in T = 200 s.
 DEFAULT_ROTATION_RATE = 0.1
 CELL_STATS = ("estimation_error_final", "formation_error_final", "formation_error_yawfree_final", "lambda4_final",
-              "peak_speed", "chatter")
+              "peak_speed", "chatter", "min_distance", "below_ds_steps", "accel_peak", "accel_mean")
 
 
 def build_parser():
@@ -71,7 +79,8 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0, help="first seed; run r uses seed + r (default: 0)")
     p.add_argument("--out", default=os.path.join("results", "study"), help="output folder (default: results/study)")
     p.add_argument("--profiles", default=None,
-                   help="profiles (default: paper,realistic; with a sensor sweep: paper)")
+                   help=f"profiles among {', '.join(PROFILES)} (default: paper,realistic; with a sensor sweep: "
+                        f"paper)")
     p.add_argument("--tasks", default=None,
                    help=f"tasks (default: {','.join(TASKS)}; with a sensor sweep: {','.join(SWEEP_TASKS)})")
     p.add_argument("--rotation-rate", dest="rotation_rate", type=float, default=DEFAULT_ROTATION_RATE,
@@ -124,7 +133,7 @@ def parse_args(argv):
     ranges = [_number(x, "--sensing-ranges") for x in comma_list(a.sensing_ranges, "--sensing-ranges")]
     cameras = _cameras(fovs, ranges)
     sweep = any(s != UNLIMITED for s in cameras)
-    profiles = a.profiles or ",".join(SWEEP_PROFILES if sweep else PROFILES)
+    profiles = a.profiles or ",".join(SWEEP_PROFILES if sweep else DEFAULT_PROFILES)
     tasks = a.tasks or ",".join(SWEEP_TASKS if sweep else TASKS)
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
                 out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
@@ -210,6 +219,8 @@ def make_cells(results: dict, opts: dict, edges: dict | None = None) -> list[dic
                         "yaw_law": (law if method == "as" else "centroid") if limited else None}
                 for key in CELL_STATS:
                     cell[key] = stat(res[key])
+                # safety is a worst case: the smallest pairwise distance of any run of the cell
+                cell["min_distance_worst"] = float(np.min(res["min_distance"]))
                 cell.update(sensing_stats(res, None if edges is None else edges.get(graph)))
                 cell["paired_vs_clf"] = (paired(res, task, by_method[CLF_KEY], task)
                                          if method == "as" and CLF_KEY in by_method else None)
@@ -223,6 +234,10 @@ def make_cells(results: dict, opts: dict, edges: dict | None = None) -> list[dic
 # ---------------------------------------------------------------------------------------- outputs
 def _pm(s: dict, fmt: str = "{:.3g}") -> str:
     return "n/a" if s["mean"] is None else fmt.format(s["mean"]) + ("" if s["std"] is None else " ± " + fmt.format(s["std"]))
+
+
+def _min(x) -> str:
+    return "n/a" if x is None else f"{x:.4f}"
 
 
 def _diff(p) -> str:
@@ -241,17 +256,18 @@ def _method_label(c: dict) -> str:
 def format_table(cells: list[dict]) -> str:
     """The markdown table of study.md: one row per cell."""
     head = ("| graph | profile | dt | task | method | est. err(T) [m] | task form. err(T) [m] | λ4(T) | peak |u| "
-            "| chatter | Δest vs CLF same task (wins) | Δest vs CLF rotating (wins) |")
+            "| chatter | min dist, worst run [m] | steps < D_s | Δest vs CLF same task (wins) | Δest vs CLF rotating (wins) |")
     sensors = any(c.get("fov", 360.0) < 360.0 or c.get("sensing_range", 0.0) > 0.0 for c in cells)
     if sensors:   # a sensor sweep: the camera and its sensing framework, as four more columns
         head += " F [deg] | R_s [m] | sensing edges | rigid fraction |"
-    rows = [head, "|" + "---|" * (16 if sensors else 12)]
+    rows = [head, "|" + "---|" * (18 if sensors else 14)]
     for c in cells:
         fe = c["formation_error_final" if c["task"] == "oriented" else "formation_error_yawfree_final"]
         rows.append(f"| {c['graph']} | {c['profile']} | {c['dt']:g} | {c['task']} | "
                     f"{_method_label(c)} | {_pm(c['estimation_error_final'])} | "
                     f"{_pm(fe)} | {_pm(c['lambda4_final'])} | {_pm(c['peak_speed'])} | "
-                    f"{_pm(c['chatter'], '{:.2g}')} | {_diff(c['paired_vs_clf'])} | "
+                    f"{_pm(c['chatter'], '{:.2g}')} | {_min(c.get('min_distance_worst'))} | "
+                    f"{_pm(c['below_ds_steps']) if c.get('below_ds_steps') else 'n/a'} | {_diff(c['paired_vs_clf'])} | "
                     f"{_diff(c['paired_vs_rotating_clf'])} |")
         if sensors:
             rows[-1] += (f" {c['fov']:g} | {c['sensing_range']:g} | {_pm(c['sensing_edges_mean'])} | "

@@ -217,7 +217,7 @@ class BatchSim:
         self.pairs = pair_index(n)
         self.min_distance = np.full(R, np.inf)
         self.below_ds_steps = np.zeros(R, dtype=np.int64)
-        self.rec["min_distance"] = np.zeros((R, len(self.rec_steps)))
+        self.rec["min_pair_distance"] = np.zeros((R, len(self.rec_steps)))
 
         opt = options.get
         self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
@@ -426,7 +426,7 @@ class BatchSim:
             rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
             rec["formation_error_yawfree"][:, ri] = MET.formation_error_yawfree(self.p, self.p_des)
             rec["max_speed"][:, ri] = speed
-            rec["min_distance"][:, ri] = dmin
+            rec["min_pair_distance"][:, ri] = dmin
             if self.sensing:
                 rigid, count = SEN.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
                 rec["sensing_edges"][:, ri] = count

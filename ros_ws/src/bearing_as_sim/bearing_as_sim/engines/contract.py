@@ -13,7 +13,7 @@ from bearing_as_agent.core.params import METHODS, ParamError, Params
 SERIES_KEYS = ("t", "lambda4", "lambda5", "estimation_error", "formation_error", "max_speed", "lambda4_hat",
                "formation_error_yawfree",
                # the smallest pairwise distance at the step (World.metrics)
-               "min_distance",
+               "min_pair_distance",
                # the sensing framework at the step (World.metrics): edges seen, 1.0 if it is IBR (else 0.0)
                "sensing_edges", "sensing_rigid")
 

@@ -116,7 +116,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     rec_steps = record_steps(steps, record_every)
     rec_set = set(rec_steps)
     keys = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree",
-            "max_speed", "min_distance", "lambda4_hat",
+            "max_speed", "min_pair_distance", "lambda4_hat",
             "lambda4_hat_spread", "v4_alignment", "v4_cluster_alignment", "consensus_error")
     yaw_free = params.yaw_free
     if yaw_free:
@@ -169,7 +169,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             rec["formation_error"][ri] = m["formation_error"]
             rec["formation_error_yawfree"][ri] = m["formation_error_yawfree"]
             rec["max_speed"][ri] = speed
-            rec["min_distance"][ri] = m["min_distance"]
+            rec["min_pair_distance"][ri] = m["min_pair_distance"]
             framework[:, ri] = m["sensing_edges"], float(m["sensing_rigid"])
             if world.sensing:
                 rec["sensing_edges"][ri] = m["sensing_edges"]

@@ -31,7 +31,7 @@ class Recorder:
         # plain mean over drones, as distributed_backend records it (NaN if a drone has no estimate)
         self.rows.append((t, metrics["lambda4"], metrics["lambda5"], metrics["estimation_error"],
                           metrics["formation_error"], self.last_speed, float(np.mean(lambda4_hat)),
-                          metrics["formation_error_yawfree"], metrics["min_distance"],
+                          metrics["formation_error_yawfree"], metrics["min_pair_distance"],
                           float(metrics["sensing_edges"]), float(metrics["sensing_rigid"])))
 
     def arrays(self) -> dict:

@@ -205,7 +205,7 @@ class World:
 
     def metrics(self, p_hat=None) -> dict:
         """lambda4, lambda5 (exact), estimation error of `p_hat` (N, 3) (nan if None), formation error, the
-        smallest pairwise distance at this step (min_distance),
+        smallest pairwise distance at this step (min_pair_distance),
         tied = lambda5 within tie_tol of lambda4, sensing_edges (edges seen in either direction at this step) and
         sensing_rigid (that framework infinitesimally bearing rigid: rank test, core.sensing.sensing_rigidity)."""
         w, _ = self.spectrum()
@@ -213,7 +213,7 @@ class World:
         return {"lambda4": float(w[0]), "lambda5": float(w[1]), "estimation_error": est,
                 "formation_error": float(MET.formation_error(self.p, self.p_des)),
                 "formation_error_yawfree": float(MET.formation_error_yawfree(self.p, self.p_des)),
-                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1), "min_distance": self._dmin_now,
+                "tied": bool(GR.tie_mask(w, self.params.tie_tol).sum() > 1), "min_pair_distance": self._dmin_now,
                 **self.sensing_framework()}
 
     def sensing_framework(self) -> dict:
