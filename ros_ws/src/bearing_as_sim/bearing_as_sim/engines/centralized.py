@@ -68,7 +68,8 @@ Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py
 within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
 distribution (docs/performance.md, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
-the tracker step, the first stage of the CBF filter and the sensing weights run compiled (kernels/);
+the tracker step, the first stage of the CBF filter, the sensing weights and the lag's step and filter run
+compiled (kernels/);
 `compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
@@ -97,6 +98,7 @@ from bearing_as_sim.engines.contract import check_job, record_steps, resolve_rec
 from bearing_as_sim.engines.kernels import cbf as CK
 from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
+from bearing_as_sim.engines.kernels import vehicle as VK
 from bearing_as_sim.engines.noise import BearingNoise
 from bearing_as_sim.engines.tracker import (DEFAULT_BLOCK, DEFAULT_ITERS, DEFAULT_REFRESH, DEFAULT_SHIFT,
                                             EigenTracker)
@@ -230,6 +232,9 @@ class BatchSim:
         # and the sensing weights (kernels/sensing.py, the same contract as core.sensing's)
         fast = options.get("compiled") is not False
         self.directed_weights = SK.directed_weights if fast else SEN.directed_weights
+        # and the lag's step and safety filter (kernels/vehicle.py; the numpy forms of core.vehicle, core.vehicle_cbf)
+        self.lag_step = VK.lag_step if fast else (lambda model, p, v, u, dt: model.step(p, v, u, dt))
+        self.lag_filter = VK.lag_filter if fast else VCBF.vehicle_cbf_filter
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.init_sensing(graphs, opt("sensing"), sensors)
 
@@ -392,8 +397,8 @@ class BatchSim:
         """The CBF filter on the true positions; counts the steps it acted and the infeasible instances."""
         P = self.P
         if P.cbf and self.lag is not None:
-            self.u, active, infeas = VCBF.vehicle_cbf_filter(self.lag, self.u, self.p, self.v, P.d_safe, P.gamma_c,
-                                                             P.r_prox, P.dt)
+            self.u, active, infeas = self.lag_filter(self.lag, self.u, self.p, self.v, P.d_safe, P.gamma_c, P.r_prox,
+                                                     P.dt)
             self.cbf_active_steps += active.any(axis=-1)
             self.cbf_infeasible += infeas.sum(axis=-1)
         elif P.cbf:
@@ -440,7 +445,7 @@ class BatchSim:
         if self.lag is None:
             v = self.u                               # the integrator flies its command
         else:
-            p, v = self.lag.step(self.p, self.v, self.u, dt)
+            p, v = self.lag_step(self.lag, self.p, self.v, self.u, dt)
         # the observer integrates the velocity the drone measures (module docstring, "Vehicle")
         self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, v, self.beta_m, self.E,
                                                                     self.P.k_e, self.Wk)
@@ -534,6 +539,8 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     if options.get("compiled") is not False:
         TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
         CK.warm_up()
+        if params.vehicle == "lag":
+            VK.warm_up()
         if sensing_on(run_cameras(params, [j.sensor for j in jobs]), options.get("sensing")):
             SK.warm_up()
     if workers == 1:

@@ -1,0 +1,256 @@
+"""Compiled forms of the lag vehicle's step (core.vehicle.Lag.step) and of its safety filter
+(core.vehicle_cbf.vehicle_cbf_filter), used by the batched engine when numba is installed.
+
+Why: on (runs, 7, 3) arrays the numpy forms spend ~100 array operations per step (the exact two-phase step,
+twice, the barrier's rows of every pair, the small QP of each active drone), which would more than double the
+cost of a step. The loops below do the same formulas per (run, drone): the step, the flown command, the pair
+rows and the activity test with their tolerances, and the exact small QP of core.cbf.solve_halfspace_qp over
+the valid rows in the same order (active sets of size 1, then 2, then 3: the first feasible one of size 1 or
+2, the closest feasible triple). An infeasible instance is handed to the numpy filter, unchanged. The results
+agree with the numpy forms to round-off (tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy
+may round exp and the 3-term sums differently.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bearing_as_agent.core import vehicle_cbf as VCBF
+from bearing_as_agent.core.cbf import other_drones
+
+from bearing_as_sim.engines.kernels.jit import available, compiled, disable
+
+
+def _lag_step(p, v, u, tau, am, dt, p_out, v_out):
+    """Lag.step for (B, 3) arrays, into p_out, v_out."""
+    for q in range(p.shape[0]):
+        e0, e1, e2 = u[q, 0] - v[q, 0], u[q, 1] - v[q, 1], u[q, 2] - v[q, 2]
+        n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        s = n if n > 0 else 1.0
+        t1 = min(max((n - tau * am) / am, 0.0), dt)
+        t2 = dt - t1
+        decay = math.exp(-t2 / tau)
+        g = tau * (1.0 - decay)
+        for c in range(3):
+            eh = (u[q, c] - v[q, c]) / s
+            v1 = v[q, c] + (am * t1) * eh
+            p1 = p[q, c] + v[q, c] * t1 + (0.5 * am * t1 * t1) * eh
+            ec = u[q, c] - v1
+            p_out[q, c] = p1 + u[q, c] * t2 - g * ec
+            v_out[q, c] = u[q, c] - decay * ec
+
+
+def _feasible(x, y, z, A, b, tol, K):
+    for k in range(K):
+        if A[k, 0] * x + A[k, 1] * y + A[k, 2] * z - b[k] > tol[k]:
+            return False
+    return True
+
+
+def _project(u0, A, b, K, out):
+    """core.cbf.solve_halfspace_qp for one instance over K valid rows: returns 0 (u0 feasible), 1 (projected,
+    into out) or 2 (infeasible: the caller uses the numpy least-violating solver)."""
+    uu = u0[0] * u0[0] + u0[1] * u0[1] + u0[2] * u0[2]
+    aa = np.empty(K)
+    tol = np.empty(K)
+    res = np.empty(K)
+    viol = np.zeros(K, dtype=np.bool_)
+    anyv = False
+    for k in range(K):
+        aa[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1] + A[k, 2] * A[k, 2]
+        tol[k] = 1e-9 * (1.0 + abs(b[k]) + math.sqrt(aa[k] * uu))
+        res[k] = A[k, 0] * u0[0] + A[k, 1] * u0[1] + A[k, 2] * u0[2] - b[k]
+        if aa[k] > 0 and res[k] > tol[k]:
+            viol[k] = True
+            anyv = True
+    if not anyv:
+        return 0
+    for k in range(K):                       # size 1, on violated rows: the first feasible one is optimal
+        if viol[k]:
+            f = res[k] / aa[k]
+            x, y, z = u0[0] - f * A[k, 0], u0[1] - f * A[k, 1], u0[2] - f * A[k, 2]
+            if _feasible(x, y, z, A, b, tol, K):
+                out[0], out[1], out[2] = x, y, z
+                return 1
+    for k1 in range(K):                      # size 2: the first feasible pair with multipliers >= 0
+        if not aa[k1] > 0:
+            continue
+        for k2 in range(k1 + 1, K):
+            if not aa[k2] > 0:
+                continue
+            m11, m22 = aa[k1], aa[k2]
+            m12 = A[k1, 0] * A[k2, 0] + A[k1, 1] * A[k2, 1] + A[k1, 2] * A[k2, 2]
+            det = m11 * m22 - m12 * m12
+            if not det > 1e-12 * m11 * m22:
+                continue
+            l1 = (m22 * res[k1] - m12 * res[k2]) / det
+            l2 = (m11 * res[k2] - m12 * res[k1]) / det
+            if l1 < 0 or l2 < 0:
+                continue
+            x = u0[0] - l1 * A[k1, 0] - l2 * A[k2, 0]
+            y = u0[1] - l1 * A[k1, 1] - l2 * A[k2, 1]
+            z = u0[2] - l1 * A[k1, 2] - l2 * A[k2, 2]
+            if _feasible(x, y, z, A, b, tol, K):
+                out[0], out[1], out[2] = x, y, z
+                return 1
+    best = np.inf                            # size 3: the closest feasible vertex
+    for k1 in range(K):
+        for k2 in range(k1 + 1, K):
+            for k3 in range(k2 + 1, K):
+                if not (aa[k1] > 0 and aa[k2] > 0 and aa[k3] > 0):
+                    continue
+                a1, a2, a3 = A[k1], A[k2], A[k3]
+                x23 = (a2[1] * a3[2] - a2[2] * a3[1], a2[2] * a3[0] - a2[0] * a3[2], a2[0] * a3[1] - a2[1] * a3[0])
+                x13 = (a1[1] * a3[2] - a1[2] * a3[1], a1[2] * a3[0] - a1[0] * a3[2], a1[0] * a3[1] - a1[1] * a3[0])
+                x12 = (a1[1] * a2[2] - a1[2] * a2[1], a1[2] * a2[0] - a1[0] * a2[2], a1[0] * a2[1] - a1[1] * a2[0])
+                det3 = a1[0] * x23[0] + a1[1] * x23[1] + a1[2] * x23[2]
+                if not abs(det3) > 1e-9 * math.sqrt(aa[k1] * aa[k2] * aa[k3]):
+                    continue
+                x = (b[k1] * x23[0] - b[k2] * x13[0] + b[k3] * x12[0]) / det3
+                y = (b[k1] * x23[1] - b[k2] * x13[1] + b[k3] * x12[1]) / det3
+                z = (b[k1] * x23[2] - b[k2] * x13[2] + b[k3] * x12[2]) / det3
+                if _feasible(x, y, z, A, b, tol, K):
+                    d = (x - u0[0]) ** 2 + (y - u0[1]) ** 2 + (z - u0[2]) ** 2
+                    if d < best:
+                        best = d
+                        out[0], out[1], out[2] = x, y, z
+    return 1 if best < np.inf else 2
+
+
+def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, rest):
+    """vehicle_cbf_filter per (run, drone); rest marks the infeasible instances left to numpy."""
+    R, n, _ = p.shape
+    r2 = r_prox * r_prox
+    A = np.empty((n + 5, 3))
+    b = np.empty(n + 5)
+    one = np.empty((1, 3))
+    one_v = np.empty((1, 3))
+    one_p = np.empty((1, 3))
+    zero = np.zeros((1, 3))
+    out = np.empty(3)
+    hw = tau_d * a_b
+    for r in range(R):
+        for i in range(n):
+            u0 = u_nom[r, i]
+            vi = v[r, i]
+            u[r, i, 0], u[r, i, 1], u[r, i, 2] = u0[0], u0[1], u0[2]
+            active[r, i] = False
+            rest[r, i] = False
+            one[0, 0], one[0, 1], one[0, 2] = u0[0], u0[1], u0[2]
+            _lag_step(zero, v[r, i:i + 1], one, tau, am, dt, one_p, one_v)
+            uf0 = vi[0] + tau_d * (one_v[0, 0] - vi[0]) / dt
+            uf1 = vi[1] + tau_d * (one_v[0, 1] - vi[1]) / dt
+            uf2 = vi[2] + tau_d * (one_v[0, 2] - vi[2]) / dt
+            nuf = math.sqrt(uf0 * uf0 + uf1 * uf1 + uf2 * uf2)
+            K = 0
+            hit = False
+            for j in range(n):
+                if j == i:
+                    continue
+                rx, ry, rz = p[r, j, 0] - p[r, i, 0], p[r, j, 1] - p[r, i, 1], p[r, j, 2] - p[r, i, 2]
+                dd = rx * rx + ry * ry + rz * rz
+                if not dd < r2:
+                    continue
+                wx, wy, wz = v[r, j, 0] - vi[0], v[r, j, 1] - vi[1], v[r, j, 2] - vi[2]
+                d = math.sqrt(dd)
+                ds = d if d > 0 else 1.0
+                hx, hy, hz = rx / ds, ry / ds, rz / ds
+                ddot = hx * wx + hy * wy + hz * wz
+                x = d - d_safe
+                root = math.sqrt(2.0 * a_b * max(x, 0.0))
+                if k * x <= root:
+                    phi, dphi = k * x, k
+                else:
+                    phi, dphi = root, a_b / root
+                h = phi + ddot
+                c = ((wx * wx + wy * wy + wz * wz) - ddot * ddot) / ds + dphi * ddot
+                A[K, 0], A[K, 1], A[K, 2] = hx, hy, hz
+                b[K] = (hx * vi[0] + hy * vi[1] + hz * vi[2]) + 0.5 * tau_d * (c + k * h)
+                g = hx * uf0 + hy * uf1 + hz * uf2 - b[K]
+                if g > 1e-9 * (1.0 + abs(b[K]) + nuf):
+                    hit = True
+                K += 1
+            if not hit:
+                continue
+            active[r, i] = True
+            for c3 in range(3):              # the box |u - v|_inf <= tau_d a_b, after the pair rows
+                A[K + c3, 0], A[K + c3, 1], A[K + c3, 2] = 0.0, 0.0, 0.0
+                A[K + c3, c3] = 1.0
+                b[K + c3] = vi[c3] + hw
+                A[K + 3 + c3, 0], A[K + 3 + c3, 1], A[K + 3 + c3, 2] = 0.0, 0.0, 0.0
+                A[K + 3 + c3, c3] = -1.0
+                b[K + 3 + c3] = hw - vi[c3]
+            status = _project(u0, A, b, K + 6, out)
+            if status == 1:
+                u[r, i, 0], u[r, i, 1], u[r, i, 2] = out[0], out[1], out[2]
+            elif status == 2:
+                rest[r, i] = True
+
+
+# The helpers the kernels call must be compiled themselves: on first use the module's names are rebound to
+# their compiled forms (numba resolves a kernel's callees among its globals when it compiles it).
+_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project": _project}
+
+
+def _kernel(fn):
+    """The compiled `fn` (its helpers compiled first), or None without numba."""
+    if not available():
+        return None
+    g = globals()
+    for name, py in _HELPERS.items():
+        g[name] = compiled(py)
+    return g[fn.__name__] if fn.__name__ in _HELPERS else compiled(fn)
+
+
+def lag_step(model, p, v, u, dt: float):
+    """Lag.step (p, v, u (..., 3)) compiled; the numpy form without numba."""
+    kernel = _kernel(_HELPERS["_lag_step"])
+    if kernel is None:
+        return model.step(p, v, u, dt)
+    shape = p.shape
+    pf = np.ascontiguousarray(p, dtype=float).reshape(-1, 3)
+    vf = np.ascontiguousarray(v, dtype=float).reshape(-1, 3)
+    uf = np.ascontiguousarray(u, dtype=float).reshape(-1, 3)
+    p_out, v_out = np.empty_like(pf), np.empty_like(vf)
+    kernel(pf, vf, uf, model.tau, model.a_max, float(dt), p_out, v_out)
+    return p_out.reshape(shape), v_out.reshape(shape)
+
+
+def lag_filter(model, u_nom, p, v, d_safe: float, gamma_c: float, r_prox: float, dt: float):
+    """Same contract as core.vehicle_cbf.vehicle_cbf_filter for the Lag, p, v, u_nom (R, N, 3)."""
+    kernel = _kernel(_filter)
+    if kernel is None:
+        return VCBF.vehicle_cbf_filter(model, u_nom, p, v, d_safe, gamma_c, r_prox, dt)
+    tau_d, a_b = VCBF.braking_budget(model, dt)
+    uf = np.ascontiguousarray(u_nom, dtype=float)
+    pf = np.ascontiguousarray(p, dtype=float)
+    vf = np.ascontiguousarray(v, dtype=float)
+    u = np.empty_like(uf)
+    active = np.empty(uf.shape[:2], dtype=np.bool_)
+    rest = np.empty(uf.shape[:2], dtype=np.bool_)
+    kernel(uf, pf, vf, float(d_safe), float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), tau_d, a_b,
+           u, active, rest)
+    infeasible = np.zeros(uf.shape[:2], dtype=np.bool_)
+    rr, ii = np.nonzero(rest)
+    if rr.size:                              # infeasible: the numpy filter's least-violating input
+        oth = other_drones(pf.shape[1])[ii]
+        rel = pf[rr[:, None], oth] - pf[rr, ii][:, None, :]
+        rel_v = vf[rr[:, None], oth] - vf[rr, ii][:, None, :]
+        mask = np.sum(rel * rel, axis=-1) < r_prox ** 2
+        uc, ac, fc = VCBF.lag_filter_i(model, uf[rr, ii], vf[rr, ii], rel, rel_v, d_safe, gamma_c, dt, mask)
+        u[rr, ii], active[rr, ii], infeasible[rr, ii] = uc, ac, fc
+    return u, active, infeasible
+
+
+def warm_up() -> None:
+    if available():
+        from bearing_as_agent.core.vehicle import Lag
+        p = np.array([[[0.0, 0.0, 0.0], [0.4, 0.0, 0.0], [0.0, 0.4, 0.0]]])
+        v = np.array([[[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+        try:
+            lag = Lag()
+            lag_filter(lag, -v, p, v, 0.3, 10.0, 2.0, 0.01)
+            lag_step(lag, p, v, -v, 0.01)
+        except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
+            disable(e)
