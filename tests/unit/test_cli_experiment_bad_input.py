@@ -50,6 +50,13 @@ CASES = {
     "unknown flag": (["--bogus", "1"], "bogus"),
     "unknown method": (["--methods", "as,xyz"], "xyz"),
     "bad backend option": (["--backend-option", "rounds"], "KEY=VALUE"),
+    "zero vehicle tau": (["--vehicle", "lag", "--vehicle-tau", "0"], "vehicle_tau"),
+    "nan vehicle tau": (["--vehicle", "lag", "--vehicle-tau", "nan"], "vehicle_tau"),
+    "inf vehicle tau": (["--vehicle-tau", "inf"], "vehicle_tau"),
+    "negative a_max": (["--vehicle", "lag", "--a-max", "-1"], "a_max"),
+    "nan a_max": (["--vehicle", "lag", "--a-max", "nan"], "a_max"),
+    "unknown vehicle": (["--vehicle", "boat"], "vehicle"),
+    "rotorpy in the batched backend": (["--vehicle", "rotorpy"], "rotorpy"),
 }
 
 
@@ -100,3 +107,13 @@ def test_missing_backend_is_a_clear_error(monkeypatch, tmp_path, capsys):
     rc = cli_common.run_cli(experiment.main, ["--backend", "distributed", "--runs", "1", "--duration", "0.1",
                                               "--out", str(tmp_path / "out"), "--no-progress"])
     _check(rc, capsys.readouterr().err, "not available", str(tmp_path / "out"))
+
+
+def test_rotorpy_missing_says_what_to_install(monkeypatch, tmp_path, capsys):
+    import sys as _sys
+    for mod in [m for m in _sys.modules if m == "rotorpy" or m.startswith("rotorpy.")]:
+        monkeypatch.delitem(_sys.modules, mod)
+    monkeypatch.setitem(_sys.modules, "rotorpy", None)       # import rotorpy -> ImportError
+    rc = cli_common.run_cli(experiment.main, ["--backend", "distributed", "--vehicle", "rotorpy", "--runs", "1",
+                                              "--duration", "0.1", "--out", str(tmp_path / "out"), "--no-progress"])
+    _check(rc, capsys.readouterr().err, "pip install rotorpy==3.0.0", str(tmp_path / "out"))
