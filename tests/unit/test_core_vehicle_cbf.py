@@ -24,12 +24,12 @@ def test_integrator_is_todays_cbf_bit_for_bit():
         assert np.array_equal(g, w)
 
 
-def h_fd(rel, rel_v, acc_rel, a_b, t):
+def h_fd(rel, rel_v, acc_rel, a_b, t, d_b=D_S):
     """h along the relative double-integrator flow for time t (the barrier's own definition, no derivative)."""
     r = rel + rel_v * t + 0.5 * acc_rel * t * t
     w = rel_v + acc_rel * t
     d = np.linalg.norm(r)
-    x = d - D_S
+    x = d - d_b
     phi = min(np.sqrt(2 * a_b * max(x, 0.0)), GAMMA_C * x)
     return phi + r @ w / d
 
@@ -71,15 +71,15 @@ def test_braking_satisfies_the_row_whenever_h_is_nonnegative():
     assert checked > 500
 
 
-def slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b):
+def slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b, d_b=D_S):
     """min |u - u0|^2 with, per neighbour, h' + gamma_c h >= 0 under the mirror split (a_j = -a_i, so the
     relative acceleration is -2 a_i) with h' by central differences of h along the flow, and the box."""
     eps = 1e-5
 
     def pair(u, rel, rel_v):
         acc = -2.0 * (u - v_i) / tau_d
-        dh = (h_fd(rel, rel_v, acc, a_b, eps) - h_fd(rel, rel_v, acc, a_b, -eps)) / (2 * eps)
-        return 0.5 * (dh + GAMMA_C * h_fd(rel, rel_v, acc, a_b, 0.0))
+        dh = (h_fd(rel, rel_v, acc, a_b, eps, d_b) - h_fd(rel, rel_v, acc, a_b, -eps, d_b)) / (2 * eps)
+        return 0.5 * (dh + GAMMA_C * h_fd(rel, rel_v, acc, a_b, 0.0, d_b))
 
     cons = [{"type": "ineq", "fun": (lambda u, r=r, w=w: pair(u, r, w))} for r, w in zip(rels, rel_vs)]
     cons.append({"type": "ineq", "fun": lambda u: np.concatenate([tau_d * a_b - (u - v_i), tau_d * a_b + (u - v_i)])})
@@ -104,7 +104,8 @@ def test_lag_filter_qp_matches_slsqp_on_random_cases():
         u, active, infeasible = VC.lag_filter_i(model, u0, v_i, rels, rel_vs, D_S, GAMMA_C, dt)
         if not active or infeasible:
             continue
-        res, cons = slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b)
+        # the filter's barrier sits at D_s + its discrete margin (core/vehicle_cbf.py, "Discrete margin")
+        res, cons = slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b, D_S + VC.step_margin(model, GAMMA_C, dt))
         # SLSQP stops on the finite differences' noise ("positive directional derivative") near its optimum,
         # so compare what matters: both points satisfy the independently built constraints, same cost, same u
         for con in cons:

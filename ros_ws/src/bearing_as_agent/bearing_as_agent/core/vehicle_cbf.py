@@ -33,6 +33,13 @@ then solves the same exact small QP as today, min |u_i - u_nom_i|^2 over its pai
 (core/cbf.solve_halfspace_qp), only when the acceleration its nominal command would fly (saturated, as the
 lag flies it) violates one of its pair rows. The filter needs, from each drone j in proximity, the relative
 position and the relative velocity: it stays pairwise and local.
+
+Discrete margin: over one step the lag's exact displacement, u dt - tau (1 - exp(-dt/tau)) (u - v), exceeds
+that of the constant mean acceleration the rows assume, v dt + dt (v(t + dt) - v)/2, by dt^3 |u - v|/(12 tau^2)
++ O(dt^4) along u - v, at most dt^3 a_max/(12 tau) per drone inside the box (|u - v| <= tau a_max), twice that
+for a pair. Held at the boundary, where h decays at the rate gamma_c, these steps add up to at most
+delta = dt^2 a_max/(6 tau gamma_c) (3.2e-5 m at dt = 0.01 with the defaults): measured, pairs pushed
+together by AS came 6e-6 m inside D_s without it. So the barrier is placed at D_s + delta (`step_margin`).
 """
 from __future__ import annotations
 
@@ -80,6 +87,12 @@ def barrier(rel: np.ndarray, rel_v: np.ndarray, d_safe: float, a_b: float, k: fl
     return h, c, rhat
 
 
+def step_margin(model: Lag, gamma_c: float, dt: float) -> float:
+    """delta = dt^2 a_max/(6 tau gamma_c): how far inside the barrier the discrete steps can drift (module
+    docstring, "Discrete margin"); the barrier sits at D_s + delta."""
+    return dt * dt * model.a_max / (6.0 * model.tau * gamma_c)
+
+
 def lag_constraints(rel, rel_v, v_i, d_safe: float, gamma_c: float, tau_d: float, a_b: float):
     """(A (..., K, 3), b (..., K)): drone i's pair rows A u_i <= b (module docstring)."""
     h, c, rhat = barrier(rel, rel_v, d_safe, a_b, gamma_c)
@@ -104,7 +117,7 @@ def lag_filter_i(model: Lag, u_nom_i, v_i, rel, rel_v, d_safe: float, gamma_c: f
     Returns (u, active, infeasible) as core/cbf.solve_halfspace_qp."""
     tau_d, a_b = braking_budget(model, dt)
     u_nom_i = np.asarray(u_nom_i, dtype=float)
-    A, b = lag_constraints(rel, rel_v, v_i, d_safe, gamma_c, tau_d, a_b)
+    A, b = lag_constraints(rel, rel_v, v_i, d_safe + step_margin(model, gamma_c, dt), gamma_c, tau_d, a_b)
     valid = np.ones(b.shape, bool) if mask is None else np.broadcast_to(mask, b.shape)
     uf = flown_command(model, v_i, u_nom_i, dt)
     g = np.sum(A * uf[..., None, :], axis=-1) - b

@@ -229,7 +229,8 @@ def lag_filter(model, u_nom, p, v, d_safe: float, gamma_c: float, r_prox: float,
     u = np.empty_like(uf)
     active = np.empty(uf.shape[:2], dtype=np.bool_)
     rest = np.empty(uf.shape[:2], dtype=np.bool_)
-    kernel(uf, pf, vf, float(d_safe), float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), tau_d, a_b,
+    d_b = float(d_safe) + VCBF.step_margin(model, gamma_c, dt)      # the barrier's distance, as lag_filter_i's
+    kernel(uf, pf, vf, d_b, float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), tau_d, a_b,
            u, active, rest)
     infeasible = np.zeros(uf.shape[:2], dtype=np.bool_)
     rr, ii = np.nonzero(rest)
