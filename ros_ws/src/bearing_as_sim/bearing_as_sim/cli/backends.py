@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from bearing_as_agent.core.params import Params
+from bearing_as_agent.core.params import VEHICLES, Params
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.stats import REQUIRED_STATS
 
@@ -31,7 +31,7 @@ class Declaration:
     workers=, progress=, **options)`, with the same options. `vehicles`: the Params.vehicle values it flies."""
     options: frozenset[str]
     batched: bool
-    vehicles: frozenset[str] = frozenset({"integrator", "lag", "rotorpy"})
+    vehicles: frozenset[str] = frozenset(VEHICLES)
 
 
 DECLARED = {
@@ -48,6 +48,7 @@ class Backend:
     simulate: Callable
     simulate_many: Callable | None
     options: frozenset[str]
+    vehicles: frozenset[str] = frozenset(VEHICLES)
 
 
 def load(name: str, batch: bool = True, simulate: Callable | None = None) -> Backend:
@@ -55,7 +56,7 @@ def load(name: str, batch: bool = True, simulate: Callable | None = None) -> Bac
     simulate, with the same declared options), the experiment calls simulate job by job."""
     declared = DECLARED[name]
     if simulate is not None:
-        return Backend(name, simulate, None, declared.options)
+        return Backend(name, simulate, None, declared.options, declared.vehicles)
     module_name = BACKENDS[name]
     try:
         module = importlib.import_module(module_name)
@@ -70,7 +71,7 @@ def load(name: str, batch: bool = True, simulate: Callable | None = None) -> Bac
         many = getattr(module, "simulate_many", None)
         if many is None:
             raise CliError(f"--backend {name}: {module_name} has no simulate_many()")
-    return Backend(name, module.simulate, many, declared.options)
+    return Backend(name, module.simulate, many, declared.options, declared.vehicles)
 
 
 def simulate_options(backend: Backend, opts: dict) -> dict:
@@ -89,11 +90,11 @@ def simulate_options(backend: Backend, opts: dict) -> dict:
     return kwargs
 
 
-def check_vehicle(name: str, params: Params) -> None:
-    """One-line error, before any work, for a vehicle the backend `name` cannot fly or whose library is missing."""
-    if params.vehicle not in DECLARED[name].vehicles:
-        raise CliError(f"--vehicle {params.vehicle} is not supported by the {name} backend (it flies "
-                       f"{', '.join(sorted(DECLARED[name].vehicles))}); use --backend distributed")
+def check_vehicle(backend: Backend, params: Params) -> None:
+    """One-line error, before any work, for a vehicle the backend cannot fly or whose library is missing."""
+    if params.vehicle not in backend.vehicles:
+        raise CliError(f"--vehicle {params.vehicle} is not supported by the {backend.name} backend (it flies "
+                       f"{', '.join(sorted(backend.vehicles))}); use --backend distributed")
     if params.vehicle == "rotorpy":
         from bearing_as_agent.core.rotorpy_vehicle import check_available
         check_available()
@@ -111,7 +112,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
 
     With simulate_many every (graph, method) job is advanced in one batch split over `workers` processes;
     otherwise job by job (the runs of one job split over `workers` when the backend takes it)."""
-    check_vehicle(backend.name, params)
+    check_vehicle(backend, params)
     results: dict = {}
     if backend.simulate_many is not None:
         jobs = [(g, m, list(seeds)) for g in graphs for m in methods]

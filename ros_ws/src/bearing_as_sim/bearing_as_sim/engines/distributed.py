@@ -39,8 +39,8 @@ Extra keys (R = runs, T_rec = recorded times):
 - odometry_missing_count (R,): steps at which an agent had no odometry (0 here: the World always delivers it).
 Vehicle (Params.vehicle): the World flies it (integrator, lag or rotorpy) and delivers each drone's odometry
 and the relative velocities in proximity in its Measurements; min_distance, below_ds_steps (R,) come from the
-World (every state t = 0..T), accel_peak, accel_mean (R,) from its flown velocities, as the centralized
-engine's.
+World (every state t = 0..T), min_pair_distance (R, T_rec) from World.metrics, accel_peak, accel_mean (R,)
+from its flown velocities (World.accel_peak, accel_mean()), v_final (R, N, 3): as the centralized engine's.
 """
 from __future__ import annotations
 
@@ -136,7 +136,6 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     k = 0
     last_report = 0
     u = np.zeros((n, 3))
-    accel_peak, accel_sum = 0.0, 0.0
     scale_max = np.zeros(2)
     for step in range(steps + 1):
         p_hat_t = np.array([a.p_hat for a in agents])
@@ -203,10 +202,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             ri += 1
         if step == steps:
             break
-        v_before = world.v
         world.step(u, omega if world.sensing else None)
-        accel = np.sqrt(np.sum((world.v - v_before) ** 2, axis=1)) / params.dt
-        accel_peak, accel_sum = max(accel_peak, float(accel.max())), accel_sum + float(accel.mean())
         if progress is not None and step + 1 - last_report >= 200:
             progress(step + 1 - last_report)
             last_report = step + 1
@@ -225,8 +221,8 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     out["peak_speed"] = peak
     out["min_distance"] = world.min_distance
     out["below_ds_steps"] = world.below_ds_steps
-    out["accel_peak"] = accel_peak
-    out["accel_mean"] = accel_sum / max(steps, 1)
+    out["accel_peak"] = world.accel_peak
+    out["accel_mean"] = world.accel_mean()
     out["cbf_active_fraction"] = cbf_active / (steps + 1)
     out["cbf_infeasible_count"] = sum(a.cbf_infeasible_steps for a in agents)
     out["tie_fraction"] = ties / len(rec_steps)

@@ -28,7 +28,8 @@ Euler, as the centralized engine); "lag" the exact zero-order-hold step of core.
 engine's; "rotorpy" one RotorPy Crazyflie per drone (core.rotorpy_vehicle.RotorPyFleet: position, velocity and,
 with the sensing model, the yaw come from the quadrotor, which tracks the heading rate omega). All start at rest.
 `odometry(i)` is what a drone's odometry reports at step t: (p_i, v_i, psi_i). The run's separation,
-`min_distance` and `below_ds_steps` (states with a pair closer than d_safe), is tracked at every state t = 0..T.
+`min_distance` and `below_ds_steps` (states with a pair closer than d_safe), is tracked at every state t = 0..T,
+and the flown acceleration |v_i(t + dt) - v_i(t)| / dt at every step (accel_peak; accel_mean()).
 """
 from __future__ import annotations
 
@@ -97,6 +98,7 @@ class World:
         self._pairs = np.triu_indices(self.n, 1)
         self.min_distance = np.inf
         self.below_ds_steps = 0
+        self.accel_peak, self.accel_sum = 0.0, 0.0   # flown acceleration |v(t + dt) - v(t)| / dt, max and sum
         self._track_separation()
 
     # ------------------------------------------------------------------------------------ measurements
@@ -159,7 +161,11 @@ class World:
         self.W = self.W + dt * GR.blocks_rate(self.W, blocks, self.params.rho)
         if omega is not None:
             self.psi = SE.heading_step(self.psi, omega, dt)
+        v_before = self.v
         self._fly(u, omega, dt)
+        accel = np.sqrt(np.einsum("ix,ix->i", self.v - v_before, self.v - v_before)) / dt
+        self.accel_peak = max(self.accel_peak, float(accel.max()))
+        self.accel_sum += float(accel.mean())
         self.steps_done += 1
         self._track_separation()
 
@@ -178,6 +184,10 @@ class World:
     @property
     def vehicle_is_integrator(self) -> bool:
         return self.params.vehicle == "integrator"
+
+    def accel_mean(self) -> float:
+        """Mean over the steps so far and the drones of the flown acceleration."""
+        return self.accel_sum / max(self.steps_done, 1)
 
     def odometry(self, i: int) -> tuple:
         """Drone i's odometry at the current step: (position p_i (3,), velocity v_i (3,), heading psi_i), in the
