@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|stress`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -19,6 +19,8 @@ SUITES = {
                                             "50 Hz realtime with agents composed K per process"),
     "study": ("bearing_as_sim.bench.study", "wall time of the mode study (python -m bearing_as_sim.study)"),
     "animate": ("bearing_as_sim.bench.animate", "render time of a 60 s run's animation to GIF and MP4"),
+    "stress": ("bearing_as_sim.bench.stress", "short bringups stopped at random moments: every process must "
+                                              "exit in time, none left behind (stacks of a stuck one)"),
 }
 
 
