@@ -182,6 +182,7 @@ class Cycle:
     left: list = field(default_factory=list)    # "role pid" alive after the deadline (killed by us)
     killed_by_bringup: list = field(default_factory=list)
     bringup_code: int | None = None
+    tracebacks: list = field(default_factory=list)  # logs of the cycle with a Python traceback
     stacks: list = field(default_factory=list)
     error: str = ""
 
@@ -218,12 +219,13 @@ def run_cycle(c: Cycle, args, root: str, token_base: str, rng: random.Random, es
             proc.wait()
         c.bringup_code = proc.returncode
         _read_summary(c, run_dir)
+        c.tracebacks = _logs_with_traceback(run_dir)
         if c.kind == "kill" or c.left or c.killed_by_bringup or any((v or 0) < 0 for v in c.codes.values()):
             from bearing_as_sim.ros import processes as rp
 
             rp.remove_stale_domain_ports(c.domain)
         lock.close()
-        if not (args.keep_runs or c.stuck or c.left or c.error or c.killed_by_bringup):
+        if not (args.keep_runs or c.stuck or c.left or c.error or c.killed_by_bringup or c.tracebacks):
             shutil.rmtree(run_dir, ignore_errors=True)
     return c
 
@@ -313,7 +315,8 @@ def _watch_exits(c: Cycle, proc, token: str, run_dir: str, args) -> None:
         for pid, cmdline in alive.items():
             if pid not in seen:
                 seen[pid] = cmdline
-                statuses.setdefault(pid, None)
+                if pid != proc.pid:  # the bringup is reaped by its Popen
+                    statuses.setdefault(pid, None)
         for pid in seen:
             name = f"{role(seen[pid])} {pid}"
             if pid not in alive and name not in c.exits:
@@ -358,10 +361,22 @@ def _watch_exits(c: Cycle, proc, token: str, run_dir: str, args) -> None:
         reap_orphans(statuses)
         time.sleep(POLL_S)
     for pid, code in statuses.items():
-        if pid == proc.pid:
-            code = proc.returncode
         c.codes[f"{role(seen[pid])} {pid}"] = code
+    c.codes[f"bringup {proc.pid}"] = proc.returncode
     c.slowest_s = max(c.exits.values(), default=0.0)
+
+
+def _logs_with_traceback(run_dir: str) -> list[str]:
+    """The cycle's logs (bringup and every process) that hold a Python traceback: a stop must be clean."""
+    found = []
+    for folder, _, files in os.walk(run_dir):
+        for name in files:
+            if name.endswith(".log"):
+                path = os.path.join(folder, name)
+                with open(path, encoding="utf-8", errors="replace") as fh:
+                    if "Traceback (most recent call last)" in fh.read():
+                        found.append(os.path.relpath(path, run_dir))
+    return sorted(found)
 
 
 def _read_summary(c: Cycle, run_dir: str) -> None:
@@ -404,12 +419,18 @@ def report(cycles: list[Cycle], root: str, wall: float, have_spy: bool) -> dict:
         "exit_codes": dict(Counter(f"{n.split(' ')[0]}:{v}" for c in cycles for n, v in c.codes.items()
                                    if n.split(" ")[0] != "helper")),
         "errors": sum(bool(c.error) for c in cycles),
+        "cycles_with_traceback": sum(bool(c.tracebacks) for c in cycles),
         "stacks_saved": sum(len(c.stacks) for c in cycles),
         "wall_s": round(wall, 1),
         "py_spy": have_spy,
         "out": root,
     }
     return out
+
+
+def write_report(root: str, rep: dict, cycles: list[Cycle]) -> None:
+    with open(os.path.join(root, "report.json"), "w", encoding="utf-8") as fh:
+        json.dump({"summary": rep, "cycles": [c.__dict__ for c in cycles]}, fh, indent=1)
 
 
 def print_report(rep: dict, cycles: list[Cycle]) -> None:
@@ -422,10 +443,12 @@ def print_report(rep: dict, cycles: list[Cycle]) -> None:
     print(f"  slow (> dump-after)  {rep['slow_processes']}")
     print(f"  killed by bringup    {rep['killed_by_bringup']}")
     print(f"  left behind          {rep['left_behind']} (target: 0)")
+    print(f"  with a traceback     {rep['cycles_with_traceback']} cycles")
     for c in cycles:
-        if c.stuck or c.left or c.killed_by_bringup or c.error:
+        if c.stuck or c.left or c.killed_by_bringup or c.error or c.tracebacks:
             print(f"  cycle {c.index}: {c.kind} in {c.phase} ({c.mode}, N={c.n}, K={c.k}, after {c.delay_s:.2f} s)"
-                  f" slow {c.stuck} left {c.left} killed {c.killed_by_bringup} {c.error}")
+                  f" slow {c.stuck} left {c.left} killed {c.killed_by_bringup} tracebacks {c.tracebacks} "
+                  f"{c.error}".rstrip())
     for c in cycles:
         for s in c.stacks:
             print(f"  stacks: {os.path.join(rep['out'], s)}")
@@ -476,6 +499,7 @@ def main(argv=None) -> int:
             except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
                 c.error = f"{type(exc).__name__}: {exc}"
             cycles.append(c)
+            write_report(root, report(cycles, root, time.monotonic() - t0, have_spy), cycles)  # so far
             if bar is not None:
                 bar.set_postfix(slowest=f"{max(x.slowest_s for x in cycles):.1f}s",
                                 left=sum(len(x.left) for x in cycles), slow=sum(len(x.stuck) for x in cycles))
@@ -493,8 +517,7 @@ def main(argv=None) -> int:
         rp.fastdds_shm_clean()
     rep = report(cycles, root, time.monotonic() - t0, have_spy)
     rep["interrupted"] = interrupted
-    with open(os.path.join(root, "report.json"), "w", encoding="utf-8") as fh:
-        json.dump({"summary": rep, "cycles": [c.__dict__ for c in cycles]}, fh, indent=1)
+    write_report(root, rep, cycles)
     print_report(rep, cycles)
     return 130 if interrupted else 0
 
