@@ -313,7 +313,7 @@ def _watch_exits(c: Cycle, proc, token: str, run_dir: str, args) -> None:
         alive = marked_pids(token)
         now = time.monotonic()
         for pid, cmdline in alive.items():
-            if pid not in seen:
+            if pid not in seen or role(seen[pid]) == "bringup":  # a child seen between fork and exec
                 seen[pid] = cmdline
                 if pid != proc.pid:  # the bringup is reaped by its Popen
                     statuses.setdefault(pid, None)
@@ -467,6 +467,10 @@ def main(argv=None) -> int:
     if args.cycles < 1 or not (0 < args.dump_after < args.deadline) or not args.duration > 0:
         print("error: need --cycles >= 1, 0 < --dump-after < --deadline and --duration > 0", file=sys.stderr)
         return 2
+    # Started in the background by a non-interactive shell (`cmd &`), we inherit SIGINT ignored, and so would
+    # every bringup until it installs its own handler: a SIGINT sent then would be lost, which is not what a
+    # Ctrl-C in a terminal does. Act as a foreground process: our own Ctrl-C stops the stress too.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     have_spy = py_spy() is not None
     if not have_spy:
         print("warning: py-spy is missing: no stacks of a stuck process will be taken "
