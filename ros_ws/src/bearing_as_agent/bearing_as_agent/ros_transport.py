@@ -82,7 +82,7 @@ PR_SET_PDEATHSIG = 1
 
 def set_parent_death_signal(sig: int = signal.SIGTERM, check_parent: bool = True) -> bool:
     """Ask Linux to send `sig` to this process when its parent dies (prctl PR_SET_PDEATHSIG), so that a
-    node whose bringup was SIGKILLed does not live on. The signal reaches rclpy's SIGTERM handler, which
+    node whose bringup was SIGKILLed does not live on. The signal reaches run_nodes' stop handler, which
     shuts down cleanly (and removes the shared-memory files). Returns False where prctl is unavailable."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -122,12 +122,28 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
     (e.g. the simulator after a dead agent; the first node to set one ends the process), 0 on SIGINT/SIGTERM
     (an ordered stop by the bringup), 2 on bad parameters (one line on stderr). A node may define `finish()`,
     called once before shutdown whatever the reason, to flush results. The spin loop also ends when the
-    starting process is gone (`orphaned`), and a clean-up longer than CLEANUP_TIMEOUT_S ends the process."""
+    starting process is gone (`orphaned`), and a clean-up longer than CLEANUP_TIMEOUT_S ends the process.
+
+    SIGINT and SIGTERM only note the stop; the loop ends within one spin (0.2 s) and this thread shuts the
+    context down after it. Why not rclpy's handlers: they shut the context down from their own thread while a
+    callback runs (its publish then raises, the executor logs the error and the process exits 1 with a
+    traceback), and SIGINT also raises KeyboardInterrupt wherever the main thread is -- inside the
+    executor's C++ frames or in the middle of the clean-up below, where it aborts the process or leaves
+    it half torn down (measured with a second SIGINT 0-80 ms after the first: 13 of 15 agent processes
+    ended by SIGABRT or an uncaught KeyboardInterrupt instead of exit 0)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     set_parent_death_signal()
-    rclpy.init(args=args)
+    stop: list = []  # the signals received; never raises, so no frame is left half done
+
+    def on_stop(signum, _frame):
+        stop.append(signum)
+
+    signal.signal(signal.SIGINT, on_stop)
+    signal.signal(signal.SIGTERM, on_stop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     code = 0
 
@@ -162,9 +178,9 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
             prof.enable()
         try:
             parent = os.environ.get("BEARING_AS_PARENT_PID")
-            while rclpy.ok() and exit_code() is None and not orphaned(parent):
+            while not stop and rclpy.ok() and exit_code() is None and not orphaned(parent):
                 executor.spin_once(timeout_sec=0.2)
-            if orphaned(parent):
+            if not stop and orphaned(parent):
                 print("error: the process that started this node is gone; stopping", file=sys.stderr)
         finally:
             if prof is not None:

@@ -386,6 +386,8 @@ def _read_summary(c: Cycle, run_dir: str) -> None:
     except (OSError, ValueError):
         return
     c.killed_by_bringup = sorted({f"drone_{a['id']}" for a in s.get("agents", []) if a.get("killed")})
+    if (s.get("sim") or {}).get("exit_code") == -signal.SIGKILL:  # only the bringup's stop kills it
+        c.killed_by_bringup.append("sim")
     # the exit codes of the bringup's children, which it reaped (a killed bringup writes no summary)
     known = {a["pid"]: a.get("exit_code") for a in s.get("agents", [])}
     known[(s.get("sim") or {}).get("pid")] = (s.get("sim") or {}).get("exit_code")
