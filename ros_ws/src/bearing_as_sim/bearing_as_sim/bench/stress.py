@@ -399,6 +399,8 @@ def _read_summary(c: Cycle, run_dir: str) -> None:
 
 # ------------------------------------------------------------------------------------------ report
 def report(cycles: list[Cycle], root: str, wall: float, have_spy: bool) -> dict:
+    for c in cycles:
+        c.slowest_s = max(c.exits.values(), default=0.0)
     slow = max(cycles, key=lambda c: c.slowest_s, default=None)
     per_role: dict[str, float] = {}
     for c in cycles:
