@@ -141,7 +141,7 @@ def test_orphaned_compares_the_parent_with_the_one_that_started_us(monkeypatch):
     """The spin loop's second line of defence against stray nodes: re-parented means the starter is gone."""
     import os
 
-    from bearing_as_agent.ros_transport import orphaned
+    from bearing_as_agent.node_lifetime import orphaned
 
     assert not orphaned(str(os.getppid()))
     assert orphaned(str(os.getppid() + 100000))

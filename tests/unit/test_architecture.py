@@ -24,7 +24,7 @@ COMMANDS = ("bearing_as_sim.bringup", "bearing_as_sim.experiment", "bearing_as_s
             "bearing_as_sim.ros.recorder_node")
 ROS_FREE = ("bearing_as_agent.core", "bearing_as_agent.distributed", "bearing_as_sim.engines")
 ROS_MODULES = ("rclpy", "bearing_as_msgs", "geometry_msgs", "std_msgs", "visualization_msgs",
-               "rosgraph_msgs", "bearing_as_agent.ros_transport", "bearing_as_agent.agent_node", "bearing_as_agent.agent_group",
+               "rosgraph_msgs", "bearing_as_agent.ros_transport", "bearing_as_agent.node_lifetime", "bearing_as_agent.agent_node", "bearing_as_agent.agent_group",
                "bearing_as_agent.ros_cdr", "bearing_as_sim.ros")
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.node_lifetime import run_nodes
 from bearing_as_agent.agent_groups import parse_ids
 
 
@@ -29,7 +29,7 @@ def main(argv=None) -> int:
         return 2
     from bearing_as_agent.agent_node import AgentNode
 
-    return rt.run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
+    return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
 
 
 if __name__ == "__main__":

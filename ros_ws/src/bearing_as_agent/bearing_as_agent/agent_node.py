@@ -35,6 +35,7 @@ import numpy as np
 from rclpy.node import Node
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.node_lifetime import run_node
 
 
 class AgentNode(Node):
@@ -261,7 +262,7 @@ class AgentNode(Node):
 
 
 def main(args=None) -> int:
-    return rt.run_node(AgentNode, args)
+    return run_node(AgentNode, args)
 
 
 if __name__ == "__main__":

@@ -68,7 +68,8 @@ def bare_node(kind: str, seconds: float) -> int:
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
 
-    from bearing_as_agent.ros_transport import make_executor, qos_realtime, set_parent_death_signal
+    from bearing_as_agent.node_lifetime import make_executor, set_parent_death_signal
+    from bearing_as_agent.ros_transport import qos_realtime
 
     set_parent_death_signal()
     rclpy.init()

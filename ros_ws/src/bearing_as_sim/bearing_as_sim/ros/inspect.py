@@ -18,6 +18,7 @@ import sys
 import time
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.node_lifetime import make_executor
 
 
 def _parser():
@@ -119,7 +120,7 @@ def run(args) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(args=None)
     node = rclpy.create_node(f"inspect_{os.getpid()}", start_parameter_services=False)
-    executor, _ = rt.make_executor()
+    executor, _ = make_executor()
     executor.add_node(node)
     me = node.get_fully_qualified_name()
     try:

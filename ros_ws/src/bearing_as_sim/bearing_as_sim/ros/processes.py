@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from bearing_as_agent.ros_transport import set_parent_death_signal
+from bearing_as_agent.node_lifetime import set_parent_death_signal
 
 
 def ros_env(domain_id: int | None, log_dir: str | None = None) -> dict:

@@ -28,6 +28,7 @@ import time
 from rclpy.node import Node
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.node_lifetime import make_executor, set_parent_death_signal
 from bearing_as_sim.ros.recorder import BagWriter, RecordError
 
 DRAIN_IDLE_S = 0.5
@@ -162,7 +163,7 @@ def main(args=None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rt.set_parent_death_signal()
+    set_parent_death_signal()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = RecorderNode()
@@ -177,7 +178,7 @@ def main(args=None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    executor, _ = rt.make_executor()
+    executor, _ = make_executor()
     executor.add_node(node)
     try:
         while True:

@@ -31,6 +31,7 @@ import time
 from rclpy.node import Node
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.node_lifetime import run_node
 from bearing_as_sim.engines.record import Recorder
 from bearing_as_sim.ros.latency import Latency
 from bearing_as_sim.ros.results import Results, sim_result
@@ -323,4 +324,4 @@ class SimNode(Node):
 
 
 def main(args=None) -> int:
-    return rt.run_node(SimNode, args)
+    return run_node(SimNode, args)
