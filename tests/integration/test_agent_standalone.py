@@ -16,9 +16,10 @@ import time
 import numpy as np
 import pytest
 import yaml
+from ros_msg_helpers import bearings_msg, proximity_msg, seconds_from_stamp
 
 N = 3
-RATE = 50.0            # the agents' control rate (dt = 1 / RATE)
+DT = 0.02              # the agents' control period (50 Hz)
 STEPS = 25             # measurement steps the stand-in publishes
 STRIDE = 3             # steps ..., s, s + 3, s + 6, ...: strictly increasing, not consecutive
 PERIOD_S = 0.05        # the stand-in's publishing period (a modest 20 Hz)
@@ -34,8 +35,8 @@ def write_params(tmp_path):
     from bearing_as_agent.distributed.config import DistParams
     from bearing_as_sim.cli.ros_params import ros_params_yaml
 
-    params, graph, dist = Params(n=N), make_graph("cycle", N), DistParams()
-    opts = {"method": "as", "mode": "realtime", "rate": RATE, "out": str(tmp_path / "run"),
+    params, graph, dist = Params(n=N, dt=DT), make_graph("cycle", N), DistParams()
+    opts = {"method": "as", "mode": "realtime", "out": str(tmp_path / "run"),
             "step_timeout": 10.0, "discovery_timeout": 30.0, "record_every": 1, "quiet": True}
     text = ros_params_yaml(params, graph, dist, opts)
     path = tmp_path / "params.yaml"
@@ -54,7 +55,6 @@ def replicas(shared):
 
     params = Params.from_mapping({f.name: shared[f.name] for f in fields(Params)})
     dist = DistParams(**{f.name: shared[f.name] for f in fields(DistParams)}).validate()
-    params = params.replace(dt=1.0 / float(shared["rate"])).validate()
     graph = make_graph(shared["graph"], N)
     p0, p_hat0 = initial_conditions(params.seed, params)
     agents = [make_agent(graph, i, params, p_hat0[i], method=shared["method"], dist=dist.replace(rounds=1),
@@ -70,8 +70,8 @@ def measurement_msgs(i, step, t, p, nbrs, u_applied):
     rel = p[nbrs] - p[i]
     beta = rel / np.linalg.norm(rel, axis=1, keepdims=True)
     others = [j for j in range(N) if j != i]
-    return (rt.bearings_msg(i, step, t, nbrs, beta, u_applied),
-            rt.proximity_msg(i, step, t, others, p[others] - p[i]))
+    return (bearings_msg(i, step, t, nbrs, beta, u_applied),
+            proximity_msg(i, step, t, others, p[others] - p[i]))
 
 
 def replay_step(agent, meas, candidates, answer):
@@ -124,8 +124,8 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
 
     def on_cmd(i, m):
         v = m.twist.linear
-        stamp = rt.seconds_from_stamp(m.header.stamp)
-        cmds.setdefault((i, int(round(stamp * RATE))), []).append(
+        stamp = seconds_from_stamp(m.header.stamp)
+        cmds.setdefault((i, int(round(stamp / DT))), []).append(
             (m.header.frame_id, np.array([v.x, v.y, v.z]), m.twist.angular.z))
 
     for i in range(N):
@@ -148,7 +148,7 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
     sent_by = {i: {} for i in range(N)}        # step -> (bearings, proximity) published for drone i
 
     def publish(i, step, u_applied):
-        b, q = measurement_msgs(i, step, step / RATE, p, nbrs[i], u_applied)
+        b, q = measurement_msgs(i, step, step * DT, p, nbrs[i], u_applied)
         pubs[i][0].publish(b)
         pubs[i][1].publish(q)
         sent_by[i][step] = (b, q)
@@ -185,7 +185,7 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
                 f"step {step}: answers from {[i for i in range(N) if (i, step) in done]} only"
             u = np.array([done[(i, step)][0][:3] for i in range(N)])
             assert np.all(np.isfinite(u))
-            p = p + u / RATE                     # the drones fly the commands
+            p = p + DT * u                    # the drones fly the commands
             u_prev = u
         # every answer once, and a cmd_vel (frame world, the same u, yaw rate 0) with each StepDone
         assert spin_until(lambda: all((i, s) in cmds for i in range(N) for s, _ in sent), ANSWER_WAIT_S)

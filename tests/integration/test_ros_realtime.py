@@ -40,9 +40,9 @@ def test_realtime_n7_reaches_formation(ros_env, spawn, tmp_path):
     assert all(a["cpu_fraction"] is not None and 0 < a["cpu_fraction"] < 1 for a in s["agents"])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("launch") is None or importlib.util.find_spec("launch_ros") is None,
-                    reason="ROS 2 launch / launch_ros not installed (apt only; not on PyPI)")
-def test_launch_file_describes_sim_and_agents():
+@pytest.mark.skipif(importlib.util.find_spec("launch") is None,
+                    reason="ROS 2 launch not installed (apt only; not on PyPI)")
+def test_launch_file_starts_the_bringups_processes(tmp_path):
     spec = importlib.util.spec_from_file_location(
         "bringup_launch", ROOT / "ros_ws/src/bearing_as_sim/launch/bringup.launch.py")
     mod = importlib.util.module_from_spec(spec)
@@ -51,9 +51,8 @@ def test_launch_file_describes_sim_and_agents():
 
     ld = mod.generate_launch_description()
     ctx = LaunchContext()
-    for action in ld.entities:
-        if hasattr(action, "execute") and type(action).__name__ == "DeclareLaunchArgument":
-            action.execute(ctx)
+    ctx.launch_configurations.update(out_dir=str(tmp_path), agents_per_process="3")
     opaque = [a for a in ld.entities if type(a).__name__ == "OpaqueFunction"][0]
-    nodes = opaque.execute(ctx)
-    assert len(nodes) == 1 + 7
+    processes = opaque.execute(ctx)
+    assert len(processes) == 1 + 3  # the simulator and drones 0-2, 3-5, 6
+    assert (tmp_path / "params.yaml").is_file()

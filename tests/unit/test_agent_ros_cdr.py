@@ -8,6 +8,7 @@ import pytest
 from bearing_as_agent import ros_cdr
 from bearing_as_agent.distributed.agent import N_CONSENSUS
 from bearing_as_agent.distributed.consensus import EdgeFlowConsensus
+from ros_msg_helpers import bearings_msg
 
 pytestmark = pytest.mark.ros
 
@@ -141,7 +142,7 @@ def test_sensing_messages_survive_the_wire():
     seen_any = False
     for a in agents:
         meas = world.measurements(a.i)
-        wire = ros_cdr.DECODERS["Bearings"](serialize_message(rt.bearings_msg(
+        wire = ros_cdr.DECODERS["Bearings"](serialize_message(bearings_msg(
             a.i, 0, 0.0, meas.neighbor_ids, meas.bearings, meas.applied_velocity, weights=meas.weights,
             heading=meas.heading)))
         assert rt.check_measurement(wire, a.i, a.nbrs) is None

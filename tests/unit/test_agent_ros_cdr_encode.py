@@ -7,6 +7,7 @@ import pytest
 
 from bearing_as_agent import ros_cdr
 from bearing_as_agent import ros_transport as rt
+from ros_msg_helpers import bearings_msg, proximity_msg
 
 pytestmark = pytest.mark.ros
 
@@ -29,13 +30,13 @@ def test_encoded_measurements_equal_rclpy_serialization(seed):
         bearings, vel = rng.normal(size=(k, 3)), rng.normal(size=3)
         prox_ids = [int(j) for j in rng.integers(0, 2**32, m)]
         rel = rng.normal(size=(m, 3))
-        same(rt.bearings_bytes(i, step, t, ids, bearings, vel), rt.bearings_msg(i, step, t, ids, bearings, vel))
+        same(rt.bearings_bytes(i, step, t, ids, bearings, vel), bearings_msg(i, step, t, ids, bearings, vel))
         w, psi = rng.uniform(0, 1, k), float(rng.normal())
         same(rt.bearings_bytes(i, step, t, ids, bearings, vel, w, psi),
-             rt.bearings_msg(i, step, t, ids, bearings, vel, weights=w, heading=psi))
-        same(rt.proximity_bytes(i, step, t, prox_ids, rel), rt.proximity_msg(i, step, t, prox_ids, rel))
-        assert isinstance(rt.bearings_msg(i, step, t, ids, bearings, vel), Bearings)
-        assert isinstance(rt.proximity_msg(i, step, t, prox_ids, rel), Proximity)
+             bearings_msg(i, step, t, ids, bearings, vel, weights=w, heading=psi))
+        same(rt.proximity_bytes(i, step, t, prox_ids, rel), proximity_msg(i, step, t, prox_ids, rel))
+        assert isinstance(bearings_msg(i, step, t, ids, bearings, vel), Bearings)
+        assert isinstance(proximity_msg(i, step, t, prox_ids, rel), Proximity)
     # and the receiver's decoder reads them back
     got = ros_cdr.bearings(rt.bearings_bytes(3, 7, 0.07, [1, 2], np.ones((2, 3)), [0.5, 0, 0]))
     assert (got.id, got.step, got.neighbor_ids, got.bearings.tolist(), got.header.frame_id) == \

@@ -8,6 +8,7 @@ import pytest
 
 from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
 from bearing_as_agent import ros_transport as rt  # imports rclpy / the messages lazily
+from ros_msg_helpers import bearings_msg, proximity_msg, seconds_from_stamp
 
 # the message types need the built bearing_as_msgs: skipped (or failed under BEARING_AS_REQUIRE_ROS=1) without
 pytestmark = pytest.mark.ros
@@ -38,8 +39,8 @@ def test_measurements_roundtrip_exact():
                         prox_ids=(1, 4), prox_rel=rng.normal(size=(2, 3)), weights=np.array([0.25, 1.0]),
                         heading=-2.5)
     ids, b, v, pids, prel, w, psi = rt.measurement_arrays(meas)
-    bm = rt.bearings_msg(3, 11, 0.11, ids, b, v, weights=w, heading=psi)
-    pm = rt.proximity_msg(3, 11, 0.11, pids, prel)
+    bm = bearings_msg(3, 11, 0.11, ids, b, v, weights=w, heading=psi)
+    pm = proximity_msg(3, 11, 0.11, pids, prel)
     assert rt.check_measurement(bm, 3, [2, 4]) is None and rt.check_measurement(pm, 3, [2, 4]) is None
     back = rt.measurements_from_msgs(bm, pm)
     assert back.drone == 3 and back.step == 11 and back.neighbor_ids == (2, 4) and back.prox_ids == (1, 4)
@@ -60,7 +61,7 @@ def test_measurements_roundtrip_exact():
     (lambda m: m.applied_velocity.__setitem__(0, math.inf), "non-finite"),
 ])
 def test_bad_bearings_are_rejected(edit, words):
-    m = rt.bearings_msg(3, 0, 0.0, (2, 4), np.tile([1.0, 0.0, 0.0], (2, 1)), np.zeros(3))
+    m = bearings_msg(3, 0, 0.0, (2, 4), np.tile([1.0, 0.0, 0.0], (2, 1)), np.zeros(3))
     edit(m)
     why = rt.check_measurement(m, 3, [2, 4])
     assert why is not None and words in why
@@ -69,16 +70,16 @@ def test_bad_bearings_are_rejected(edit, words):
 def test_a_sensed_subset_is_accepted():
     """With a limited camera the simulator delivers only the neighbours seen: a sorted subset (or none)."""
     for ids in ((4,), ()):
-        m = rt.bearings_msg(3, 0, 0.0, ids, np.tile([1.0, 0.0, 0.0], (len(ids), 1)), np.zeros(3),
+        m = bearings_msg(3, 0, 0.0, ids, np.tile([1.0, 0.0, 0.0], (len(ids), 1)), np.zeros(3),
                             weights=[0.5] * len(ids), heading=1.0)
         assert rt.check_measurement(m, 3, [2, 4]) is None
 
 
 def test_bad_proximity_is_rejected():
-    m = rt.proximity_msg(3, 0, 0.0, (1,), np.zeros((1, 3)))
+    m = proximity_msg(3, 0, 0.0, (1,), np.zeros((1, 3)))
     m.rel_positions = [0.0, 0.0]
     assert "proximity numbers" in rt.check_measurement(m, 3, [2, 4])
-    m = rt.proximity_msg(3, 0, 0.0, (1,), np.array([[0.0, math.nan, 0.0]]))
+    m = proximity_msg(3, 0, 0.0, (1,), np.array([[0.0, math.nan, 0.0]]))
     assert "non-finite" in rt.check_measurement(m, 3, [2, 4])
 
 
@@ -98,7 +99,7 @@ def test_stamp_rounding():
     for t in (0.0, 0.01, 0.3, 12.345678901, 1e5 + 0.99):
         s = rt.stamp_from_seconds(t)
         assert 0 <= s.nanosec < 1_000_000_000
-        assert abs(rt.seconds_from_stamp(s) - t) < 1e-9
+        assert abs(seconds_from_stamp(s) - t) < 1e-9
 
 
 def test_bringup_ros_params_yaml_parses_back(tmp_path):

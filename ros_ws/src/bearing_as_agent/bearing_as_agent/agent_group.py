@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 
 from bearing_as_agent.node_lifetime import run_nodes
-from bearing_as_agent.agent_groups import parse_ids
+from bearing_as_agent.process_layout import parse_ids
 
 
 def main(argv=None) -> int:

@@ -10,11 +10,11 @@ with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped,
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
-(optional; checked against the graph), `formation` (3N numbers; default: core.scenario.desired_formation, the circle of `formation_radius` for N <= 7),
-`method` as|clf, `mode` lockstep|realtime, `rate` (dt = 1/rate), `monitor_every` (steps between estimate
-publications; default ~10 Hz), `record_topics` (topics a recorder stores: our publishers on them wait for
-its reader before the first message), and every field of core.params.Params and
-distributed.config.DistParams (gains, rounds, ...). The initial estimate is drone id's share of
+(optional; checked against the graph), `method` as|clf, `mode` lockstep|realtime, `monitor_every` (steps
+between estimate publications; default ~10 Hz), `record_topics` (topics a recorder stores: our publishers on
+them wait for its reader before the first message), and every field of core.params.Params (`dt` is also the
+control period) and distributed.config.DistParams (gains, rounds, ...). The desired formation is the default
+one (core.scenario.desired_formation), the World's. The initial estimate is drone id's share of
 core.scenario.initial_conditions(seed), as in every other backend.
 
 lockstep: step t is computed when the measurements of step t are here; round r (0..R-1) when every
@@ -29,69 +29,60 @@ simulator in each StepDone.
 """
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
+from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
+from geometry_msgs.msg import PointStamped, TwistStamped
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.core.params import METHODS
+from bearing_as_agent.core.scenario import initial_conditions
+from bearing_as_agent.core.sensing import initial_headings
+from bearing_as_agent.distributed.agent import N_CONSENSUS, make_agent
+from bearing_as_agent.distributed.messages import Inbox
+from bearing_as_agent.distributed.protocol import Lockstep, Realtime
 from bearing_as_agent.node_lifetime import run_node
 
 
 class AgentNode(Node):
     def __init__(self, namespace: str | None = None):
         super().__init__("agent", namespace=namespace)  # None: the process's `-r __ns:=` remap decides
-        from rclpy.parameter import Parameter
-
-        from bearing_as_agent.core.graphs import make_graph, parse_edges
-        from bearing_as_agent.core.scenario import initial_conditions
-        from bearing_as_agent.distributed.agent import N_CONSENSUS, make_agent
-        from bearing_as_agent.distributed.messages import Inbox
-        from bearing_as_agent.distributed.protocol import Lockstep, Realtime
-
         params, dist = rt.declare_method_parameters(self)
         self.id = int(rt.declare(self, "id", -1))
         n = params.n
         if not 0 <= self.id < n:
             raise ValueError(f"parameter id must be in 0..{n - 1}, got {self.id}")
-        graph_name = str(rt.declare(self, "graph", "cycle"))
-        edges = str(rt.declare(self, "edges", ""))
+        graph = rt.declare_graph(self, n)
         self.method = str(rt.declare(self, "method", "as"))
         self.mode = str(rt.declare(self, "mode", "lockstep"))
-        rate = float(rt.declare(self, "rate", 0.0))
         # the estimate is for people and tools (the simulator gets it in step_done): ~10 Hz of steps is enough
         # (each publish costs ~30-50 us of CPU in rclpy); cmd_vel goes out at every step (a vehicle needs it)
         monitor_every = int(rt.declare(self, "monitor_every", 0))
         nb = self.declare_parameter("neighbors", Parameter.Type.INTEGER_ARRAY).value
-        formation = self.declare_parameter("formation", Parameter.Type.DOUBLE_ARRAY).value
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        if self.method not in ("as", "clf"):
-            raise ValueError(f"method must be as or clf, got {self.method!r}")
-        if rate > 0:
-            params = params.replace(dt=1.0 / rate).validate()
-        graph = make_graph("custom", n, parse_edges(edges, n)) if edges else make_graph(graph_name, n)
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         self.neighbors = list(graph.neighbors[self.id])
         if nb is not None and sorted(int(j) for j in nb) != self.neighbors:
             raise ValueError(f"parameter neighbors {list(nb)} of drone {self.id} disagrees with graph "
                              f"{graph.name} (neighbours {self.neighbors})")
-        p_des = None if formation is None else np.asarray(formation, dtype=float).reshape(n, 3)
         _, p_hat0 = initial_conditions(params.seed, params)
-        from bearing_as_agent.core.sensing import initial_headings
         # the World's initial headings (the same rule, from the same initial estimates)
         psi0 = float(initial_headings(params.initial_heading, p_hat0, graph.edges)[self.id])
         self.rounds = dist.rounds if self.mode == "lockstep" else 1
         # make_agent adds what the graph fixes (neighbours' degrees, the Laplacian bound) to the contract
         self.agent = make_agent(graph, self.id, params, p_hat0[self.id], method=self.method,
-                                dist=dist.replace(rounds=self.rounds), seed=params.seed, p_des=p_des, psi0=psi0)
+                                dist=dist.replace(rounds=self.rounds), seed=params.seed, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
         self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
         self.dt = params.dt
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
-
-        from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
-        from geometry_msgs.msg import PointStamped, TwistStamped
 
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
@@ -144,8 +135,6 @@ class AgentNode(Node):
 
     def finish(self) -> None:
         """One line in the log with the messages published per topic (the bringup's record counts)."""
-        import json
-
         print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
 
     def on_ready_timer(self) -> None:

@@ -78,10 +78,6 @@ def stamp_parts(t: float) -> tuple[int, int]:
     return int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
 
 
-def seconds_from_stamp(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
 def header(t: float):
     from std_msgs.msg import Header
 
@@ -108,41 +104,10 @@ def _new(cls):
     return m
 
 
-def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, msg=None, weights=None,
-                 heading: float = 0.0):
-    """Bearings of the sensed neighbours (weights None: 1 each) and the heading."""
-    from bearing_as_msgs.msg import Bearings
-
-    m = msg if msg is not None else _new(Bearings)
-    set_stamp(m.header.stamp, t)
-    m.id = int(i)
-    m.step = int(step)
-    if list(m.neighbor_ids) != list(neighbor_ids):  # fixed by the graph unless the cameras lose some
-        m.neighbor_ids = [int(j) for j in neighbor_ids]
-    m.weights = (np.ones(len(neighbor_ids)) if weights is None
-                 else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
-    m.heading = float(heading)
-    m.bearings = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1)
-    m.applied_velocity = np.ascontiguousarray(applied_velocity, dtype=np.float64).reshape(3)
-    return m
-
-
-def proximity_msg(i: int, step: int, t: float, ids, rel_positions, msg=None):
-    from bearing_as_msgs.msg import Proximity
-
-    m = msg if msg is not None else _new(Proximity)
-    set_stamp(m.header.stamp, t)
-    m.id = int(i)
-    m.step = int(step)
-    m.ids = [int(j) for j in ids]
-    m.rel_positions = np.ascontiguousarray(rel_positions, dtype=np.float64).reshape(-1)
-    return m
-
-
 def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, weights=None,
                    heading: float = 0.0) -> bytes:
-    """The serialized Bearings message that bearings_msg would fill (for publisher.publish: ~2x cheaper than
-    filling and converting a Python message)."""
+    """The serialized Bearings message of drone i's sensed neighbours (weights None: 1 each) and heading (for
+    publisher.publish: ~2x cheaper than filling and converting a Python message)."""
     from . import ros_cdr
 
     sec, nanosec = stamp_parts(t)
@@ -152,7 +117,7 @@ def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_
 
 
 def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:
-    """The serialized Proximity message that proximity_msg would fill."""
+    """The serialized Proximity message: the drones within r_prox and their positions relative to drone i."""
     from . import ros_cdr
 
     sec, nanosec = stamp_parts(t)
@@ -299,6 +264,16 @@ def declare_method_parameters(node) -> tuple:
         else:
             out.append(DistParams(**values).validate())
     return tuple(out)
+
+
+def declare_graph(node, n: int):
+    """Declare `graph` and `edges` and build the run's graph of n drones (core.graphs.make_graph): `custom`
+    with the edge list when `edges` is not empty, the named graph otherwise. Raises GraphError (one line)."""
+    from bearing_as_agent.core.graphs import make_graph
+
+    name = str(declare(node, "graph", "cycle"))
+    edges = str(declare(node, "edges", ""))
+    return make_graph("custom" if edges else name, n, edges or None)
 
 
 def declare(node, name: str, default):

@@ -2,36 +2,39 @@
 `launch` / `launch_ros`; the PyPI wheels do not).
 
     ros2 launch bearing_as_sim bringup.launch.py n:=7 graph:=cycle method:=as mode:=lockstep \
-        duration:=60 seed:=0 out_dir:=/tmp/bearing_as_run params_file:=<ROS params YAML>
+        duration:=60 seed:=0 agents_per_process:=1 out_dir:=/tmp/bearing_as_run params_file:=<YAML>
 
-It starts the simulator and one agent per drone (namespace /drone_<i>, node name `agent`) with the same
-parameters the bringup would write. Results (series.npz, sim_result.json) go to out_dir; the bringup's
-summary.json and figure are made by the bringup only. Neighbours come from the graph in each agent.
+Every argument is a bringup flag (`agents_per_process` is --agents-per-process, `out_dir` is --out,
+`params_file` is --params); an argument left empty takes the bringup's default, so the two start the same
+processes with the same params.yaml (written into out_dir): the simulator and the agents, one process per
+drone or K drones' nodes per process. Results (series.npz, sim_result.json) go to out_dir; the bringup's
+summary.json and figure are made by the bringup only.
 """
+import sys
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
 
-ARGS = {"n": "7", "graph": "cycle", "edges": "", "method": "as", "mode": "lockstep", "duration": "60.0",
-        "seed": "0", "rate": "0.0", "rounds": "1", "out_dir": "/tmp/bearing_as_run", "params_file": ""}
+from bearing_as_sim.cli.bringup import launch_plan
+
+ARGS = ("n", "graph", "edges", "method", "mode", "duration", "seed", "rate", "rounds", "agents_per_process",
+        "out_dir", "params_file")
+FLAG = {"out_dir": "--out", "params_file": "--params"}
 
 
-def _nodes(context):
-    v = {k: LaunchConfiguration(k).perform(context) for k in ARGS}
-    n = int(v["n"])
-    shared = {"n": n, "graph": v["graph"], "edges": v["edges"], "method": v["method"], "mode": v["mode"],
-              "duration": float(v["duration"]), "seed": int(v["seed"]), "rate": float(v["rate"]),
-              "rounds": int(v["rounds"])}
-    files = [v["params_file"]] if v["params_file"] else []
-    nodes = [Node(package="bearing_as_sim", executable="sim_node", name="sim", output="screen",
-                  parameters=files + [shared, {"out_dir": v["out_dir"]}])]
-    for i in range(n):
-        nodes.append(Node(package="bearing_as_agent", executable="agent_node", name="agent",
-                          namespace=f"drone_{i}", output="screen", parameters=files + [shared, {"id": i}]))
-    return nodes
+def _processes(context):
+    argv = []
+    for name in ARGS:
+        value = LaunchConfiguration(name).perform(context)
+        if value:
+            argv += [FLAG.get(name, "--" + name.replace("_", "-")), value]
+    yaml_path, commands = launch_plan(argv, sys.executable)
+    print(f"bearing_as: parameters in {yaml_path}")
+    return [ExecuteProcess(cmd=cmd, name=name, output="screen", additional_env={"PYTHONUNBUFFERED": "1"})
+            for name, cmd in commands]
 
 
 def generate_launch_description():
-    return LaunchDescription([DeclareLaunchArgument(k, default_value=d) for k, d in ARGS.items()]
-                             + [OpaqueFunction(function=_nodes)])
+    return LaunchDescription([DeclareLaunchArgument(k, default_value="", description="bringup default if empty")
+                              for k in ARGS] + [OpaqueFunction(function=_processes)])

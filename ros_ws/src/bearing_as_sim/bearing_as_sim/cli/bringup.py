@@ -22,29 +22,38 @@ import time
 from dataclasses import fields
 
 import numpy as np
+import yaml
 
+from bearing_as_agent.core.params import Params
+from bearing_as_agent.distributed.config import DistParams
+from bearing_as_agent.process_layout import groups, process_name
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli import run_summary
 from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.inproc import run_inproc
 from bearing_as_sim.cli.log_tail import LogTail
 from bearing_as_sim.cli.ros_params import ros_params_yaml
-from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS
+from bearing_as_sim.engines.distributed import simulate
+from bearing_as_sim.ros import processes as rp
+from bearing_as_sim.ros.recorder import DEFAULT_MIN_FREE_MB, RecordError, check_target, parse_topics, run_topics
 
 DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
+# The control period when neither --rate nor --dt is given: Params' dt (100 Hz) in lockstep; in realtime a
+# wall-clock step of 1/DEFAULT_REALTIME_RATE, which every agent answers in time on a loaded machine.
+DEFAULT_REALTIME_RATE = 50.0
 DIST_HELP = "distributed-estimator gain (bearing_as_agent.distributed.config)"
 
 
 # --------------------------------------------------------------------------------------------- CLI
 def build_parser():
-    from bearing_as_agent.distributed.config import DistParams
-
     parser = cli_common.make_parser("python -m bearing_as_sim.bringup", __doc__.split("\n\n")[0],
                                     multi_graph=False, default_graphs="cycle")
     g = parser.add_argument_group("bringup")
     g.add_argument("--method", choices=("as", "clf"), default=None, help="controller (default: as)")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="default: lockstep")
     g.add_argument("--rate", type=float, default=None,
-                   help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, 50 realtime)")
+                   help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, "
+                        f"{DEFAULT_REALTIME_RATE:g} realtime)")
     g.add_argument("--transport", choices=("dds", "inproc"), default=None, help="default: dds")
     g.add_argument("--agents-per-process", dest="agents_per_process", type=int, default=None, metavar="K",
                    help="run K drones' agent nodes in one process, on one executor (each keeps its node name "
@@ -78,26 +87,16 @@ def build_parser():
 
 def parse_args(argv):
     """argv -> (Params, Graph, DistParams, opts). One-line errors (CliError/ParamError/GraphError)."""
-    from bearing_as_agent.distributed.config import DistParams
-
     parser = build_parser()
     params, graphs, ex = cli_common.parse(argv, parser)
     graph = graphs[0]
     mode = ex.get("mode") or "lockstep"
-    rate = ex.get("rate")
-    dt_given = any(a == "--dt" or a.startswith("--dt=") for a in (argv if argv is not None else sys.argv[1:])) \
-        or _in_file(ex.get("config_file"), "dt")
-    if rate is None:
-        rate = 1.0 / params.dt if (mode == "lockstep" or dt_given) else 50.0
-    if not (rate > 0 and np.isfinite(rate)):
-        raise CliError(f"--rate must be a positive number, got {rate!r}")
-    if dt_given and abs(1.0 / rate - params.dt) > 1e-12 and ex.get("rate") is not None:
-        raise CliError(f"--rate {rate:g} and --dt {params.dt:g} disagree (the control period is dt = 1/rate)")
-    argv_list = list(argv if argv is not None else sys.argv[1:])
-    if not any(a == "--duration" or a.startswith("--duration=") for a in argv_list) \
-            and not _in_file(ex.get("config_file"), "duration"):
-        params = params.replace(duration=DEFAULT_DURATION)  # a bringup is a demo: 60 s, not the paper's 200 s
-    params = params.replace(dt=1.0 / rate).validate()
+    changes = {} if "duration" in ex["given"] else {"duration": DEFAULT_DURATION}  # a demo: 60 s, not 200 s
+    dt = control_period(params.dt, ex.get("rate"), "dt" in ex["given"], mode)
+    if dt != params.dt:
+        changes["dt"] = dt
+    if changes:
+        params = params.replace(**changes).validate()
     dist = DistParams(**{f.name: ex[f.name] for f in fields(DistParams) if ex.get(f.name) is not None})
     dist.validate()
     if ex.get("formation") is not None or ex.get("initial") is not None:
@@ -120,10 +119,10 @@ def parse_args(argv):
     if not 0 <= domain <= 232:
         raise CliError(f"--domain-id must be in 0..232, got {domain}")
     out = ex.get("out") or os.path.join("results", time.strftime("run-%Y%m%d-%H%M%S-") + mode)
-    opts = dict(method=ex.get("method") or "as", mode=mode, rate=rate, transport=ex.get("transport") or "dds",
+    opts = dict(method=ex.get("method") or "as", mode=mode, transport=ex.get("transport") or "dds",
                 domain_id=domain, out=out, step_timeout=ex.get("step_timeout") or 1.5,
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
-                record_every=ex.get("record_every") or max(1, int(round(0.1 * rate))),
+                record_every=ex.get("record_every") or max(1, int(round(0.1 / params.dt))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
                 agents_per_process=k or 1)
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
@@ -131,11 +130,21 @@ def parse_args(argv):
     return params, graph, dist, opts
 
 
+def control_period(dt: float, rate: float | None, dt_given: bool, mode: str) -> float:
+    """The control period, which is the Euler step dt: 1/--rate if given (it must agree with a --dt given
+    too), else the dt given, else Params' dt in lockstep and 1/DEFAULT_REALTIME_RATE in realtime."""
+    if rate is None:
+        return dt if (dt_given or mode == "lockstep") else 1.0 / DEFAULT_REALTIME_RATE
+    if not (rate > 0 and np.isfinite(rate)):
+        raise CliError(f"--rate must be a positive number, got {rate!r}")
+    if dt_given and abs(1.0 / rate - dt) > 1e-12:
+        raise CliError(f"--rate {rate:g} and --dt {dt:g} disagree (the control period is dt = 1/rate)")
+    return 1.0 / rate
+
+
 def record_opts(ex: dict, out: str, n: int, transport: str) -> dict:
     """--record [DIR], --record-topics, --record-min-free-mb -> record (bag directory or None),
     record_topics, record_min_free_mb. The bag directory must be new or empty (nothing is overwritten)."""
-    from bearing_as_sim.ros.recorder import DEFAULT_MIN_FREE_MB, RecordError, check_target, parse_topics, run_topics
-
     record, topics, min_free = ex.get("record"), ex.get("record_topics"), ex.get("record_min_free_mb")
     if record is None:
         if topics is not None or min_free is not None:
@@ -155,8 +164,21 @@ def record_opts(ex: dict, out: str, n: int, transport: str) -> dict:
             "record_min_free_mb": DEFAULT_MIN_FREE_MB if min_free is None else float(min_free)}
 
 
-def _in_file(path, key) -> bool:
-    return bool(path) and key in cli_common.load_config_file(path)
+def launch_plan(argv, python: str) -> tuple[str, list[tuple[str, list[str]]]]:
+    """What `ros2 launch bearing_as_sim bringup.launch.py` starts for the bringup flags `argv`: writes the
+    run's params.yaml into --out and returns (its path, [(process name, command)]) for the simulator and the
+    agent processes, the bringup's own processes (without --record)."""
+    params, graph, dist, opts = parse_args(argv)
+    if opts["record"]:
+        raise CliError("--record is the bringup's: the launch file does not record")
+    os.makedirs(opts["out"], exist_ok=True)
+    yaml_path = os.path.abspath(os.path.join(opts["out"], "params.yaml"))
+    with open(yaml_path, "w", encoding="utf-8") as fh:
+        fh.write(ros_params_yaml(params, graph, dist, opts))
+    commands = [("sim", rp.sim_command(python, yaml_path))]
+    commands += [(process_name(ids), rp.agent_command(python, ids, yaml_path))
+                 for ids in groups(graph.n, opts["agents_per_process"])]
+    return yaml_path, commands
 
 
 # ------------------------------------------------------------------------------------------- run
@@ -171,13 +193,9 @@ class Bringup:
     summary.json written."""
 
     def __init__(self, params, graph, dist, opts):
-        from bearing_as_agent.agent_groups import groups, process_name
-
-        from bearing_as_sim.ros import processes as ros_processes
-
         self.params, self.graph, self.dist, self.opts = params, graph, dist, opts
         self.out = opts["out"]
-        self.group = ros_processes.Group()
+        self.group = rp.Group()
         # agent processes by name (drone_<i>, or drones_<a>-<b> for a block) and the drones each one runs
         self.drones_of = {process_name(ids): ids for ids in groups(graph.n, opts.get("agents_per_process", 1))}
         self.agents = list(self.drones_of)
@@ -201,8 +219,6 @@ class Bringup:
 
     def start(self) -> tuple[float, str]:
         """params.yaml, the simulator and the agents, processes.json; returns (start time, simulator log)."""
-        from bearing_as_sim.ros import processes as rp
-
         os.makedirs(os.path.join(self.out, "logs", "ros"), exist_ok=True)
         for stale in STALE:
             if os.path.exists(os.path.join(self.out, stale)):
@@ -214,8 +230,7 @@ class Bringup:
         py = sys.executable
         t0 = time.monotonic()
         sim_log = os.path.join(self.out, "logs", "sim.log")
-        self.group.spawn("sim", [py, "-m", "bearing_as_sim.sim_node", "--ros-args", "--params-file", yaml_path],
-                         env, sim_log)
+        self.group.spawn("sim", rp.sim_command(py, yaml_path), env, sim_log)
         for name, ids in self.drones_of.items():
             self.group.spawn(name, rp.agent_command(py, ids, yaml_path), env,
                              os.path.join(self.out, "logs", f"{name}.log"))
@@ -240,8 +255,6 @@ class Bringup:
         text = ros_params_yaml(self.params, self.graph, self.dist, self.opts)
         if not self.opts["record"]:
             return text
-        import yaml
-
         doc = yaml.safe_load(text)
         doc["/**"]["ros__parameters"]["record_topics"] = ",".join(self.opts["record_topics"])
         doc["/recorder"] = {"ros__parameters": {
@@ -276,8 +289,6 @@ class Bringup:
     def stop(self, tail: LogTail, sig) -> list[str]:
         """Stop every process (the simulator first, by SIGINT, after a signal), relay the log's last lines
         and clean up after a killed process; returns the names of those that had to be killed."""
-        from bearing_as_sim.ros import processes as rp
-
         if sig is not None:
             say(f"received {signal.Signals(sig).name}: stopping every process", err=True)
             self.sample_cpu(self.cpu_end, self.agents)
@@ -301,12 +312,10 @@ class Bringup:
         return killed
 
     def sample_cpu(self, into: dict, names) -> None:
-        from bearing_as_sim.ros.processes import cpu_seconds
-
         now = time.monotonic()
         into["_t"] = now
         for k in names:
-            v = cpu_seconds(self.group.procs[k].pid)
+            v = rp.cpu_seconds(self.group.procs[k].pid)
             if v is not None:
                 into[k] = v
 
@@ -406,17 +415,17 @@ def say(text: str, err: bool = False) -> None:
 
 
 def finish(out: str, summary: dict) -> None:
-    """Figure from the series (if any), then summary.json last (its presence means 'done')."""
+    """Figure from the series (if any), then summary.json last (its presence means 'done'), and the result
+    line on stdout."""
     series_path = os.path.join(out, "series.npz")
     if os.path.exists(series_path):
         try:
+            # matplotlib costs over a second of start-up: imported only when a run has a figure to draw
             from bearing_as_sim.cli.figures import run_figure
 
             with np.load(series_path) as z:
                 series = {k: z[k] for k in z.files}
             if series["t"].size > 1:
-                from bearing_as_agent.core.params import Params
-
                 run_figure(series, os.path.join(out, "run.png"),
                            title=f"{summary['method']} on {summary['graph']} (n={summary['n']}, "
                                  f"{summary['mode']}, {summary['transport']})",
@@ -426,50 +435,12 @@ def finish(out: str, summary: dict) -> None:
     say(run_summary.result_line(run_summary.write(out, summary), summary))
 
 
-# --------------------------------------------------------------------------------------- inproc
-def run_inproc(params, graph, dist, opts) -> int:
-    """`--transport inproc`: the same Agents and World in this process, without ROS (engines.distributed
-    simulate, run 0 of seed S), written in the bringup's layout (summary.json, series.npz, run.png) so that
-    the two transports can be compared file for file."""
-    from bearing_as_sim.engines.distributed import simulate
-
-    out = opts["out"]
-    os.makedirs(out, exist_ok=True)
-    for stale in ("summary.json", "series.npz", "run.png", "sim_result.json"):
-        if os.path.exists(os.path.join(out, stale)):
-            os.remove(os.path.join(out, stale))
-    t0 = time.monotonic()
-    res = simulate(graph, params, [params.seed], opts["method"], record_every=opts["record_every"], dist=dist)
-    wall = time.monotonic() - t0
-    series = {k: np.asarray(res[k][0] if k != "t" else res[k], dtype=float) for k in KEYS if k in res}
-    np.savez(os.path.join(out, "series.npz"), **series)
-    steps = params.steps
-    sim = {"status": "completed", "error": "", "steps": steps, "sim_time_s": steps * params.dt,
-           "wall_time_s": wall, "steps_per_s": steps / wall if wall > 0 else None,
-           "lambda4_final": float(res["lambda4_final"][0]),
-           "estimation_error_final": float(res["estimation_error_final"][0]),
-           "formation_error_final": float(res["formation_error_final"][0]),
-           "formation_error_yawfree_final": float(res["formation_error_yawfree_final"][0]),
-           "lambda5_final": float(series["lambda5"][-1]) if "lambda5" in series else None,
-           "peak_speed": float(res["peak_speed"][0]),
-           "sensing_edges_mean": float(res["sensing_edges_mean"][0]),
-           "rigid_fraction": float(res["rigid_fraction"][0]),
-           "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,
-           "missed_deadline_rate": 0.0, "latency_ms": None,
-           "p_final": res["p_final"][0].tolist(), "p_hat_final": res["p_hat_final"][0].tolist()}
-    agents = [{"id": i, "pid": os.getpid(), "neighbors": list(graph.neighbors[i])} for i in range(graph.n)]
-    summary = run_summary.summary(params, graph, dist, opts, sim, "completed", "", wall, agents, 0)
-    for key in ("logs", "ros_params", "processes"):  # no processes in this transport
-        summary["files"].pop(key, None)
-    finish(out, summary)
-    return 0
-
-
 def main(argv=None) -> int:
     def _main(av):
         params, graph, dist, opts = parse_args(av)
         if opts["transport"] == "inproc":
-            return run_inproc(params, graph, dist, opts)
+            finish(opts["out"], run_inproc(params, graph, dist, opts, simulate))
+            return 0
         b = Bringup(params, graph, dist, opts)
         signal.signal(signal.SIGINT, b.on_signal)
         signal.signal(signal.SIGTERM, b.on_signal)

@@ -18,7 +18,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from bearing_as_agent.core.graphs import GRAPH_NAMES
+from bearing_as_agent.core.graphs import GRAPH_NAMES, make_graph
 from bearing_as_agent.core.params import ParamError, Params
 DEFAULT_GRAPHS = "line,cycle,rbr"
 
@@ -290,17 +290,9 @@ def _graph_names(spec: str) -> list[str]:
 def build_graphs(names: Sequence[str], n: int, edges: str | None, positions: np.ndarray | None = None):
     """Make the graphs (core.graphs.make_graph); 'custom' needs --edges; 'rigid' is built on the desired
     formation `positions` (default: the default formation's shape)."""
-    from bearing_as_agent.core.graphs import make_graph, parse_edges
-
-    graphs = []
-    for name in names:
-        if name == "custom":
-            if edges is None:
-                raise CliError("graph 'custom' needs --edges")
-            graphs.append(make_graph("custom", n, parse_edges(edges, n)))
-        else:
-            graphs.append(make_graph(name, n, positions=positions))
-    return graphs
+    if "custom" in names and edges is None:
+        raise CliError("graph 'custom' needs --edges")
+    return [make_graph(name, n, edges if name == "custom" else None, positions=positions) for name in names]
 
 
 def rigidity_warnings(graphs, positions: np.ndarray) -> list[str]:
@@ -324,11 +316,14 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
     """argv -> (Params, graphs, extras).
 
     extras holds every non-parameter flag by dest name (the caller's own flags such as runs/out) plus
-    'formation' and 'initial' ((n, 3) arrays or None), 'graph_names' and 'config_file'.
+    'formation' and 'initial' ((n, 3) arrays or None), 'graph_names', 'config_file' and 'given': the keys
+    (dest names) the user gave, on the command line or in the --params file; a key not in it has its default.
+    Every flag defaults to None (add_common_arguments), so a value that is not None was given.
     Raises CliError / ParamError / GraphError with a one-line message on any bad input."""
     args = parser.parse_args(argv)
     values = vars(args)
     actions = {a.dest: a for a in parser._actions if a.dest not in ("help",)}
+    user_keys = {k for k, v in values.items() if v is not None and not k.startswith("_") and k != "params"}
     config_path = values.get("params")
     if config_path is not None:
         file_values = load_config_file(config_path)
@@ -340,6 +335,7 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
         for key, value in file_values.items():
             if values.get(key) is None:  # the command line wins
                 values[key] = _file_value_to_arg(key, value, actions[key], config_path)
+        user_keys |= {k for k in file_values if values.get(k) is not None}
 
     pnames = param_names()
     given = {k: values[k] for k in pnames if values.get(k) is not None}
@@ -382,7 +378,7 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
               and k not in ("params", "graphs", "edges", "formation", "initial")}
     extras["warnings"] = warnings
     extras.update(formation=formation, initial=initial, graph_names=names, config_file=config_path,
-                  edges=edges)
+                  edges=edges, given=frozenset(user_keys))
     return params, graphs, extras
 
 

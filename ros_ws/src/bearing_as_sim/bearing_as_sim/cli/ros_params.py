@@ -13,7 +13,7 @@ def ros_params_yaml(params, graph, dist, opts) -> str:
     shared = dict(params.to_dict())
     shared.update({f.name: getattr(dist, f.name) for f in fields(dist)})
     shared.update(graph=graph.name, edges=graph.edge_list() if graph.name == "custom" else "",
-                  method=opts["method"], mode=opts["mode"], rate=float(opts["rate"]))
+                  method=opts["method"], mode=opts["mode"])
     doc = {"/**": {"ros__parameters": shared}}
     for i in range(graph.n):
         doc[f"/drone_{i}/agent"] = {"ros__parameters": {"id": i, "neighbors": list(graph.neighbors[i])}}

@@ -94,7 +94,7 @@ def summary(params, graph, dist, opts: dict, res: dict, status: str, error: str,
         s[k] = res.get(k)
     s["agents"] = agents
     s.update(status=status, error=error, fault=res.get("fault"), exit_code=code, edges=graph.edge_list(),
-             seed=params.seed, rate_hz=opts["rate"], dt=params.dt,
+             seed=params.seed, rate_hz=1.0 / params.dt, dt=params.dt,
              rounds=dist.rounds, steps_planned=params.steps,
              steps_per_s=res.get("steps_per_s"), lambda5_final=res.get("lambda5_final"),
              missed_deadline_rate=res.get("missed_deadline_rate"),
@@ -142,3 +142,4 @@ def _idx(lst, i):
 
 def _num(v):
     return None if v is None or not np.isfinite(v) else float(v)
+

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS, is_record_step
+from bearing_as_sim.engines.contract import SERIES_KEYS as KEYS, is_record_step, sensing_means
 
 SENSING_KEYS = ("sensing_edges", "sensing_rigid")
 
@@ -37,6 +37,11 @@ class Recorder:
     def arrays(self) -> dict:
         a = np.asarray(self.rows, dtype=float).reshape(-1, len(KEYS))
         return {k: a[:, c] for c, k in enumerate(KEYS)}
+
+    def sensing_means(self) -> dict:
+        """{"sensing_edges_mean", "rigid_fraction"} over the recorded steps (engines.contract.sensing_means)."""
+        rows = self.arrays()
+        return sensing_means(rows["sensing_edges"], rows["sensing_rigid"])
 
     def save(self, path: str) -> None:
         rows = self.arrays()

@@ -10,6 +10,7 @@ import sys
 import time
 
 from bearing_as_agent.node_lifetime import set_parent_death_signal
+from bearing_as_agent.process_layout import format_ids
 
 
 def ros_env(domain_id: int | None, log_dir: str | None = None) -> dict:
@@ -32,11 +33,14 @@ def ros_env(domain_id: int | None, log_dir: str | None = None) -> dict:
     return env
 
 
+def sim_command(python: str, params_file: str) -> list[str]:
+    """The command of the simulator process."""
+    return [python, "-m", "bearing_as_sim.sim_node", "--ros-args", "--params-file", params_file]
+
+
 def agent_command(python: str, ids, params_file: str) -> list[str]:
     """The command of an agent process: agent_node for one drone (in namespace /drone_<i> by remapping),
     agent_group for several (each node gets its namespace in the process)."""
-    from bearing_as_agent.agent_groups import format_ids
-
     ids = list(ids)
     if len(ids) == 1:
         return [python, "-m", "bearing_as_agent.agent_node", "--ros-args", "-r", f"__ns:=/drone_{ids[0]}",

@@ -9,7 +9,6 @@ import os
 
 import numpy as np
 
-from bearing_as_sim.engines.contract import sensing_means
 from bearing_as_sim.ros import latency as lat
 
 FINAL_KEYS = ("lambda4", "lambda5", "estimation_error", "formation_error", "formation_error_yawfree")
@@ -53,7 +52,7 @@ class Results:
         last = {k: rows[k][-1] for k in FINAL_KEYS} if rows["t"].size else world.metrics(p_hat)
         out = {k: float(last[k]) for k in FINAL_KEYS}
         out["peak_speed"] = float(self.record.peak_speed)
-        out.update(sensing_means(rows["sensing_edges"], rows["sensing_rigid"]))
+        out.update(self.record.sensing_means())
         out["p_final"] = world.p if self.p_final is None else self.p_final
         out["p_hat_final"] = p_hat if self.p_hat_final is None else self.p_hat_final
         return out
@@ -81,15 +80,10 @@ class Results:
                             fov=self.camera[0], sensing_range=self.camera[1])
 
 
-def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,
-               missed_steps, latency_s, tick_late_s, sim_overruns: int, lambda4_hat) -> dict:
-    """The content of sim_result.json. `run`: status, error, fault and the configuration (mode, method, n,
-    graph, edges, rate_hz, dt, rounds), in that order; `final`: Results.final(); the rest are the run's
-    counts and samples (seconds)."""
-    n = len(rejected)
-    missed = np.asarray(missed)
+def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: dict) -> dict:
+    """What every transport's run reports in sim_result.json (the ROS simulator's and the bringup's
+    in-process one): steps and times, and the final values of `final` (the keys of Results.final())."""
     return {
-        **run,
         "steps": int(step), "steps_planned": int(steps_total),
         "sim_time_s": step * dt, "wall_time_s": wall,
         "steps_per_s": (step / wall) if wall > 0 else None,
@@ -99,6 +93,21 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         "formation_error_yawfree_final": final["formation_error_yawfree"],
         "peak_speed": final["peak_speed"],
         "sensing_edges_mean": final["sensing_edges_mean"], "rigid_fraction": final["rigid_fraction"],
+        "p_final": np.asarray(final["p_final"]).tolist(),
+        "p_hat_final": np.asarray(final["p_hat_final"]).tolist(),
+    }
+
+
+def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,
+               missed_steps, latency_s, tick_late_s, sim_overruns: int, lambda4_hat) -> dict:
+    """The content of sim_result.json. `run`: status, error, fault and the configuration (mode, method, n,
+    graph, edges, rate_hz, dt, rounds), in that order; `final`: Results.final(); the rest are the run's
+    counts and samples (seconds)."""
+    n = len(rejected)
+    missed = np.asarray(missed)
+    return {
+        **run,
+        **run_outcome(step=step, steps_total=steps_total, dt=dt, wall=wall, final=final),
         "rejected_messages": int(np.sum(rejected)),
         "rejected_by_drone": [int(v) for v in rejected],
         "missed_deadlines": int(missed.sum()),
@@ -109,6 +118,4 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         "tick_lateness_ms": lat.stats(np.asarray(tick_late_s) * 1e3),
         "sim_overruns": sim_overruns,
         "lambda4_hat_final": [None if not np.isfinite(v) else float(v) for v in lambda4_hat],
-        "p_final": np.asarray(final["p_final"]).tolist(),
-        "p_hat_final": np.asarray(final["p_hat_final"]).tolist(),
     }

@@ -8,7 +8,7 @@ Modes (parameter `mode`):
 - lockstep: step t is published, and the world advances only when every agent answered step t. No message
   may be lost (reliable QoS), so the run is deterministic and equals the in-process backend. An agent that
   does not answer within `step_timeout` s is named and the run stops (exit code 3).
-- realtime: a wall-clock timer at `rate` Hz advances the world with the latest command of each drone; an
+- realtime: a wall-clock timer at 1/`dt` Hz advances the world with the latest command of each drone; an
   answer that has not arrived by the next tick is a missed deadline (the previous command is held). An
   agent silent for `liveness_timeout` s is named and the run stops (exit code 3).
 
@@ -28,11 +28,19 @@ from __future__ import annotations
 import sys
 import time
 
+from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
+from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int64
+from visualization_msgs.msg import MarkerArray
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.node_lifetime import run_node
 from bearing_as_sim.engines.record import Recorder
+from bearing_as_sim.engines.world import World
+from bearing_as_sim.ros import visuals as ros_visuals
 from bearing_as_sim.ros.latency import Latency
 from bearing_as_sim.ros.results import Results, sim_result
 from bearing_as_sim.ros.scheduler import StepSchedule, Ticker
@@ -50,17 +58,10 @@ RECORD_WINDOW = 4
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim")
-        from bearing_as_agent.core.graphs import make_graph, parse_edges
-
-        from bearing_as_sim.engines.world import World
-
         self.params, self.dist = rt.declare_method_parameters(self)
         p = self.params
-        self.graph_name = str(rt.declare(self, "graph", "cycle"))
-        edges = str(rt.declare(self, "edges", ""))
         self.method = str(rt.declare(self, "method", "as"))
         self.mode = str(rt.declare(self, "mode", "lockstep"))
-        self.rate = float(rt.declare(self, "rate", 0.0)) or (100.0 if self.mode == "lockstep" else 50.0)
         self.out_dir = str(rt.declare(self, "out_dir", ""))
         step_timeout = float(rt.declare(self, "step_timeout", 1.5))
         liveness_timeout = float(rt.declare(self, "liveness_timeout", 1.5))
@@ -73,17 +74,14 @@ class SimNode(Node):
         self.recorded = set(t for t in str(rt.declare(self, "record_topics", "")).split(",") if t)
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        if self.method not in ("as", "clf"):
-            raise ValueError(f"method must be as or clf, got {self.method!r}")
-        if self.rate <= 0 or record_every < 1 or step_timeout <= 0:
-            raise ValueError("rate, record_every and step_timeout must be positive")
-        graph = make_graph("custom", p.n, parse_edges(edges, p.n)) if edges else make_graph(self.graph_name,
-                                                                                           p.n)
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if record_every < 1 or step_timeout <= 0:
+            raise ValueError("record_every and step_timeout must be positive")
+        graph = rt.declare_graph(self, p.n)
         self.graph = graph
         self.n = p.n
-        self.dt = 1.0 / self.rate
-        if abs(self.dt - p.dt) > 1e-12:  # the control period is the Euler step
-            self.params = p = p.replace(dt=self.dt).validate()
+        self.dt = p.dt  # the control period is the Euler step
         self.steps_total = p.steps
         self.world = World(graph, p, p.seed)
         now = time.monotonic()
@@ -96,11 +94,6 @@ class SimNode(Node):
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
 
         qos = rt.qos_for(self.mode)
-        from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
-        from geometry_msgs.msg import PoseArray
-        from rosgraph_msgs.msg import Clock
-        from visualization_msgs.msg import MarkerArray
-
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
         raw = bool(rt.declare(self, "raw_decode", True))
@@ -119,8 +112,6 @@ class SimNode(Node):
         self.recorder_step = None  # last step the recorder has stored completely (-1: ready, none yet)
         self.recorder_wait = None  # (step to begin, wall time the wait started) while waiting for it
         if self.recorded:
-            from std_msgs.msg import Int64
-
             self.create_subscription(Int64, "/recorder/progress", self.on_recorder_progress, rt.qos_visual())
 
         # run state
@@ -135,7 +126,7 @@ class SimNode(Node):
         self.finished = False
         self.create_timer(0.1, self.on_watchdog)
         self.get_logger().info(f"sim: n={self.n} graph={graph.name} method={self.method} mode={self.mode} "
-                               f"rate={self.rate:g} Hz steps={self.steps_total}")
+                               f"rate={1.0 / self.dt:g} Hz steps={self.steps_total}")
 
     # --------------------------------------------------------------------------------- publishing
     def publish_measurements(self, step: int) -> None:
@@ -154,10 +145,6 @@ class SimNode(Node):
         self.published[pub] = self.published.get(pub, 0) + 1
 
     def publish_visuals(self, step: int, m: dict) -> None:
-        from bearing_as_msgs.msg import Metrics
-
-        from bearing_as_sim.ros import visuals as ros_visuals
-
         t = step * self.dt
         rejected, missed = int(self.schedule.rejected.sum()), int(self.schedule.missed.sum())
         msg = Metrics(header=rt.header(t), step=int(step), lambda4=float(m["lambda4"]),
@@ -313,7 +300,7 @@ class SimNode(Node):
         s, ticker = self.schedule, self.ticker
         run = {"status": self.status, "error": self.error, "fault": self.fault, "mode": self.mode,
                "method": self.method, "n": self.n, "graph": self.graph.name, "edges": self.graph.edge_list(),
-               "rate_hz": self.rate, "dt": self.dt, "rounds": self.dist.rounds}
+               "rate_hz": 1.0 / self.dt, "dt": self.dt, "rounds": self.dist.rounds}
         result = sim_result(run=run, step=s.step, steps_total=self.steps_total, dt=self.dt, wall=wall,
                             final=self.results.final(self.world, s.p_hat), rejected=s.rejected, missed=s.missed,
                             missed_steps=s.missed_steps, latency_s=self.latency.samples,

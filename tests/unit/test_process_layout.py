@@ -1,7 +1,7 @@
 """Which drones share an agent process (--agents-per-process K): contiguous blocks, every drone once."""
 import pytest
 
-from bearing_as_agent.agent_groups import format_ids, groups, parse_ids, process_name
+from bearing_as_agent.process_layout import format_ids, groups, parse_ids, process_name
 
 
 @pytest.mark.parametrize("n, k", [(7, 1), (7, 3), (7, 7), (7, 50), (28, 4), (112, 16), (5, 2)])
