@@ -17,6 +17,7 @@ from dataclasses import fields
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from bearing_as_agent.core.graphs import GRAPH_NAMES, make_graph
 from bearing_as_agent.core.params import ParamError, Params
@@ -380,6 +381,13 @@ def parse(argv: Sequence[str] | None, parser: argparse.ArgumentParser):
     extras.update(formation=formation, initial=initial, graph_names=names, config_file=config_path,
                   edges=edges, given=frozenset(user_keys))
     return params, graphs, extras
+
+
+def progress_bar(enabled: bool, total: int):
+    """A tqdm bar on stderr counting `total` simulated steps, or None when disabled."""
+    if not enabled:
+        return None
+    return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
 
 
 def print_warnings(lines) -> None:

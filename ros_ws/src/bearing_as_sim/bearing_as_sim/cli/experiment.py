@@ -12,7 +12,6 @@ dt_study.json) last, so a failed run leaves no partial output that could be take
 from __future__ import annotations
 
 import os
-import sys
 import time
 from typing import Callable, Sequence
 
@@ -22,7 +21,7 @@ from bearing_as_agent.core.params import METHODS, Params
 from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.backends import BACKENDS
-from bearing_as_sim.cli.common import CliError
+from bearing_as_sim.cli.common import CliError, comma_list, progress_bar
 from bearing_as_sim.cli.provenance import provenance
 from bearing_as_sim.cli.report import format_dt_table, format_paired, format_table
 from bearing_as_sim.cli.results_io import Staging, save_timeseries, write_json
@@ -84,14 +83,11 @@ def parse_experiment_args(argv):
     out = ex.get("out") or os.path.join("results", "experiment")
     if os.path.exists(out) and not os.path.isdir(out):
         raise CliError(f"--out {out!r} exists and is not a folder")
-    methods = _split_list(ex.get("methods") or "as,clf", "--methods")
-    bad = [m for m in methods if m not in METHODS]
-    if bad:
-        raise CliError(f"unknown method {bad[0]!r}; choose among as, clf")
+    methods = comma_list(ex.get("methods") or ",".join(METHODS), "--methods", METHODS, noun="method")
     dts = None
     if ex.get("dt_study") is not None:
         dts = []
-        for item in _split_list(str(ex["dt_study"]), "--dt-study"):
+        for item in comma_list(str(ex["dt_study"]), "--dt-study", noun="step"):
             try:
                 h = float(item)
             except ValueError:
@@ -110,13 +106,6 @@ def parse_experiment_args(argv):
                 config_file=ex.get("config_file"))
     cli_common.print_warnings(ex["warnings"])
     return params, graphs, opts
-
-
-def _split_list(text: str, flag: str) -> list[str]:
-    items = [s.strip() for s in str(text).split(",")]
-    if not items or any(not s for s in items):
-        raise CliError(f"{flag} {text!r}: empty item in the comma-separated list")
-    return items
 
 
 def _backend_options(items: Sequence[str]) -> dict:
@@ -152,16 +141,6 @@ def make_config(params: Params, graphs, seeds, opts: dict, record_every: int) ->
     return cfg
 
 
-def _progress_bar(enabled: bool, total: int):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency; degrade quietly without it
-        return None
-    return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
-
-
 def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Run the experiment and write its outputs; returns the summary dict."""
     backend = backends.load(opts["backend"], opts["batch_all"], simulate)
@@ -170,7 +149,7 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
     record_every = backends.record_every_for(params, opts["record_dt"])
     prov = provenance()  # at the start: the code that runs is the code loaded now
     total = len(graphs) * len(opts["methods"]) * params.steps
-    bar = _progress_bar(opts["progress"], total)
+    bar = progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
         results = backends.run_all(backend, params, graphs, seeds, opts["methods"], record_every, kwargs, bar,
@@ -208,7 +187,7 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
     seeds = [params.seed + r for r in range(opts["runs"])]
     prov = provenance()  # at the start: the code that runs is the code loaded now
     total = sum(len(graphs) * len(opts["methods"]) * params.replace(dt=h).steps for h in opts["dts"])
-    bar = _progress_bar(opts["progress"], total)
+    bar = progress_bar(opts["progress"], total)
     by_dt, walls = [], []
     try:
         for h in opts["dts"]:

@@ -84,12 +84,10 @@ class World:
         """Measured edge bearings and every drone's measurement lists at the current step (computed once per
         step for all drones, as plain lists: this runs every step of every distributed run)."""
         if self._cache_step != self.steps_done:
-            beta, _ = B.bearings(self.p, self.edges)
-            if self._noise is not None:
-                beta = self._noise.apply(beta[None], self.steps_done)[0]
+            beta_true, d = B.bearings(self.p, self.edges)
+            beta = beta_true if self._noise is None else self._noise.apply(beta_true[None], self.steps_done)[0]
             self._beta_m = beta
             if self.sensing:   # what the cameras see: the true geometry and headings of step t
-                beta_true, d = B.bearings(self.p, self.edges)
                 self.w_ij, self.w_ji = SE.directed_weights(beta_true, d, self.psi, self.edges, self.camera)
             prox = proximity(self.p, self.params.r_prox)
             bl = beta.tolist()
