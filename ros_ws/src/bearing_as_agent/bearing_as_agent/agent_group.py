@@ -27,6 +27,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    # imported once the arguments are checked: a usage error answers without loading rclpy (start-up time)
     from bearing_as_agent.agent_node import AgentNode
 
     return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])

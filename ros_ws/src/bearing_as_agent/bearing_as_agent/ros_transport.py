@@ -17,10 +17,20 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import fields
 from struct import error as struct_error
 from typing import Any
 
 import numpy as np
+
+from bearing_as_agent import ros_cdr
+from bearing_as_agent.core.graphs import make_graph
+from bearing_as_agent.core.params import Params
+from bearing_as_agent.distributed.config import DistParams
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
+
+# rclpy and the message packages are imported where they are used: the conversions and checks here are
+# tested, and used by ROS-free tools, without them
 
 WORLD_FRAME = "world"
 
@@ -108,8 +118,6 @@ def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_
                    heading: float = 0.0) -> bytes:
     """The serialized Bearings message of drone i's sensed neighbours (weights None: 1 each) and heading (for
     publisher.publish: ~2x cheaper than filling and converting a Python message)."""
-    from . import ros_cdr
-
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
                                    bearings, applied_velocity,
@@ -118,8 +126,6 @@ def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_
 
 def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:
     """The serialized Proximity message: the drones within r_prox and their positions relative to drone i."""
-    from . import ros_cdr
-
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in ids],
                                     rel_positions)
@@ -170,8 +176,6 @@ def state_msg(message, t: float, msg=None):
 
 def message_from_state(msg):
     """NeighborState -> NeighborMessage (copies: rclpy reuses the msg's arrays)."""
-    from bearing_as_agent.distributed.messages import NeighborMessage
-
     return NeighborMessage(sender=int(msg.sender_id), step=int(msg.step), round=int(msg.round),
                            p_hat=np.array(msg.p_hat, dtype=np.float64),
                            x=np.array(msg.x, dtype=np.float64),
@@ -190,8 +194,6 @@ def measurement_arrays(meas):
 
 def measurements_from_msgs(bearings, proximity):
     """Bearings (+ Proximity of the same step, or None: nothing sensed) -> Measurements."""
-    from bearing_as_agent.distributed.messages import Measurements
-
     if proximity is not None:
         prox_ids = tuple(int(j) for j in proximity.ids)
         prox_rel = np.array(proximity.rel_positions, dtype=np.float64).reshape(-1, 3)
@@ -209,8 +211,6 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
     """create_subscription for the hot-path types; with `raw`, the message arrives serialized and is read by
     ros_cdr (3x cheaper than rclpy's conversion to a Python message; same field names). A buffer that does
     not decode goes to `on_malformed(reason)` instead of `callback`."""
-    from . import ros_cdr
-
     if not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0":  # env: developer aid for A/B measurements
         return node.create_subscription(cls, topic_name, callback, qos)
     decode = ros_cdr.DECODERS[cls.__name__]
@@ -248,11 +248,6 @@ def msg_to_dict(msg) -> Any:
 def declare_method_parameters(node) -> tuple:
     """Declare one ROS parameter per `Params` and `DistParams` field (same names as the CLI flags and the
     YAML keys) and return the validated (Params, DistParams). Raises ParamError (one line)."""
-    from dataclasses import fields
-
-    from bearing_as_agent.core.params import Params
-    from bearing_as_agent.distributed.config import DistParams
-
     out = []
     for cls in (Params, DistParams):
         defaults = cls()
@@ -269,8 +264,6 @@ def declare_method_parameters(node) -> tuple:
 def declare_graph(node, n: int):
     """Declare `graph` and `edges` and build the run's graph of n drones (core.graphs.make_graph): `custom`
     with the edge list when `edges` is not empty, the named graph otherwise. Raises GraphError (one line)."""
-    from bearing_as_agent.core.graphs import make_graph
-
     name = str(declare(node, "graph", "cycle"))
     edges = str(declare(node, "edges", ""))
     return make_graph("custom" if edges else name, n, edges or None)
