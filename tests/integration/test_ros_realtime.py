@@ -40,8 +40,9 @@ def test_realtime_n7_reaches_formation(ros_env, spawn, tmp_path):
     assert all(a["cpu_fraction"] is not None and 0 < a["cpu_fraction"] < 1 for a in s["agents"])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("launch") is None,
-                    reason="ROS 2 launch not installed (apt only; not on PyPI)")
+# `launch` alone is not enough: the launch/ folder of bearing_as_sim on the path is a namespace package of that name
+@pytest.mark.skipif(importlib.util.find_spec("launch") is None or importlib.util.find_spec("launch_ros") is None,
+                    reason="ROS 2 launch / launch_ros not installed (apt only; not on PyPI)")
 def test_launch_file_starts_the_bringups_processes(tmp_path):
     spec = importlib.util.spec_from_file_location(
         "bringup_launch", ROOT / "ros_ws/src/bearing_as_sim/launch/bringup.launch.py")

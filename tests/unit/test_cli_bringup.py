@@ -60,3 +60,45 @@ def test_the_launch_plan_is_the_bringups_processes_and_parameter_file(tmp_path):
     assert shared["duration"] == bringup.DEFAULT_DURATION and shared["n"] == 5 and shared["mode"] == "realtime"
     with pytest.raises(CliError, match="record"):
         bringup.launch_plan(["--record", "--out", str(tmp_path / "r")], "python3")
+
+
+def test_the_launch_file_maps_its_arguments_to_bringup_flags(tmp_path, monkeypatch):
+    """The launch file with stand-ins for `launch` (apt only): its arguments become bringup flags, the empty
+    ones are left to the bringup's defaults, and it starts what launch_plan returns."""
+    import importlib.util
+    import sys
+    import types
+    from pathlib import Path
+
+    class Recorded:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+
+    values = {"n": "4", "agents_per_process": "2", "out_dir": str(tmp_path), "mode": ""}
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return values.get(self.name, "")
+
+    stubs = {"launch": types.ModuleType("launch"), "launch.actions": types.ModuleType("launch.actions"),
+             "launch.substitutions": types.ModuleType("launch.substitutions")}
+    stubs["launch"].LaunchDescription = Recorded
+    for name in ("DeclareLaunchArgument", "ExecuteProcess", "OpaqueFunction"):
+        setattr(stubs["launch.actions"], name, type(name, (Recorded,), {}))
+    stubs["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
+    for name, mod in stubs.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    path = Path(__file__).resolve().parents[2] / "ros_ws/src/bearing_as_sim/launch/bringup.launch.py"
+    spec = importlib.util.spec_from_file_location("bringup_launch_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    declared = [a.args[0] for a in mod.generate_launch_description().args[0] if type(a).__name__ != "OpaqueFunction"]
+    assert "agents_per_process" in declared and "out_dir" in declared
+    processes = mod._processes(None)
+    assert [p.kwargs["name"] for p in processes] == ["sim", "drones_0-1", "drones_2-3"]
+    shared = yaml.safe_load((tmp_path / "params.yaml").read_text())["/**"]["ros__parameters"]
+    assert shared["n"] == 4 and shared["mode"] == "lockstep" and shared["dt"] == Params().dt
