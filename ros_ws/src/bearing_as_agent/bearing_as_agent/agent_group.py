@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import sys
 
-from bearing_as_agent import ros_transport as rt
-from bearing_as_agent.agent_groups import parse_ids
+from bearing_as_agent.node_lifetime import run_nodes
+from bearing_as_agent.process_layout import parse_ids
 
 
 def main(argv=None) -> int:
@@ -27,9 +27,10 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    # imported once the arguments are checked: a usage error answers without loading rclpy (start-up time)
     from bearing_as_agent.agent_node import AgentNode
 
-    return rt.run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
+    return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
 
 
 if __name__ == "__main__":
