@@ -1,10 +1,22 @@
-"""World's proximity search (k-d tree) equals the all-pairs form, drone for drone and number for number."""
+"""World's proximity search (all pairs for a few drones, a k-d tree for many) equals the plain double loop,
+drone for drone and number for number."""
 import numpy as np
 import pytest
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
-from bearing_as_sim.engines.world import World, proximity, proximity_all_pairs
+from bearing_as_sim.engines.world import World, proximity, proximity_all_pairs, proximity_kdtree
+
+
+def plain_proximity(p, r_prox):
+    """The definition, one pair at a time."""
+    rel = p[None, :, :] - p[:, None, :]
+    d2 = np.einsum("ijx,ijx->ij", rel, rel)
+    out = []
+    for i in range(len(p)):
+        ids = [j for j in range(len(p)) if j != i and d2[i, j] < r_prox ** 2]
+        out.append((tuple(ids), [rel[i, j].tolist() for j in ids]))
+    return out
 
 
 @pytest.mark.parametrize("n", [2, 7, 30, 112])
@@ -17,7 +29,10 @@ def test_kdtree_proximity_equals_all_pairs(n):
             p[1] = p[0] + np.array([r, 0.0, 0.0])
             if n > 2:
                 p[2] = p[0] + np.array([0.0, np.nextafter(r, 0.0), 0.0])
-        assert proximity(p, r) == proximity_all_pairs(p, r)
+        ref = plain_proximity(p, r)
+        assert proximity_kdtree(p, r) == ref
+        assert proximity_all_pairs(p, r) == ref
+        assert proximity(p, r) == ref
 
 
 def test_world_measurements_use_the_same_proximity():

@@ -39,17 +39,24 @@ def rotate_z(v: np.ndarray, theta) -> np.ndarray:
     c = np.cos(theta)[..., None]
     s = np.sin(theta)[..., None]
     x, y = v[..., 0], v[..., 1]
-    return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(v[..., 2], np.broadcast(c, x).shape)],
-                    axis=-1)
+    out = np.empty(np.broadcast_shapes(c.shape, x.shape) + (3,))   # filled in place: no stack, no broadcast copy
+    out[..., 0] = c * x - s * y
+    out[..., 1] = s * x + c * y
+    out[..., 2] = v[..., 2]
+    return out
 
 
-def rotation_sums(u: np.ndarray, u_des: np.ndarray, weight: np.ndarray | None = None):
+def rotation_sums(u: np.ndarray, u_des: np.ndarray, weight: np.ndarray | None = None, scale: bool = True):
     """(A, B, S) over the K vector pairs (..., K, 3): A = sum w (u_x ud_x + u_y ud_y),
     B = sum w (u_y ud_x - u_x ud_y), S = sum w |u_xy| |ud_xy|. argmin_theta sum w |u - R_z(theta) ud|^2 is
-    atan2(B, A); |(A, B)| <= S."""
+    atan2(B, A); |(A, B)| <= S. `scale=False`: S is not needed (returned as None)."""
     ux, uy, dx, dy = u[..., 0], u[..., 1], u_des[..., 0], u_des[..., 1]
     A = ux * dx + uy * dy
     B = uy * dx - ux * dy
+    if not scale:
+        if weight is not None:
+            A, B = A * weight, B * weight
+        return A.sum(axis=-1), B.sum(axis=-1), None
     S = np.hypot(ux, uy) * np.hypot(dx, dy)
     if weight is not None:
         A, B, S = A * weight, B * weight, S * weight

@@ -27,5 +27,5 @@ def formation_error_yawfree(p: np.ndarray, p_des: np.ndarray) -> np.ndarray:
     = atan2(B, A) of their rotation sums. A = B = 0 (every theta fits equally) takes theta = 0."""
     p_c = p - p.mean(axis=-2, keepdims=True)
     d_c = p_des - p_des.mean(axis=-2, keepdims=True)
-    A, B, _ = rotation_sums(p_c, d_c)
+    A, B, _ = rotation_sums(p_c, d_c, scale=False)
     return _centered_mean_norm(p - rotate_z(d_c, np.arctan2(B, A)))

@@ -114,7 +114,10 @@ class Inbox:
             if len(msg.seen_weights) != k or len(msg.seen_bearings) != 3 * k:
                 return "size"
             tag = (int(msg.step), int(msg.round))
-            if not (_all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)
+            # one sum of every number first (finite proves all are finite: _all_finite), each field only if not
+            if not math.isfinite(sum(msg.p_hat) + sum(msg.x) + sum(msg.consensus) + msg.heading
+                                 + sum(msg.seen_weights) + sum(msg.seen_bearings)) and not (
+                    _all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)
                     and math.isfinite(msg.heading) and _all_finite(msg.seen_weights)
                     and _all_finite(msg.seen_bearings)):
                 return "non_finite"

@@ -144,7 +144,9 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             k += 1
         for i in range(n):
             u[i] = outs[i][0]
-            omega[i] = agents[i].omega
+        if world.sensing:   # heading rates: 0 and unused with the paper's sensor
+            for i in range(n):
+                omega[i] = agents[i].omega
         cbf_active += any(a.cbf_active_last for a in agents)
         speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
         peak = max(peak, speed)

@@ -117,7 +117,7 @@ class World:
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
                             bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.u_applied[i].copy(),
                             prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3),
-                            weights=np.ones(len(seen)) if w_i is None else np.array(w_i),
+                            weights=None if w_i is None else np.array(w_i),
                             heading=float(self.psi[i]))
 
     # ------------------------------------------------------------------------------------------- step
@@ -174,10 +174,20 @@ class World:
 
 
 # ------------------------------------------------------------------------------------------ proximity
+# below this many drones the all-pairs test is cheaper than building a k-d tree (measured: 4x at N = 7)
+_KDTREE_MIN_N = 32
+
+
 def proximity(p: np.ndarray, r_prox: float) -> list:
     """For each drone i: (ids of the drones j != i with |p_j - p_i|^2 < r_prox^2, ascending; their p_j - p_i
-    as lists). A k-d tree proposes the pairs within r_prox (with a margin), and the test on p_j - p_i is that of
-    `proximity_all_pairs`, so the answer is the same, number for number."""
+    as lists). All pairs for a few drones, else a k-d tree (`proximity_kdtree`): the same answer, number for
+    number."""
+    return proximity_all_pairs(p, r_prox) if len(p) < _KDTREE_MIN_N else proximity_kdtree(p, r_prox)
+
+
+def proximity_kdtree(p: np.ndarray, r_prox: float) -> list:
+    """`proximity` by a k-d tree: it proposes the pairs within r_prox (with a margin), and the test on
+    p_j - p_i is that of `proximity_all_pairs`, so the answer is the same, number for number."""
     from scipy.spatial import cKDTree
 
     n = len(p)
@@ -193,25 +203,26 @@ def proximity(p: np.ndarray, r_prox: float) -> list:
     keep = np.einsum("kx,kx->k", rel, rel) < r_prox ** 2
     a, b, rel = a[keep], b[keep], rel[keep]
     order = np.lexsort((b, a))                                           # by drone, then neighbour id
-    a, b, rel = a[order], b[order], rel[order]
-    starts = np.searchsorted(a, np.arange(n + 1))
+    return _per_drone(n, a[order], b[order], rel[order])
+
+
+def proximity_all_pairs(p: np.ndarray, r_prox: float) -> list:
+    """The plain all-pairs form of `proximity` (O(N^2))."""
+    rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
+    d2 = np.einsum("ijx,ijx->ij", rel, rel)
+    near = d2 < r_prox ** 2
+    np.fill_diagonal(near, False)
+    a, b = np.nonzero(near)                        # by drone, then neighbour id
+    return _per_drone(len(p), a, b, rel[a, b])
+
+
+def _per_drone(n: int, a: np.ndarray, b: np.ndarray, rel: np.ndarray) -> list:
+    """Pairs (a, b) sorted by a then b, rel[k] = p_b - p_a  ->  per drone (ids tuple, list of rel lists)."""
+    out = [((), []) for _ in range(n)]
+    starts = np.searchsorted(a, np.arange(n + 1)).tolist()
     bl, rl = b.tolist(), rel.tolist()
     for i in range(n):
         s, e = starts[i], starts[i + 1]
         if e > s:
             out[i] = (tuple(bl[s:e]), rl[s:e])
-    return out
-
-
-def proximity_all_pairs(p: np.ndarray, r_prox: float) -> list:
-    """The plain all-pairs form of `proximity` (O(N^2)): the reference it is tested against."""
-    rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
-    d2 = np.einsum("ijx,ijx->ij", rel, rel)
-    near = d2 < r_prox ** 2
-    np.fill_diagonal(near, False)
-    rl, nl = rel.tolist(), near.tolist()
-    out = []
-    for i in range(len(p)):
-        ids = [j for j in range(len(p)) if nl[i][j]]
-        out.append((tuple(ids), [rl[i][j] for j in ids]))
     return out
