@@ -7,6 +7,9 @@ graphs of --one-graphs (default: one graph's worth, cycle: every run of both met
 and scaled to the whole experiment by the ratio of work (run-steps). Prints both and ends with one JSON
 line {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb", ...}. Targets: experiment
 <= 60 s, speedup >= 10, peak memory < 2 GB; reported, never asserted.
+`--phases`: then one more single run per method (first --one-graphs graph, first seed) with the time per phase
+of the step (bench/phases.py: measure, rates, spectrum, nominal input, saturate, CBF, record, integrate), so
+that the cost of a new feature shows at once; `--skip-batched` leaves out (1).
 """
 from __future__ import annotations
 
@@ -42,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", default="centralized", choices=sorted(backends.BACKENDS))
     p.add_argument("--workers", type=int, default=None, help="processes for the batched experiment "
                                                               "(default: min(2, CPUs), as the experiment)")
+    p.add_argument("--phases", action="store_true", help="also print the time per phase of a single run's step")
+    p.add_argument("--skip-batched", dest="skip_batched", action="store_true",
+                   help="time only the single runs (and --phases)")
     return p
 
 
@@ -71,11 +77,13 @@ def _main(argv) -> int:
     methods = ("as", "clf")
     print(f"bench experiment: {len(graphs)} graphs x {args.runs} runs x {len(methods)} methods, "
           f"T = {params.duration:g} s, dt = {params.dt:g} s ({params.steps} steps), backend {args.backend}, "
-          f"{workers} worker(s)",
+          f"{workers} worker(s), load average {os.getloadavg()[0]:.2f}",
           flush=True)
 
     t0 = time.perf_counter()
-    if many is not None:
+    if args.skip_batched:
+        pass
+    elif many is not None:
         many([(g, m, seeds) for g in graphs for m in methods], params, record_every=rec, workers=workers)
     else:  # a backend without simulate_many: job by job, as the experiment CLI does then
         for g in graphs:
@@ -84,7 +92,7 @@ def _main(argv) -> int:
                 simulate(g, params, seeds, m, record_every=rec)
                 print(f"  batched {g.name:<6} {m:<3} {args.runs} runs: {time.perf_counter() - t1:8.2f} s",
                       flush=True)
-    experiment_s = time.perf_counter() - t0
+    experiment_s = float("nan") if args.skip_batched else time.perf_counter() - t0
     print(f"full experiment (batched): {experiment_s:.2f} s", flush=True)
 
     t0 = time.perf_counter()
@@ -102,15 +110,33 @@ def _main(argv) -> int:
     one_s = measured * scale
     print(f"one run at a time: {measured:.2f} s measured for {len(one_graphs)} graph(s) x {one_runs} runs x "
           f"{len(methods)} methods, x{scale:g} -> {one_s:.2f} s for the full experiment", flush=True)
-    speedup = one_s / experiment_s if experiment_s > 0 else float("inf")
+    speedup = one_s / experiment_s if experiment_s > 0 else float("inf")   # nan with --skip-batched
     mem = peak_memory_mb()
+    phase_tables = {}
+    if args.phases and args.backend == "centralized":
+        from bearing_as_sim.bench import phases
+        for m in methods:
+            with phases.timing(phases.ENGINE_PHASES) as table:
+                simulate(one_graphs[0], params, seeds[:1], m, record_every=rec)
+            print("\n".join(phases.report(table, phases.ENGINE_PHASES, params.steps,
+                                           f"single run, {one_graphs[0].name} {m}")), flush=True)
+            phase_tables[m] = phases.per_step_us(table, params.steps)
+    elif args.phases:
+        from bearing_as_sim.bench import phases
+        with phases.timing(phases.AGENT_PHASES) as table:
+            simulate(one_graphs[0], params, seeds[:1], "as", record_every=rec)
+        print("\n".join(phases.report(table, phases.AGENT_PHASES, params.steps,
+                                       f"single run, {one_graphs[0].name} as, distributed")), flush=True)
+        phase_tables["as"] = phases.per_step_us(table, params.steps)
     print(f"speedup {speedup:.1f}x, peak memory {mem:.0f} MB (targets: experiment <= 60 s, speedup >= 10, "
           f"memory < 2048 MB)")
-    print(json.dumps({"experiment_s": round(experiment_s, 3), "one_at_a_time_s": round(one_s, 3),
-                      "speedup": float(f"{speedup:.4g}"), "peak_memory_mb": round(mem, 1),
+    batched = not args.skip_batched
+    print(json.dumps({"experiment_s": round(experiment_s, 3) if batched else None, "one_at_a_time_s": round(one_s, 3),
+                      "speedup": float(f"{speedup:.4g}") if batched else None, "peak_memory_mb": round(mem, 1),
                       "one_at_a_time_measured_s": round(measured, 3), "scale": scale,
                       "graphs": len(graphs), "runs": args.runs, "duration": params.duration, "dt": params.dt,
-                      "workers": workers}))
+                      "workers": workers, "load_average_1min": round(os.getloadavg()[0], 2),
+                      **({"phases_us_per_step": phase_tables} if phase_tables else {})}))
     return 0
 
 

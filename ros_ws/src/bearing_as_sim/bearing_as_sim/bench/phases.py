@@ -112,3 +112,8 @@ def report(table, phases, steps: int, title: str) -> list[str]:
     for label in children.get(None, []):
         emit(label, 0)
     return lines
+
+
+def per_step_us(table, steps: int) -> dict:
+    """{label: microseconds per step} (for the benches' JSON lines)."""
+    return {label: round(1e6 * sec / steps, 1) for label, (sec, _) in table.items()}

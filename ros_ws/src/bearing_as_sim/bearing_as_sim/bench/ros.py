@@ -8,6 +8,10 @@
    floor that rclpy itself sets;
 3. the largest N among 7, 10, 15, 20, 30, ... that holds 50 Hz realtime with under 1% missed deadlines.
 
+`--phases`: also the in-process lockstep run's time per phase (bench/phases.py: per message kind -- the
+NeighborMessages in and out, the Measurements in -- and per piece of the agent's maths, beside the World's and
+the Network's share), measured in this process; `--inproc-only`: only the in-process lockstep (and --phases).
+
 Ends with one JSON line: lockstep_steps_per_s_dds, lockstep_steps_per_s_inproc, agent_cpu_fraction_50hz,
 missed_deadline_rate_50hz, max_n_realtime_50hz (+ the bare-node figures). Targets are printed, not asserted.
 """
@@ -126,6 +130,9 @@ def main(argv=None) -> int:
     ap.add_argument("--maxn-duration", type=float, default=10.0, help="seconds at 50 Hz per N tried")
     ap.add_argument("--ns", default="7,10,15,20,30,40", help="N tried for the 50 Hz limit, in order")
     ap.add_argument("--out", default=None, help="keep the runs' folders here (default: a temp dir)")
+    ap.add_argument("--phases", action="store_true", help="also the in-process lockstep's time per phase")
+    ap.add_argument("--inproc-only", dest="inproc_only", action="store_true",
+                    help="only the in-process lockstep (no DDS, no realtime runs)")
     ap.add_argument("--bare", choices=("idle", "50hz", "shadow"), default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -139,6 +146,9 @@ def main(argv=None) -> int:
     print(f"bench ros: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.2f} (other work on the machine competes for the cores)", flush=True)
 
+    if args.inproc_only:
+        return inproc_only(root, dom, args)
+
     # 1. lockstep throughput
     s = bringup(os.path.join(root, "lockstep_dds"), dom, "--n", 7, "--mode", "lockstep", "--duration",
                 args.lockstep_duration)
@@ -151,6 +161,8 @@ def main(argv=None) -> int:
                 args.lockstep_duration, "--transport", "inproc")
     res["lockstep_steps_per_s_inproc"] = s["steps_per_s"]
     print(f"lockstep N=7 inproc: {s['steps_per_s']:.1f} steps/s", flush=True)
+    if args.phases:
+        res["inproc_phases_us_per_step"] = inproc_phases(args.lockstep_duration)
 
     # 2. realtime 50 Hz, N = 7, with two bare nodes beside it
     span = args.realtime_duration + 40.0
@@ -208,8 +220,45 @@ def main(argv=None) -> int:
     print(json.dumps({k: res[k] for k in ("lockstep_steps_per_s_dds", "lockstep_steps_per_s_inproc",
                                           "agent_cpu_fraction_50hz", "missed_deadline_rate_50hz",
                                           "max_n_realtime_50hz", "bare_node_cpu_fraction_idle",
-                                          "bare_node_cpu_fraction_50hz", "bare_node_cpu_fraction_shadow")}))
+                                          "bare_node_cpu_fraction_50hz", "bare_node_cpu_fraction_shadow",
+                                          "load_average_end")
+                      if k in res}, **({"inproc_phases_us_per_step": res["inproc_phases_us_per_step"]}
+                                      if args.phases else {})))
     return 0
+
+
+def inproc_only(root: str, dom: int, args) -> int:
+    """The in-process lockstep alone (bringup --transport inproc), and its phases with --phases."""
+    s = bringup(os.path.join(root, "lockstep_inproc"), dom, "--n", 7, "--mode", "lockstep", "--duration",
+                args.lockstep_duration, "--transport", "inproc")
+    res = {"lockstep_steps_per_s_inproc": s["steps_per_s"]}
+    print(f"lockstep N=7 inproc: {s['steps_per_s']:.1f} steps/s", flush=True)
+    if args.phases:
+        res["inproc_phases_us_per_step"] = inproc_phases(args.lockstep_duration)
+    res["load_average_end"] = os.getloadavg()[0]
+    print(f"load average at the end: {res['load_average_end']:.2f}")
+    print(json.dumps(res))
+    return 0
+
+
+def inproc_phases(duration: float) -> dict:
+    """The run of `bringup --transport inproc` (N = 7, cycle, AS, seed 0 of the defaults, recorded every 0.1 s)
+    in this process, timed per phase; prints the table, returns {phase: us per control step}."""
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+
+    from bearing_as_sim.bench import phases
+    from bearing_as_sim.engines.distributed import simulate
+
+    params = Params().replace(duration=duration)
+    graph = make_graph("cycle", params.n)
+    rec = max(1, int(round(0.1 / params.dt)))
+    simulate(graph, params.replace(duration=10 * params.dt), [params.seed], "as", record_every=rec)  # imports
+    with phases.timing(phases.AGENT_PHASES) as table:
+        simulate(graph, params, [params.seed], "as", record_every=rec)
+    print("\n".join(phases.report(table, phases.AGENT_PHASES, params.steps, "in-process lockstep N=7 cycle as")),
+          flush=True)
+    return phases.per_step_us(table, params.steps)
 
 
 if __name__ == "__main__":
