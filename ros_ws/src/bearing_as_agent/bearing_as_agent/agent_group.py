@@ -6,6 +6,11 @@ the parameter file), so its topics, node name and `inspect list` are those of a 
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the heavy imports below: a stop during start-up is a clean exit 0
+    from bearing_as_agent.node_lifetime import catch_stop_signals
+
+    catch_stop_signals()
+
 import sys
 
 from bearing_as_agent.node_lifetime import run_nodes

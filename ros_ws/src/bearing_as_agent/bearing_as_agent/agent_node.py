@@ -29,6 +29,11 @@ simulator in each StepDone.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the heavy imports below: a stop during start-up is a clean exit 0
+    from bearing_as_agent.node_lifetime import catch_stop_signals
+
+    catch_stop_signals()
+
 import json
 import sys
 

@@ -57,6 +57,23 @@ def orphaned(expected_parent: str | None = None) -> bool:
 CLEANUP_TIMEOUT_S = 30
 
 
+# The stop signals received (SIGINT, SIGTERM), in order. A list the handler appends to: the handler never
+# raises, so no frame (an import, the executor's C++ code, the clean-up) is left half done.
+STOP_SIGNALS: list[int] = []
+
+
+def _note_stop(signum, _frame) -> None:
+    STOP_SIGNALS.append(signum)
+
+
+def catch_stop_signals() -> None:
+    """From now on SIGINT and SIGTERM only note the stop (STOP_SIGNALS); run_nodes acts on it. An entry module
+    calls this before its heavy imports (rclpy, numpy, scipy take seconds on a loaded machine), so that a stop
+    during start-up ends the process with exit 0 once it is up, instead of a KeyboardInterrupt traceback."""
+    signal.signal(signal.SIGINT, _note_stop)
+    signal.signal(signal.SIGTERM, _note_stop)
+
+
 def run_node(make_node: Callable[[], Any], args=None) -> int:
     """Process lifetime of one node: run_nodes with a list of one."""
     return run_nodes(lambda: [make_node()], args)
@@ -83,14 +100,9 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
+    catch_stop_signals()  # again: a no-op after the entry module's call, the guard for every other caller
     set_parent_death_signal()
-    stop: list = []  # the signals received; never raises, so no frame is left half done
-
-    def on_stop(signum, _frame):
-        stop.append(signum)
-
-    signal.signal(signal.SIGINT, on_stop)
-    signal.signal(signal.SIGTERM, on_stop)
+    stop = STOP_SIGNALS  # a stop noted during start-up ends the run before its first spin
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list = []
     code = 0
