@@ -1,4 +1,4 @@
-"""The ROS 2 transport of bearing-as: topic names, QoS profiles, executor choice, process lifetime, and the
+"""The ROS 2 transport of bearing-as: topic names, QoS profiles and the
 conversions between bearing_as_msgs messages and the ROS-free dataclasses of the distributed Agent.
 
 The agent and simulator nodes are wiring around `Agent` and `World`; everything they share about *how*
@@ -15,15 +15,22 @@ Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import os
-import signal
-import sys
+from dataclasses import fields
 from struct import error as struct_error
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+
+from bearing_as_agent import ros_cdr
+from bearing_as_agent.core.graphs import make_graph
+from bearing_as_agent.core.params import Params
+from bearing_as_agent.distributed.config import DistParams
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
+
+# rclpy and the message packages are imported where they are used: the conversions and checks here are
+# tested, and used by ROS-free tools, without them
 
 WORLD_FRAME = "world"
 
@@ -62,139 +69,6 @@ def qos_visual():
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=10)
 
 
-# ------------------------------------------------------------------------------------------- executor
-def make_executor(context=None):
-    """The EventsExecutor where present (measured ~5x cheaper per message than the default one,
-    docs/performance.md); the SingleThreadedExecutor otherwise. Returns (executor, name)."""
-    try:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context), "EventsExecutor"
-    except (ImportError, AttributeError, TypeError):  # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        return SingleThreadedExecutor(context=context), "SingleThreadedExecutor"
-
-
-# ----------------------------------------------------------------------------------- process lifetime
-PR_SET_PDEATHSIG = 1
-
-
-def set_parent_death_signal(sig: int = signal.SIGTERM, check_parent: bool = True) -> bool:
-    """Ask Linux to send `sig` to this process when its parent dies (prctl PR_SET_PDEATHSIG), so that a
-    node whose bringup was SIGKILLed does not live on. The signal reaches rclpy's SIGTERM handler, which
-    shuts down cleanly (and removes the shared-memory files). Returns False where prctl is unavailable."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
-            return False
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        return False
-    # If the parent died before prctl took effect we were re-parented already: honour it now.
-    expected = os.environ.get("BEARING_AS_PARENT_PID") if check_parent else None
-    if expected and expected.isdigit() and os.getppid() != int(expected):
-        os.kill(os.getpid(), sig)
-    return True
-
-
-def orphaned(expected_parent: str | None = None) -> bool:
-    """Whether the process that started this one (BEARING_AS_PARENT_PID) is gone: we were re-parented. The
-    parent-death signal normally ends the node first; this is the spin loop's second line of defence."""
-    expected = os.environ.get("BEARING_AS_PARENT_PID") if expected_parent is None else expected_parent
-    return bool(expected) and expected.isdigit() and os.getppid() != int(expected)
-
-
-# A node whose clean-up (destroying DDS entities, flushing results) has not ended after this long is killed by
-# the kernel (SIGALRM's default action): a stuck shutdown must not leave a stray process behind.
-CLEANUP_TIMEOUT_S = 30
-
-
-def run_node(make_node: Callable[[], Any], args=None) -> int:
-    """Process lifetime of one node: run_nodes with a list of one."""
-    return run_nodes(lambda: [make_node()], args)
-
-
-def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
-    """Process lifetime of one or more nodes (STYLE.md): init, spin them all on one executor (the fastest),
-    clean exit.
-
-    Exit codes: 0 after a normal end (a node called `request_exit(0)`), a node's own code if it set one
-    (e.g. the simulator after a dead agent; the first node to set one ends the process), 0 on SIGINT/SIGTERM
-    (an ordered stop by the bringup), 2 on bad parameters (one line on stderr). A node may define `finish()`,
-    called once before shutdown whatever the reason, to flush results. The spin loop also ends when the
-    starting process is gone (`orphaned`), and a clean-up longer than CLEANUP_TIMEOUT_S ends the process."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    set_parent_death_signal()
-    rclpy.init(args=args)
-    nodes: list = []
-    code = 0
-
-    def exit_code():
-        codes = [c for c in (getattr(n, "exit_code", None) for n in nodes) if c is not None]
-        return codes[0] if codes else None
-
-    try:
-        try:
-            for node in make_nodes():  # a generator or list: nodes made so far are cleaned up on an error
-                nodes.append(node)
-        except ValueError as exc:  # ParamError / GraphError / bad ROS parameter: one line, exit 2
-            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
-        executor, _ = make_executor()
-        for node in nodes:
-            executor.add_node(node)
-        if not os.environ.get("BEARING_AS_NO_GC_FREEZE"):
-            # Everything allocated so far (rclpy, numpy, the nodes) lives as long as the process: move it out
-            # of the collector's reach so that a full collection during the run is short (a long pause is
-            # a missed deadline in realtime mode).
-            import gc
-
-            gc.collect()
-            gc.freeze()
-        prof_dir = os.environ.get("BEARING_AS_PROFILE_DIR")  # developer aid: cProfile of the spin loop
-        prof = None
-        if prof_dir:
-            import cProfile
-
-            prof = cProfile.Profile()
-            prof.enable()
-        try:
-            parent = os.environ.get("BEARING_AS_PARENT_PID")
-            while rclpy.ok() and exit_code() is None and not orphaned(parent):
-                executor.spin_once(timeout_sec=0.2)
-            if orphaned(parent):
-                print("error: the process that started this node is gone; stopping", file=sys.stderr)
-        finally:
-            if prof is not None:
-                prof.disable()
-                name = nodes[0].get_namespace().strip("/").replace("/", "_") + "_" + nodes[0].get_name()
-                prof.dump_stats(os.path.join(prof_dir, f"{name.strip('_')}_{os.getpid()}.prof"))
-        code = int(exit_code() or 0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = int(exit_code() or 0)
-    finally:
-        signal.signal(signal.SIGALRM, signal.SIG_DFL)
-        signal.alarm(CLEANUP_TIMEOUT_S)
-        for node in nodes:
-            finish = getattr(node, "finish", None)
-            if finish is not None:
-                try:
-                    finish()
-                except Exception as exc:  # noqa: BLE001 - flushing must not hide the exit
-                    print(f"error: while flushing results: {exc}", file=sys.stderr)
-        for node in nodes:
-            try:
-                node.destroy_node()
-            except Exception:  # noqa: BLE001 - context may already be shut down
-                pass
-        if rclpy.ok():
-            rclpy.shutdown()
-        signal.alarm(0)
-    return code
-
-
 # --------------------------------------------------------------------------------------------- stamps
 def stamp_from_seconds(t: float):
     from builtin_interfaces.msg import Time
@@ -212,10 +86,6 @@ def stamp_parts(t: float) -> tuple[int, int]:
     """t [s] -> (sec, nanosec) of a builtin_interfaces/Time."""
     sec = math.floor(t)
     return int(sec), int(round((t - sec) * 1e9)) % 1_000_000_000
-
-
-def seconds_from_stamp(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 def header(t: float):
@@ -244,43 +114,10 @@ def _new(cls):
     return m
 
 
-def bearings_msg(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, msg=None, weights=None,
-                 heading: float = 0.0):
-    """Bearings of the sensed neighbours (weights None: 1 each) and the heading."""
-    from bearing_as_msgs.msg import Bearings
-
-    m = msg if msg is not None else _new(Bearings)
-    set_stamp(m.header.stamp, t)
-    m.id = int(i)
-    m.step = int(step)
-    if list(m.neighbor_ids) != list(neighbor_ids):  # fixed by the graph unless the cameras lose some
-        m.neighbor_ids = [int(j) for j in neighbor_ids]
-    m.weights = (np.ones(len(neighbor_ids)) if weights is None
-                 else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
-    m.heading = float(heading)
-    m.bearings = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1)
-    m.applied_velocity = np.ascontiguousarray(applied_velocity, dtype=np.float64).reshape(3)
-    return m
-
-
-def proximity_msg(i: int, step: int, t: float, ids, rel_positions, msg=None):
-    from bearing_as_msgs.msg import Proximity
-
-    m = msg if msg is not None else _new(Proximity)
-    set_stamp(m.header.stamp, t)
-    m.id = int(i)
-    m.step = int(step)
-    m.ids = [int(j) for j in ids]
-    m.rel_positions = np.ascontiguousarray(rel_positions, dtype=np.float64).reshape(-1)
-    return m
-
-
 def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, weights=None,
                    heading: float = 0.0) -> bytes:
-    """The serialized Bearings message that bearings_msg would fill (for publisher.publish: ~2x cheaper than
-    filling and converting a Python message)."""
-    from . import ros_cdr
-
+    """The serialized Bearings message of drone i's sensed neighbours (weights None: 1 each) and heading (for
+    publisher.publish: ~2x cheaper than filling and converting a Python message)."""
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
                                    bearings, applied_velocity,
@@ -288,9 +125,7 @@ def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_
 
 
 def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:
-    """The serialized Proximity message that proximity_msg would fill."""
-    from . import ros_cdr
-
+    """The serialized Proximity message: the drones within r_prox and their positions relative to drone i."""
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in ids],
                                     rel_positions)
@@ -341,8 +176,6 @@ def state_msg(message, t: float, msg=None):
 
 def message_from_state(msg):
     """NeighborState -> NeighborMessage (copies: rclpy reuses the msg's arrays)."""
-    from bearing_as_agent.distributed.messages import NeighborMessage
-
     return NeighborMessage(sender=int(msg.sender_id), step=int(msg.step), round=int(msg.round),
                            p_hat=np.array(msg.p_hat, dtype=np.float64),
                            x=np.array(msg.x, dtype=np.float64),
@@ -361,8 +194,6 @@ def measurement_arrays(meas):
 
 def measurements_from_msgs(bearings, proximity):
     """Bearings (+ Proximity of the same step, or None: nothing sensed) -> Measurements."""
-    from bearing_as_agent.distributed.messages import Measurements
-
     if proximity is not None:
         prox_ids = tuple(int(j) for j in proximity.ids)
         prox_rel = np.array(proximity.rel_positions, dtype=np.float64).reshape(-1, 3)
@@ -380,8 +211,6 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
     """create_subscription for the hot-path types; with `raw`, the message arrives serialized and is read by
     ros_cdr (3x cheaper than rclpy's conversion to a Python message; same field names). A buffer that does
     not decode goes to `on_malformed(reason)` instead of `callback`."""
-    from . import ros_cdr
-
     if not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0":  # env: developer aid for A/B measurements
         return node.create_subscription(cls, topic_name, callback, qos)
     decode = ros_cdr.DECODERS[cls.__name__]
@@ -419,11 +248,6 @@ def msg_to_dict(msg) -> Any:
 def declare_method_parameters(node) -> tuple:
     """Declare one ROS parameter per `Params` and `DistParams` field (same names as the CLI flags and the
     YAML keys) and return the validated (Params, DistParams). Raises ParamError (one line)."""
-    from dataclasses import fields
-
-    from bearing_as_agent.core.params import Params
-    from bearing_as_agent.distributed.config import DistParams
-
     out = []
     for cls in (Params, DistParams):
         defaults = cls()
@@ -435,6 +259,14 @@ def declare_method_parameters(node) -> tuple:
         else:
             out.append(DistParams(**values))
     return tuple(out)
+
+
+def declare_graph(node, n: int):
+    """Declare `graph` and `edges` and build the run's graph of n drones (core.graphs.make_graph): `custom`
+    with the edge list when `edges` is not empty, the named graph otherwise. Raises GraphError (one line)."""
+    name = str(declare(node, "graph", "cycle"))
+    edges = str(declare(node, "edges", ""))
+    return make_graph("custom" if edges else name, n, edges or None)
 
 
 def declare(node, name: str, default):
