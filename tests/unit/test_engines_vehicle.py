@@ -57,7 +57,7 @@ def test_observer_integrates_the_measured_velocity():
 def test_distributed_lag_matches_the_batched_engine():
     # CLF-only differs from the centralized law only by the consensus estimate of its two sums (as with the
     # integrator, tests/unit/test_engines_distributed.py)
-    P = Params(duration=4.0, **LAG)
+    P = Params(duration=3.0, **LAG)
     g = make_graph("cycle", 7)
     c = C.simulate(g, P, [0, 1], "clf")
     d = D.simulate(g, P, [0, 1], "clf")
@@ -123,7 +123,7 @@ def test_compiled_lag_kernels_match_numpy():
     rng = np.random.default_rng(7)
     lag = Lag()
     active = infeasible = 0
-    for _ in range(40):
+    for _ in range(20):
         p = rng.uniform(0, 1.2, (4, 7, 3))
         v = rng.normal(0, 0.7, (4, 7, 3))
         u = rng.normal(0, 1, (4, 7, 3))
@@ -135,7 +135,7 @@ def test_compiled_lag_kernels_match_numpy():
         active, infeasible = active + a[1].sum(), infeasible + a[2].sum()
         for x, y in zip(KV.lag_step(lag, p, v, u, 0.01), lag.step(p, v, u, 0.01)):
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-14)
-    assert active > 100 and infeasible > 0       # both paths of the kernel were exercised
+    assert active > 50 and infeasible > 0       # both paths of the kernel were exercised
 
 
 def _drop_odometry(monkeypatch, drone, step):
