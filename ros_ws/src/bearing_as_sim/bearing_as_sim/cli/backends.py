@@ -48,9 +48,15 @@ class Backend:
     options: frozenset[str]
 
 
-def load(name: str, batch: bool = True, simulate: Callable | None = None) -> Backend:
+def load(name: str, batch: bool = True, simulate: Callable | None = None, runner=None) -> Backend:
     """The backend `name`; with batch=False, or a `simulate` passed in (tests: it stands in for the backend's
-    simulate, with the same declared options), the experiment calls simulate job by job."""
+    simulate, with the same declared options), the experiment calls simulate job by job. `runner` (a
+    cli.cluster.Cluster, or None): the backend's calls run on that cluster."""
+    backend = _load(name, batch, simulate)
+    return backend if runner is None else runner.bind(backend)
+
+
+def _load(name: str, batch: bool, simulate: Callable | None) -> Backend:
     declared = DECLARED[name]
     if simulate is not None:
         return Backend(name, simulate, None, declared.options)
@@ -105,7 +111,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
         kwargs = dict(options)
         if bar is not None:
             bar.set_description("all graphs/methods")
-            kwargs["progress"] = _progress_adapter(bar, len(jobs))
+            kwargs["progress"] = progress_adapter(bar, len(jobs))
         t0 = time.perf_counter()
         out = backend.simulate_many(jobs, params, record_every=record_every, workers=workers, **kwargs)
         wall = time.perf_counter() - t0
@@ -123,7 +129,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
             kwargs = dict(options)
             if bar is not None and "progress" in backend.options:
                 bar.set_description(f"{graph.name}/{method}")
-                kwargs["progress"] = _progress_adapter(bar, 1)
+                kwargs["progress"] = progress_adapter(bar, 1)
             t0 = time.perf_counter()
             res = backend.simulate(graph, params, list(seeds), method, record_every=record_every, **kwargs)
             res = {k: np.asarray(v) for k, v in res.items()}
@@ -133,11 +139,14 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
     return results
 
 
-def _progress_adapter(bar, jobs: int):
+def progress_adapter(bar, jobs: int):
     """simulate calls progress(k) with the number of steps just completed (an increment, possibly a
-    fraction when split over workers); one batch of `jobs` jobs advances them all at once."""
-    def progress(k=1, *_):
+    fraction when split over workers); one batch of `jobs` jobs advances them all at once. On a cluster
+    (cli.cluster) progress(k, note) also says how many chunks and runs are done."""
+    def progress(k=1, note=None):
         bar.update(float(k) * jobs)
+        if note:
+            bar.set_postfix_str(note, refresh=False)
     return progress
 
 

@@ -27,6 +27,10 @@ class CliError(ValueError):
     """A bad command line or configuration file; the message is one line naming the problem."""
 
 
+class CliFault(RuntimeError):
+    """A run that could not complete (e.g. a chunk that failed twice on a cluster): one line, exit code 1."""
+
+
 # Help text for each Params field (defaults are appended from Params() so they never go stale).
 PARAM_HELP = {
     "n": "number of drones N",
@@ -408,11 +412,14 @@ def run_cli(main: Callable[[Sequence[str] | None], int], argv: Sequence[str] | N
         msg = " ".join(str(exc).split()) or type(exc).__name__
         print(f"error: {msg}", file=sys.stderr)
         return 2
+    except CliFault as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
 
 
-__all__ = ["CliError", "ParamError", "make_parser", "add_common_arguments", "parse", "run_cli",
+__all__ = ["CliError", "CliFault", "ParamError", "make_parser", "add_common_arguments", "parse", "run_cli",
            "load_config_file", "parse_points", "check_separated", "build_graphs", "rigidity_warnings",
            "GRAPH_NAMES"]

@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from bearing_as_agent.core.params import METHODS, Params
-from bearing_as_sim.cli import backends
+from bearing_as_sim.cli import backends, cluster
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.backends import BACKENDS
 from bearing_as_sim.cli.common import CliError
@@ -62,6 +62,7 @@ def build_parser():
                    help="processes the runs are split over (default: min(2, CPUs))")
     g.add_argument("--no-batch-all", dest="no_batch_all", action="store_const", const=True, default=None,
                    help="simulate graph by graph and method by method instead of one batch of all")
+    cluster.add_arguments(g)
     g.add_argument("--no-progress", dest="no_progress", action="store_const", const=True, default=None,
                    help="hide the progress bar")
     g.add_argument("--no-figures", dest="no_figures", action="store_const", const=True, default=None,
@@ -107,7 +108,7 @@ def parse_experiment_args(argv):
                 exact=bool(ex.get("exact")), record_dt=record_dt, dts=dts, methods=methods,
                 progress=not ex.get("no_progress"), figures=not ex.get("no_figures"),
                 formation=ex.get("formation"), initial=ex.get("initial"), edges=ex.get("edges"),
-                config_file=ex.get("config_file"))
+                config_file=ex.get("config_file"), **cluster.options(ex))
     cli_common.print_warnings(ex["warnings"])
     return params, graphs, opts
 
@@ -164,7 +165,7 @@ def _progress_bar(enabled: bool, total: int):
 
 def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Run the experiment and write its outputs; returns the summary dict."""
-    backend = backends.load(opts["backend"], opts["batch_all"], simulate)
+    backend = backends.load(opts["backend"], opts["batch_all"], simulate, opts.get("runner"))
     kwargs = backends.simulate_options(backend, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     record_every = backends.record_every_for(params, opts["record_dt"])
@@ -203,7 +204,7 @@ def experiment(params: Params, graphs, opts: dict, simulate: Callable | None = N
 
 def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = None) -> dict:
     """Repeat the experiment at each step in opts['dts']; write dt_study.json and dt_study.png."""
-    backend = backends.load(opts["backend"], opts["batch_all"], simulate)
+    backend = backends.load(opts["backend"], opts["batch_all"], simulate, opts.get("runner"))
     kwargs = backends.simulate_options(backend, opts)
     seeds = [params.seed + r for r in range(opts["runs"])]
     prov = provenance()  # at the start: the code that runs is the code loaded now
@@ -240,8 +241,9 @@ def dt_study(params: Params, graphs, opts: dict, simulate: Callable | None = Non
 
 def main(argv: Sequence[str] | None = None, simulate: Callable | None = None) -> int:
     params, graphs, opts = parse_experiment_args(argv)
-    if opts["dts"] is not None:
-        dt_study(params, graphs, opts, simulate)
-    else:
-        experiment(params, graphs, opts, simulate)
+    with cluster.connect(opts["cluster"], opts["cluster_timeout"]) as opts["runner"]:
+        if opts["dts"] is not None:
+            dt_study(params, graphs, opts, simulate)
+        else:
+            experiment(params, graphs, opts, simulate)
     return 0

@@ -36,7 +36,7 @@ import numpy as np
 
 from bearing_as_agent.core.graphs import bearing_rank
 from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
-from bearing_as_sim.cli import backends
+from bearing_as_sim.cli import backends, cluster
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError, comma_list
 from bearing_as_sim.cli.provenance import provenance
@@ -83,6 +83,7 @@ def build_parser():
                         f"{YAW_LAWS[0]}); CLF-only always aims at the neighbours' centroid")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes the runs are split over (default: min(2, CPUs))")
+    cluster.add_arguments(p)
     p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     p.add_argument("--no-figures", dest="figures", action="store_false", help="skip study.png")
     return p
@@ -130,7 +131,8 @@ def parse_args(argv):
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
                 out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
                 tasks=comma_list(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
-                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS))
+                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS),
+                **cluster.options(a))
     if os.path.exists(a.out) and not os.path.isdir(a.out):
         raise CliError(f"--out {a.out!r} exists and is not a folder")
     return graphs, opts
@@ -315,7 +317,7 @@ def study(graphs, opts: dict) -> dict:
               for fov in opts["fovs"] for rs in opts["sensing_ranges"]]
     laws = opts.get("yaw_laws", [YAW_LAWS[0]])
     prov = provenance()
-    simulate_many = backends.load("centralized").simulate_many
+    simulate_many = backends.load("centralized", runner=opts.get("runner")).simulate_many
     results = {combo: {} for combo in combos}   # the cells' order
     sensors = list(dict.fromkeys((fov, rs) for *_, fov, rs in combos))
     # one batch for the paper's sensor (the unlimited law's code path, the default study's cells exactly) and
@@ -337,7 +339,7 @@ def study(graphs, opts: dict) -> dict:
                 bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if law is None else
                                                                   f" {len(group)} cameras, AS {law} yaw"))
             jobs = [(g, m, seeds, s) for s in group for g in graphs for m in methods]
-            progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
+            progress = backends.progress_adapter(bar, len(jobs)) if bar is not None else None
             out = simulate_many(jobs, params, record_every=max(1, int(round(1.0 / dt))),
                                 workers=opts["workers"], progress=progress)
             for (g, m, _, s), res in zip(jobs, out):
@@ -372,7 +374,8 @@ def study(graphs, opts: dict) -> dict:
 def main(argv=None) -> int:
     graphs, opts = parse_args(argv)
     try:
-        study(graphs, opts)
+        with cluster.connect(opts["cluster"], opts["cluster_timeout"]) as opts["runner"]:
+            study(graphs, opts)
     except ParamError as exc:
         raise CliError(str(exc)) from None
     return 0

@@ -453,6 +453,21 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     processes, each a batch with a balanced share of AS and CLF runs). Returns one result dict per job.
     A job (graph, method, seeds, (fov, sensing_range)) has its own camera instead of the params' (a sensor
     sweep in one batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py)."""
+    jobs, runs, record_every, options = prepare(jobs, params, record_every, options)
+    workers = max(1, min(int(workers), len(runs)))
+    if options.get("compiled") is not False:
+        warm_up(jobs, params, options)   # compile (or load numba's cache) once, before the workers fork
+    if workers == 1:
+        out = simulate_runs(jobs, runs, params, record_every, exact, progress, options)
+    else:
+        out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
+    return split_results(jobs, runs, out)
+
+
+def prepare(jobs, params: Params, record_every: int | None, options: dict):
+    """The checked batch of `simulate_many`: (jobs, runs, record_every, options). runs: (job index, seed
+    index) of every run, in job order. A part of `runs` (simulate_runs) gives its runs what the whole batch
+    gives them, bit for bit: the batch's own choices are made here, on all the jobs (the sensing path)."""
     params.validate()
     jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 or j[3] is None else tuple(j[3]))
             for j in jobs]
@@ -464,25 +479,44 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = resolve_record_every(params, record_every)
     runs = [(ji, r) for ji, j in enumerate(jobs) for r in range(len(j.seeds))]
-    workers = max(1, min(int(workers), len(runs)))
-    if options.get("compiled") is not False:
-        TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
-        CK.warm_up()
-        if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
-            SK.warm_up()
-    if workers == 1:
-        out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
-    else:
-        out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
-    return _split_results(jobs, runs, out)
+    if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
+        options = dict(options, sensing=True)
+    return jobs, runs, record_every, options
+
+
+def warm_up(jobs, params: Params, options: dict) -> None:
+    """Compile (or load from numba's cache) the kernels a batch of these jobs uses."""
+    TK.warm_up()
+    CK.warm_up()
+    if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
+        SK.warm_up()
+
+
+def deal(jobs, runs, parts: int) -> list[list[int]]:
+    """Indices into `runs` of `parts` balanced parts: AS runs are the expensive ones, so AS and CLF runs
+    are dealt round-robin."""
+    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
+    return [order[w::parts] for w in range(parts)]
+
+
+def merge(parts, results, n_runs: int) -> dict:
+    """The result dicts of the parts (deal) reassembled in run order."""
+    out = {}
+    for part, res in zip(parts, results):
+        for key, val in res.items():
+            if key == "t" or np.ndim(val) == 0:
+                out[key] = val
+                continue
+            if key not in out:
+                out[key] = np.zeros((n_runs,) + np.shape(val)[1:], dtype=np.asarray(val).dtype)
+            out[key][part] = val
+    return out
 
 
 def _parallel(jobs, runs, params, record_every, exact, progress, options, workers):
     import concurrent.futures as cf
     import multiprocessing as mp
-    # Balance: AS runs are the expensive ones, so deal AS and CLF runs round-robin to the workers.
-    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
-    parts = [order[w::workers] for w in range(workers)]
+    parts = deal(jobs, runs, workers)
     # fork where available: no `if __name__ == "__main__"` guard needed in user scripts, no re-import cost
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     mgr = ctx.Manager() if progress is not None else None
@@ -500,26 +534,17 @@ def _parallel(jobs, runs, params, record_every, exact, progress, options, worker
         while not queue.empty():
             progress(queue.get() / workers)
         mgr.shutdown()
-    # reassemble in run order
-    out = {}
-    for part, res in zip(parts, results):
-        for key, val in res.items():
-            if key == "t" or np.ndim(val) == 0:
-                out[key] = val
-                continue
-            if key not in out:
-                out[key] = np.zeros((len(runs),) + np.shape(val)[1:], dtype=np.asarray(val).dtype)
-            out[key][part] = val
-    return out
+    return merge(parts, results, len(runs))
 
 
 def _worker(jobs, runs, params, record_every, exact, queue, options):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     prog = (lambda k: queue.put(k)) if queue is not None else None
-    return _simulate_runs(jobs, runs, params, record_every, exact, prog, options)
+    return simulate_runs(jobs, runs, params, record_every, exact, prog, options)
 
 
-def _split_results(jobs, runs, out) -> list[dict]:
+def split_results(jobs, runs, out) -> list[dict]:
+    """The batch's result (runs in `runs` order) split into one result dict per job."""
     res = []
     for ji in range(len(jobs)):
         sel = np.array([q for q, (j, _) in enumerate(runs) if j == ji])
@@ -530,7 +555,10 @@ def _split_results(jobs, runs, out) -> list[dict]:
     return res
 
 
-def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
+def simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool = False, progress=None,
+                  options: dict | None = None) -> dict:
+    """The runs `runs` (a part of prepare's) as one batch: their result arrays, in `runs` order."""
+    options = {} if options is None else options
     # AS runs first, so that the AS and CLF subsets are slices (views) of the batch arrays
     order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
     out = _simulate_sorted(jobs, [runs[q] for q in order], params, record_every, exact, progress, options)
