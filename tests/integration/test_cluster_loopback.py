@@ -1,0 +1,214 @@
+"""A real Dask cluster on loopback: `dask scheduler` and two `dask worker` processes, started here as
+separate processes; a small study and a small experiment (batched and distributed backends) through
+`--cluster tcp://127.0.0.1:PORT` equal the local runs bit for bit; a worker of another version of the
+project is refused with one line; a worker killed in the middle of a study (slow) changes nothing.
+Every process is stopped (its whole process group) at teardown, whether the test passed or not."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+ROOT = Path(__file__).resolve().parents[2]
+DASK = str(Path(sys.executable).with_name("dask"))
+START_S = 90.0          # deadline for the scheduler and its workers to come up (a loaded 2-core machine)
+
+
+class LoopbackCluster:
+    """A scheduler on 127.0.0.1 (port chosen by the OS, read from its scheduler file) and its workers."""
+
+    def __init__(self, tmp: Path):
+        self.tmp, self.procs, self.workers = tmp, [], {}
+        self.tmp.mkdir(parents=True, exist_ok=True)
+        info = tmp / "scheduler.json"
+        self._start("scheduler", [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                  "--scheduler-file", str(info)])
+        deadline = time.monotonic() + START_S
+        while not (info.exists() and info.stat().st_size > 0):
+            self._alive_or_fail(deadline)
+            time.sleep(0.1)
+        self.address = json.loads(info.read_text())["address"]
+
+    def _start(self, name, args, env=None):
+        out = open(self.tmp / f"{name}.log", "wb")
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                                env=env, cwd=ROOT, start_new_session=True)
+        out.close()
+        proc.name = name
+        self.procs.append(proc)
+        return proc
+
+    def _alive_or_fail(self, deadline):
+        for p in self.procs:
+            if p.poll() is not None and p.name not in getattr(self, "killed", ()):
+                pytest.fail(f"{p.name} exited ({p.returncode}): {self.log(p.name)}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"the cluster did not come up within {START_S:g} s: " +
+                        " | ".join(self.log(p.name) for p in self.procs))
+
+    def log(self, name) -> str:
+        path = self.tmp / f"{name}.log"
+        return path.read_text(errors="replace")[-1500:] if path.exists() else ""
+
+    def add_worker(self, name, env=None):
+        self.workers[name] = self._start(name, [DASK, "worker", self.address, "--name", name, "--nthreads", "1",
+                                                "--nworkers", "1", "--no-dashboard"], env=env)
+
+    def wait_for_workers(self, n):
+        deadline = time.monotonic() + START_S
+        with distributed.Client(self.address, timeout=START_S, set_as_default=False) as client:
+            while len(client.scheduler_info()["workers"]) < n:
+                self._alive_or_fail(deadline)
+                time.sleep(0.1)
+
+    def kill(self, name):
+        self.killed = getattr(self, "killed", set()) | {name}
+        os.killpg(self.workers[name].pid, signal.SIGKILL)
+
+    def close(self):
+        for p in reversed(self.procs):
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        for p in self.procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+            try:
+                os.killpg(p.pid, signal.SIGKILL)   # also the group's stragglers (a worker under its nanny)
+            except ProcessLookupError:
+                pass
+            p.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    c = LoopbackCluster(tmp_path_factory.mktemp("dask"))
+    try:
+        for name in ("w0", "w1"):
+            c.add_worker(name)
+        c.wait_for_workers(2)
+        yield c
+    finally:
+        c.close()
+
+
+def cli(module, *argv, timeout=600):
+    return subprocess.run([sys.executable, "-m", module, *map(str, argv)], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def study_cells(out: Path):
+    return json.loads((out / "study.json").read_text())["cells"]
+
+
+def assert_same_npz(a: Path, b: Path):
+    x, y = np.load(a), np.load(b)
+    assert sorted(x.files) == sorted(y.files)
+    for key in x.files:
+        assert np.array_equal(x[key], y[key], equal_nan=True), key
+
+
+STUDY = ("--graphs", "cycle,rbr", "--runs", "3", "--duration", "0.5", "--dts", "0.01", "--tasks", "oriented,yaw-free",
+         "--profiles", "realistic", "--no-progress", "--no-figures")
+
+
+def test_study_on_the_cluster_equals_the_local_study(cluster, tmp_path):
+    local = cli("bearing_as_sim.study", *STUDY, "--workers", "2", "--out", tmp_path / "local")
+    assert local.returncode == 0, local.stderr
+    remote = cli("bearing_as_sim.study", *STUDY, "--cluster", cluster.address, "--out", tmp_path / "remote")
+    assert remote.returncode == 0, remote.stderr
+    assert study_cells(tmp_path / "remote") == study_cells(tmp_path / "local")
+
+
+EXPERIMENT = ("--graphs", "line,rbr", "--runs", "3", "--duration", "0.5", "--no-figures")
+
+
+def test_experiment_on_the_cluster_equals_the_local_one(cluster, tmp_path):
+    for backend, extra in (("centralized", ()), ("distributed", ("--methods", "as", "--duration", "0.2",
+                                                                 "--backend-option", "rounds=2"))):
+        runs = {}
+        for where, flags in (("local", ("--workers", "1")), ("remote", ("--cluster", cluster.address))):
+            out = tmp_path / f"{backend}-{where}"
+            r = cli("bearing_as_sim.experiment", *EXPERIMENT, "--backend", backend, *extra, *flags, "--out", out)
+            assert r.returncode == 0, r.stderr
+            runs[where] = out
+            if where == "remote":
+                assert "chunks 2/2, runs " in r.stderr      # the cluster's progress, in the usual bar
+        summary = [json.loads((runs[w] / "summary.json").read_text())["results"] for w in ("local", "remote")]
+        assert summary[0] == summary[1], backend
+        assert_same_npz(runs["local"] / "timeseries.npz", runs["remote"] / "timeseries.npz")
+
+
+def test_workers_of_another_version_are_refused_in_one_line(tmp_path):
+    """A worker whose copy of the project differs by one comment: the line names both versions."""
+    other = tmp_path / "other"
+    for pkg in ("bearing_as_agent", "bearing_as_sim"):
+        shutil.copytree(ROOT / "ros_ws" / "src" / pkg / pkg, other / pkg,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    with open(other / "bearing_as_sim" / "engines" / "centralized.py", "a") as fh:
+        fh.write("# another version\n")
+    c = LoopbackCluster(tmp_path / "dask")
+    try:
+        c.add_worker("old", env=dict(os.environ, PYTHONPATH=str(other)))
+        c.wait_for_workers(1)
+        r = cli("bearing_as_sim.study", *STUDY, "--cluster", c.address, "--out", tmp_path / "s")
+    finally:
+        c.close()
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    from bearing_as_sim.cli.cluster import project_version
+    own = project_version()
+    head = f"error: --cluster {c.address}: workers run another version of the project: "
+    assert r.stderr.startswith(head) and r.stderr.endswith(f"; this machine runs {own}\n"), r.stderr
+    theirs = r.stderr[len(head):].split("; this machine")[0]
+    assert " runs " in theirs and own not in theirs and "numpy " in theirs
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_study_changes_nothing(tmp_path):
+    """SIGKILL one of the two workers (and its nanny) while it runs a chunk: the chunk is run again on the
+    other worker and the study equals the local one."""
+    argv = ("--graphs", "cycle,rbr", "--runs", "4", "--duration", "4", "--dts", "0.01", "--tasks", "oriented",
+            "--profiles", "paper,realistic", "--no-progress", "--no-figures")
+    local = cli("bearing_as_sim.study", *argv, "--workers", "2", "--out", tmp_path / "local")
+    assert local.returncode == 0, local.stderr
+    c = LoopbackCluster(tmp_path / "dask")
+    try:
+        for name in ("w0", "w1"):
+            c.add_worker(name)
+        c.wait_for_workers(2)
+        study = subprocess.Popen([sys.executable, "-m", "bearing_as_sim.study", *argv, "--cluster", c.address,
+                                  "--out", str(tmp_path / "remote")], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
+        c.procs.append(study)
+        study.name = "study"
+        deadline = time.monotonic() + 300
+        with distributed.Client(c.address, timeout=START_S, set_as_default=False) as client:
+            def busy_w1():
+                info = client.scheduler_info()["workers"]
+                w1 = [a for a, w in info.items() if w.get("name") == "w1"]
+                return bool(w1) and any(str(k).startswith("bearing-as-chunk")
+                                        for k in client.processing(workers=w1).get(w1[0], ()))
+            while not busy_w1():            # the first chunk on w1 (the study's first cell)
+                assert study.poll() is None and time.monotonic() < deadline, "the study ended before a chunk ran"
+                time.sleep(0.05)
+            c.kill("w1")
+            out, err = study.communicate(timeout=max(1.0, deadline - time.monotonic()))
+            assert len(client.scheduler_info()["workers"]) == 1      # w1 stayed dead: w0 did its chunks
+    finally:
+        c.close()
+    assert study.returncode == 0, err
+    assert study_cells(tmp_path / "remote") == study_cells(tmp_path / "local")
