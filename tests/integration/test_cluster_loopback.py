@@ -62,12 +62,14 @@ class LoopbackCluster:
 
     def add_worker(self, name, env=None):
         self.workers[name] = self._start(name, [DASK, "worker", self.address, "--name", name, "--nthreads", "1",
-                                                "--nworkers", "1", "--no-dashboard"], env=env)
+                                                "--nworkers", "1", "--no-nanny", "--no-dashboard",
+                                                "--local-directory", str(self.tmp / name)], env=env)
 
-    def wait_for_workers(self, n):
+    def wait_for_workers(self, n, exactly=False):
         deadline = time.monotonic() + START_S
         with distributed.Client(self.address, timeout=START_S, set_as_default=False) as client:
-            while len(client.scheduler_info()["workers"]) < n:
+            while (len(client.scheduler_info()["workers"]) != n) if exactly else \
+                    (len(client.scheduler_info()["workers"]) < n):
                 self._alive_or_fail(deadline)
                 time.sleep(0.1)
 
@@ -76,21 +78,14 @@ class LoopbackCluster:
         os.killpg(self.workers[name].pid, signal.SIGKILL)
 
     def close(self):
+        """SIGKILL every process group (a worker holds no state worth a clean exit), then reap them."""
         for p in reversed(self.procs):
             try:
-                os.killpg(p.pid, signal.SIGTERM)
+                os.killpg(p.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
         for p in self.procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                pass
-            try:
-                os.killpg(p.pid, signal.SIGKILL)   # also the group's stragglers (a worker under its nanny)
-            except ProcessLookupError:
-                pass
-            p.wait(timeout=10)
+            p.wait(timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +98,14 @@ def cluster(tmp_path_factory):
         yield c
     finally:
         c.close()
+
+
+def local(module, *argv):
+    """The local run, here in the test's process (its imports and compiled kernels are loaded once)."""
+    import importlib
+
+    from bearing_as_sim.cli.common import run_cli
+    assert run_cli(importlib.import_module(f"bearing_as_sim.cli.{module}").main, [str(a) for a in argv]) == 0
 
 
 def cli(module, *argv, timeout=600):
@@ -121,56 +124,54 @@ def assert_same_npz(a: Path, b: Path):
         assert np.array_equal(x[key], y[key], equal_nan=True), key
 
 
-STUDY = ("--graphs", "cycle,rbr", "--runs", "3", "--duration", "0.5", "--dts", "0.01", "--tasks", "oriented,yaw-free",
+STUDY = ("--graphs", "cycle,rbr", "--runs", "3", "--duration", "0.3", "--dts", "0.01", "--tasks", "oriented,yaw-free",
          "--profiles", "realistic", "--no-progress", "--no-figures")
 
 
 def test_study_on_the_cluster_equals_the_local_study(cluster, tmp_path):
-    local = cli("bearing_as_sim.study", *STUDY, "--workers", "2", "--out", tmp_path / "local")
-    assert local.returncode == 0, local.stderr
+    local("study", *STUDY, "--workers", "1", "--out", tmp_path / "local")
     remote = cli("bearing_as_sim.study", *STUDY, "--cluster", cluster.address, "--out", tmp_path / "remote")
     assert remote.returncode == 0, remote.stderr
     assert study_cells(tmp_path / "remote") == study_cells(tmp_path / "local")
 
 
-EXPERIMENT = ("--graphs", "line,rbr", "--runs", "3", "--duration", "0.5", "--no-figures")
+EXPERIMENT = ("--graphs", "line,rbr", "--runs", "3", "--duration", "0.3", "--no-figures")
 
 
 def test_experiment_on_the_cluster_equals_the_local_one(cluster, tmp_path):
     for backend, extra in (("centralized", ()), ("distributed", ("--methods", "as", "--duration", "0.2",
                                                                  "--backend-option", "rounds=2"))):
-        runs = {}
-        for where, flags in (("local", ("--workers", "1")), ("remote", ("--cluster", cluster.address))):
-            out = tmp_path / f"{backend}-{where}"
-            r = cli("bearing_as_sim.experiment", *EXPERIMENT, "--backend", backend, *extra, *flags, "--out", out)
-            assert r.returncode == 0, r.stderr
-            runs[where] = out
-            if where == "remote":
-                assert "chunks 2/2, runs " in r.stderr      # the cluster's progress, in the usual bar
+        argv = (*EXPERIMENT, "--backend", backend, *extra)
+        runs = {w: tmp_path / f"{backend}-{w}" for w in ("local", "remote")}
+        local("experiment", *argv, "--workers", "1", "--no-progress", "--out", runs["local"])
+        r = cli("bearing_as_sim.experiment", *argv, "--cluster", cluster.address, "--out", runs["remote"])
+        assert r.returncode == 0, r.stderr
+        assert "chunks 2/2, runs " in r.stderr      # the cluster's progress, in the usual bar
         summary = [json.loads((runs[w] / "summary.json").read_text())["results"] for w in ("local", "remote")]
         assert summary[0] == summary[1], backend
         assert_same_npz(runs["local"] / "timeseries.npz", runs["remote"] / "timeseries.npz")
 
 
-def test_workers_of_another_version_are_refused_in_one_line(tmp_path):
-    """A worker whose copy of the project differs by one comment: the line names both versions."""
+def test_workers_of_another_version_are_refused_in_one_line(cluster, tmp_path):
+    """A third worker whose copy of the project differs by one comment: the line names both versions (the
+    worker is killed again at the end)."""
     other = tmp_path / "other"
     for pkg in ("bearing_as_agent", "bearing_as_sim"):
         shutil.copytree(ROOT / "ros_ws" / "src" / pkg / pkg, other / pkg,
                         ignore=shutil.ignore_patterns("__pycache__"))
     with open(other / "bearing_as_sim" / "engines" / "centralized.py", "a") as fh:
         fh.write("# another version\n")
-    c = LoopbackCluster(tmp_path / "dask")
+    cluster.add_worker("old", env=dict(os.environ, PYTHONPATH=str(other)))
     try:
-        c.add_worker("old", env=dict(os.environ, PYTHONPATH=str(other)))
-        c.wait_for_workers(1)
-        r = cli("bearing_as_sim.study", *STUDY, "--cluster", c.address, "--out", tmp_path / "s")
+        cluster.wait_for_workers(3)
+        r = cli("bearing_as_sim.study", *STUDY, "--cluster", cluster.address, "--out", tmp_path / "s")
     finally:
-        c.close()
+        cluster.kill("old")
+        cluster.wait_for_workers(2, exactly=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     from bearing_as_sim.cli.cluster import project_version
     own = project_version()
-    head = f"error: --cluster {c.address}: workers run another version of the project: "
+    head = f"error: --cluster {cluster.address}: workers run another version of the project: "
     assert r.stderr.startswith(head) and r.stderr.endswith(f"; this machine runs {own}\n"), r.stderr
     theirs = r.stderr[len(head):].split("; this machine")[0]
     assert " runs " in theirs and own not in theirs and "numpy " in theirs
@@ -179,12 +180,11 @@ def test_workers_of_another_version_are_refused_in_one_line(tmp_path):
 
 @pytest.mark.slow
 def test_a_worker_killed_mid_study_changes_nothing(tmp_path):
-    """SIGKILL one of the two workers (and its nanny) while it runs a chunk: the chunk is run again on the
+    """SIGKILL one of the two workers while it runs a chunk: the chunk is run again on the
     other worker and the study equals the local one."""
     argv = ("--graphs", "cycle,rbr", "--runs", "4", "--duration", "4", "--dts", "0.01", "--tasks", "oriented",
             "--profiles", "paper,realistic", "--no-progress", "--no-figures")
-    local = cli("bearing_as_sim.study", *argv, "--workers", "2", "--out", tmp_path / "local")
-    assert local.returncode == 0, local.stderr
+    local("study", *argv, "--workers", "1", "--out", tmp_path / "local")
     c = LoopbackCluster(tmp_path / "dask")
     try:
         for name in ("w0", "w1"):

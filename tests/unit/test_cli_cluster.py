@@ -22,7 +22,7 @@ def chunked(jobs, params, record_every, workers, **options):
     parts = CL.chunks(max(len(j.seeds) for j in jobs), workers)
     index = [CL.chunk_runs(runs, c) for c in parts]
     version = CL.project_version()
-    results = [CL.run_batch_chunk(version, None, c.index, jobs, [runs[q] for q in index[c.index]], params,
+    results = [CL.run_batch_chunk(version, None, c.index, centralized.__name__, jobs, [runs[q] for q in index[c.index]], params,
                                   record_every, False, options) for c in parts]
     return centralized.split_results(jobs, runs, centralized.merge(index, results, len(runs)))
 
@@ -42,6 +42,19 @@ def test_chunks_equal_the_local_batch_bit_for_bit(profile):
     for workers in (1, 2, 5):   # 5 chunks: one seed each, every job's runs in a batch of its own seed
         assert_identical(chunked(jobs, P, 10, workers), local)
     assert_identical(centralized.simulate_many(jobs, P, record_every=10, workers=2), local)
+
+
+def test_a_run_alone_equals_the_run_in_any_batch():
+    """The cycle's G(0) has a six-fold tie, the line's none: in one batch the line's runs must still take
+    their gradients over their own clusters, so every run equals itself simulated alone, bit for bit."""
+    P = Params(duration=0.3, dt=0.01)
+    jobs = [(make_graph(g, 7), "as", [0, 1, 2]) for g in ("line", "cycle", "rbr")]
+    batch = centralized.simulate_many(jobs, P, record_every=10)
+    assert_identical(chunked(jobs, P, 3), batch)
+    for (g, m, seeds), res in zip(jobs, batch):
+        for r, s in enumerate(seeds):
+            alone = centralized.simulate(g, P, [s], m, record_every=10)
+            assert_identical([{k: v if k == "t" else v[r:r + 1] for k, v in res.items()}], [alone])
 
 
 def test_chunks_of_a_sensor_sweep_keep_the_sensing_path():
@@ -105,3 +118,18 @@ def test_unreachable_scheduler_is_one_line_naming_the_address(tmp_path, capsys):
     assert run_cli(main, argv) == 2
     assert capsys.readouterr().err == f"error: --cluster {address}: no Dask scheduler answered within 1 s\n"
     assert not (tmp_path / "s").exists()
+
+
+def test_the_slurm_script_of_the_docs_parses():
+    """docs/performance.md's dask-jobqueue script (no SLURM here: checked as text): valid Python that hands
+    the SLURM cluster's scheduler to the study's --cluster."""
+    import ast
+    import re
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "docs" / "performance.md").read_text()
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "dask_jobqueue" in b]
+    assert len(blocks) == 1
+    tree = ast.parse(blocks[0])
+    names = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+    assert {"scale", "scheduler_address", "wait_for_workers"} <= names
+    assert '"--cluster", cluster.scheduler_address' in blocks[0] and "bearing_as_sim.study" in blocks[0]

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|cluster`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -19,6 +19,8 @@ SUITES = {
                                             "50 Hz realtime with agents composed K per process"),
     "study": ("bearing_as_sim.bench.study", "wall time of the mode study (python -m bearing_as_sim.study)"),
     "animate": ("bearing_as_sim.bench.animate", "render time of a 60 s run's animation to GIF and MP4"),
+    "cluster": ("bearing_as_sim.bench.cluster", "--cluster local:W against --workers W: speed, start-up, "
+                                                "overhead per chunk"),
 }
 
 

@@ -26,7 +26,9 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import functools
 import hashlib
+import importlib
 import os
 import queue
 import re
@@ -34,6 +36,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from bearing_as_sim.cli.backends import BACKENDS
 from bearing_as_sim.cli.common import CliError, CliFault
 
 CONNECT_TIMEOUT_S = 10.0   # default wait for the scheduler to answer and for its first worker
@@ -85,8 +88,6 @@ def parse_address(text: str) -> tuple[str, object]:
 def project_version() -> str:
     """This process's version of the project: the package version, a digest of both packages' Python
     code, and the versions of the numerical libraries the results depend on."""
-    import importlib
-
     import bearing_as_agent
     import bearing_as_sim
     digest = hashlib.sha256()
@@ -166,13 +167,19 @@ def _report(topic: str | None, index: int) -> Callable | None:
     return report
 
 
-def run_batch_chunk(version, topic, index, jobs, runs, params, record_every, exact, options) -> dict:
-    """On a worker: the runs of one chunk as one batch of the centralized engine."""
-    from bearing_as_sim.engines import centralized
+def warm_up_worker(engine: str) -> None:
+    """On a worker, at connect: the batched engine (module name) imported and its kernels loaded."""
+    importlib.import_module(engine).warm_up()
+
+
+def run_batch_chunk(version, topic, index, engine, jobs, runs, params, record_every, exact, options) -> dict:
+    """On a worker: the runs of one chunk as one batch of the batched engine (module name; the centralized
+    engine's prepare / simulate_runs / merge / split_results)."""
     _check_version(version)
+    eng = importlib.import_module(engine)
     if options.get("compiled") is not False:
-        centralized.warm_up(jobs, params, options)
-    return centralized.simulate_runs(jobs, runs, params, record_every, exact, _report(topic, index), options)
+        eng.warm_up(jobs, params, options)
+    return eng.simulate_runs(jobs, runs, params, record_every, exact, _report(topic, index), options)
 
 
 def run_job_chunk(version, topic, index, simulate, graph, params, seeds, method, record_every, options) -> dict:
@@ -222,22 +229,24 @@ class Cluster:
     def bind(self, backend):
         """The backend (cli.backends.Backend) with its simulate / simulate_many run on the cluster."""
         engine = backend.simulate
-        many = self.simulate_many if backend.simulate_many is not None else None
+        many = None if backend.simulate_many is None else \
+            functools.partial(self.simulate_many, backend.simulate_many.__module__)
 
         def simulate(graph, params, seeds, method, record_every=None, progress=None, workers=1, **options):
             return self.simulate(engine, graph, params, seeds, method, record_every, progress, **options)
         return dataclasses.replace(backend, simulate=simulate, simulate_many=many)
 
-    def simulate_many(self, jobs, params, record_every=None, exact=False, progress=None, workers=1,
+    def simulate_many(self, engine, jobs, params, record_every=None, exact=False, progress=None, workers=1,
                       **options) -> list[dict]:
-        """centralized.simulate_many on the cluster: one batch per chunk, merged in run order."""
-        from bearing_as_sim.engines import centralized
+        """The batched engine's simulate_many (engine: its module's name) on the cluster: one batch per
+        chunk, merged in run order."""
+        centralized = importlib.import_module(engine)
         jobs, runs, record_every, options = centralized.prepare(jobs, params, record_every, options)
         parts = chunks(max(len(j.seeds) for j in jobs), self.threads())
         index = [chunk_runs(runs, c) for c in parts]
         results = self._run(
             parts, [len(ix) for ix in index], params.steps, progress, _describe(params, jobs),
-            lambda topic, c: (run_batch_chunk, topic, c.index, jobs, [runs[q] for q in index[c.index]], params,
+            lambda topic, c: (run_batch_chunk, topic, c.index, engine, jobs, [runs[q] for q in index[c.index]], params,
                               record_every, exact, options),
             lambda c: _seed_range(jobs, c))
         return centralized.split_results(jobs, runs, centralized.merge(index, results, len(runs)))
@@ -354,6 +363,7 @@ def connect(address: str | None, timeout: float = CONNECT_TIMEOUT_S) -> Iterator
             listed = "; ".join(f"{addr} runs {v}" for addr, v in sorted(bad.items()))
             raise CliError(f"--cluster {address}: workers run another version of the project: {listed}; "
                            f"this machine runs {own}")
+        client.run(warm_up_worker, BACKENDS["centralized"])
         yield Cluster(client, address)
     finally:
         if client is not None:
