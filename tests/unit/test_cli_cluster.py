@@ -46,14 +46,18 @@ def test_chunks_equal_the_local_batch_bit_for_bit(profile):
 
 def test_a_run_alone_equals_the_run_in_any_batch():
     """The cycle's G(0) has a six-fold tie, the line's none: in one batch the line's runs must still take
-    their gradients over their own clusters, so every run equals itself simulated alone, bit for bit."""
-    P = Params(duration=0.3, dt=0.01)
-    jobs = [(make_graph(g, 7), "as", [0, 1, 2]) for g in ("line", "cycle", "rbr")]
-    batch = centralized.simulate_many(jobs, P, record_every=10)
-    assert_identical(chunked(jobs, P, 3), batch)
-    for (g, m, seeds), res in zip(jobs, batch):
-        for r, s in enumerate(seeds):
-            alone = centralized.simulate(g, P, [s], m, record_every=10)
+    their gradients over their own clusters (padded to the batch's largest, 45 of 50 differed from step 3 on),
+    so every run equals itself in a batch of its graph only, or alone, and in any chunking, bit for bit."""
+    P = Params(duration=0.05, dt=0.01)
+    seeds = list(range(50))
+    jobs = [(make_graph(g, 7), "as", seeds) for g in ("line", "cycle")]
+    batch = centralized.simulate_many(jobs, P, record_every=1)
+    for workers in (2, 7):
+        assert_identical(chunked(jobs, P, 1, workers), batch)
+    for (g, m, _), res in zip(jobs, batch):
+        assert_identical([centralized.simulate(g, P, seeds, m, record_every=1)], [res])
+        for r in (0, 1):
+            alone = centralized.simulate(g, P, [r], m, record_every=1)
             assert_identical([{k: v if k == "t" else v[r:r + 1] for k, v in res.items()}], [alone])
 
 

@@ -294,7 +294,7 @@ class BatchSim:
             G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
             w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
             self.weights, size = GR.cluster_weights(w, tie_tol, mask)
-            self.kc = int(size.max())
+            self.sizes = size
             self.lam45[ia] = w[:, :2]
             self.tie_steps[ia] += size > 1
             self.spec_steps[ia] += 1
@@ -313,19 +313,26 @@ class BatchSim:
         if Ra:
             z = self.z_hat[ia]
             d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
-            kc = self.kc
-            Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(Ra, n, 3, kc)
+            # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
+            # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
+            # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
+            kcs = np.unique(self.sizes)
+            for kc in kcs.tolist():
+                g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
+                if len(kcs) == 1:
+                    g, scale, h = g_k, scale_k, h_k
+                    break
+                if kc == kcs[0]:
+                    g, scale = np.empty_like(g_k), np.empty_like(scale_k)
+                    h = None if h_k is None else np.empty_like(h_k)
+                rows = self.sizes == kc
+                g[rows], scale[rows] = g_k[rows], scale_k[rows]
+                if h is not None:
+                    h[rows] = h_k[rows]
             if self.sensing:
-                # the model's weights at the estimated distances; the heading part h turns the camera
-                g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
-                                           P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
-                                           weight_grads=self.weight_grads)
                 self.omega[ia] = (SEN.heading_command(h, P.k_psi, P.yaw_rate_max) if P.yaw_law == "gradient" else
                                   SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
                                                         P.yaw_rate_max, self.ew_as))
-            else:
-                g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
-                                               P.d_min, self.ew_as, self.E)
             c = AS.direction(g, scale, P.grad_eps)   # from the position part only
             self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
@@ -335,6 +342,21 @@ class BatchSim:
                                                        P.yaw_rate_max, self.ew_clf)
         if self.u_ff is not None:   # rotating reference: the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
             self.u += self.u_ff
+
+    def gradient(self, kc: int, d_hat: np.ndarray):
+        """(g, scale, h) of every AS run over the first kc vectors of its cluster (h: the heading part, None
+        without the sensing model); nominal_input keeps the rows whose cluster has kc vectors."""
+        P, ia, n = self.P, self.ia, self.n
+        Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(self.Ra, n, 3, kc)
+        if self.sensing:
+            # the model's weights at the estimated distances; the heading part h turns the camera
+            g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
+                                       P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
+                                       weight_grads=self.weight_grads)
+            return g, scale, h
+        g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n, P.d_min,
+                                       self.ew_as, self.E)
+        return g, scale, None
 
     # 5.
     def saturate(self) -> None:
@@ -484,11 +506,11 @@ def prepare(jobs, params: Params, record_every: int | None, options: dict):
     return jobs, runs, record_every, options
 
 
-def warm_up(jobs, params: Params, options: dict) -> None:
-    """Compile (or load from numba's cache) the kernels a batch of these jobs uses."""
+def warm_up(jobs=None, params: Params | None = None, options: dict | None = None) -> None:
+    """Compile (or load from numba's cache) the kernels a batch of these jobs uses (no jobs: every kernel)."""
     TK.warm_up()
     CK.warm_up()
-    if sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), options.get("sensing")):
+    if jobs is None or sensing_on(params, camera_pairs(params, [j.sensor for j in jobs]), (options or {}).get("sensing")):
         SK.warm_up()
 
 
