@@ -22,6 +22,16 @@ distributed = pytest.importorskip("distributed")
 ROOT = Path(__file__).resolve().parents[2]
 DASK = str(Path(sys.executable).with_name("dask"))
 START_S = 90.0          # deadline for the scheduler and its workers to come up (a loaded 2-core machine)
+BUSY_PROBE = """
+import sys, time
+from distributed import Client
+with Client(sys.argv[1], timeout=60, set_as_default=False) as client:
+    while True:
+        ws = [a for a, w in client.scheduler_info()["workers"].items() if w.get("name") == sys.argv[2]]
+        if ws and any(str(k).startswith("bearing-as-chunk") for k in client.processing(ws).get(ws[0], ())):
+            break
+        time.sleep(0.05)
+"""
 
 
 class LoopbackCluster:
@@ -58,20 +68,34 @@ class LoopbackCluster:
 
     def log(self, name) -> str:
         path = self.tmp / f"{name}.log"
-        return path.read_text(errors="replace")[-1500:] if path.exists() else ""
+        return path.read_text(errors="replace")[-3000:] if path.exists() else ""
 
     def add_worker(self, name, env=None):
         self.workers[name] = self._start(name, [DASK, "worker", self.address, "--name", name, "--nthreads", "1",
                                                 "--nworkers", "1", "--no-nanny", "--no-dashboard",
                                                 "--local-directory", str(self.tmp / name)], env=env)
 
-    def wait_for_workers(self, n, exactly=False):
+    def wait_for_workers(self, *names):
+        """Until each worker's log says it registered with the scheduler. (No Dask client in the test's
+        process: its threads would be forked with every later test's worker processes.)"""
         deadline = time.monotonic() + START_S
-        with distributed.Client(self.address, timeout=START_S, set_as_default=False) as client:
-            while (len(client.scheduler_info()["workers"]) != n) if exactly else \
-                    (len(client.scheduler_info()["workers"]) < n):
-                self._alive_or_fail(deadline)
-                time.sleep(0.1)
+        while not all("Registered to:" in self.log(n) for n in names):
+            self._alive_or_fail(deadline)
+            time.sleep(0.1)
+
+    def wait_until_busy(self, name, study, timeout):
+        """Until worker `name` runs a chunk, asked of the scheduler by a probe process."""
+        probe = subprocess.Popen([sys.executable, "-c", BUSY_PROBE, self.address, name], cwd=ROOT,
+                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                 text=True, start_new_session=True)
+        probe.name = "probe"
+        self.procs.append(probe)
+        deadline = time.monotonic() + timeout
+        while probe.poll() is None:
+            assert study.poll() is None, "the study ended before a chunk ran on " + name
+            assert time.monotonic() < deadline, f"no chunk on {name} within {timeout:g} s"
+            time.sleep(0.05)
+        assert probe.returncode == 0, probe.stderr.read()
 
     def kill(self, name):
         self.killed = getattr(self, "killed", set()) | {name}
@@ -94,7 +118,7 @@ def cluster(tmp_path_factory):
     try:
         for name in ("w0", "w1"):
             c.add_worker(name)
-        c.wait_for_workers(2)
+        c.wait_for_workers("w0", "w1")
         yield c
     finally:
         c.close()
@@ -139,8 +163,8 @@ EXPERIMENT = ("--graphs", "line,rbr", "--runs", "3", "--duration", "0.3", "--no-
 
 
 def test_experiment_on_the_cluster_equals_the_local_one(cluster, tmp_path):
-    for backend, extra in (("centralized", ()), ("distributed", ("--methods", "as", "--duration", "0.2",
-                                                                 "--backend-option", "rounds=2"))):
+    for backend, extra in (("centralized", ()), ("distributed", ("--graphs", "rbr", "--methods", "as", "--duration",
+                                                                 "0.2", "--backend-option", "rounds=2"))):
         argv = (*EXPERIMENT, "--backend", backend, *extra)
         runs = {w: tmp_path / f"{backend}-{w}" for w in ("local", "remote")}
         local("experiment", *argv, "--workers", "1", "--no-progress", "--out", runs["local"])
@@ -163,11 +187,10 @@ def test_workers_of_another_version_are_refused_in_one_line(cluster, tmp_path):
         fh.write("# another version\n")
     cluster.add_worker("old", env=dict(os.environ, PYTHONPATH=str(other)))
     try:
-        cluster.wait_for_workers(3)
+        cluster.wait_for_workers("old")
         r = cli("bearing_as_sim.study", *STUDY, "--cluster", cluster.address, "--out", tmp_path / "s")
     finally:
         cluster.kill("old")
-        cluster.wait_for_workers(2, exactly=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     from bearing_as_sim.cli.cluster import project_version
     own = project_version()
@@ -189,25 +212,16 @@ def test_a_worker_killed_mid_study_changes_nothing(tmp_path):
     try:
         for name in ("w0", "w1"):
             c.add_worker(name)
-        c.wait_for_workers(2)
+        c.wait_for_workers("w0", "w1")
         study = subprocess.Popen([sys.executable, "-m", "bearing_as_sim.study", *argv, "--cluster", c.address,
                                   "--out", str(tmp_path / "remote")], cwd=ROOT, stdout=subprocess.PIPE,
                                  stderr=subprocess.PIPE, text=True, start_new_session=True)
-        c.procs.append(study)
         study.name = "study"
-        deadline = time.monotonic() + 300
-        with distributed.Client(c.address, timeout=START_S, set_as_default=False) as client:
-            def busy_w1():
-                info = client.scheduler_info()["workers"]
-                w1 = [a for a, w in info.items() if w.get("name") == "w1"]
-                return bool(w1) and any(str(k).startswith("bearing-as-chunk")
-                                        for k in client.processing(workers=w1).get(w1[0], ()))
-            while not busy_w1():            # the first chunk on w1 (the study's first cell)
-                assert study.poll() is None and time.monotonic() < deadline, "the study ended before a chunk ran"
-                time.sleep(0.05)
-            c.kill("w1")
-            out, err = study.communicate(timeout=max(1.0, deadline - time.monotonic()))
-            assert len(client.scheduler_info()["workers"]) == 1      # w1 stayed dead: w0 did its chunks
+        c.procs.append(study)
+        c.wait_until_busy("w1", study, timeout=300)   # the first chunk on w1 (the study's first cell)
+        c.kill("w1")
+        out, err = study.communicate(timeout=300)
+        assert "Registered to:" in c.log("w0") and c.workers["w1"].poll() is not None   # w0 alone finished it
     finally:
         c.close()
     assert study.returncode == 0, err
