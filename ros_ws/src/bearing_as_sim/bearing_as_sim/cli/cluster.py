@@ -99,16 +99,16 @@ def project_version() -> str:
             digest.update(f"{pkg.__name__}/{rel}\0".encode())
             with open(os.path.join(root, rel), "rb") as fh:
                 digest.update(fh.read())
+    from importlib.metadata import PackageNotFoundError, version   # (no import of numba just for this)
     libs = []
     for name in ("numpy", "scipy", "numba"):
         try:
-            libs.append(f"{name} {importlib.import_module(name).__version__}")
-        except ImportError:
+            libs.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
             libs.append(f"{name} none")
     try:
-        from importlib.metadata import version
         pkg_version = version("bearing_as_sim")
-    except Exception:  # noqa: BLE001 - not installed as a distribution: the code digest still identifies it
+    except PackageNotFoundError:   # not installed as a distribution: the code digest still identifies it
         pkg_version = "0"
     return f"{pkg_version}+{digest.hexdigest()[:12]} ({', '.join(libs)})"
 
@@ -341,9 +341,12 @@ def connect(address: str | None, timeout: float = CONNECT_TIMEOUT_S) -> Iterator
     try:
         if kind == "local":
             import logging
-            with dask.config.set({"distributed.scheduler.allowed-failures": MAX_FAILURES}):
-                local = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
-                                                 dashboard_address=None, silence_logs=logging.ERROR)
+            try:
+                with dask.config.set({"distributed.scheduler.allowed-failures": MAX_FAILURES}):
+                    local = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
+                                                     dashboard_address=None, silence_logs=logging.ERROR)
+            except Exception as exc:  # noqa: BLE001 - whatever stopped it, one line
+                raise CliFault(f"--cluster {address}: the LocalCluster did not start: {exc}") from None
             client = distributed.Client(local, set_as_default=False)
         else:
             try:
