@@ -23,6 +23,7 @@ import numpy as np
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
+from bearing_as_sim.cli import backends
 from bearing_as_sim.cli import cluster as CL
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError
@@ -53,6 +54,7 @@ def _main(argv) -> int:
     centralized.simulate_many(jobs[:1], Params(duration=P.dt))     # numba's kernels loaded before timing
     t0 = time.perf_counter()
     with CL.connect(f"local:{a.workers}") as cl:
+        many = cl.bind(backends.load("centralized")).simulate_many   # (loads the workers' kernels)
         startup = time.perf_counter() - t0
         local_s, cluster_s = [], []
         for _ in range(a.repeat):
@@ -60,7 +62,7 @@ def _main(argv) -> int:
             ref = centralized.simulate_many(jobs, P, record_every=record_every, workers=a.workers)
             local_s.append(time.perf_counter() - t)
             t = time.perf_counter()
-            out = cl.simulate_many(centralized.__name__, jobs, P, record_every=record_every)
+            out = many(jobs, P, record_every=record_every)
             cluster_s.append(time.perf_counter() - t)
             for x, y in zip(ref, out):
                 if any(not np.array_equal(x[k], y[k], equal_nan=True) for k in x):
@@ -71,7 +73,7 @@ def _main(argv) -> int:
         walls = []
         for _ in range(10):
             t = time.perf_counter()
-            cl.simulate_many(centralized.__name__, jobs, one_step, record_every=1)
+            many(jobs, one_step, record_every=1)
             t1 = time.perf_counter()
             centralized.simulate_many(own, one_step, record_every=1)
             walls.append((t1 - t) - (time.perf_counter() - t1))

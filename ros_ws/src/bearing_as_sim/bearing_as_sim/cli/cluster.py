@@ -36,7 +36,6 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from bearing_as_sim.cli.backends import BACKENDS
 from bearing_as_sim.cli.common import CliError, CliFault
 
 CONNECT_TIMEOUT_S = 10.0   # default wait for the scheduler to answer and for its first worker
@@ -168,7 +167,7 @@ def _report(topic: str | None, index: int) -> Callable | None:
 
 
 def warm_up_worker(engine: str) -> None:
-    """On a worker, at connect: the batched engine (module name) imported and its kernels loaded."""
+    """On a worker, before the first chunk: the batched engine (module name) imported, its kernels loaded."""
     importlib.import_module(engine).warm_up()
 
 
@@ -229,8 +228,10 @@ class Cluster:
     def bind(self, backend):
         """The backend (cli.backends.Backend) with its simulate / simulate_many run on the cluster."""
         engine = backend.simulate
-        many = None if backend.simulate_many is None else \
-            functools.partial(self.simulate_many, backend.simulate_many.__module__)
+        many = None
+        if backend.simulate_many is not None:
+            many = functools.partial(self.simulate_many, backend.simulate_many.__module__)
+            self.client.run(warm_up_worker, backend.simulate_many.__module__)   # before the clock of a chunk
 
         def simulate(graph, params, seeds, method, record_every=None, progress=None, workers=1, **options):
             return self.simulate(engine, graph, params, seeds, method, record_every, progress, **options)
@@ -366,7 +367,6 @@ def connect(address: str | None, timeout: float = CONNECT_TIMEOUT_S) -> Iterator
             listed = "; ".join(f"{addr} runs {v}" for addr, v in sorted(bad.items()))
             raise CliError(f"--cluster {address}: workers run another version of the project: {listed}; "
                            f"this machine runs {own}")
-        client.run(warm_up_worker, BACKENDS["centralized"])
         yield Cluster(client, address)
     finally:
         if client is not None:
