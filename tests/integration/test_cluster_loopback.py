@@ -201,6 +201,36 @@ def test_workers_of_another_version_are_refused_in_one_line(cluster, tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+FAILING = """
+import sys
+from bearing_as_agent.core.graphs import make_graph
+from bearing_as_agent.core.params import Params
+from bearing_as_sim.cli import backends, cluster
+from bearing_as_sim.cli.common import run_cli
+
+
+def main(argv):
+    def simulate(graph, params, seeds, method, record_every=None, progress=None, **options):
+        raise MemoryError("no memory left")   # (a nested function: pickled by value, the workers need no module)
+    with cluster.connect(sys.argv[1]) as cl:
+        backend = cl.bind(backends.Backend("failing", simulate, None, frozenset()))
+        backend.simulate(make_graph("cycle", 7), Params(duration=0.1, u_max=1.0), [4, 5, 6, 7], "as")
+
+
+sys.exit(run_cli(main, []))
+"""
+
+
+def test_a_chunk_that_fails_twice_stops_with_one_line(cluster):
+    r = subprocess.run([sys.executable, "-c", FAILING, cluster.address], capture_output=True, text=True,
+                       timeout=300, cwd=ROOT)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+    assert r.stderr.startswith(f"error: chunk failed twice on the cluster {cluster.address}: cell (duration=0.1 "
+                               f"u_max=1.0; graphs cycle; methods as), seeds "), r.stderr
+    assert r.stderr.rstrip().endswith("MemoryError: no memory left") and ("seeds 4-5" in r.stderr or
+                                                                           "seeds 6-7" in r.stderr)
+
+
 @pytest.mark.slow
 def test_a_worker_killed_mid_study_changes_nothing(tmp_path):
     """SIGKILL one of the two workers while it runs a chunk: the chunk is run again on the

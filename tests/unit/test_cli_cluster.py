@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import importlib
 import socket
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -115,12 +117,15 @@ def test_bad_cluster_flags_are_one_line(module, argv, message, capsys):
     assert err.count("\n") == 1 and err.startswith("error: ") and message in err, err
 
 
-def test_unreachable_scheduler_is_one_line_naming_the_address(tmp_path, capsys):
+def test_unreachable_scheduler_is_one_line_naming_the_address(tmp_path):
+    """In a process of its own: a Dask client, even one that never connected, leaves its IO loop thread
+    behind, and later tests fork."""
     address = f"tcp://127.0.0.1:{_free_port()}"     # nothing listens there
-    from bearing_as_sim.cli.study import main
-    argv = ["--runs", "1", "--cluster", address, "--cluster-timeout", "1", "--out", str(tmp_path / "s")]
-    assert run_cli(main, argv) == 2
-    assert capsys.readouterr().err == f"error: --cluster {address}: no Dask scheduler answered within 1 s\n"
+    r = subprocess.run([sys.executable, "-m", "bearing_as_sim.study", "--runs", "1", "--cluster", address,
+                        "--cluster-timeout", "1", "--out", str(tmp_path / "s")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2
+    assert r.stderr == f"error: --cluster {address}: no Dask scheduler answered within 1 s\n"
     assert not (tmp_path / "s").exists()
 
 

@@ -345,7 +345,7 @@ def connect(address: str | None, timeout: float = CONNECT_TIMEOUT_S) -> Iterator
             try:
                 with dask.config.set({"distributed.scheduler.allowed-failures": MAX_FAILURES}):
                     local = distributed.LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
-                                                     dashboard_address=None, silence_logs=logging.ERROR)
+                                                     dashboard_address=None, silence_logs=logging.CRITICAL)
             except Exception as exc:  # noqa: BLE001 - whatever stopped it, one line
                 raise CliFault(f"--cluster {address}: the LocalCluster did not start: {exc}") from None
             client = distributed.Client(local, set_as_default=False)
