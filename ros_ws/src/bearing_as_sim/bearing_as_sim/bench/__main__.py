@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|vehicle-fit|stress`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|vehicle-fit|stress|cluster`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -22,6 +22,8 @@ SUITES = {
     "vehicle-fit": ("bearing_as_sim.bench.vehicle_fit", "fit the lag vehicle model's tau, a_max to RotorPy's Crazyflie"),
     "stress": ("bearing_as_sim.bench.stress", "short bringups stopped at random moments: every process must "
                                               "exit in time, none left behind (stacks of a stuck one)"),
+    "cluster": ("bearing_as_sim.bench.cluster", "--cluster local:W against --workers W: speed, start-up, "
+                                                "overhead per chunk"),
 }
 
 
