@@ -43,7 +43,7 @@ import numpy as np
 from bearing_as_agent.core.graphs import bearing_rank
 from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
 from bearing_as_agent.core.sensing import Camera
-from bearing_as_sim.cli import backends
+from bearing_as_sim.cli import backends, cluster
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli.common import CliError, comma_list
 from bearing_as_sim.cli.provenance import provenance
@@ -94,6 +94,7 @@ def build_parser():
                         f"{YAW_LAWS[0]}); CLF-only always aims at the neighbours' centroid")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes the runs are split over (default: min(2, CPUs))")
+    cluster.add_arguments(p)
     p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     p.add_argument("--no-figures", dest="figures", action="store_false", help="skip study.png")
     return p
@@ -138,7 +139,8 @@ def parse_args(argv):
     opts = dict(runs=a.runs, dts=dts, fovs=fovs, sensing_ranges=ranges, duration=a.duration, seed=a.seed,
                 out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
                 tasks=comma_list(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
-                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS), cameras=cameras)
+                figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS), cameras=cameras,
+                **cluster.options(a))
     opts["base"] = Params(duration=a.duration)
     opts["cells"] = cells = {}
     for prof in opts["profiles"]:
@@ -326,20 +328,13 @@ def study_figure(cells: list[dict], path: str) -> None:
     plt.close(fig)
 
 
-def _progress_bar(enabled: bool, total: int):
-    if not enabled:
-        return None
-    from tqdm import tqdm
-    return tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
-
-
 def study(graphs, opts: dict) -> dict:
     seeds = [opts["seed"] + r for r in range(opts["runs"])]
     combos = [(prof, dt, task, fov, rs) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]
               for fov in opts["fovs"] for rs in opts["sensing_ranges"]]
     laws = opts.get("yaw_laws", [YAW_LAWS[0]])
     prov = provenance()
-    simulate_many = backends.load("centralized").simulate_many
+    simulate_many = backends.load("centralized", runner=opts.get("runner")).simulate_many
     results = {combo: {} for combo in combos}   # the cells' order
     sensors = list(dict.fromkeys((fov, rs) for *_, fov, rs in combos))
     # one batch for the paper's sensor (the unlimited law's code path, the default study's cells exactly) and
@@ -353,7 +348,7 @@ def study(graphs, opts: dict) -> dict:
     cells = opts["cells"]
     total = sum(len(group) * len(graphs) * len(methods) * cells[c + (YAW_LAWS[0],)].steps
                 for c, (_, methods, group) in plan)
-    bar = _progress_bar(opts["progress"], total)
+    bar = cli_common.progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
         for (prof, dt, task), (law, methods, group) in plan:
@@ -363,7 +358,7 @@ def study(graphs, opts: dict) -> dict:
                                                                   f" {len(group)} cameras, AS {law} yaw"))
             keys = [(s, g, m) for s in group for g in graphs for m in methods]
             jobs = [(g, m, seeds, opts["cameras"][s]) for s, g, m in keys]
-            progress = (lambda k=1, *_: bar.update(float(k) * len(jobs))) if bar is not None else None
+            progress = backends.progress_adapter(bar, len(jobs)) if bar is not None else None
             out = simulate_many(jobs, params, record_every=default_record_every(params),
                                 workers=opts["workers"], progress=progress)
             for (s, g, m), res in zip(keys, out):
@@ -398,7 +393,8 @@ def study(graphs, opts: dict) -> dict:
 def main(argv=None) -> int:
     graphs, opts = parse_args(argv)
     try:
-        study(graphs, opts)
+        with cluster.connect(opts["cluster"], opts["cluster_timeout"]) as opts["runner"]:
+            study(graphs, opts)
     except ParamError as exc:
         raise CliError(str(exc)) from None
     return 0

@@ -343,7 +343,7 @@ class BatchSim:
             G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
             w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
             self.weights, size = GR.cluster_weights(w, tie_tol, mask)
-            self.kc = int(size.max())
+            self.sizes = size
             self.lam45[ia] = w[:, :2]
             self.tie_steps[ia] += size > 1
             self.spec_steps[ia] += 1
@@ -362,19 +362,26 @@ class BatchSim:
         if Ra:
             z = self.z_hat[ia]
             d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
-            kc = self.kc
-            Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(Ra, n, 3, kc)
+            # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
+            # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
+            # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
+            kcs = np.unique(self.sizes)
+            for kc in kcs.tolist():
+                g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
+                if len(kcs) == 1:
+                    g, scale, h = g_k, scale_k, h_k
+                    break
+                if kc == kcs[0]:
+                    g, scale = np.empty_like(g_k), np.empty_like(scale_k)
+                    h = None if h_k is None else np.empty_like(h_k)
+                rows = self.sizes == kc
+                g[rows], scale[rows] = g_k[rows], scale_k[rows]
+                if h is not None:
+                    h[rows] = h_k[rows]
             if self.sensing:
-                # the model's weights at the estimated distances; the heading part h turns the camera
-                g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
-                                           P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
-                                           weight_grads=self.weight_grads)
                 self.omega[ia] = (SEN.heading_command(h, P.k_psi, P.yaw_rate_max) if P.yaw_law == "gradient" else
                                   SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
                                                         P.yaw_rate_max, self.ew_as))
-            else:
-                g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n,
-                                               P.d_min, self.ew_as, self.E)
             c = AS.direction(g, scale, P.grad_eps)   # from the position part only
             self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
@@ -384,6 +391,21 @@ class BatchSim:
                                                        P.yaw_rate_max, self.ew_clf)
         if self.u_ff is not None:   # rotating reference: the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
             self.u += self.u_ff
+
+    def gradient(self, kc: int, d_hat: np.ndarray):
+        """(g, scale, h) of every AS run over the first kc vectors of its cluster (h: the heading part, None
+        without the sensing model); nominal_input keeps the rows whose cluster has kc vectors."""
+        P, ia, n = self.P, self.ia, self.n
+        Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(self.Ra, n, 3, kc)
+        if self.sensing:
+            # the model's weights at the estimated distances; the heading part h turns the camera
+            g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
+                                       P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
+                                       weight_grads=self.weight_grads)
+            return g, scale, h
+        g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n, P.d_min,
+                                       self.ew_as, self.E)
+        return g, scale, None
 
     # 5.
     def saturate(self) -> None:
@@ -527,6 +549,21 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     A job (graph, method, seeds, camera) has its own camera instead of the params' (a sensor sweep in one
     batch; every run gets what a batch of its own camera gives, tests/unit/test_engines_sensing.py): a
     core.sensing.Camera, or (fov, sensing_range), which is checked here by making its Camera."""
+    jobs, runs, record_every, options = prepare(jobs, params, record_every, options)
+    workers = max(1, min(int(workers), len(runs)))
+    if options.get("compiled") is not False:
+        warm_up(jobs, params, options)   # compile (or load numba's cache) once, before the workers fork
+    if workers == 1:
+        out = simulate_runs(jobs, runs, params, record_every, exact, progress, options)
+    else:
+        out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
+    return split_results(jobs, runs, out)
+
+
+def prepare(jobs, params: Params, record_every: int | None, options: dict):
+    """The checked batch of `simulate_many`: (jobs, runs, record_every, options). runs: (job index, seed
+    index) of every run, in job order. A part of `runs` (simulate_runs) gives its runs what the whole batch
+    gives them, bit for bit: the batch's own choices are made here, on all the jobs (the sensing path)."""
     check_vehicle(params)
     jobs = [_Job(j[0], j[1], [int(s) for s in j[2]], None if len(j) < 4 else _camera(j[3])) for j in jobs]
     for j in jobs:
@@ -535,19 +572,40 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
         raise ParamError("all jobs of one batch must have the same number of drones")
     record_every = resolve_record_every(params, record_every)
     runs = [(ji, r) for ji, j in enumerate(jobs) for r in range(len(j.seeds))]
-    workers = max(1, min(int(workers), len(runs)))
-    if options.get("compiled") is not False:
-        TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
-        CK.warm_up()
-        if params.vehicle == "lag":
-            VK.warm_up()
-        if sensing_on(run_cameras(params, [j.sensor for j in jobs]), options.get("sensing")):
-            SK.warm_up()
-    if workers == 1:
-        out = _simulate_runs(jobs, runs, params, record_every, exact, progress, options)
-    else:
-        out = _parallel(jobs, runs, params, record_every, exact, progress, options, workers)
-    return _split_results(jobs, runs, out)
+    if sensing_on(run_cameras(params, [j.sensor for j in jobs]), options.get("sensing")):
+        options = dict(options, sensing=True)
+    return jobs, runs, record_every, options
+
+
+def warm_up(jobs=None, params: Params | None = None, options: dict | None = None) -> None:
+    """Compile (or load from numba's cache) the kernels a batch of these jobs uses (no jobs: every kernel)."""
+    TK.warm_up()
+    CK.warm_up()
+    if params is None or params.vehicle == "lag":
+        VK.warm_up()
+    if jobs is None or sensing_on(run_cameras(params, [j.sensor for j in jobs]), (options or {}).get("sensing")):
+        SK.warm_up()
+
+
+def deal(jobs, runs, parts: int) -> list[list[int]]:
+    """Indices into `runs` of `parts` balanced parts: AS runs are the expensive ones, so AS and CLF runs
+    are dealt round-robin."""
+    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
+    return [order[w::parts] for w in range(parts)]
+
+
+def merge(parts, results, n_runs: int) -> dict:
+    """The result dicts of the parts (deal) reassembled in run order."""
+    out = {}
+    for part, res in zip(parts, results):
+        for key, val in res.items():
+            if key == "t" or np.ndim(val) == 0:
+                out[key] = val
+                continue
+            if key not in out:
+                out[key] = np.zeros((n_runs,) + np.shape(val)[1:], dtype=np.asarray(val).dtype)
+            out[key][part] = val
+    return out
 
 
 def _camera(sensor) -> SEN.Camera | None:
@@ -559,9 +617,7 @@ def _camera(sensor) -> SEN.Camera | None:
 def _parallel(jobs, runs, params, record_every, exact, progress, options, workers):
     import concurrent.futures as cf
     import multiprocessing as mp
-    # Balance: AS runs are the expensive ones, so deal AS and CLF runs round-robin to the workers.
-    order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
-    parts = [order[w::workers] for w in range(workers)]
+    parts = deal(jobs, runs, workers)
     # fork where available: no `if __name__ == "__main__"` guard needed in user scripts, no re-import cost
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     mgr = ctx.Manager() if progress is not None else None
@@ -579,26 +635,17 @@ def _parallel(jobs, runs, params, record_every, exact, progress, options, worker
         while not queue.empty():
             progress(queue.get() / workers)
         mgr.shutdown()
-    # reassemble in run order
-    out = {}
-    for part, res in zip(parts, results):
-        for key, val in res.items():
-            if key == "t" or np.ndim(val) == 0:
-                out[key] = val
-                continue
-            if key not in out:
-                out[key] = np.zeros((len(runs),) + np.shape(val)[1:], dtype=np.asarray(val).dtype)
-            out[key][part] = val
-    return out
+    return merge(parts, results, len(runs))
 
 
 def _worker(jobs, runs, params, record_every, exact, queue, options):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     prog = (lambda k: queue.put(k)) if queue is not None else None
-    return _simulate_runs(jobs, runs, params, record_every, exact, prog, options)
+    return simulate_runs(jobs, runs, params, record_every, exact, prog, options)
 
 
-def _split_results(jobs, runs, out) -> list[dict]:
+def split_results(jobs, runs, out) -> list[dict]:
+    """The batch's result (runs in `runs` order) split into one result dict per job."""
     res = []
     for ji in range(len(jobs)):
         sel = np.array([q for q, (j, _) in enumerate(runs) if j == ji])
@@ -609,7 +656,10 @@ def _split_results(jobs, runs, out) -> list[dict]:
     return res
 
 
-def _simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool, progress, options) -> dict:
+def simulate_runs(jobs, runs, params: Params, record_every: int, exact: bool = False, progress=None,
+                  options: dict | None = None) -> dict:
+    """The runs `runs` (a part of prepare's) as one batch: their result arrays, in `runs` order."""
+    options = {} if options is None else options
     # AS runs first, so that the AS and CLF subsets are slices (views) of the batch arrays
     order = sorted(range(len(runs)), key=lambda q: (jobs[runs[q][0]].method != "as", q))
     out = _simulate_sorted(jobs, [runs[q] for q in order], params, record_every, exact, progress, options)
