@@ -219,7 +219,7 @@ EOF
         "$ldp" >"$STATE/venv.env.tmp"
     mv "$STATE/venv.env.tmp" "$STATE/venv.env"
     run_step check-imports "$VENV/bin/python" -c \
-        'import rclpy, rclpy.experimental, bearing_as_msgs.msg, std_msgs.msg, geometry_msgs.msg, visualization_msgs.msg, rosgraph_msgs.msg, numpy, scipy, numba, matplotlib, yaml, tqdm, pytest, bearing_as_agent.core.params, bearing_as_sim'
+        'import rclpy, rclpy.experimental, bearing_as_msgs.msg, std_msgs.msg, geometry_msgs.msg, visualization_msgs.msg, rosgraph_msgs.msg, nav_msgs.msg, numpy, scipy, numba, matplotlib, yaml, tqdm, pytest, bearing_as_agent.core.params, bearing_as_sim'
     say "done in ${SECONDS} s (.venv, Python $("$VENV/bin/python" -c 'import platform; print(platform.python_version())'); 'source env.sh' to use it)"
 }
 

@@ -70,7 +70,7 @@ def measurement_msgs(i, step, t, p, nbrs, u_applied):
     rel = p[nbrs] - p[i]
     beta = rel / np.linalg.norm(rel, axis=1, keepdims=True)
     others = [j for j in range(N) if j != i]
-    return (bearings_msg(i, step, t, nbrs, beta, u_applied),
+    return (bearings_msg(i, step, t, nbrs, beta),
             proximity_msg(i, step, t, others, p[others] - p[i]))
 
 

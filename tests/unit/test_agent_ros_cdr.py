@@ -42,7 +42,6 @@ def _random_messages(rng):
         b.header.stamp.sec, b.header.stamp.nanosec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
         b.neighbor_ids = [int(v) for v in rng.integers(0, 2**32, size=nb)]
         b.bearings = rng.normal(size=3 * nb)
-        b.applied_velocity = rng.normal(size=3)
         b.weights = rng.uniform(size=int(rng.integers(0, 5)))
         b.heading = float(rng.normal())
         yield "Bearings", b
@@ -50,6 +49,7 @@ def _random_messages(rng):
         p.header.frame_id = frame
         p.ids = [int(v) for v in rng.integers(0, 100, size=nb)]
         p.rel_positions = rng.normal(size=3 * nb)
+        p.rel_velocities = rng.normal(size=3 * nb * int(rng.integers(0, 2)))
         yield "Proximity", p
         s = NeighborState(sender_id=k, step=k * 7, round=int(rng.integers(0, 2**32)))
         s.header.frame_id = frame
@@ -80,6 +80,41 @@ def test_decoders_equal_rclpy_deserialization():
         ref = deserialize_message(raw, type(msg))
         _same(ros_cdr.DECODERS[kind](raw), ref, kind)      # the fast path (little endian)
         _same(ros_cdr.GENERAL[kind](raw), ref, kind)       # the general reader, against the same truth
+
+
+def test_odometry_decoder_equals_rclpy_deserialization():
+    """nav_msgs/Odometry from rclpy (random frames of every alignment, random pose, twist and covariances) read
+    by ros_cdr: the header, child frame, pose and twist equal rclpy's own deserialization, both readers."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    rng = np.random.default_rng(1)
+    for k in range(40):
+        m = Odometry()
+        m.header.frame_id = "w" * int(rng.integers(0, 9))
+        m.child_frame_id = "d" * int(rng.integers(0, 13))
+        m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
+        pose, twist = m.pose.pose, m.twist.twist
+        for vec, names in ((pose.position, "xyz"), (pose.orientation, "xyzw"), (twist.linear, "xyz"),
+                           (twist.angular, "xyz")):
+            for c in names:
+                setattr(vec, c, float(rng.normal()))
+        m.pose.covariance = rng.normal(size=36)
+        m.twist.covariance = rng.normal(size=36)
+        raw = serialize_message(m)
+        ref = deserialize_message(raw, Odometry)
+        for got in (ros_cdr.DECODERS["Odometry"](raw), ros_cdr.GENERAL["Odometry"](raw)):
+            assert (got.header.frame_id, got.child_frame_id) == (ref.header.frame_id, ref.child_frame_id)
+            assert (got.header.stamp.sec, got.header.stamp.nanosec) == (ref.header.stamp.sec, ref.header.stamp.nanosec)
+            for part in ("pose.pose.position", "pose.pose.orientation", "twist.twist.linear", "twist.twist.angular"):
+                a, b = got, ref
+                for name in part.split("."):
+                    a, b = getattr(a, name), getattr(b, name)
+                for c in "xyzw" if part.endswith("orientation") else "xyz":
+                    assert getattr(a, c) == getattr(b, c), (k, part, c)
+        for bad in (raw[:-5], raw[:30]):
+            with pytest.raises(ValueError):
+                ros_cdr.DECODERS["Odometry"](bad)
 
 
 def test_agent_messages_survive_the_wire():
@@ -143,7 +178,7 @@ def test_sensing_messages_survive_the_wire():
     for a in agents:
         meas = world.measurements(a.i)
         wire = ros_cdr.DECODERS["Bearings"](serialize_message(bearings_msg(
-            a.i, 0, 0.0, meas.neighbor_ids, meas.bearings, meas.applied_velocity, weights=meas.weights,
+            a.i, 0, 0.0, meas.neighbor_ids, meas.bearings, weights=meas.weights,
             heading=meas.heading)))
         assert rt.check_measurement(wire, a.i, a.nbrs) is None
         back = rt.measurements_from_msgs(wire, None)

@@ -8,7 +8,7 @@ import pytest
 
 from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
 from bearing_as_agent import ros_transport as rt  # imports rclpy / the messages lazily
-from ros_msg_helpers import bearings_msg, proximity_msg, seconds_from_stamp
+from ros_msg_helpers import bearings_msg, odometry_msg, proximity_msg, seconds_from_stamp
 
 # the message types need the built bearing_as_msgs: skipped (or failed under BEARING_AS_REQUIRE_ROS=1) without
 pytestmark = pytest.mark.ros
@@ -38,11 +38,16 @@ def test_measurements_roundtrip_exact():
     meas = Measurements(drone=3, step=11, neighbor_ids=(2, 4), bearings=beta, applied_velocity=rng.normal(size=3),
                         prox_ids=(1, 4), prox_rel=rng.normal(size=(2, 3)), weights=np.array([0.25, 1.0]),
                         heading=-2.5)
-    ids, b, v, pids, prel, w, psi = rt.measurement_arrays(meas)
-    bm = bearings_msg(3, 11, 0.11, ids, b, v, weights=w, heading=psi)
+    ids, b, pids, prel, prel_v, w, psi = rt.measurement_arrays(meas)
+    assert prel_v is None       # the integrator's: no relative velocities, an empty sequence on the wire
+    bm = bearings_msg(3, 11, 0.11, ids, b, weights=w, heading=psi)
     pm = proximity_msg(3, 11, 0.11, pids, prel)
+    om = odometry_msg(3, 0.11, rng.normal(size=3), meas.applied_velocity, psi)
     assert rt.check_measurement(bm, 3, [2, 4]) is None and rt.check_measurement(pm, 3, [2, 4]) is None
-    back = rt.measurements_from_msgs(bm, pm)
+    assert rt.check_odometry(om, 3) is None and rt.stamp_step(om.header, 0.01) == 11
+    assert rt.measurements_from_msgs(bm, pm).applied_velocity is None    # no odometry: missing, not zero
+    assert rt.measurements_from_msgs(bm, pm).prox_rel_v is None
+    back = rt.measurements_from_msgs(bm, pm, om)
     assert back.drone == 3 and back.step == 11 and back.neighbor_ids == (2, 4) and back.prox_ids == (1, 4)
     assert np.array_equal(back.bearings, beta) and np.array_equal(back.prox_rel, meas.prox_rel)
     assert np.array_equal(back.applied_velocity, meas.applied_velocity)
@@ -58,10 +63,9 @@ def test_measurements_roundtrip_exact():
     (lambda m: setattr(m, "heading", math.nan), "non-finite"),
     (lambda m: setattr(m, "bearings", [1.0, 0.0, 0.0]), "bearing numbers"),
     (lambda m: m.bearings.__setitem__(1, math.nan), "non-finite"),
-    (lambda m: m.applied_velocity.__setitem__(0, math.inf), "non-finite"),
 ])
 def test_bad_bearings_are_rejected(edit, words):
-    m = bearings_msg(3, 0, 0.0, (2, 4), np.tile([1.0, 0.0, 0.0], (2, 1)), np.zeros(3))
+    m = bearings_msg(3, 0, 0.0, (2, 4), np.tile([1.0, 0.0, 0.0], (2, 1)))
     edit(m)
     why = rt.check_measurement(m, 3, [2, 4])
     assert why is not None and words in why
@@ -70,7 +74,7 @@ def test_bad_bearings_are_rejected(edit, words):
 def test_a_sensed_subset_is_accepted():
     """With a limited camera the simulator delivers only the neighbours seen: a sorted subset (or none)."""
     for ids in ((4,), ()):
-        m = bearings_msg(3, 0, 0.0, ids, np.tile([1.0, 0.0, 0.0], (len(ids), 1)), np.zeros(3),
+        m = bearings_msg(3, 0, 0.0, ids, np.tile([1.0, 0.0, 0.0], (len(ids), 1)),
                             weights=[0.5] * len(ids), heading=1.0)
         assert rt.check_measurement(m, 3, [2, 4]) is None
 
@@ -151,3 +155,30 @@ def test_orphaned_compares_the_parent_with_the_one_that_started_us(monkeypatch):
     assert not orphaned()
     monkeypatch.setenv("BEARING_AS_PARENT_PID", "1" if os.getppid() != 1 else "2")
     assert orphaned()
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda m: setattr(m.header, "frame_id", "map"), "frames"),
+    (lambda m: setattr(m, "child_frame_id", "drone_4"), "frames"),
+    (lambda m: setattr(m.twist.twist.linear, "y", math.nan), "non-finite"),
+])
+def test_bad_odometry_is_rejected(edit, words):
+    m = odometry_msg(3, 0.5, np.zeros(3), np.ones(3), 0.3)
+    assert rt.check_odometry(m, 3) is None
+    edit(m)
+    why = rt.check_odometry(m, 3)
+    assert why is not None and words in why
+
+
+def test_stamp_step_inverts_the_stamps_of_every_step():
+    """The step an odometry belongs to is read back from its stamp t = step dt, for every dt the CLI allows."""
+    for dt in (0.01, 0.0025, 0.02, 1 / 30, 0.1):
+        for step in list(range(0, 3000, 7)) + [10**7 + 3]:
+            m = odometry_msg(0, step * dt, np.zeros(3), np.zeros(3))
+            assert rt.stamp_step(m.header, dt) == step, (dt, step)
+
+
+def test_yaw_rate_is_the_wrapped_heading_change():
+    assert rt.yaw_rate(0.1, 0.3, 0.1) == pytest.approx(2.0)
+    assert rt.yaw_rate(math.pi - 0.01, -math.pi + 0.01, 0.01) == pytest.approx(2.0)
+    assert rt.yaw_rate(-math.pi + 0.01, math.pi - 0.01, 0.01) == pytest.approx(-2.0)

@@ -155,3 +155,30 @@ def test_lockstep_in_any_arrival_order_equals_the_in_process_network(R):
     p_final, p_hat_final = _run_over_lockstep(g, p, 3, R, np.random.default_rng(R))
     np.testing.assert_array_equal(p_final, ref["p_final"][0])
     np.testing.assert_array_equal(p_hat_final, ref["p_hat_final"][0])
+
+
+def test_realtime_optional_odometry_only_with_its_own_step():
+    """Realtime: the answer waits for the required kinds only; odometry goes with it when it is of the step
+    answered, else as None (missing), never an older reading."""
+    rt = Realtime(optional=("odom",))
+    rt.sense(0, "bearings", "b0")
+    rt.sense(0, "proximity", "p0")
+    rnd = rt.step()
+    assert rnd.step == 0 and rnd.sensed["odom"] is None          # none yet: missing
+    rt.sense(1, "odom", "o1")
+    assert rt.step() is None                                       # odometry alone does not trigger a step
+    rt.sense(1, "bearings", "b1")
+    rt.sense(1, "proximity", "p1")
+    assert rt.step().sensed == {"bearings": "b1", "proximity": "p1", "odom": "o1"}
+    rt.sense(2, "bearings", "b2")
+    rt.sense(2, "proximity", "p2")
+    assert rt.step().sensed["odom"] is None                        # o1 is stale for step 2
+
+
+def test_lockstep_waits_for_the_odometry_of_the_step():
+    ls = Lockstep(0, [], rounds=1, kinds=("bearings", "proximity", "odom"))
+    ls.sense(0, "bearings", "b0")
+    ls.sense(0, "proximity", "p0")
+    assert ls.step() is None
+    ls.sense(0, "odom", None)            # a rejected odometry of step 0: the step goes on, without it
+    assert ls.step().sensed["odom"] is None

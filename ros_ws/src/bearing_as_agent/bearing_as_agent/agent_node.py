@@ -2,7 +2,8 @@
 
 Node `agent` in namespace `/drone_<id>`: one OS process per drone, or several drones' nodes in one process
 (agent_group.py, the bringup's --agents-per-process). It subscribes only to its own
-measurements (/drone_<id>/bearings, /drone_<id>/proximity) and to its graph neighbours' /drone_<j>/state;
+measurements (/drone_<id>/bearings, /drone_<id>/proximity), its odometry (/drone_<id>/odom, nav_msgs/Odometry:
+the measured velocity that the observer (8) integrates) and its graph neighbours' /drone_<j>/state;
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
 velocity command a vehicle's flight stack takes; angular.z is the yaw rate omega_i of the sensing model, 0
@@ -17,11 +18,15 @@ control period) and distributed.config.DistParams (gains, rounds, ...). The desi
 one (core.scenario.desired_formation), the World's. The initial estimate is drone id's share of
 core.scenario.initial_conditions(seed), as in every other backend.
 
-lockstep: step t is computed when the measurements of step t are here; round r (0..R-1) when every
-neighbour's message of the previous round is here (round 0 of step t uses round R-1 of step t-1). Messages
-that arrive early are kept (reliable QoS), so the agent's inputs do not depend on arrival order.
-realtime: each measurement is answered at once with the neighbours' latest messages (one round per step).
+lockstep: step t is computed when the measurements and the odometry of step t are here; round r (0..R-1) when
+every neighbour's message of the previous round is here (round 0 of step t uses round R-1 of step t-1).
+Messages that arrive early are kept (reliable QoS), so the agent's inputs do not depend on arrival order.
+realtime: each measurement is answered at once with the neighbours' latest messages (one round per step) and
+the odometry of the same step if it is here.
 Both rules live in distributed/protocol.py (Lockstep, Realtime), shared with the in-process network.
+Odometry belongs to the step of its stamp (t = step dt, ros_transport.stamp_step). An odometry message that is
+unusable (wrong frames, non-finite velocity) is rejected and counted, and its step goes on without odometry:
+the Agent counts the missing measurement (odometry_missing_steps) and never integrates an older velocity.
 
 Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, (step, round)
 newer than the last one accepted from that sender); rejections are counted, logged, and reported to the
@@ -35,6 +40,7 @@ import sys
 import numpy as np
 from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
 from geometry_msgs.msg import PointStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -89,6 +95,7 @@ class AgentNode(Node):
         raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
         rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject)
         rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject)
+        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject)
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
                                         lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject)
                            for j in self.neighbors]
@@ -112,7 +119,8 @@ class AgentNode(Node):
         self.readers_needed = {pub: k + (pub.topic_name in recorded) for pub, k in base.items()}
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
         self.exit_code = None
-        self.protocol = (Lockstep(i, self.neighbors, self.rounds) if self.mode == "lockstep" else Realtime())
+        self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
+                         if self.mode == "lockstep" else Realtime(optional=("odom",)))
         self.initial_sent = False
         self.ready_sent = False
         self.started = False
@@ -197,6 +205,17 @@ class AgentNode(Node):
         self.protocol.sense(int(msg.step), "proximity", msg)
         self.advance()
 
+    def on_odometry(self, msg) -> None:
+        if self.too_early("odometry"):
+            return
+        step = rt.stamp_step(msg.header, self.dt)
+        why = rt.check_odometry(msg, self.id)
+        if why:
+            self.reject(f"odometry: {why}")
+            msg = None          # its step goes on without odometry (module docstring)
+        self.protocol.sense(step, "odom", msg)
+        self.advance()
+
     def on_state(self, j: int, msg) -> None:
         message = rt.message_from_state(msg)
         if self.protocol.repeated_initial(message, j in self.gate.latest):
@@ -216,7 +235,7 @@ class AgentNode(Node):
     def advance(self) -> None:
         """Run every round whose inputs are complete (several may be, if messages came early)."""
         while (rnd := self.protocol.step()) is not None:
-            meas = (rt.measurements_from_msgs(rnd.sensed["bearings"], rnd.sensed["proximity"])
+            meas = (rt.measurements_from_msgs(rnd.sensed["bearings"], rnd.sensed["proximity"], rnd.sensed["odom"])
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages)
             t = rnd.step * self.dt

@@ -1,5 +1,5 @@
-"""Hand decoders of the serialized (CDR) form of the four hot-path messages: Bearings, Proximity,
-NeighborState, StepDone.
+"""Hand decoders of the serialized (CDR) form of the five hot-path messages: Bearings, Proximity,
+NeighborState, StepDone and nav_msgs/Odometry.
 
 Why: turning a received message into a rosidl Python object costs 60-80 us in rclpy (measured:
 `deserialize_message` of a Bearings 78 us, of a NeighborState 59 us), and an agent receives 4 messages per step,
@@ -166,12 +166,10 @@ def bearings(raw) -> SimpleNamespace:
     ids, p = _u32_seq(buf, p)
     m, p = _seq_len(buf, p, 8)
     b, p = _f8(buf, p, m)
-    v, p = _f8(buf, p, 3)
     m, p = _seq_len(buf, p, 8)
     w, p = _f8(buf, p, m)
     psi, p = _f8(buf, p, 1)
-    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, applied_velocity=v, weights=w,
-                           heading=float(psi[0]))
+    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, weights=w, heading=float(psi[0]))
 
 
 def proximity(raw) -> SimpleNamespace:
@@ -181,7 +179,44 @@ def proximity(raw) -> SimpleNamespace:
     ids, p = _u32_seq(buf, p)
     m, p = _seq_len(buf, p, 8)
     rel, p = _f8(buf, p, m)
-    return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel)
+    m, p = _seq_len(buf, p, 8)
+    rel_v, p = _f8(buf, p, m)
+    return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel, rel_velocities=rel_v)
+
+
+# nav_msgs/Odometry after its two strings: pose (position 3, orientation 4, covariance 36), twist (linear 3,
+# angular 3, covariance 36), all float64.
+_ODOM_F8 = 3 + 4 + 36 + 3 + 3 + 36
+
+
+def _string(buf: bytes, p: int) -> tuple:
+    n, p = _u32(buf, p)
+    q = p + n
+    if n == 0 or q > len(buf):
+        raise ValueError("bad string")
+    return buf[p:q - 1].decode("utf-8", errors="replace"), q
+
+
+def _vec(f: np.ndarray, k: int, names: str = "xyz") -> SimpleNamespace:
+    return SimpleNamespace(**{c: float(f[k + n]) for n, c in enumerate(names)})
+
+
+def _odometry(h, child: str, f: np.ndarray) -> SimpleNamespace:
+    """The field names of the rosidl message (pose.pose.position.x, ...); the covariances are not read."""
+    pose = SimpleNamespace(position=_vec(f, 0), orientation=_vec(f, 3, "xyzw"))
+    twist = SimpleNamespace(linear=_vec(f, 43), angular=_vec(f, 46))
+    return SimpleNamespace(header=h, child_frame_id=child, pose=SimpleNamespace(pose=pose),
+                           twist=SimpleNamespace(twist=twist))
+
+
+def odometry(raw) -> SimpleNamespace:
+    """nav_msgs/Odometry: header, child_frame_id, pose.pose (position, orientation) and twist.twist (linear,
+    angular)."""
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    child, p = _string(buf, p)
+    f, p = _f8(buf, p, _ODOM_F8)
+    return _odometry(h, child, f)
 
 
 # --- encoders (the simulator publishes its measurements pre-serialized: rclpy's conversion of a Python
@@ -217,18 +252,36 @@ def _encode_f8(out: bytearray, values, sequence: bool) -> None:
 
 
 def encode_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbor_ids, bearings,
-                    applied_velocity, weights=(), heading: float = 0.0) -> bytes:
+                    weights=(), heading: float = 0.0) -> bytes:
     out = _encode_head(sec, nanosec, frame, i, step, neighbor_ids)
     _encode_f8(out, bearings, True)
-    _encode_f8(out, applied_velocity, False)
     _encode_f8(out, weights, True)
     _encode_f8(out, [heading], False)
     return bytes(out)
 
 
-def encode_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, rel_positions) -> bytes:
+def encode_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, rel_positions,
+                     rel_velocities=()) -> bytes:
     out = _encode_head(sec, nanosec, frame, i, step, ids)
     _encode_f8(out, rel_positions, True)
+    _encode_f8(out, rel_velocities, True)
+    return bytes(out)
+
+
+def encode_odometry(sec: int, nanosec: int, frame: str, child: str, position, orientation, linear,
+                    angular) -> bytes:
+    """nav_msgs/Odometry with zero covariances (the simulator's odometry is exact)."""
+    f = frame.encode("utf-8") + b"\0"
+    c = child.encode("utf-8") + b"\0"
+    out = bytearray(b"\x00\x01\x00\x00")
+    out += struct.pack("<iII", sec, nanosec, len(f))
+    out += f
+    _pad(out, 4)
+    out += _U32.pack(len(c))
+    out += c
+    values = np.zeros(_ODOM_F8)
+    values[0:3], values[3:7], values[43:46], values[46:49] = position, orientation, linear, angular
+    _encode_f8(out, values, False)
     return bytes(out)
 
 
@@ -275,10 +328,13 @@ def _general(kind):
         h = r.header()
         if kind == "Bearings":
             return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), neighbor_ids=r.u32_seq(),
-                                   bearings=r.f64_seq(), applied_velocity=r.f64_array(3), weights=r.f64_seq(),
-                                   heading=r.f64())
+                                   bearings=r.f64_seq(), weights=r.f64_seq(), heading=r.f64())
         if kind == "Proximity":
-            return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), ids=r.u32_seq(), rel_positions=r.f64_seq())
+            return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), ids=r.u32_seq(), rel_positions=r.f64_seq(),
+                                   rel_velocities=r.f64_seq())
+        if kind == "Odometry":
+            child = r.string()
+            return _odometry(h, child, r.f64_array(_ODOM_F8))
         if kind == "NeighborState":
             return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
                                    x=r.f64_array(3), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
@@ -289,7 +345,8 @@ def _general(kind):
     return decode
 
 
-FAST = {"Bearings": bearings, "Proximity": proximity, "NeighborState": neighbor_state, "StepDone": step_done}
+FAST = {"Bearings": bearings, "Proximity": proximity, "NeighborState": neighbor_state, "StepDone": step_done,
+        "Odometry": odometry}
 GENERAL = {k: _general(k) for k in FAST}
 
 

@@ -7,6 +7,7 @@ messages move lives here, so that both ends agree by construction.
 Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the table):
   /drone_<i>/bearings   Bearings        sim -> agent i
   /drone_<i>/proximity  Proximity       sim -> agent i
+  /drone_<i>/odom       Odometry        sim (or the vehicle) -> agent i (nav_msgs; pose and velocity, frame world)
   /drone_<i>/state      NeighborState   agent i -> its graph neighbours (R per step in lockstep)
   /drone_<i>/step_done  StepDone        agent i -> sim (command + estimate; READY before the first step)
   /drone_<i>/cmd_vel    TwistStamped    agent i -> anyone (the command at every step, frame world, ENU)
@@ -36,8 +37,13 @@ WORLD_FRAME = "world"
 
 
 def topic(i: int, leaf: str) -> str:
-    """Name of drone i's topic `leaf` (bearings, proximity, state, step_done, cmd_vel, estimate)."""
+    """Name of drone i's topic `leaf` (bearings, proximity, odom, state, step_done, cmd_vel, estimate)."""
     return f"/drone_{int(i)}/{leaf}"
+
+
+def body_frame(i: int) -> str:
+    """Drone i's frame: the child_frame_id of its odometry."""
+    return f"drone_{int(i)}"
 
 
 # ------------------------------------------------------------------------------------------------ QoS
@@ -114,21 +120,42 @@ def _new(cls):
     return m
 
 
-def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, applied_velocity, weights=None,
+def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, weights=None,
                    heading: float = 0.0) -> bytes:
     """The serialized Bearings message of drone i's sensed neighbours (weights None: 1 each) and heading (for
     publisher.publish: ~2x cheaper than filling and converting a Python message)."""
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
-                                   bearings, applied_velocity,
-                                   np.ones(len(neighbor_ids)) if weights is None else weights, float(heading))
+                                   bearings, np.ones(len(neighbor_ids)) if weights is None else weights,
+                                   float(heading))
 
 
-def proximity_bytes(i: int, step: int, t: float, ids, rel_positions) -> bytes:
-    """The serialized Proximity message: the drones within r_prox and their positions relative to drone i."""
+def proximity_bytes(i: int, step: int, t: float, ids, rel_positions, rel_velocities=None) -> bytes:
+    """The serialized Proximity message: the drones within r_prox, their positions relative to drone i and,
+    with a vehicle with dynamics, their relative velocities (None: not measured, an empty sequence)."""
     sec, nanosec = stamp_parts(t)
     return ros_cdr.encode_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in ids],
-                                    rel_positions)
+                                    rel_positions, () if rel_velocities is None else rel_velocities)
+
+
+def odometry_bytes(i: int, t: float, position, velocity, heading: float, yaw_rate: float) -> bytes:
+    """The serialized nav_msgs/Odometry of drone i at time t (docs/ros.md, "A real vehicle"): frame world,
+    child frame drone_<i>; pose = position and the heading psi as a rotation about z; twist.linear = the
+    velocity in the world frame, twist.angular.z = the yaw rate; covariances zero (exact)."""
+    sec, nanosec = stamp_parts(t)
+    half = 0.5 * float(heading)
+    return ros_cdr.encode_odometry(sec, nanosec, WORLD_FRAME, body_frame(i), position,
+                                   (0.0, 0.0, math.sin(half), math.cos(half)), velocity, (0.0, 0.0, float(yaw_rate)))
+
+
+def yaw_rate(psi_before: float, psi_after: float, dt: float) -> float:
+    """The heading rate flown over a step of dt: the wrapped heading change over dt."""
+    return math.remainder(float(psi_after) - float(psi_before), 2.0 * math.pi) / dt
+
+
+def stamp_step(header, dt: float) -> int:
+    """The control step a stamp belongs to: the nearest t = step * dt (stamps are set by stamp_parts)."""
+    return int(round((int(header.stamp.sec) + 1e-9 * int(header.stamp.nanosec)) / dt))
 
 
 def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
@@ -144,14 +171,27 @@ def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
         if len(msg.bearings) != 3 * len(ids) or len(msg.weights) != len(ids):
             return (f"{len(msg.bearings)} bearing numbers and {len(msg.weights)} weights for {len(ids)} "
                     f"neighbours")
-        if not (finite(msg.bearings) and finite(msg.applied_velocity) and finite(msg.weights)
-                and finite([msg.heading])):
-            return "non-finite bearing, weight, heading or velocity"
+        if not (finite(msg.bearings) and finite(msg.weights) and finite([msg.heading])):
+            return "non-finite bearing, weight or heading"
     else:
         if len(msg.rel_positions) != 3 * len(msg.ids):
             return f"{len(msg.rel_positions)} proximity numbers for {len(msg.ids)} drones"
-        if not finite(msg.rel_positions):
+        if len(msg.rel_velocities) not in (0, len(msg.rel_positions)):
+            return f"{len(msg.rel_velocities)} relative velocity numbers for {len(msg.ids)} drones"
+        if not (finite(msg.rel_positions) and finite(msg.rel_velocities)):
             return "non-finite proximity"
+    return None
+
+
+def check_odometry(msg, own_id: int) -> str | None:
+    """Why an Odometry message on drone `own_id`'s topic is unusable, or None: frames other than world and
+    drone_<own_id>, or a non-finite velocity."""
+    if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != body_frame(own_id):
+        return (f"odometry in frames {msg.header.frame_id!r} -> {msg.child_frame_id!r}, expected "
+                f"{WORLD_FRAME!r} -> {body_frame(own_id)!r}")
+    v = msg.twist.twist.linear
+    if not finite((v.x, v.y, v.z)):
+        return "non-finite odometry velocity"
     return None
 
 
@@ -186,24 +226,32 @@ def message_from_state(msg):
 
 
 def measurement_arrays(meas):
-    """Measurements (distributed.messages) -> (neighbor_ids, bearings (K,3), applied_velocity (3,),
-    prox_ids, prox_rel (P,3), weights (K,), heading): what Bearings and Proximity carry."""
+    """Measurements (distributed.messages) -> (neighbor_ids, bearings (K,3), prox_ids, prox_rel (P,3),
+    prox_rel_v (P,3) or None, weights (K,), heading): what Bearings and Proximity carry (the velocity,
+    meas.applied_velocity, goes out as odometry)."""
     w = np.ones(len(meas.neighbor_ids)) if meas.weights is None else meas.weights
-    return (meas.neighbor_ids, meas.bearings, meas.applied_velocity, meas.prox_ids, meas.prox_rel, w, meas.heading)
+    return (meas.neighbor_ids, meas.bearings, meas.prox_ids, meas.prox_rel, meas.prox_rel_v, w, meas.heading)
 
 
-def measurements_from_msgs(bearings, proximity):
-    """Bearings (+ Proximity of the same step, or None: nothing sensed) -> Measurements."""
+def measurements_from_msgs(bearings, proximity, odometry=None):
+    """Bearings (+ Proximity of the same step, or None: nothing sensed; + the Odometry of the same step, or
+    None: missing, which the Agent counts and does not integrate) -> Measurements."""
+    prox_rel_v = None
     if proximity is not None:
         prox_ids = tuple(int(j) for j in proximity.ids)
         prox_rel = np.array(proximity.rel_positions, dtype=np.float64).reshape(-1, 3)
+        if len(proximity.rel_velocities):
+            prox_rel_v = np.array(proximity.rel_velocities, dtype=np.float64).reshape(-1, 3)
     else:
         prox_ids, prox_rel = (), np.zeros((0, 3))
+    velocity = None
+    if odometry is not None:
+        v = odometry.twist.twist.linear
+        velocity = np.array((v.x, v.y, v.z), dtype=np.float64)
     return Measurements(drone=int(bearings.id), step=int(bearings.step),
                         neighbor_ids=tuple(int(j) for j in bearings.neighbor_ids),
                         bearings=np.array(bearings.bearings, dtype=np.float64).reshape(-1, 3),
-                        applied_velocity=np.array(bearings.applied_velocity, dtype=np.float64),
-                        prox_ids=prox_ids, prox_rel=prox_rel,
+                        applied_velocity=velocity, prox_ids=prox_ids, prox_rel=prox_rel, prox_rel_v=prox_rel_v,
                         weights=np.array(bearings.weights, dtype=np.float64), heading=float(bearings.heading))
 
 

@@ -1,5 +1,6 @@
 # Bearing measurements of one drone for one control step (published by the simulator on
-# /drone_<id>/bearings). One message per drone per step.
+# /drone_<id>/bearings). One message per drone per step. The drone's own motion (its measured velocity) comes
+# on /drone_<id>/odom (nav_msgs/Odometry) with the same stamp.
 
 # stamp = simulation time of the step (t = step * dt); frame_id = "world" (bearings are in world axes).
 std_msgs/Header header
@@ -13,8 +14,6 @@ uint32[] neighbor_ids
 # Unit bearings beta_ij = (p_j - p_i) / |p_j - p_i|, 3 numbers per neighbour (x, y, z), flattened in
 # neighbor_ids order: length = 3 * len(neighbor_ids). May include bearing noise if the run enables it.
 float64[] bearings
-# Velocity u_i [m/s] that the simulator actually applied to drone i in the previous step (zeros at step 0).
-float64[3] applied_velocity
 # Weight w_ij in (0, 1] of each measurement (sensing model: field of view and range, core/sensing.py), in
 # neighbor_ids order: length = len(neighbor_ids). 1 with the paper's sensor.
 float64[] weights

@@ -12,3 +12,7 @@ uint32[] ids
 # Relative positions p_j - p_i [m], 3 numbers per entry of ids (x, y, z), flattened in ids order:
 # length = 3 * len(ids).
 float64[] rel_positions
+# Relative velocities v_j - v_i [m/s] in the world frame, same layout as rel_positions; empty when the run's
+# vehicle is the integrator (its CBF uses positions only). A vehicle with dynamics (lag, rotorpy) needs them:
+# its safety filter brakes on the relative velocity (bearing_as_agent.core.vehicle_cbf).
+float64[] rel_velocities

@@ -9,9 +9,11 @@ for r > 0 and (t - 1, R) for r = 0, t > 0. `round_index(tag)` is the inverse: th
 
 `TagBuffer` keeps neighbour messages that arrived before the round that consumes them (keyed by that round's
 tag, one message per sender). `Lockstep` is one drone's place in a lockstep run: round r of step t runs once
-the sensor data of step t and every neighbour's message of the consumed tag are here, whatever their arrival
-order. `Realtime` answers each step once, as soon as its sensor data is here, with whatever neighbour
-messages were accepted since the previous answer (one round per step; a late input is a missed deadline).
+the sensor data of step t (every kind, odometry included) and every neighbour's message of the consumed tag
+are here, whatever their arrival order. `Realtime` answers each step once, as soon as its sensor data is here,
+with whatever neighbour messages were accepted since the previous answer (one round per step; a late input is
+a missed deadline); an `optional` kind (odometry) goes with the answer only if its newest data is of the step
+answered, else as None (missing: the Agent counts it, and never uses an older reading).
 """
 from __future__ import annotations
 
@@ -119,8 +121,9 @@ class Realtime(RoundProtocol):
 
     repeats_initial = True
 
-    def __init__(self, kinds=("bearings", "proximity")):
+    def __init__(self, kinds=("bearings", "proximity"), optional=()):
         self.kinds = tuple(kinds)
+        self.optional = tuple(optional)
         self.latest: dict[str, tuple] = {}   # kind -> (step, data)
         self.fresh: list = []                # messages accepted since the last answer
         self.acted_step = -1
@@ -132,9 +135,9 @@ class Realtime(RoundProtocol):
         self.fresh.append(message)
 
     def step(self) -> Round | None:
-        if len(self.latest) < len(self.kinds):
+        if not all(k in self.latest for k in self.kinds):
             return None
-        steps = {s for s, _ in self.latest.values()}
+        steps = {self.latest[k][0] for k in self.kinds}
         if len(steps) != 1:
             return None
         step = steps.pop()
@@ -142,4 +145,8 @@ class Realtime(RoundProtocol):
             return None
         self.acted_step = step
         fresh, self.fresh = self.fresh, []
-        return Round(step, 0, {k: d for k, (_, d) in self.latest.items()}, fresh)
+        sensed = {k: self.latest[k][1] for k in self.kinds}
+        for k in self.optional:
+            s, d = self.latest.get(k, (None, None))
+            sensed[k] = d if s == step else None
+        return Round(step, 0, sensed, fresh)

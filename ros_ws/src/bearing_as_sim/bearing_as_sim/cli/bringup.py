@@ -29,6 +29,7 @@ from bearing_as_agent.distributed.config import DistParams
 from bearing_as_agent.process_layout import groups, process_name
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli import run_summary
+from bearing_as_sim.cli.backends import check_vehicle
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.inproc import run_inproc
 from bearing_as_sim.cli.log_tail import LogTail
@@ -98,6 +99,8 @@ def parse_args(argv):
     if changes:
         params = params.replace(**changes)
     dist = DistParams(**{f.name: ex[f.name] for f in fields(DistParams) if ex.get(f.name) is not None})
+    # both transports fly the World of the distributed backend: its vehicles, and RotorPy installed if asked
+    check_vehicle("distributed", params)
     if ex.get("formation") is not None or ex.get("initial") is not None:
         raise CliError("--formation / --initial are not supported by the bringup yet (use the defaults)")
     for name in ("step_timeout", "discovery_timeout"):

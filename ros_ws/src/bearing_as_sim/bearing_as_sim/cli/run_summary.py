@@ -16,7 +16,7 @@ FILES = {"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml
 # copied from the simulator's result (sim_result.json) as they are, null when absent
 KEYS_FROM_RESULT = ("steps", "sim_time_s", "wall_time_s", "lambda4_final", "estimation_error_final",
                     "formation_error_final", "formation_error_yawfree_final", "peak_speed", "rejected_messages", "missed_deadlines", "latency_ms",
-                    "sensing_edges_mean", "rigid_fraction")
+                    "sensing_edges_mean", "rigid_fraction", "min_distance", "below_ds_steps")
 NO_RESULT = "the simulator wrote no result (see logs/sim.log)"
 
 
@@ -120,7 +120,7 @@ def result_line(path: str, summary: dict) -> str:
     """The bringup's last line: where the summary is and the run's headline numbers."""
     return (f"results: {path} (status {summary['status']}, {summary.get('steps')} steps, lambda4 "
             f"{summary.get('lambda4_final')}, estimation error {summary.get('estimation_error_final')}, "
-            f"formation error {summary.get('formation_error_final')})")
+            f"formation error {summary.get('formation_error_final')}, min distance {summary.get('min_distance')})")
 
 
 def jsonable(v):

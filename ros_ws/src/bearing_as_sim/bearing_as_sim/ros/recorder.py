@@ -167,6 +167,6 @@ def parse_topics(text: str) -> list[str]:
 
 def run_topics(n: int) -> list[str]:
     """Every topic a bringup of n drones publishes (what `--record` records by default)."""
-    leaves = ("bearings", "proximity", "state", "step_done", "cmd_vel", "estimate")
+    leaves = ("bearings", "proximity", "odom", "state", "step_done", "cmd_vel", "estimate")
     return ([f"/drone_{i}/{leaf}" for i in range(n) for leaf in leaves]
             + ["/clock", "/sim/metrics", "/sim/ground_truth", "/sim/estimates", "/sim/markers"])

@@ -52,6 +52,8 @@ class Results:
         last = {k: rows[k][-1] for k in FINAL_KEYS} if rows["t"].size else world.metrics(p_hat)
         out = {k: float(last[k]) for k in FINAL_KEYS}
         out["peak_speed"] = float(self.record.peak_speed)
+        # the separation over every state flown so far (World: t = 0 .. now), not only the recorded ones
+        out["min_distance"], out["below_ds_steps"] = float(world.min_distance), int(world.below_ds_steps)
         out.update(self.record.sensing_means())
         out["p_final"] = world.p if self.p_final is None else self.p_final
         out["p_hat_final"] = p_hat if self.p_hat_final is None else self.p_hat_final
@@ -82,7 +84,9 @@ class Results:
 
 def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: dict) -> dict:
     """What every transport's run reports in sim_result.json (the ROS simulator's and the bringup's
-    in-process one): steps and times, and the final values of `final` (the keys of Results.final())."""
+    in-process one): steps and times, and the final values of `final` (the keys of Results.final()); the
+    separation: min_distance [m], the smallest pairwise distance of every state of the run, and
+    below_ds_steps, the states with a pair closer than d_safe."""
     return {
         "steps": int(step), "steps_planned": int(steps_total),
         "sim_time_s": step * dt, "wall_time_s": wall,
@@ -92,6 +96,7 @@ def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: d
         "formation_error_final": final["formation_error"],
         "formation_error_yawfree_final": final["formation_error_yawfree"],
         "peak_speed": final["peak_speed"],
+        "min_distance": final["min_distance"], "below_ds_steps": final["below_ds_steps"],
         "sensing_edges_mean": final["sensing_edges_mean"], "rigid_fraction": final["rigid_fraction"],
         "p_final": np.asarray(final["p_final"]).tolist(),
         "p_hat_final": np.asarray(final["p_hat_final"]).tolist(),

@@ -1,7 +1,9 @@
 """ROS 2 simulator node: stands in for the physical drones. Wiring around `bearing_as_sim.engines.world.World`.
 
-It publishes each drone's measurements (/drone_<i>/bearings, /drone_<i>/proximity), collects the agents'
-answers (/drone_<i>/step_done: command + estimate) and integrates the world with them; it publishes /clock,
+It publishes each drone's measurements (/drone_<i>/bearings, /drone_<i>/proximity) and odometry
+(/drone_<i>/odom, nav_msgs/Odometry: the position, heading and velocity the World's vehicle flew, at every
+step), collects the agents' answers (/drone_<i>/step_done: command + estimate) and flies the World's vehicle
+(Params.vehicle: integrator, lag or rotorpy) with them; it publishes /clock,
 the ground truth and the estimates (PoseArray), RViz markers and the exact metrics (/sim/metrics).
 
 Modes (parameter `mode`):
@@ -30,6 +32,7 @@ import time
 
 from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
 from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int64
@@ -96,6 +99,8 @@ class SimNode(Node):
         qos = rt.qos_for(self.mode)
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
+        self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
+        self.yaw_rate = [0.0] * self.n  # heading rates flown in the last step (odometry's twist.angular.z)
         raw = bool(rt.declare(self, "raw_decode", True))
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
@@ -132,10 +137,13 @@ class SimNode(Node):
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
         for i in range(self.n):
-            ids, bearings, vel, prox_ids, prox_rel, w, psi = rt.measurement_arrays(self.world.measurements(i))
-            # pre-serialized: 2N messages per step, each ~2x cheaper as bytes than as a Python message
-            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, vel, w, psi))
-            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel))
+            ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = rt.measurement_arrays(self.world.measurements(i))
+            p_i, v_i, psi_i = self.world.odometry(i)
+            # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
+            # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
+            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]))
+            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi))
+            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v))
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
         self.publish(self.pub_clock, self.msg_clock)
@@ -197,7 +205,9 @@ class SimNode(Node):
         if t >= self.steps_total:
             self.end("completed", 0)
             return
+        psi_before = self.world.psi.copy()
         self.world.step(cmds, self.omega if self.world.sensing else None)
+        self.yaw_rate = [rt.yaw_rate(a, b, self.dt) for a, b in zip(psi_before, self.world.psi)]
         if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
             self.recorder_wait = (t + 1, time.monotonic())
             self.schedule.deadline = None  # waiting for the recorder, not for the agents
@@ -249,13 +259,13 @@ class SimNode(Node):
     def all_matched(self) -> bool:
         """Every agent's measurement topics matched; with a recorder, also its reader on each recorded topic
         we publish, and its progress heard (it has subscribed to every recorded topic)."""
-        if not all(pub.get_subscription_count() >= 1 for pub in self.pub_bearings + self.pub_prox):
+        measured = self.pub_bearings + self.pub_prox + self.pub_odom
+        if not all(pub.get_subscription_count() >= 1 for pub in measured):
             return False
         if not self.recorded:
             return True
-        pubs = self.pub_bearings + self.pub_prox + [self.pub_clock, self.pub_metrics, self.pub_truth,
-                                                     self.pub_est, self.pub_markers]
-        agent_side = {p.topic_name for p in self.pub_bearings + self.pub_prox}
+        pubs = measured + [self.pub_clock, self.pub_metrics, self.pub_truth, self.pub_est, self.pub_markers]
+        agent_side = {p.topic_name for p in measured}
         return self.recorder_step is not None and all(
             p.get_subscription_count() >= (p.topic_name in agent_side) + 1 for p in pubs if p.topic_name in self.recorded)
 
