@@ -44,12 +44,13 @@ def test_record_replay_animate(ros_env, spawn, tmp_path):
 
     # lossless: every topic's recorded count equals the publishers' own count (reliable and best effort)
     rec = summary["record"]
-    assert len(rec) == 4 * 6 + 5
+    assert len(rec) == 4 * 7 + 5
     for topic, c in rec.items():
         assert c["published"] is not None and c["published"] > 0, topic
         assert c["recorded"] == c["published"], (topic, c)
     assert rec["/drone_0/bearings"]["published"] == 101  # steps 0..T
     assert rec["/drone_0/cmd_vel"]["published"] == 101  # a TwistStamped at every step
+    assert rec["/drone_3/odom"]["published"] == 101     # an Odometry at every step
 
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
@@ -61,6 +62,7 @@ def test_record_replay_animate(ros_env, spawn, tmp_path):
         assert tm["type_description_hash"] == rosidl_rihs01(tm["type"]), tm["name"]
         assert tm["offered_qos_profiles"], tm["name"]
     assert types["/drone_1/cmd_vel"] == "geometry_msgs/msg/TwistStamped"
+    assert types["/drone_1/odom"] == "nav_msgs/msg/Odometry"
     qos = {e["topic_metadata"]["name"]: e["topic_metadata"]["offered_qos_profiles"][0]
            for e in meta["topics_with_message_count"]}
     assert qos["/drone_0/bearings"]["reliability"] == "reliable"
@@ -74,6 +76,8 @@ def test_record_replay_animate(ros_env, spawn, tmp_path):
         m1 = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
         conns = [c for c in reader.connections if c.topic == "/drone_2/cmd_vel"]
         cmd = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+        conns = [c for c in reader.connections if c.topic == "/drone_2/odom"]
+        odom = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
     # reader 2: mcap + mcap-ros2-support (its own CDR decoder, from the schemas stored in the file)
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -92,6 +96,20 @@ def test_record_replay_animate(ros_env, spawn, tmp_path):
         assert msgs[-1].peak_speed == summary["peak_speed"]
     assert all(c.header.frame_id == "world" and c.twist.angular.z == 0.0 for c in cmd)
     assert max(abs(c.twist.linear.x) for c in cmd) > 0
+    # the odometry is what the drone flew: with the integrator, the velocity of step t is the command of
+    # step t-1 (0 at rest at t = 0), and the pose at T is the simulator's final position
+    def xyz(v):
+        return [v.x, v.y, v.z]
+
+    assert len(odom) == len(cmd) == 101
+    assert all(o.header.frame_id == "world" and o.child_frame_id == "drone_2" for o in odom)
+    order = sorted(range(101), key=lambda k: odom[k].header.stamp.sec * 10**9 + odom[k].header.stamp.nanosec)
+    odom = [odom[k] for k in order]
+    cmd = sorted(cmd, key=lambda c: c.header.stamp.sec * 10**9 + c.header.stamp.nanosec)
+    assert xyz(odom[0].twist.twist.linear) == [0.0, 0.0, 0.0]
+    for k in range(1, 101):
+        assert xyz(odom[k].twist.twist.linear) == xyz(cmd[k - 1].twist.linear), k
+    assert xyz(odom[-1].pose.pose.position) == summary["p_final"][2]
 
     env = dict(ros_env)
     # replay: the live summary's numbers from the bag alone

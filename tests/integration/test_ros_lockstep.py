@@ -4,9 +4,10 @@ run as the same agents in one process (`--transport inproc` = distributed_backen
 With R = 2 rounds per step the agents exchange two state messages per step, so the test also checks that
 the round protocol (messages buffered by (step, round), never by arrival order) matches the in-process one.
 Each test runs the paper's task and the two other formation tasks (yaw-free, with bearing noise and a speed
-limit; rotating reference, with a speed limit) and the sensing model (120 deg cameras with a 5 m range: the
-simulator delivers only the bearings seen, the agents share their measurements and steer their headings):
-short runs, the same numbers in every backend.
+limit; rotating reference, with a speed limit), the sensing model (120 deg cameras with a 5 m range: the
+simulator delivers only the bearings seen, the agents share their measurements and steer their headings) and
+the lag vehicle (the agents' observers integrate the odometry the simulator publishes): short runs, the same
+numbers in every backend.
 """
 import json
 import sys
@@ -27,7 +28,11 @@ MODES = {
                  {"formation_task": "yaw-free", "bearing_noise": 0.01, "u_max": U_MAX}),
     "rotating": (["--rotation-rate", 0.3, "--u-max", U_MAX], {"rotation_rate": 0.3, "u_max": U_MAX}),
     "sensing": (["--fov", 120, "--sensing-range", 5], {"fov": 120.0, "sensing_range": 5.0}),
+    # the lag vehicle: the agents integrate their odometry (/drone_<i>/odom) and filter with the relative
+    # velocities in Proximity
+    "lag": (["--vehicle", "lag"], {"vehicle": "lag"}),
 }
+FINALS += ("min_distance", "below_ds_steps")
 
 
 @pytest.mark.ros
@@ -73,6 +78,15 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
         omni = simulate(make_graph("cycle", 5), P.replace(fov=360.0, sensing_range=0.0), [3], "as", rounds=2,
                         record_every=5)
         assert abs(omni["estimation_error_final"][0] - a["estimation_error_final"]) > 1e-6
+    elif "vehicle" in fields:   # the ROS run flies the lag: with the integrator the same run differs
+        from bearing_as_agent.core.graphs import make_graph
+        from bearing_as_agent.core.params import Params
+        from bearing_as_sim.engines.distributed import simulate
+
+        P = Params.from_mapping(a["params"])
+        point = simulate(make_graph("cycle", 5), P.replace(vehicle="integrator"), [3], "as", rounds=2, record_every=5)
+        assert abs(point["estimation_error_final"][0] - a["estimation_error_final"]) > 1e-6
+        assert np.max(np.abs(point["p_final"][0] - np.array(a["p_final"]))) > 1e-3
     elif fields:   # the ROS run honours --u-max and --bearing-noise: without them the same run differs
         from bearing_as_agent.core.graphs import make_graph
         from bearing_as_agent.core.params import Params

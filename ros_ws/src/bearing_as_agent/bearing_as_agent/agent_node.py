@@ -88,6 +88,13 @@ class AgentNode(Node):
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
         self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
         self.dt = params.dt
+        if params.cbf:
+            # An infeasible CBF step solves a small LP with scipy's HiGHS (core.cbf): its first call costs 1-3 s
+            # of imports and set-up (measured: 1.7 s on a loaded machine), paid here before READY rather than
+            # inside a lockstep step, where it would exceed the simulator's step timeout.
+            from scipy.optimize import linprog
+
+            linprog([1.0], bounds=[(0.0, 1.0)])
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
