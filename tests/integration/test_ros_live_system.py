@@ -65,7 +65,7 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         # 1. the ROS graph: agent i subscribes to its own topics and its neighbours' state, nothing else
         for i in range(N):
             subs = agent_subscriptions(node, i)
-            expected = {f"/drone_{i}/bearings", f"/drone_{i}/proximity"} | {f"/drone_{j}/state"
+            expected = {f"/drone_{i}/bearings", f"/drone_{i}/proximity", f"/drone_{i}/odom"} | {f"/drone_{j}/state"
                                                                            for j in cycle_neighbors(i)}
             assert expected <= subs, (i, subs)
             assert subs - expected <= ALLOWED_EXTRA, (i, subs - expected)

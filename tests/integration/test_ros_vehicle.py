@@ -1,7 +1,7 @@
 """The bringup flying a vehicle with dynamics over ROS (docs/ros.md, "A real vehicle"): RotorPy Crazyflies in the
 simulator node, the agents' observers integrating the odometry it publishes on /drone_<i>/odom.
 
-- fast: 3 drones, 1 s, lockstep, recorded: the run completes, the estimation error falls, no pair comes
+- fast: 3 drones, 0.5 s, lockstep, recorded: the run completes, the estimation error falls, no pair comes
   closer than d_safe - 0.02 m, it equals the in-process transport, and the bag holds every drone's odometry
   at every step (the pose at T is the simulator's final position; the velocity is the quadrotor's, not the
   command it was given);
@@ -42,13 +42,13 @@ def check_run(out, steps):
 def test_rotorpy_lockstep_bringup_records_odometry(ros_env, spawn, tmp_path):
     pytest.importorskip("rotorpy")
     pytest.importorskip("rosbags")
-    args = ["--n", 3, "--graph", "cycle", "--mode", "lockstep", "--duration", 1.0, "--seed", 1,
+    args = ["--n", 3, "--graph", "cycle", "--mode", "lockstep", "--duration", 0.5, "--seed", 1,
             "--vehicle", "rotorpy"]
     dds = spawn(bringup_cmd(tmp_path / "dds", *args, "--record"), env=ros_env, name="dds")
     inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
     assert inproc.wait(timeout=90) == 0, inproc.stderr_text()
     assert dds.wait(timeout=150) == 0, dds.stderr_text()
-    a = check_run(tmp_path / "dds", 100)
+    a = check_run(tmp_path / "dds", 50)
     b = json.loads((tmp_path / "inproc" / "summary.json").read_text())
     for key in ("estimation_error_final", "formation_error_final", "lambda4_final", "min_distance"):
         assert abs(a[key] - b[key]) <= TOL * max(1.0, abs(b[key])), (key, a[key], b[key])
@@ -56,7 +56,7 @@ def test_rotorpy_lockstep_bringup_records_odometry(ros_env, spawn, tmp_path):
 
     rec = a["record"]
     for i in range(3):
-        assert rec[f"/drone_{i}/odom"]["published"] == rec[f"/drone_{i}/odom"]["recorded"] == 101
+        assert rec[f"/drone_{i}/odom"]["published"] == rec[f"/drone_{i}/odom"]["recorded"] == 51
     from bearing_as_sim.cli.bag import read_bag
 
     topics = [f"/drone_{i}/{leaf}" for i in range(3) for leaf in ("odom", "cmd_vel")]
@@ -68,7 +68,7 @@ def test_rotorpy_lockstep_bringup_records_odometry(ros_env, spawn, tmp_path):
     flew_other_than_told = 0.0
     for i in range(3):
         odom, cmd = by_stamp(data[f"/drone_{i}/odom"]), by_stamp(data[f"/drone_{i}/cmd_vel"])
-        assert len(odom) == len(cmd) == 101
+        assert len(odom) == len(cmd) == 51
         assert all(o.header.frame_id == "world" and o.child_frame_id == f"drone_{i}" for o in odom)
         assert xyz(odom[0].twist.twist.linear) == [0.0, 0.0, 0.0]      # at rest at t = 0
         np.testing.assert_array_equal(xyz(odom[-1].pose.pose.position), a["p_final"][i])

@@ -77,4 +77,4 @@ def test_parse_topics():
     assert rec.parse_topics("sim/metrics, /clock") == ["/sim/metrics", "/clock"]
     with pytest.raises(rec.RecordError):
         rec.parse_topics(" , ")
-    assert len(rec.run_topics(3)) == 3 * 6 + 5
+    assert len(rec.run_topics(3)) == 3 * 7 + 5

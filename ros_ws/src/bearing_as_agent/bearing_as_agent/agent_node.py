@@ -149,8 +149,10 @@ class AgentNode(Node):
         self.published[pub] += 1
 
     def finish(self) -> None:
-        """One line in the log with the messages published per topic (the bringup's record counts)."""
+        """One line in the log with the messages published per topic (the bringup's record counts), one with
+        the steps it had no odometry for."""
         print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
+        print(f"odometry missing {self.agent.odometry_missing_steps} steps", flush=True)
 
     def on_ready_timer(self) -> None:
         """Once every link is matched: send the initial message (step 0, round 0) -- once with reliable QoS,
