@@ -90,7 +90,8 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
     assert p.wait(timeout=850) == 0, p.stderr_text()
     s = check_run(tmp_path / "run", 2000)
     print(f"rotorpy 7 drones 20 s: estimation error {s['estimation_error_final']:.4g} m, "
-          f"min distance {s['min_distance']:.4g} m, below d_safe {s['below_ds_steps']} steps")
+          f"min distance {s['min_distance']:.4g} m, below d_safe {s['below_ds_steps']} steps, formation error "
+          f"{s['formation_error_final']:.4g} m, peak commanded speed {s['peak_speed']:.4g} m/s")
 
 
 def run_bringup(args, env, tmp_path):
