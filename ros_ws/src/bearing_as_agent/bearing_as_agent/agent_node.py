@@ -50,6 +50,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
 from bearing_as_agent.core.sensing import initial_headings
@@ -94,12 +95,7 @@ class AgentNode(Node):
         self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
         self.dt = params.dt
         if params.cbf:
-            # An infeasible CBF step solves a small LP with scipy's HiGHS (core.cbf): its first call costs 1-3 s
-            # of imports and set-up (measured: 1.7 s on a loaded machine), paid here before READY rather than
-            # inside a lockstep step, where it would exceed the simulator's step timeout.
-            from scipy.optimize import linprog
-
-            linprog([1.0], bounds=[(0.0, 1.0)])
+            cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))

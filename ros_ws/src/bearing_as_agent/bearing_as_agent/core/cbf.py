@@ -129,8 +129,17 @@ def _project(u0, A, b, valid, tol, viol):
     return u_best, np.isfinite(best)
 
 
+def warm_up() -> None:
+    """Pay the LP solver's first call (scipy's HiGHS: 1-3 s of imports and set-up on a loaded machine, measured
+    1.7 s) now, not inside the first infeasible step, where a lockstep simulator's step timeout would expire."""
+    from scipy.optimize import linprog
+
+    linprog([1.0], bounds=[(0.0, 1.0)])
+
+
 def _least_violating(u0, A, b, valid):
     """Smallest uniform relaxation s of the normalized constraints (LP), then the exact projection."""
+    # imported here, not at the top: most runs never need the LP, and scipy.optimize costs start-up time
     from scipy.optimize import linprog
     B, K = valid.shape
     out = u0.copy()

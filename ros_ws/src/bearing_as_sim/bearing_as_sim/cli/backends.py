@@ -96,11 +96,13 @@ def simulate_options(backend: Backend, opts: dict) -> dict:
     return kwargs
 
 
-def check_vehicle(backend: Backend, params: Params) -> None:
-    """One-line error, before any work, for a vehicle the backend cannot fly or whose library is missing."""
-    if params.vehicle not in backend.vehicles:
-        raise CliError(f"--vehicle {params.vehicle} is not supported by the {backend.name} backend (it flies "
-                       f"{', '.join(sorted(backend.vehicles))}); use --backend distributed")
+def check_vehicle(name: str, params: Params) -> None:
+    """One-line error, before any work, for a vehicle the backend `name` cannot fly or whose library is
+    missing (the bringup's transports fly the World of the distributed backend)."""
+    vehicles = DECLARED[name].vehicles
+    if params.vehicle not in vehicles:
+        raise CliError(f"--vehicle {params.vehicle} is not supported by the {name} backend (it flies "
+                       f"{', '.join(sorted(vehicles))}); use --backend distributed")
     if params.vehicle == "rotorpy":
         from bearing_as_agent.core.rotorpy_vehicle import check_available
         check_available()
@@ -118,7 +120,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
 
     With simulate_many every (graph, method) job is advanced in one batch split over `workers` processes;
     otherwise job by job (the runs of one job split over `workers` when the backend takes it)."""
-    check_vehicle(backend, params)
+    check_vehicle(backend.name, params)
     results: dict = {}
     if backend.simulate_many is not None:
         jobs = [(g, m, list(seeds)) for g in graphs for m in methods]
