@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from bearing_as_agent.distributed.agent import N_CONSENSUS
+from bearing_as_agent.distributed.agent import consensus_channels
 
 from ros_bringup_helpers import (Observer, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text,
                                  wait_gone)
@@ -81,13 +81,13 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         bad = []
         m = NeighborState(sender_id=0, step=10**9, round=1)
         m.p_hat[0] = math.nan
-        m.consensus = [0.0] * N_CONSENSUS
+        m.consensus = [0.0] * consensus_channels(False)   # the oriented task's K
         bad.append(m)
         m = NeighborState(sender_id=0, step=10**9, round=2)
         m.consensus = [0.0] * 3
         bad.append(m)
         m = NeighborState(sender_id=3, step=10**9, round=3)
-        m.consensus = [0.0] * N_CONSENSUS
+        m.consensus = [0.0] * consensus_channels(False)   # the oriented task's K
         bad.append(m)
         # Best effort into depth-1 queues: copies get dropped, so keep sending (each copy is rejected again)
         # until the simulator's count -- what summary.json reports -- has them, or the deadline passes.

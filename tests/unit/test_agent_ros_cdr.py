@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bearing_as_agent import ros_cdr
-from bearing_as_agent.distributed.agent import N_CONSENSUS
+from bearing_as_agent.distributed.agent import N_CONSENSUS, consensus_channels
 from bearing_as_agent.distributed.consensus import EdgeFlowConsensus
 from ros_msg_helpers import bearings_msg
 
@@ -14,7 +14,8 @@ pytestmark = pytest.mark.ros
 
 # consensus lengths of the Agent's layout (estimates, then one flow block per higher-id neighbour), and a few
 # off-layout lengths that the decoder must read all the same (the receiver's audit rejects them)
-CONSENSUS_SIZES = [EdgeFlowConsensus.payload_size(N_CONSENSUS, up) for up in range(4)] + [0, 1, N_CONSENSUS - 1]
+CONSENSUS_SIZES = [EdgeFlowConsensus.payload_size(consensus_channels(yf), up) for yf in (False, True)
+                   for up in range(4)] + [0, 1, N_CONSENSUS - 1]
 
 
 def _same(a, b, path=""):
@@ -99,11 +100,12 @@ def test_agent_messages_survive_the_wire():
         agents = [make_agent(g, i, P, np.zeros(3) + i) for i in range(7)]
         for a in agents:
             msg = a.initial_message()
-            assert len(msg.consensus) == EdgeFlowConsensus.payload_size(N_CONSENSUS, len(a.cons.up))
+            assert a.n_consensus == consensus_channels(P.yaw_free)
+            assert len(msg.consensus) == EdgeFlowConsensus.payload_size(a.n_consensus, len(a.cons.up))
             got = rt.message_from_state(ros_cdr.DECODERS["NeighborState"](serialize_message(rt.state_msg(msg, 0.0))))
             assert np.array_equal(got.consensus, msg.consensus) and got.tag == msg.tag
             for j in a.nbrs:
-                assert Inbox(j, g.neighbors[j], N_CONSENSUS, 50).reason(got) is None
+                assert Inbox(j, g.neighbors[j], a.n_consensus, 50).reason(got) is None
 
 
 def test_malformed_buffers_raise_value_error():
@@ -157,5 +159,5 @@ def test_sensing_messages_survive_the_wire():
         assert np.array_equal(got.seen_weights, msg.seen_weights)
         assert np.array_equal(got.seen_bearings, msg.seen_bearings)
         for j in a.nbrs:
-            assert Inbox(j, g.neighbors[j], N_CONSENSUS, 50).reason(got) is None
+            assert Inbox(j, g.neighbors[j], a.n_consensus, 50).reason(got) is None
     assert seen_any   # the 120 deg camera sees some neighbours and not others

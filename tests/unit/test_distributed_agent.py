@@ -8,7 +8,7 @@ import pytest
 
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import ParamError, Params
-from bearing_as_agent.distributed.agent import N_CONSENSUS, Agent, make_agent
+from bearing_as_agent.distributed.agent import Agent, make_agent
 from bearing_as_agent.distributed.config import DistParams
 from bearing_as_agent.distributed.messages import NeighborMessage
 from bearing_as_sim.engines import distributed as DB
@@ -60,7 +60,7 @@ def test_malformed_messages_are_rejected_counted_and_never_used():
         NeighborMessage(good.sender, 0, 1, good.p_hat[:2], good.x, good.consensus),        # size
         NeighborMessage(good.sender, 0, 1, good.p_hat, good.x, good.consensus[:-1]),       # size
         NeighborMessage(good.sender, 0, 1, (math.nan, 0.0, 0.0), good.x, good.consensus),  # non-finite
-        NeighborMessage(good.sender, 0, 1, good.p_hat, good.x, (math.inf,) * N_CONSENSUS),
+        NeighborMessage(good.sender, 0, 1, good.p_hat, good.x, (math.inf,) * agents[0].n_consensus),
         NeighborMessage(good.sender, 0, 0, (9.0, 9.0, 9.0), good.x, good.consensus),       # not newer
     ]
     m0 = world.measurements(0)

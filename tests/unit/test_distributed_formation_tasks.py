@@ -13,7 +13,7 @@ from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import circle_formation
-from bearing_as_agent.distributed.agent import CH_YAW, CONSENSUS_LAYOUT, N_CONSENSUS, make_agent
+from bearing_as_agent.distributed.agent import CH_YAW, CONSENSUS_LAYOUT, N_CONSENSUS, consensus_channels, make_agent
 from bearing_as_sim.engines.distributed import simulate
 from bearing_as_sim.engines.world import World
 
@@ -32,6 +32,22 @@ def _place(agent, p_hat, t):
 def test_layout_has_the_yaw_channels_once():
     assert N_CONSENSUS == len(CONSENSUS_LAYOUT) == 10
     assert CONSENSUS_LAYOUT[CH_YAW:CH_YAW + 3] == ("yaw_A", "yaw_B", "yaw_S")
+    assert CH_YAW + 3 == N_CONSENSUS   # last, so that the other tasks carry a prefix of the layout
+
+
+def test_only_the_yaw_free_task_carries_the_yaw_channels():
+    g = make_graph("cycle", 7)
+    p_hat = np.arange(21.0).reshape(7, 3)
+    for task, K in (({}, 7), ({"rotation_rate": 0.2}, 7), ({"formation_task": "yaw-free"}, 10)):
+        P = Params(**task)
+        assert consensus_channels(P.yaw_free) == K
+        agents = _agents(g, P, p_hat)
+        first = [a.initial_message() for a in agents]
+        for a in agents:
+            assert a.n_consensus == a.inbox.n_consensus == a.cons.K == K
+            assert len(first[a.i].consensus) == K + (K + 1) * len(a.cons.up)
+            a.inbox.accept([m for m in first if m.sender in a.nbrs])
+            assert a.inbox.rejected_total == 0
 
 
 @pytest.mark.parametrize("graph_name", ["cycle", "line", "rbr", "complete"])

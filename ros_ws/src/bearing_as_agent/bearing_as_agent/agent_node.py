@@ -80,7 +80,7 @@ class AgentNode(Node):
                                 dist=dist.replace(rounds=self.rounds), seed=params.seed, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
-        self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
+        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps)
         self.dt = params.dt
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 

@@ -42,16 +42,15 @@ Sensing model (core/sensing.py; sensing_links.py; docs/ros.md, "Sensing constrai
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
-CONSENSUS_LAYOUT (the first N_CONSENSUS = 10 numbers of the flat `consensus` list of every message: the
-sender's estimates)
+CONSENSUS_LAYOUT (the first K numbers of the flat `consensus` list of every message: the sender's estimates;
+K = consensus_channels(yaw_free): all N_CONSENSUS = 10 with the yaw-free task, the first 7 with the others)
     [0:3] avg(x)  [3] avg|x|^2  [4] avg x_i^T (G x)_i   (power_iteration.py)
     [5] avg num_i  [6] avg den_i   with AS:  num_i = k a_i^T H_i^-1 c_i + b_i,  den_i = a_i^T H_i^-1 a_i
                                    with CLF: num_i = b_i,                     den_i = |a_i|^2
-    [7] avg A_i  [8] avg B_i  [9] avg S_i   yaw-free task: core.formation.yaw_sums_i of the drone's edges
-                                   (inputs 0 with the other tasks: those channels then stay exactly 0)
-followed, for each neighbour j of the sender with j > sender (sorted), by the block [j, F_sender,j (10)]:
-the cumulative edge flows of consensus.EdgeFlowConsensus (length N_CONSENSUS + (N_CONSENSUS + 1) * #higher-id
-neighbours). Each channel's update reads only that channel, so adding channels changes no other number.
+    [7] avg A_i  [8] avg B_i  [9] avg S_i   yaw-free task only: core.formation.yaw_sums_i of the drone's edges
+followed, for each neighbour j of the sender with j > sender (sorted), by the block [j, F_sender,j (K)]:
+the cumulative edge flows of consensus.EdgeFlowConsensus (length K + (K + 1) * #higher-id neighbours).
+Each channel's update reads only that channel, so carrying the yaw channels or not changes no other number.
 """
 from __future__ import annotations
 
@@ -75,7 +74,13 @@ CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_
                     "yaw_A", "yaw_B", "yaw_S")
 N_CONSENSUS = len(CONSENSUS_LAYOUT)
 CH_NUM, CH_DEN = CONSENSUS_LAYOUT.index("qp_num"), CONSENSUS_LAYOUT.index("qp_den")
-CH_YAW = CONSENSUS_LAYOUT.index("yaw_A")      # yaw_A, yaw_B, yaw_S
+CH_YAW = CONSENSUS_LAYOUT.index("yaw_A")      # yaw_A, yaw_B, yaw_S: the last three
+
+
+def consensus_channels(yaw_free: bool) -> int:
+    """K, the consensus channels a task's messages carry (CONSENSUS_LAYOUT[:K]): the yaw-free sums only with
+    the yaw-free task."""
+    return N_CONSENSUS if yaw_free else CH_YAW
 
 
 class Agent:
@@ -122,7 +127,9 @@ class Agent:
         self._rel_des = np.array([[self.p_des_i[c] - d[c] for c in range(3)] for d in self.p_des_nbrs])
         self.yaw_fit = FT.YawFit(0.0) if self.yaw_free else None
         self.theta = 0.0                   # orientation of the desired formation used at this step
-        self._yaw_raw = [0.0, 0.0, 0.0]    # this drone's inputs (A_i, B_i, S_i) to the consensus
+        # this drone's inputs (A_i, B_i, S_i) to the consensus; no such channels with the other tasks
+        self._yaw_raw = [0.0, 0.0, 0.0] if self.yaw_free else []
+        self.n_consensus = consensus_channels(self.yaw_free)
         self._u_ff = None
         if self.rot_W != 0.0:
             if p_des_centroid is None:
@@ -141,7 +148,7 @@ class Agent:
         self._qp_raw = [0.0, 0.0]
         self.cons = EdgeFlowConsensus(self.i, self.nbrs, self.weights,
                                       self.pi.initial_inputs() + self.r_qp + self._yaw_raw)
-        self.inbox = Inbox(self.i, self.nbrs, N_CONSENSUS, self.dist.silent_steps)
+        self.inbox = Inbox(self.i, self.nbrs, self.n_consensus, self.dist.silent_steps)
         self.t = 0                         # control step being processed
         self.r = 0                         # next round within it
         self.last_tag = (0, 0)             # tag of the last message this agent sent
@@ -225,7 +232,9 @@ class Agent:
 
     @property
     def yaw_sums_hat(self) -> tuple:
-        """Consensus estimates of the yaw-free sums (A, B, S) = N * averages."""
+        """Consensus estimates of the yaw-free sums (A, B, S) = N * averages (zeros with the other tasks)."""
+        if not self.yaw_free:
+            return 0.0, 0.0, 0.0
         z = self.cons.z
         return self.n * z[CH_YAW], self.n * z[CH_YAW + 1], self.n * z[CH_YAW + 2]
 
