@@ -1,5 +1,6 @@
 """The simulator's compiled kernels (numba) against the numpy forms they replace: the CBF filter's first
-stage against cbf_filter_reference, the eigen-tracker step against EigenTracker's numpy step, the sensing weights against core.sensing."""
+stage against cbf_filter_reference, the eigen-tracker step against EigenTracker's numpy step, the sensing weights against core.sensing, the Gramian
+input against its formula."""
 import numpy as np
 import pytest
 
@@ -10,6 +11,7 @@ from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_sim.engines.kernels import jit as _numba
 from bearing_as_sim.engines.kernels import cbf as cbf_kernel
+from bearing_as_sim.engines.kernels import gramian as gramian_kernel
 from bearing_as_sim.engines.kernels import sensing as sensing_kernel
 from bearing_as_sim.engines.kernels import tracker as tracker_kernel
 from bearing_as_sim.engines.tracker import EigenTracker
@@ -128,3 +130,21 @@ def test_compiled_sensing_weights_equal_core(cams):
     one = sensing_kernel.directed_weight_grads(beta[0], d[0], psi[0], g.edges, cams[0])
     for a, b in zip(one, S.directed_weight_grads(beta[0], d[0], psi[0], g.edges, cams[0])):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("shape, masked", [((1, 7), False), ((30, 12), False), ((30, 12), True)])
+def test_compiled_gramian_input_is_the_formula_bit_for_bit(shape, masked):
+    """dt (I3 - beta beta^T) ew: the compiled loop gives the numpy form's numbers exactly (signs of zeros
+    too), for a single run, a batch, and a batch with a 0/1 edge mask given as a strided view."""
+    rng = np.random.default_rng(3)
+    beta = rng.standard_normal(shape + (3,))
+    beta /= np.linalg.norm(beta, axis=-1, keepdims=True)
+    ew = (rng.random((2 * shape[0], shape[1])) > 0.3).astype(float)[::2] if masked else None
+    got = gramian_kernel.dt_pi(beta, 0.01, ew)
+    ref = gramian_kernel.dt_pi_numpy(beta, 0.01, ew)
+    assert got.shape == shape + (3, 3)
+    assert np.array_equal(got, ref) and np.array_equal(np.signbit(got), np.signbit(ref))
+    # and the formula itself: dt (I3 - b b^T), zero on absent edges
+    mask = np.ones(shape) if ew is None else ew
+    np.testing.assert_allclose(ref, 0.01 * (np.eye(3) - beta[..., :, None] * beta[..., None, :])
+                               * mask[..., None, None], rtol=0, atol=1e-17)

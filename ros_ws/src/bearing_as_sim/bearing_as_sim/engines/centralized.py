@@ -57,8 +57,8 @@ Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py
 within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
 distribution (docs/performance.md, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
-the tracker step, the first stage of the CBF filter and the sensing weights run compiled (kernels/);
-`compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
+the tracker step, the first stage of the CBF filter, the Gramian input and the sensing weights run
+compiled (kernels/); `compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
 
@@ -82,6 +82,7 @@ from bearing_as_agent.core.scenario import batch_initial_conditions, desired_for
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
+from bearing_as_sim.engines.kernels import gramian as GK
 from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.noise import BearingNoise
@@ -139,8 +140,6 @@ class BatchSim:
         M = len(self.edges)
         self.E = B.incidence(n, self.edges)
         self.ew_as = None if self.ew is None else self.ew[self.ia]
-        if self.ew is not None:
-            self.eye_ew = np.eye(3) * self.ew[..., None, None]
 
         # state at t_k
         self.k = 0
@@ -189,6 +188,7 @@ class BatchSim:
         fast = options.get("compiled") is not False
         self.directed_weights = SK.directed_weights if fast else SEN.directed_weights
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
+        self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
         self.init_sensing(graphs, opt("sensing"), sensors)
 
     def init_sensing(self, graphs, force, sensors=None) -> None:
@@ -274,17 +274,14 @@ class BatchSim:
     # 2.
     def rates(self) -> None:
         """dt * (Pi of the measured bearings) (9), masked for absent edges: the Gramian's input this step."""
-        # a fresh temporary, filled in place
+        if not self.sensing:   # one compiled loop when numba is there (kernels/gramian.py, the same bits)
+            self.dt_pi = self.gramian_input(self.beta_m, self.P.dt, self.ew)
+            return
+        # dt W_k Pi_k, W_k = 1/2 (w_ij + w_ji) (already masked); a fresh temporary, filled in place
         bb = self.beta_m[..., :, None] * self.beta_m[..., None, :]
         bb *= -self.P.dt
-        if self.sensing:   # dt W_k Pi_k, W_k = 1/2 (w_ij + w_ji) (already masked)
-            bb += self.P.dt * np.eye(3)
-            bb *= self.Wk[..., None, None]
-        elif self.ew is None:
-            bb += self.P.dt * np.eye(3)
-        else:
-            bb *= self.ew[..., None, None]
-            bb += self.P.dt * self.eye_ew
+        bb += self.P.dt * np.eye(3)
+        bb *= self.Wk[..., None, None]
         self.dt_pi = bb
 
     # 3.
@@ -467,6 +464,7 @@ def simulate_many(jobs, params: Params, record_every: int | None = None, exact: 
     if options.get("compiled") is not False:
         TK.warm_up()   # compile (or load numba's cache) once, before the workers fork
         CK.warm_up()
+        GK.warm_up()
         if sensing_on(run_cameras(params, [j.sensor for j in jobs]), options.get("sensing")):
             SK.warm_up()
     if workers == 1:

@@ -1,0 +1,63 @@
+"""Compiled Gramian input of one step, dt Pi(beta) masked by the 0/1 edge mask (BatchSim.rates without the
+sensing model), used by the centralized simulator when numba is installed.
+
+Why: the numpy form is four passes over an (R, M, 3, 3) array (outer product, two scalings, the masked
+identity), each a temporary of a few hundred kB for the paper's batch; one compiled loop writes each number
+once. Every number is the numpy form's, bit for bit: the same operations in the same order,
+((beta_a beta_b) (-dt)) ew + dt (delta_ab ew), and (beta_a beta_b) (-dt) + dt delta_ab without a mask
+(tests/unit/test_engines_kernels.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bearing_as_sim.engines.kernels.jit import available, compiled, disable
+
+
+def dt_pi_numpy(beta: np.ndarray, dt: float, ew: np.ndarray | None) -> np.ndarray:
+    """dt (I3 - beta beta^T) per edge, times the edge mask ew (..., M) when given: the plain formula."""
+    bb = beta[..., :, None] * beta[..., None, :]
+    bb *= -dt
+    if ew is None:
+        bb += dt * np.eye(3)
+    else:
+        bb *= ew[..., None, None]
+        bb += dt * (np.eye(3) * ew[..., None, None])
+    return bb
+
+
+def _dt_pi(beta, dt, ew, masked, out):
+    # beta (B, 3) rows of every (run, edge), ew (B,) (unused unless masked), out (B, 3, 3)
+    ndt = -dt
+    for q in range(beta.shape[0]):
+        e = ew[q] if masked else 1.0
+        for a in range(3):
+            for b in range(3):
+                v = beta[q, a] * beta[q, b] * ndt
+                if masked:
+                    out[q, a, b] = v * e + dt * ((1.0 if a == b else 0.0) * e)
+                else:
+                    out[q, a, b] = v + dt * (1.0 if a == b else 0.0)
+
+
+def dt_pi(beta: np.ndarray, dt: float, ew: np.ndarray | None) -> np.ndarray:
+    """dt_pi_numpy's numbers from one compiled loop (the numpy form without numba)."""
+    kernel = compiled(_dt_pi) if beta.dtype == np.float64 else None
+    if kernel is None:
+        return dt_pi_numpy(beta, dt, ew)
+    lead = beta.shape[:-1]
+    flat = np.ascontiguousarray(beta).reshape(-1, 3)
+    out = np.empty(lead + (3, 3))
+    masked = ew is not None
+    w = np.ascontiguousarray(np.broadcast_to(ew, lead), dtype=float).reshape(-1) if masked else np.zeros(1)
+    kernel(flat, float(dt), w, masked, out.reshape(-1, 3, 3))
+    return out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) before worker processes fork."""
+    if available():
+        try:
+            dt_pi(np.ones((1, 1, 3)), 0.01, None)
+        except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
+            disable(e)
