@@ -54,7 +54,7 @@ from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
 from bearing_as_agent.core.sensing import initial_headings
-from bearing_as_agent.distributed.agent import N_CONSENSUS, make_agent
+from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.messages import Inbox
 from bearing_as_agent.distributed.protocol import Lockstep, Realtime
 from bearing_as_agent.node_lifetime import run_node
@@ -92,7 +92,7 @@ class AgentNode(Node):
                                 dist=dist.replace(rounds=self.rounds), seed=params.seed, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
-        self.gate = Inbox(self.id, self.neighbors, N_CONSENSUS, dist.silent_steps)
+        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps)
         self.dt = params.dt
         if params.cbf:
             cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout
