@@ -155,29 +155,38 @@ def stop(proc, timeout: float = 20.0) -> int:
 
 
 # ------------------------------------------------------------------------------------ fast (make test)
-@pytest.mark.timeout(240)
-def test_python_packages_build_into_an_install_space_that_wins(tmp_path):
+@pytest.fixture(scope="module")
+def py_build(tmp_path_factory):
+    """The two ament_python packages in a copy of the workspace, built once: (project script, --base, stdout
+    of the build). Built once for the two tests below: the build is their expensive part."""
     require_colcon()
-    script = copy_workspace(tmp_path / "proj", PY_PACKAGES)
-    base = tmp_path / "out"
+    tmp = tmp_path_factory.mktemp("colcon_py")
+    script = copy_workspace(tmp / "proj", PY_PACKAGES)
+    base = tmp / "out"
     r = colcon_build(script, base)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert "Summary: 2 packages finished" in r.stdout, r.stdout[-2000:]
-    # nothing written into the source tree: build, install and log live under --base
-    assert sorted(p.name for p in (tmp_path / "proj" / "ros_ws").iterdir()) == ["src"]
-    assert {p.name for p in base.iterdir()} >= {"build", "install", "log"}
-    check_install_space(base, PY_PACKAGES, tmp_path / "proj" / "ros_ws" / "src")
+    return script, base, r.stdout
 
 
 @pytest.mark.timeout(240)
-def test_failed_build_names_the_package_and_leaves_no_install_space(tmp_path):
-    require_colcon()
-    script = copy_workspace(tmp_path / "proj", PY_PACKAGES)
-    base = tmp_path / "out"
+def test_python_packages_build_into_an_install_space_that_wins(py_build):
+    script, base, stdout = py_build
+    proj = script.parents[1]
+    assert "Summary: 2 packages finished" in stdout, stdout[-2000:]
+    # nothing written into the source tree: build, install and log live under --base
+    assert sorted(p.name for p in (proj / "ros_ws").iterdir()) == ["src"]
+    assert {p.name for p in base.iterdir()} >= {"build", "install", "log"}
+    check_install_space(base, PY_PACKAGES, proj / "ros_ws" / "src")
+
+
+@pytest.mark.timeout(240)
+def test_failed_build_names_the_package_and_leaves_no_install_space(py_build):
+    """Breaks the shared build of py_build, then builds it whole again (so the order of the two tests does not
+    matter when they pass)."""
+    script, base, _ = py_build
     install = base / "install"
-    assert colcon_build(script, base).returncode == 0
     assert (install / "setup.bash").is_file() and (install / ".bearing_as_build_ok").is_file()
-    setup_py = tmp_path / "proj" / "ros_ws" / "src" / "bearing_as_sim" / "setup.py"
+    setup_py = script.parents[1] / "ros_ws" / "src" / "bearing_as_sim" / "setup.py"
     setup_py.write_text(setup_py.read_text() + '\nraise SystemExit("broken on purpose")\n')
     r = colcon_build(script, base)
     assert r.returncode == 1, r.stdout[-2000:] + r.stderr[-2000:]

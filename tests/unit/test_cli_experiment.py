@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -23,8 +24,16 @@ M_KEYS = {"runs", "lambda4_final", "estimation_error_final", "formation_error_fi
 
 
 def run_cli(*argv):
+    """The real command in a child process (its exit code, stdout and stderr)."""
     return subprocess.run([sys.executable, "-m", "bearing_as_sim.experiment", *argv], capture_output=True,
                           text=True, timeout=300, env=dict(os.environ, PYTHONPATH=PYTHONPATH))
+
+
+def run_inproc(capsys, main, *argv):
+    """A command's main in this process (no interpreter start-up): exit code, stdout, stderr."""
+    rc = cli_common.run_cli(main, [str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return types.SimpleNamespace(returncode=rc, stdout=out, stderr=err)
 
 
 @pytest.fixture(scope="module")
@@ -104,12 +113,13 @@ def test_figures_written_small(tiny_run):
     assert not [n for n in os.listdir(out) if n.startswith(".partial")]
 
 
-def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path):
+def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path, capsys):
     """Run 1 of the 2-run batch (all graphs and methods in one batch split over 2 processes, seed 4)
     equals a 1-run experiment with seed 4 simulated alone, job by job, in one process."""
     out, _ = tiny_run
-    proc = run_cli("--runs", "1", "--duration", "2", "--seed", "4", "--no-progress", "--no-figures",
-                   "--graphs", "line,rbr", "--workers", "1", "--no-batch-all", "--out", str(tmp_path / "one"))
+    proc = run_inproc(capsys, experiment.main, "--runs", "1", "--duration", "2", "--seed", "4", "--no-progress",
+                      "--no-figures", "--graphs", "line,rbr", "--workers", "1", "--no-batch-all",
+                      "--out", tmp_path / "one")
     assert proc.returncode == 0, proc.stderr
     batch = np.load(out / "timeseries.npz")
     one = np.load(tmp_path / "one" / "timeseries.npz")
@@ -121,10 +131,10 @@ def test_batched_equals_one_at_a_time_through_the_cli(tiny_run, tmp_path):
                                            rtol=1e-9, atol=1e-12, err_msg=f"{graph}/{method}/{key}")
 
 
-def test_dt_study_tiny(tmp_path):
+def test_dt_study_tiny(tmp_path, capsys):
     out = tmp_path / "dt"
-    proc = run_cli("--runs", "2", "--duration", "1", "--no-progress", "--graphs", "cycle", "--workers", "1",
-                   "--dt-study", "0.02,0.01", "--out", str(out))
+    proc = run_inproc(capsys, experiment.main, "--runs", "2", "--duration", "1", "--no-progress", "--graphs", "cycle",
+                      "--workers", "1", "--dt-study", "0.02,0.01", "--out", out)
     assert proc.returncode == 0, proc.stderr
     study = json.loads((out / "dt_study.json").read_text())
     assert study["schema"] == 1 and study["dt"] == [0.02, 0.01]
@@ -223,11 +233,12 @@ def test_run_figure_for_a_single_run(tiny_run, tmp_path):
     assert path.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_bench_experiment_smoke():
+def test_bench_experiment_smoke(capsys):
     """`bench experiment` shortened: prints both timings and ends with the JSON line."""
-    proc = subprocess.run([sys.executable, "-m", "bearing_as_sim.bench", "experiment", "--duration", "0.5",
-                           "--runs", "2", "--one-runs", "1", "--workers", "1"], capture_output=True, text=True,
-                          timeout=300, env=dict(os.environ, PYTHONPATH=PYTHONPATH))
+    from bearing_as_sim.bench.__main__ import main as bench
+
+    proc = run_inproc(capsys, bench, "experiment", "--duration", "0.5", "--runs", "2", "--one-runs", "1",
+                      "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     last = json.loads(proc.stdout.strip().splitlines()[-1])
     assert {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb"} <= set(last)
@@ -235,17 +246,18 @@ def test_bench_experiment_smoke():
     assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)
 
 
-def test_bench_suite_cpu_smoke_and_bad_forms():
+def test_bench_suite_cpu_smoke_and_bad_forms(capsys):
     """`bench cpu` shortened: one line per form (and their ratio when both ran); a bad --forms is exit 2."""
-    env = dict(os.environ, PYTHONPATH=PYTHONPATH)
-    base = [sys.executable, "-m", "bearing_as_sim.bench", "cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
-    proc = subprocess.run(base, capture_output=True, text=True, timeout=300, env=env)
+    from bearing_as_sim.bench.__main__ import main as bench
+
+    base = ["cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
+    proc = run_inproc(capsys, bench, *base)
     assert proc.returncode == 0, proc.stderr
     assert "[numpy]" in proc.stdout and "extrapolated to T = 200 s" in proc.stdout
     from bearing_as_sim.engines.kernels import jit as _numba
     if _numba.available():
         assert "[compiled]" in proc.stdout and "numpy / compiled CPU" in proc.stdout
-    bad = subprocess.run(base + ["--forms", "fortran"], capture_output=True, text=True, timeout=60, env=env)
+    bad = run_inproc(capsys, bench, *base, "--forms", "fortran")
     assert bad.returncode == 2 and "--forms" in bad.stderr and "Traceback" not in bad.stderr
 
 

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import types
 
 import numpy as np
 import pytest
 
+from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli import study as S
 
 KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_final", "formation_error_final",
@@ -17,8 +19,16 @@ KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_fi
 
 
 def run(*argv):
+    """The real command in a child process (its exit code and stderr)."""
     return subprocess.run([sys.executable, "-m", "bearing_as_sim.study", *argv], capture_output=True, text=True,
                           timeout=600)
+
+
+def run_inproc(capsys, *argv):
+    """The same command's main in this process (no interpreter start-up): exit code, stdout, stderr."""
+    rc = cli_common.run_cli(S.main, [str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return types.SimpleNamespace(returncode=rc, stdout=out, stderr=err)
 
 
 def test_tiny_study_writes_the_contract(tmp_path):
@@ -59,13 +69,13 @@ def test_tiny_study_writes_the_contract(tmp_path):
     assert "rigid fraction" not in (out / "study.md").read_text()   # no sensor columns without a sweep
 
 
-def test_sensor_sweep_cells(tmp_path):
+def test_sensor_sweep_cells(tmp_path, capsys):
     """--fovs / --sensing-ranges: one cell per sensor; limited cameras report the engine's records, the
     default sensor the whole graph (rbr: 11 edges, rigid)."""
     out = tmp_path / "s"
-    r = run("--graphs", "rbr", "--runs", "2", "--duration", "2", "--dts", "0.01", "--profiles", "paper",
+    r = run_inproc(capsys, "--graphs", "rbr", "--runs", "2", "--duration", "2", "--dts", "0.01", "--profiles", "paper",
             "--tasks", "oriented", "--fovs", "360,90", "--sensing-ranges", "0,3", "--out", str(out),
-            "--no-progress", "--no-figures")
+            "--no-progress", "--no-figures", "--workers", "1")
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "study.json").read_text())
     assert doc["schema"] == 1 and doc["config"]["fovs"] == [360.0, 90.0] and doc["config"]["sensing_ranges"] == [0.0, 3.0]
@@ -92,36 +102,36 @@ def test_sensor_sweep_cells(tmp_path):
     assert "| F [deg] | R_s [m] | sensing edges | rigid fraction |" in text and "| 90 | 3 |" in text
 
 
-def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path):
+def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path, capsys):
     """A sensor sweep defaults to the tasks oriented, yaw-free and the paper profile; its cells of the paper's
     sensor come from their own batch on the unlimited law's code path, so they equal the study without a
     sweep bit for bit."""
     common = ("--graphs", "cycle", "--runs", "2", "--duration", "1", "--dts", "0.01", "--no-progress",
-              "--no-figures")
-    r = run(*common, "--fovs", "360,120", "--out", str(tmp_path / "sweep"))
+              "--no-figures", "--workers", "1")
+    r = run_inproc(capsys, *common, "--fovs", "360,120", "--out", str(tmp_path / "sweep"))
     assert r.returncode == 0, r.stderr
     sweep = json.loads((tmp_path / "sweep" / "study.json").read_text())
     assert sweep["config"]["tasks"] == ["oriented", "yaw-free"] and list(sweep["config"]["profiles"]) == ["paper"]
     assert {(c["task"], c["profile"], c["fov"]) for c in sweep["cells"]} == {
         (t, "paper", f) for t in ("oriented", "yaw-free") for f in (360.0, 120.0)}
-    r = run(*common, "--tasks", "oriented,yaw-free", "--profiles", "paper", "--out", str(tmp_path / "plain"))
+    r = run_inproc(capsys, *common, "--tasks", "oriented,yaw-free", "--profiles", "paper", "--out", str(tmp_path / "plain"))
     assert r.returncode == 0, r.stderr
     plain = json.loads((tmp_path / "plain" / "study.json").read_text())
     assert [c for c in sweep["cells"] if c["fov"] == 360.0] == plain["cells"]
     assert plain["config"]["tasks"] == ["oriented", "yaw-free"]
-    r = run(*common, "--out", str(tmp_path / "default"), "--duration", "0.05")   # no sweep: all tasks, profiles
+    r = run_inproc(capsys, *common, "--out", str(tmp_path / "default"), "--duration", "0.05")   # no sweep: all tasks, profiles
     assert r.returncode == 0, r.stderr
     cfg = json.loads((tmp_path / "default" / "study.json").read_text())["config"]
     assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.PROFILES)
 
 
-def test_yaw_laws_add_as_cells_for_the_limited_cameras(tmp_path):
+def test_yaw_laws_add_as_cells_for_the_limited_cameras(tmp_path, capsys):
     """--yaw-laws gradient,centroid: one AS cell per heading law for each limited camera, each paired with the
     one CLF-only cell of that camera (CLF-only has one law); the paper's sensor has no heading (yaw_law None)."""
     out = tmp_path / "y"
-    r = run("--graphs", "rbr", "--runs", "2", "--duration", "1", "--dts", "0.01", "--tasks", "oriented",
+    r = run_inproc(capsys, "--graphs", "rbr", "--runs", "2", "--duration", "1", "--dts", "0.01", "--tasks", "oriented",
             "--fovs", "360,120", "--yaw-laws", "gradient,centroid", "--out", str(out), "--no-progress",
-            "--no-figures")
+            "--no-figures", "--workers", "1")
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "study.json").read_text())
     assert doc["config"]["yaw_laws"] == ["gradient", "centroid"]
@@ -167,8 +177,18 @@ def test_paired_against_hand_computation():
     (["--yaw-laws", "gradient,north"], "--yaw-laws: unknown 'north'"),
     (["--sensing-ranges", "-1"], "--sensing-ranges: sensing_range must be a non-negative"),
 ])
-def test_bad_input_is_one_line_exit_2(argv, text, tmp_path):
-    r = run(*argv, "--duration", "1", "--out", str(tmp_path / "x"))
+def test_bad_input_is_one_line_exit_2(argv, text, tmp_path, capsys):
+    rc = cli_common.run_cli(S.main, [*argv, "--duration", "1", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and text in lines[0], err
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_input_through_the_real_entry_point(tmp_path):
+    """The command itself (not only main): exit code 2 and one line, no traceback."""
+    r = run("--runs", "0", "--duration", "1", "--out", str(tmp_path / "x"))
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error:") and text in lines[0], r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error:") and "--runs" in lines[0], r.stderr
