@@ -1,7 +1,7 @@
 # bearing-as: one-command set-up, run and tests. See README.md, "Quick start".
 #   make setup      venv with ROS 2 Jazzy wheels (or colcon build when /opt/ros/jazzy is sourced)
 #   make run        setup, then the main job (ROS bringup of N drones) writing results/run-<timestamp>/
-#   make test       setup, then the whole (fast) test suite
+#   make test       setup, then the fast test suite (2 processes; the 15 slowest tests at the end)
 #   make test-slow  setup, then the long statistical checks (pytest -m slow)
 #   make figures    setup, then the 50-run experiment and the README figures in docs/figures/
 #   make clean      remove the venv, build outputs and caches (results/ is kept)
@@ -26,11 +26,15 @@ setup:
 run: setup
 	@$(IN_ENV) bash scripts/run.sh $(RUN_ARGS)
 
+# Two pytest processes (pytest-xdist, when installed: the venv has it, apt may not); worksteal spreads the
+# long ROS tests over both. PYTEST_ARGS="-n 0" runs in one process.
+XDIST = $$(python3 -c 'import xdist; print("-n 2 --dist worksteal")' 2>/dev/null)
+
 test: setup
-	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests $(PYTEST_ARGS)
+	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests $(XDIST) $(PYTEST_ARGS)
 
 test-slow: setup
-	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests -m slow $(PYTEST_ARGS)
+	@$(IN_ENV) BEARING_AS_REQUIRE_ROS=1 python3 -m pytest tests -m slow $(XDIST) $(PYTEST_ARGS)
 
 # The README figures: the 50-run experiment (about 1 min on 2 idle cores), then small PNGs in docs/figures/.
 figures: setup

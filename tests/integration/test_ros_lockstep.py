@@ -9,7 +9,6 @@ simulator delivers only the bearings seen, the agents share their measurements a
 short runs, the same numbers in every backend.
 """
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -111,12 +110,14 @@ def test_inproc_equals_distributed_backend_run0(ros_env, spawn, tmp_path, mode):
     for key in FINALS:
         assert abs(s[key] - float(ref[key][0])) <= TOL, key
     assert s["dt"] == 0.02 and s["steps"] == 25
-    # and the experiment CLI itself: `experiment --backend distributed --seed S --dt 1/RATE`, run 0
-    exp = spawn([sys.executable, "-m", "bearing_as_sim.experiment", "--backend", "distributed", "--graphs", "cycle",
-                 "--runs", 1, "--n", 4, "--duration", 0.5, "--seed", 7, "--dt", 0.02, "--out", tmp_path / "exp",
-                 *flags],
-                env=ros_env, name="experiment")
-    assert exp.wait(timeout=50) == 0, exp.stderr_text()
+    # and the experiment CLI itself: `experiment --backend distributed --seed S --dt 1/RATE`, run 0 (its main,
+    # in this process: the command's start-up is not what is compared)
+    from bearing_as_sim import experiment
+
+    rc = experiment.main(["--backend", "distributed", "--graphs", "cycle", "--runs", "1", "--n", "4", "--duration",
+                          "0.5", "--seed", "7", "--dt", "0.02", "--workers", "1", "--no-progress", "--no-figures",
+                          "--out", str(tmp_path / "exp"), *map(str, flags)])
+    assert rc == 0
     e = json.loads((tmp_path / "exp" / "summary.json").read_text())["results"]["cycle"]["as"]
     for key in FINALS:
         assert abs(s[key] - e[key]["mean"]) <= TOL, key

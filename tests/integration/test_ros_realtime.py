@@ -18,6 +18,8 @@ RATIO = 0.2
 ABS_M = 0.6
 
 
+# slow: a 12 s wall-clock run of 8 processes (make test keeps the 2 s realtime runs of test_ros_formation_tasks)
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(120)
 def test_realtime_n7_reaches_formation(ros_env, spawn, tmp_path):

@@ -114,12 +114,14 @@ def test_sweep_defaults_and_the_paper_sensor_cells(tmp_path, capsys):
     assert sweep["config"]["tasks"] == ["oriented", "yaw-free"] and list(sweep["config"]["profiles"]) == ["paper"]
     assert {(c["task"], c["profile"], c["fov"]) for c in sweep["cells"]} == {
         (t, "paper", f) for t in ("oriented", "yaw-free") for f in (360.0, 120.0)}
-    r = run_inproc(capsys, *common, "--tasks", "oriented,yaw-free", "--profiles", "paper", "--out", str(tmp_path / "plain"))
+    r = run_inproc(capsys, *common, "--tasks", "oriented,yaw-free", "--profiles", "paper",
+                   "--out", str(tmp_path / "plain"))
     assert r.returncode == 0, r.stderr
     plain = json.loads((tmp_path / "plain" / "study.json").read_text())
     assert [c for c in sweep["cells"] if c["fov"] == 360.0] == plain["cells"]
     assert plain["config"]["tasks"] == ["oriented", "yaw-free"]
-    r = run_inproc(capsys, *common, "--out", str(tmp_path / "default"), "--duration", "0.05")   # no sweep: all tasks, profiles
+    # no sweep: all tasks, profiles
+    r = run_inproc(capsys, *common, "--out", str(tmp_path / "default"), "--duration", "0.05")
     assert r.returncode == 0, r.stderr
     cfg = json.loads((tmp_path / "default" / "study.json").read_text())["config"]
     assert cfg["tasks"] == list(S.TASKS) and list(cfg["profiles"]) == list(S.PROFILES)

@@ -136,6 +136,8 @@ def test_fast_path_matches_exact_path_short_horizon(name):
         np.testing.assert_allclose(fa[k], ex[k], rtol=1e-4, err_msg=k)
 
 
+# slow: statistics over 24 runs of 10 s, twice (make test keeps the short-horizon trajectory comparison above)
+@pytest.mark.slow
 def test_fast_path_matches_exact_path_in_distribution():
     """Final metrics over 8 runs x 10 s x 3 graphs: mean difference below 0.1 standard deviation across
     runs, median per-run relative difference below 2e-2 (measured at 20 s, 12 runs: <= 0.044 std and
