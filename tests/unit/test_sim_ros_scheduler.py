@@ -2,7 +2,7 @@
 deadlines) and the realtime ticker (a period closes once, late polls get a grace poll, re-synchronisation)."""
 import numpy as np
 
-from bearing_as_sim.ros.scheduler import StepSchedule, Ticker
+from bearing_as_sim.ros.scheduler import FIRST_STEP_TIMEOUT_S, StepSchedule, Ticker
 
 
 def _schedule(n=3):
@@ -42,8 +42,10 @@ def test_complete_step_advances_estimates_and_returns_the_commands():
 def test_lockstep_deadline():
     s = _schedule()
     assert not s.overdue(1e9)                           # nothing published yet
-    s.begin(0, now=100.0)
+    s.begin(3, now=100.0)
     assert not s.overdue(101.5) and s.overdue(101.6)
+    s.begin(0, now=200.0)                               # step 0: the first-step time, not 1.5 s
+    assert not s.overdue(200.0 + FIRST_STEP_TIMEOUT_S - 0.1) and s.overdue(200.0 + FIRST_STEP_TIMEOUT_S + 0.1)
 
 
 def test_realtime_expiry_counts_missed_deadlines():

@@ -2,7 +2,7 @@
 the drones and bounds the detection delay."""
 import numpy as np
 
-from bearing_as_sim.ros.scheduler import StepSchedule
+from bearing_as_sim.ros.scheduler import FIRST_STEP_TIMEOUT_S, StepSchedule
 from bearing_as_sim.ros.watchdog import EXIT_AGENT_DEAD, EXIT_DISCOVERY, Watchdog
 
 
@@ -33,6 +33,21 @@ def test_lockstep_step_timeout_names_who_did_not_answer():
     assert alarm.status == "agent_dead" and alarm.code == EXIT_AGENT_DEAD
     assert alarm.error == "drone(s) 1, 3 did not answer step 5 within 1.5 s (agent dead?)"
     assert alarm.fault["drones"] == [1, 3] and abs(alarm.fault["silent_s"] - 1.2) < 1e-9
+
+
+def test_step_0_gets_the_first_step_timeout_and_later_steps_the_step_timeout():
+    dog = _dog()
+    s = StepSchedule(2, np.zeros((2, 3)), step_timeout=1.5)
+    dog.start(0.0)
+    s.begin(0, now=0.0)
+    assert dog.step(1.6, [True] * 2, s) is None                  # 1.5 s would have called them dead
+    alarm = dog.step(FIRST_STEP_TIMEOUT_S + 0.1, [True] * 2, s)
+    assert alarm.error == f"drone(s) 0, 1 did not answer step 0 within {FIRST_STEP_TIMEOUT_S:g} s (agent dead?)"
+    for i in (0, 1):
+        s.answer(i, 0, [0, 0, 0], [0, 0, 0], 1.0, 0)
+    s.begin(1, now=20.0)
+    assert dog.step(21.4, [True] * 2, s) is None
+    assert dog.step(21.6, [True] * 2, s).error.endswith("step 1 within 1.5 s (agent dead?)")
 
 
 def test_realtime_silence():

@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# Step 0 pays every agent's first-call costs (lazy imports of scipy's solvers, numba's cache, the first DDS
+# match of each publisher): seconds on a loaded machine, where a 1.5 s step timeout called healthy drones dead.
+# Its answers get at least this long; every later step gets `step_timeout`.
+FIRST_STEP_TIMEOUT_S = 10.0
+
 
 class StepSchedule:
     def __init__(self, n: int, p_hat0, step_timeout: float):
@@ -17,6 +22,7 @@ class StepSchedule:
         self.step = 0
         self.answered = np.zeros(self.n, dtype=bool)
         self.deadline = None                               # lockstep: wall time by which step t is answered
+        self.timeout = self.step_timeout                   # lockstep: the time step t is given
         self.cmds = np.zeros((self.n, 3))
         self.p_hat = np.array(p_hat0, dtype=float)          # p_hat(t): the estimates at the current step
         self.p_hat_next = self.p_hat.copy()                 # p_hat(t+1), from the answers to step t
@@ -29,7 +35,8 @@ class StepSchedule:
         """Step `step` is published at wall time `now`: nobody has answered it yet."""
         self.step = int(step)
         self.answered[:] = False
-        self.deadline = now + self.step_timeout
+        self.timeout = self.step_timeout if self.step > 0 else max(self.step_timeout, FIRST_STEP_TIMEOUT_S)
+        self.deadline = now + self.timeout
 
     def answer(self, i: int, step: int, velocity, p_hat, lambda4_hat: float, rejected: int) -> bool:
         """Drone i's answer to `step`. True if it is drone i's first answer to the step being waited for (it is
@@ -51,7 +58,7 @@ class StepSchedule:
         return [i for i in range(self.n) if not self.answered[i]]
 
     def overdue(self, now: float) -> bool:
-        """Lockstep: step t has not been answered by everyone within `step_timeout`."""
+        """Lockstep: step t has not been answered by everyone within its time (`timeout`)."""
         return self.deadline is not None and now > self.deadline
 
     def expire(self) -> None:

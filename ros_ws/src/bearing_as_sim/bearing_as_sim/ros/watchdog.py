@@ -51,7 +51,7 @@ class Watchdog:
                 missing = schedule.missing()
                 return Alarm("agent_dead", EXIT_AGENT_DEAD,
                              f"drone(s) {ids(missing)} did not answer step {schedule.step} within "
-                             f"{self.step_timeout:g} s (agent dead?)", self.fault(missing, now))
+                             f"{schedule.timeout:g} s (agent dead?)", self.fault(missing, now))
             return None
         silent = [i for i in range(len(self.last_heard)) if now - self.last_heard[i] > self.liveness_timeout]
         if silent:
