@@ -10,6 +10,20 @@ first-order lag and the rotor drag (solve_ivp, RK45); this is how RotorPy's own 
 t_step (default 100 Hz). Both RotorPy objects hold parameters only (the state is a dict per drone), so one
 of each serves every drone.
 
+Two limits make this an autopilot rather than a bare controller (docs/method.md, "Vehicle models"). Without
+them a chattering command (the paper's unbounded AS law jumps by metres per second between steps) makes
+SE3Control ask for accelerations the Crazyflie cannot give (its thrust is 1.95 times its weight): the rotors
+saturate, the attitude loop loses authority, a drone flips, falls, and the set-point integrated from the
+command runs away from it, which the formation law then chases (a 7-drone AS run: 120 degrees of tilt at
+11 s, 38 m/s commanded, a drone at z = -88 m at 20 s).
+- The acceleration SE3Control demands, a = -k_p (p - x) - k_d (v - u) + g e_3, is kept in the set a real
+  position controller allows: a tilt of at most TILT_MAX (20 degrees, the Crazyflie firmware's roll and pitch
+  limit) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
+  feedforward x_ddot (F_des is affine in it), so the controller itself is RotorPy's, unchanged.
+- The position set-point leads the flown position by at most LEAD_MAX: a command the drone cannot follow
+  does not wind the set-point up.
+Neither binds in the hover and step tests, so the response the lag was fitted to is unchanged there.
+
 RotorPy is an optional dependency, imported when a fleet is built.
 """
 from __future__ import annotations
@@ -19,6 +33,32 @@ import numpy as np
 from .params import ParamError
 
 INSTALL_HINT = "pip install rotorpy==3.0.0"
+
+G = 9.81                      # RotorPy's gravity [m/s^2]
+TILT_MAX = np.radians(30.0)   # largest tilt the position loop may ask for [rad]
+A_Z_MAX = 0.5 * G             # largest vertical acceleration it may ask for, up or down [m/s^2]
+LEAD_MAX = 0.5                # largest lead of the position set-point over the flown position [m]
+
+
+def limit_acceleration(a: np.ndarray) -> np.ndarray:
+    """The demanded acceleration a (N, 3), gravity included (hover: g e_3), with its vertical part within
+    A_Z_MAX of g and its horizontal part within tan(TILT_MAX) of the vertical: thrust stays upright and below
+    1.6 weights (the Crazyflie has 1.95)."""
+    a = np.array(a, dtype=float)
+    az = np.clip(a[:, 2], G - A_Z_MAX, G + A_Z_MAX)
+    h = np.hypot(a[:, 0], a[:, 1])
+    h_max = az * np.tan(TILT_MAX)
+    scale = np.where(h > h_max, h_max / np.maximum(h, 1e-300), 1.0)
+    a[:, :2] *= scale[:, None]
+    a[:, 2] = az
+    return a
+
+
+def limit_lead(x_sp: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The set-points x_sp (N, 3) moved onto the ball of radius LEAD_MAX about the flown positions p."""
+    lead = x_sp - p
+    d = np.linalg.norm(lead, axis=1)
+    return p + lead * np.where(d > LEAD_MAX, LEAD_MAX / np.maximum(d, 1e-300), 1.0)[:, None]
 
 
 def _rotorpy():
@@ -84,12 +124,15 @@ class RotorPyFleet:
         u = np.asarray(u, dtype=float).reshape(self.n, 3)
         omega = np.zeros(self.n) if omega is None else np.asarray(omega, dtype=float).reshape(self.n)
         zero = np.zeros(3)
+        c = self.controller
+        a = -c.kp_pos * (self.p - self.x_sp) - c.kd_pos * (self.v - u) + np.array([0.0, 0.0, G])
+        x_ddot = limit_acceleration(a) - a       # the feedforward that brings SE3Control's demand into the limits
         for i in range(self.n):
-            flat = {"x": self.x_sp[i], "x_dot": u[i], "x_ddot": zero, "x_dddot": zero, "x_ddddot": zero,
+            flat = {"x": self.x_sp[i], "x_dot": u[i], "x_ddot": x_ddot[i], "x_dddot": zero, "x_ddddot": zero,
                     "yaw": self.yaw_sp[i], "yaw_dot": omega[i]}
             control = self.controller.update(self.t, self.states[i], flat)
             self.states[i] = self.vehicle.step(self.states[i], control, dt)
-        self.x_sp = self.x_sp + dt * u
+        self.x_sp = limit_lead(self.x_sp + dt * u, self.p)
         self.yaw_sp = self.yaw_sp + dt * omega
         self.t += dt
         return self.p, self.v
