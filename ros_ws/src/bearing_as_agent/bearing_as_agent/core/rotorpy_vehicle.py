@@ -17,12 +17,14 @@ saturate, the attitude loop loses authority, a drone flips, falls, and the set-p
 command runs away from it, which the formation law then chases (a 7-drone AS run: 120 degrees of tilt at
 11 s, 38 m/s commanded, a drone at z = -88 m at 20 s).
 - The acceleration SE3Control demands, a = -k_p (p - x) - k_d (v - u) + g e_3, is kept in the set a real
-  position controller allows: a tilt of at most TILT_MAX (20 degrees, the Crazyflie firmware's roll and pitch
-  limit) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
+  position controller allows: a tilt of at most TILT_MAX (30 degrees; the Crazyflie firmware's position
+  controller limits roll and pitch to 20 or 30 degrees by platform; 20 would bind on the recorded AS sequence
+  the lag is fitted to) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
   feedforward x_ddot (F_des is affine in it), so the controller itself is RotorPy's, unchanged.
 - The position set-point leads the flown position by at most LEAD_MAX: a command the drone cannot follow
   does not wind the set-point up.
-Neither binds in the hover and step tests, so the response the lag was fitted to is unchanged there.
+Neither binds in the hover test nor on the recorded AS sequence at 1 m/s, so the lag's fit still holds
+(tests/unit/test_core_rotorpy_vehicle.py).
 
 RotorPy is an optional dependency, imported when a fleet is built.
 """
@@ -43,7 +45,7 @@ LEAD_MAX = 0.5                # largest lead of the position set-point over the 
 def limit_acceleration(a: np.ndarray) -> np.ndarray:
     """The demanded acceleration a (N, 3), gravity included (hover: g e_3), with its vertical part within
     A_Z_MAX of g and its horizontal part within tan(TILT_MAX) of the vertical: thrust stays upright and below
-    1.6 weights (the Crazyflie has 1.95)."""
+    1.5 / cos(TILT_MAX) = 1.73 weights (the Crazyflie has 1.95; the rest is the attitude loop's headroom)."""
     a = np.array(a, dtype=float)
     az = np.clip(a[:, 2], G - A_Z_MAX, G + A_Z_MAX)
     h = np.hypot(a[:, 0], a[:, 1])
