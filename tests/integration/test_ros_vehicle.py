@@ -4,8 +4,9 @@ simulator node, the agents' observers integrating the odometry it publishes on /
 - fast: 3 drones, 0.5 s, lockstep, recorded: the run completes, the estimation error falls, no pair comes
   closer than d_safe - 0.02 m, it equals the in-process transport, and the bag holds every drone's odometry
   at every step (the pose at T is the simulator's final position; the velocity is the quadrotor's, not the
-  command it was given);
-- slow: 7 drones on a cycle for 20 s (the same checks but the bag);
+  command it was given), and what was flown stays bounded (peak speed and acceleration, altitude, a
+  formation error never above its initial value);
+- slow: 7 drones on a cycle for 20 s (the same checks but the bag, and the formation error at T);
 - bad input: one line and exit 2 (RotorPy missing: the line says what to install; tau, a_max not positive).
 """
 import json
@@ -20,6 +21,13 @@ from ros_bringup_helpers import bringup_cmd
 D_SAFE = 0.3           # Params' default d_safe [m]
 MISMATCH = 0.02        # what the lag model the filter assumes may miss of RotorPy's quadrotor [m]
 TOL = 1e-9
+# The formation stays bounded: without the fleet's tilt and set-point limits (core/rotorpy_vehicle.py) the
+# 7-drone run flipped a drone at 11 s and ended with 38 m/s commanded, 16 m/s and 22 m/s^2 flown, a formation
+# error of 21 m and a drone at z = -45 m; with them: 2.9 m/s, 9.0 m/s^2, 1.27 m, z in [-0.15, 3.65] m.
+FLOWN_SPEED_MAX = 4.0            # [m/s]
+ACCEL_MAX = 12.0                 # [m/s^2]: the limits allow a demand of |a| <= 9.8 m/s^2
+Z_RANGE = (-1.0, 5.0)            # altitude at T [m]: the drones start in [0, 4] m, the formation is at z = 0
+FORMATION_ERROR_FINAL_MAX = 2.0  # [m] at 20 s (it starts at 3.07 m; the lag model ends at 1.50 m)
 
 
 def xyz(v):
@@ -34,6 +42,12 @@ def check_run(out, steps):
     assert s["estimation_error_final"] < series["estimation_error"][0]
     assert s["min_distance"] >= D_SAFE - MISMATCH, s["min_distance"]
     assert s["below_ds_steps"] >= 0
+    assert s["flown_speed_peak"] <= FLOWN_SPEED_MAX, s["flown_speed_peak"]
+    assert s["accel_peak"] <= ACCEL_MAX, s["accel_peak"]
+    z = np.asarray(s["p_final"])[:, 2]
+    assert Z_RANGE[0] <= z.min() and z.max() <= Z_RANGE[1], z
+    fe = series["formation_error"]
+    assert np.all(np.isfinite(fe)) and fe.max() <= fe[0], fe      # never further from the formation than at t = 0
     return s
 
 
@@ -89,9 +103,11 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
                           "--seed", 0, "--vehicle", "rotorpy", "--step-timeout", 10), env=ros_env, name="rotorpy7")
     assert p.wait(timeout=850) == 0, p.stderr_text()
     s = check_run(tmp_path / "run", 2000)
+    assert s["formation_error_final"] <= FORMATION_ERROR_FINAL_MAX, s["formation_error_final"]
     print(f"rotorpy 7 drones 20 s: estimation error {s['estimation_error_final']:.4g} m, "
           f"min distance {s['min_distance']:.4g} m, below d_safe {s['below_ds_steps']} steps, formation error "
-          f"{s['formation_error_final']:.4g} m, peak commanded speed {s['peak_speed']:.4g} m/s")
+          f"{s['formation_error_final']:.4g} m, peak commanded speed {s['peak_speed']:.4g} m/s, flown "
+          f"{s['flown_speed_peak']:.4g} m/s, {s['accel_peak']:.4g} m/s^2")
 
 
 def run_bringup(args, env, tmp_path):

@@ -31,7 +31,8 @@ def run_inproc(params, graph, dist, opts, simulate) -> dict:
     np.savez(os.path.join(out, "series.npz"), **series)
     final = {k: float(res[f"{k}_final"][0]) for k in FINAL_KEYS if k != "lambda5"}
     final["lambda5"] = float(series["lambda5"][-1]) if "lambda5" in series else None
-    final.update({k: float(res[k][0]) for k in ("peak_speed", "sensing_edges_mean", "rigid_fraction", "min_distance")},
+    final.update({k: float(res[k][0]) for k in ("peak_speed", "sensing_edges_mean", "rigid_fraction", "min_distance",
+                                                 "flown_speed_peak", "accel_peak")},
                  below_ds_steps=int(res["below_ds_steps"][0]),
                  p_final=res["p_final"][0], p_hat_final=res["p_hat_final"][0])
     sim = {"status": "completed", "error": "",

@@ -16,7 +16,8 @@ FILES = {"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml
 # copied from the simulator's result (sim_result.json) as they are, null when absent
 KEYS_FROM_RESULT = ("steps", "sim_time_s", "wall_time_s", "lambda4_final", "estimation_error_final",
                     "formation_error_final", "formation_error_yawfree_final", "peak_speed", "rejected_messages", "missed_deadlines", "latency_ms",
-                    "sensing_edges_mean", "rigid_fraction", "min_distance", "below_ds_steps")
+                    "sensing_edges_mean", "rigid_fraction", "min_distance", "below_ds_steps",
+                    "flown_speed_peak", "accel_peak")
 NO_RESULT = "the simulator wrote no result (see logs/sim.log)"
 
 

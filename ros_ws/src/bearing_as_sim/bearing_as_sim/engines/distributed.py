@@ -39,8 +39,8 @@ Extra keys (R = runs, T_rec = recorded times):
 - odometry_missing_count (R,): steps at which an agent had no odometry (0 here: the World always delivers it).
 Vehicle (Params.vehicle): the World flies it (integrator, lag or rotorpy) and delivers each drone's odometry
 and the relative velocities in proximity in its Measurements; min_distance, below_ds_steps (R,) come from the
-World (every state t = 0..T), min_pair_distance (R, T_rec) from World.metrics, accel_peak, accel_mean (R,)
-from its flown velocities (World.accel_peak, accel_mean()), v_final (R, N, 3): as the centralized engine's.
+World (every state t = 0..T), min_pair_distance (R, T_rec) from World.metrics, accel_peak, accel_mean, flown_speed_peak (R,)
+from its flown velocities (World.accel_peak, accel_mean(), speed_peak), v_final (R, N, 3): as the centralized engine's.
 """
 from __future__ import annotations
 
@@ -225,6 +225,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     out["below_ds_steps"] = world.below_ds_steps
     out["accel_peak"] = world.accel_peak
     out["accel_mean"] = world.accel_mean()
+    out["flown_speed_peak"] = world.speed_peak
     out["cbf_active_fraction"] = cbf_active / (steps + 1)
     out["cbf_infeasible_count"] = sum(a.cbf_infeasible_steps for a in agents)
     out["tie_fraction"] = ties / len(rec_steps)

@@ -29,7 +29,8 @@ engine's; "rotorpy" one RotorPy Crazyflie per drone (core.rotorpy_vehicle.RotorP
 with the sensing model, the yaw come from the quadrotor, which tracks the heading rate omega). All start at rest.
 `odometry(i)` is what a drone's odometry reports at step t: (p_i, v_i, psi_i). The run's separation,
 `min_distance` and `below_ds_steps` (states with a pair closer than d_safe), is tracked at every state t = 0..T,
-and the flown acceleration |v_i(t + dt) - v_i(t)| / dt at every step (accel_peak; accel_mean()).
+the flown acceleration |v_i(t + dt) - v_i(t)| / dt at every step (accel_peak; accel_mean()) and the flown
+speed's peak (speed_peak).
 """
 from __future__ import annotations
 
@@ -99,6 +100,7 @@ class World:
         self.min_distance = np.inf
         self.below_ds_steps = 0
         self.accel_peak, self.accel_sum = 0.0, 0.0   # flown acceleration |v(t + dt) - v(t)| / dt, max and sum
+        self.speed_peak = 0.0                        # flown speed max_i |v_i(t)| over the run
         self._track_separation()
 
     # ------------------------------------------------------------------------------------ measurements
@@ -164,6 +166,7 @@ class World:
         accel = np.sqrt(np.einsum("ix,ix->i", self.v - v_before, self.v - v_before)) / dt
         self.accel_peak = max(self.accel_peak, float(accel.max()))
         self.accel_sum += float(accel.mean())
+        self.speed_peak = max(self.speed_peak, float(np.sqrt(np.max(np.einsum("ix,ix->i", self.v, self.v)))))
         self.steps_done += 1
         self._track_separation()
 

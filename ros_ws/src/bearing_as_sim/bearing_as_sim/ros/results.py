@@ -54,6 +54,7 @@ class Results:
         out["peak_speed"] = float(self.record.peak_speed)
         # the separation over every state flown so far (World: t = 0 .. now), not only the recorded ones
         out["min_distance"], out["below_ds_steps"] = float(world.min_distance), int(world.below_ds_steps)
+        out["flown_speed_peak"], out["accel_peak"] = float(world.speed_peak), float(world.accel_peak)
         out.update(self.record.sensing_means())
         out["p_final"] = world.p if self.p_final is None else self.p_final
         out["p_hat_final"] = p_hat if self.p_hat_final is None else self.p_hat_final
@@ -86,7 +87,8 @@ def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: d
     """What every transport's run reports in sim_result.json (the ROS simulator's and the bringup's
     in-process one): steps and times, and the final values of `final` (the keys of Results.final()); the
     separation: min_distance [m], the smallest pairwise distance of every state of the run, and
-    below_ds_steps, the states with a pair closer than d_safe."""
+    below_ds_steps, the states with a pair closer than d_safe; what was flown: flown_speed_peak [m/s] and
+    accel_peak [m/s^2], the peaks of the vehicle's speed and of its acceleration over the steps."""
     return {
         "steps": int(step), "steps_planned": int(steps_total),
         "sim_time_s": step * dt, "wall_time_s": wall,
@@ -97,6 +99,7 @@ def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: d
         "formation_error_yawfree_final": final["formation_error_yawfree"],
         "peak_speed": final["peak_speed"],
         "min_distance": final["min_distance"], "below_ds_steps": final["below_ds_steps"],
+        "flown_speed_peak": final["flown_speed_peak"], "accel_peak": final["accel_peak"],
         "sensing_edges_mean": final["sensing_edges_mean"], "rigid_fraction": final["rigid_fraction"],
         "p_final": np.asarray(final["p_final"]).tolist(),
         "p_hat_final": np.asarray(final["p_hat_final"]).tolist(),
