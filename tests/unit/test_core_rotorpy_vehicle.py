@@ -51,3 +51,32 @@ def test_lag_with_fitted_defaults_tracks_rotorpy_on_the_recorded_as_sequence():
     # and it is a real bound: the integrator (v = u) is much further from RotorPy
     V_i = u
     assert np.sqrt(np.mean(np.sum((V_i - V_r) ** 2, axis=-1))) > 1.5 * rms
+
+
+def test_demanded_acceleration_is_kept_upright_and_within_the_tilt_and_vertical_limits():
+    from bearing_as_agent.core import rotorpy_vehicle as RV
+    g = RV.G
+    a = np.array([[0.0, 0.0, g], [1.0, 0.5, g], [30.0, -40.0, g], [0.0, 3.0, -20.0], [5.0, 0.0, 40.0]])
+    out = RV.limit_acceleration(a)
+    np.testing.assert_array_equal(out[:2], a[:2])                     # within the limits: unchanged
+    assert np.all(out[:, 2] >= g - RV.A_Z_MAX) and np.all(out[:, 2] <= g + RV.A_Z_MAX)
+    tilt = np.arctan2(np.hypot(out[:, 0], out[:, 1]), out[:, 2])
+    assert np.all(tilt <= RV.TILT_MAX + 1e-12)
+    assert tilt[2] == pytest.approx(RV.TILT_MAX)                       # clipped onto the cone, same heading
+    np.testing.assert_allclose(np.arctan2(out[2, 1], out[2, 0]), np.arctan2(-40.0, 30.0))
+
+
+def test_set_point_lead_is_bounded_and_a_flip_cannot_run_away():
+    from bearing_as_agent.core import rotorpy_vehicle as RV
+    p = np.zeros((2, 3))
+    x = RV.limit_lead(np.array([[0.1, 0.0, 0.0], [3.0, 4.0, 0.0]]), p)
+    np.testing.assert_array_equal(x[0], [0.1, 0.0, 0.0])
+    np.testing.assert_allclose(x[1], [0.5, 0.5, 0.0])
+    # a command the Crazyflie cannot follow (8 m/s, reversing every 0.1 s): it stays upright and near its set-point
+    fleet = RotorPyFleet(np.array([[0.0, 0.0, 1.0]]))
+    for k in range(200):
+        fleet.step(np.array([[8.0 if (k // 10) % 2 == 0 else -8.0, 0.0, 0.0]]), None, 0.01)
+        q = fleet.states[0]["q"]
+        assert 1 - 2 * (q[0] ** 2 + q[1] ** 2) > np.cos(RV.TILT_MAX + np.radians(10))   # tilt within the limit + 10 deg
+        assert np.abs(fleet.x_sp[0] - fleet.p[0]).max() <= RV.LEAD_MAX + 1e-12
+    assert abs(fleet.p[0, 2] - 1.0) < 0.5

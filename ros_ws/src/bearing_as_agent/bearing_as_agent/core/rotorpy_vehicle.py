@@ -21,7 +21,7 @@ command runs away from it, which the formation law then chases (a 7-drone AS run
   controller limits roll and pitch to 20 or 30 degrees by platform; 20 would bind on the recorded AS sequence
   the lag is fitted to) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
   feedforward x_ddot (F_des is affine in it), so the controller itself is RotorPy's, unchanged.
-- The position set-point leads the flown position by at most LEAD_MAX: a command the drone cannot follow
+- The position set-point leads the flown position by at most LEAD_MAX on each axis: a command the drone cannot follow
   does not wind the set-point up.
 Neither binds in the hover test nor on the recorded AS sequence at 1 m/s, so the lag's fit still holds
 (tests/unit/test_core_rotorpy_vehicle.py).
@@ -57,10 +57,9 @@ def limit_acceleration(a: np.ndarray) -> np.ndarray:
 
 
 def limit_lead(x_sp: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """The set-points x_sp (N, 3) moved onto the ball of radius LEAD_MAX about the flown positions p."""
-    lead = x_sp - p
-    d = np.linalg.norm(lead, axis=1)
-    return p + lead * np.where(d > LEAD_MAX, LEAD_MAX / np.maximum(d, 1e-300), 1.0)[:, None]
+    """The set-points x_sp (N, 3) within LEAD_MAX of the flown positions p on each axis (per axis, so that a
+    horizontal lead the drone cannot follow does not drag the altitude set-point along)."""
+    return p + np.clip(x_sp - p, -LEAD_MAX, LEAD_MAX)
 
 
 def _rotorpy():
