@@ -3,7 +3,7 @@
   ping --token T: publishes a bearing_as_msgs/Bearings with known content (step = T) on /pingpong/bearings
                   every 0.1 s until it receives the matching StepDone on /pingpong/step_done; exit 0.
   pong --token T: waits for that Bearings, checks every field, answers each ping with StepDone(id, step,
-                  velocity = 2 * applied_velocity + sum of the bearings); exit 0 once the ping side has
+                  velocity = 2 * weights + sum of the bearings); exit 0 once the ping side has
                   matched its reply writer and left again (or stopped pinging for 5 s).
 Both exit 1 with a one-line reason after --timeout seconds without the expected message (e.g. across
 different ROS_DOMAIN_IDs) or on wrong content; SIGINT exits 130 after a clean rclpy shutdown.
@@ -24,7 +24,7 @@ from bearing_as_msgs.msg import Bearings, StepDone
 DRONE = 3
 NEIGHBORS = [1, 4]
 BEARINGS = [0.6, 0.8, 0.0, 0.0, -0.6, 0.8]  # two unit vectors
-APPLIED = [0.1, -0.2, 0.3]
+WEIGHTS = [0.1, -0.2, 0.3]  # any float64[] field: here `weights`, three values
 PING_SILENCE_S = 5.0  # pings stopped this long after answering = the ping side is gone (it pings every 0.1 s)
 
 
@@ -40,8 +40,8 @@ def content_problem(msg: Bearings, token: int) -> str | None:
         return f"id/neighbor_ids/frame wrong: {msg.id} {list(msg.neighbor_ids)} {msg.header.frame_id!r}"
     if len(msg.bearings) != 6 or any(abs(a - b) > 0 for a, b in zip(msg.bearings, BEARINGS)):
         return f"bearings wrong: {list(msg.bearings)}"
-    if any(abs(a - b) > 0 for a, b in zip(msg.applied_velocity, APPLIED)):
-        return f"applied_velocity wrong: {list(msg.applied_velocity)}"
+    if any(abs(a - b) > 0 for a, b in zip(msg.weights, WEIGHTS)):
+        return f"weights wrong: {list(msg.weights)}"
     return None
 
 
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
         def on_done(msg: StepDone):
             if msg.step != args.token:
                 return  # another test's traffic would be a fixture bug, but is not this reply
-            want = expected_velocity(BEARINGS, APPLIED)
+            want = expected_velocity(BEARINGS, WEIGHTS)
             if msg.id != DRONE or any(not math.isclose(a, b, abs_tol=1e-12) for a, b in zip(msg.velocity, want)):
                 state["error"] = f"wrong StepDone: id={msg.id} velocity={list(msg.velocity)} want {want}"
             state["done"] = True
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
             msg.header.stamp = node.get_clock().now().to_msg()
             msg.header.frame_id = "world"
             msg.id, msg.step, msg.neighbor_ids = DRONE, args.token, NEIGHBORS
-            msg.bearings, msg.applied_velocity = BEARINGS, APPLIED
+            msg.bearings, msg.weights = BEARINGS, WEIGHTS
             pub.publish(msg)
 
         node.create_timer(0.1, send)
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
             reply = StepDone()
             reply.header = msg.header
             reply.id, reply.step = msg.id, msg.step
-            reply.velocity = expected_velocity(list(msg.bearings), list(msg.applied_velocity))
+            reply.velocity = expected_velocity(list(msg.bearings), list(msg.weights))
             pub.publish(reply)
             if state["answers"] == 0:
                 print(f"pong: received Bearings id={msg.id} step={msg.step}", flush=True)

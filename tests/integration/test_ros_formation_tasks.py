@@ -1,6 +1,6 @@
 """The formation tasks and the robustness options over ROS: a realtime run (wall clock, one round per step) of
 the yaw-free task with --u-max and --bearing-noise completes with the limit kept and the values in every
-node's parameters; a drone started with a yaw-free task and a vertical-line formation exits 2 with one line.
+node's parameters; a drone started with the yaw-free task and a rotation rate exits 2 with one line.
 (Lockstep equality with the in-process backend in every task: test_ros_lockstep.py.)"""
 import json
 import subprocess
@@ -40,11 +40,13 @@ def test_realtime_yaw_free_honours_u_max_and_noise(ros_env, spawn, tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.timeout(60)
-def test_agent_node_refuses_yaw_free_vertical_formation(ros_env):
-    formation = "[" + ",".join(f"0.0,0.0,{z:.1f}" for z in range(4)) + "]"
+def test_agent_node_refuses_yaw_free_with_a_rotation_rate(ros_env):
+    # The nodes fly the default formation (there is no formation parameter): the vertical-line refusal of the
+    # yaw-free task is core.formation's (tests/unit/test_core_formation.py). What a node refuses itself is an
+    # invalid Params: yaw-free with W != 0 exits 2 with one line.
     cmd = [sys.executable, "-m", "bearing_as_agent.agent_node", "--ros-args", "-p", "id:=0", "-p", "n:=4",
-           "-p", "graph:=cycle", "-p", "formation_task:=yaw-free", "-p", f"formation:={formation}"]
+           "-p", "graph:=cycle", "-p", "formation_task:=yaw-free", "-p", "rotation_rate:=0.1"]
     p = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=50)
     assert p.returncode == 2, (p.stdout, p.stderr)
     lines = [ln for ln in p.stderr.strip().splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1 and "vertical line" in lines[0] and "Traceback" not in p.stderr
+    assert len(lines) == 1 and "rotation" in lines[0] and "Traceback" not in p.stderr

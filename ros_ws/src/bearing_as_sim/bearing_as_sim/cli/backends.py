@@ -96,10 +96,11 @@ def simulate_options(backend: Backend, opts: dict) -> dict:
     return kwargs
 
 
-def check_vehicle(name: str, params: Params) -> None:
-    """One-line error, before any work, for a vehicle the backend `name` cannot fly or whose library is
-    missing (the bringup's transports fly the World of the distributed backend)."""
-    vehicles = DECLARED[name].vehicles
+def check_vehicle(backend: "Backend | str", params: Params) -> None:
+    """One-line error, before any work, for a vehicle the backend (a Backend, or a name: the bringup's
+    transports fly the World of the distributed backend) cannot fly, or whose library is missing."""
+    name, vehicles = ((backend, DECLARED[backend].vehicles) if isinstance(backend, str)
+                      else (backend.name, backend.vehicles))
     if params.vehicle not in vehicles:
         raise CliError(f"--vehicle {params.vehicle} is not supported by the {name} backend (it flies "
                        f"{', '.join(sorted(vehicles))}); use --backend distributed")
@@ -120,7 +121,7 @@ def run_all(backend: Backend, params: Params, graphs, seeds, methods, record_eve
 
     With simulate_many every (graph, method) job is advanced in one batch split over `workers` processes;
     otherwise job by job (the runs of one job split over `workers` when the backend takes it)."""
-    check_vehicle(backend.name, params)
+    check_vehicle(backend, params)
     results: dict = {}
     if backend.simulate_many is not None:
         jobs = [(g, m, list(seeds)) for g in graphs for m in methods]

@@ -198,7 +198,8 @@ def _describe(params, jobs) -> str:
     fields = [f"{k}={v}" for k, v in own.items() if base.get(k) != v]
     graphs = ",".join(dict.fromkeys(j.graph.name for j in jobs))
     methods = ",".join(dict.fromkeys(j.method for j in jobs))
-    sensors = [j.sensor for j in jobs if j.sensor is not None]
+    sensors = [(float(c.fov), float(c.sensing_range)) if hasattr(c, "fov") else tuple(c)
+               for c in (j.sensor for j in jobs) if c is not None]   # a Camera, or (fov, sensing_range)
     cams = ("; cameras " + ",".join(f"{f:g}/{r:g}" for f, r in dict.fromkeys(sensors))) if sensors else ""
     return f"cell ({' '.join(fields) or 'default parameters'}; graphs {graphs}; methods {methods}{cams})"
 
