@@ -18,7 +18,8 @@ DETECT_S = 2.0
 
 @pytest.mark.ros
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+# the realtime case waits for its silence timeout on the wall clock: `make test-slow`
+@pytest.mark.parametrize("mode", ["lockstep", pytest.param("realtime", marks=pytest.mark.slow)])
 def test_agent_death_is_detected_and_named(mode, ros_env, rclpy_context, spawn, tmp_path):
     out = tmp_path / "run"
     shm_before = shm_snapshot()

@@ -15,6 +15,7 @@ U_MAX = 0.5
 
 
 @pytest.mark.ros
+@pytest.mark.slow   # a wall-clock run; the lockstep runs check the same options in `make test`
 @pytest.mark.timeout(90)
 def test_realtime_yaw_free_honours_u_max_and_noise(ros_env, spawn, tmp_path):
     out = tmp_path / "rt"
