@@ -108,11 +108,7 @@ def _fastdds_shm_entries() -> set:
     return {p.name for p in shm.iterdir() if "fastrtps" in p.name} if shm.is_dir() else set()
 
 
-@pytest.fixture(scope="session")
-def _dds_session():
-    fastdds_shm_clean()
-    before = _fastdds_shm_entries()
-    yield
+def _clean_shm_since(before: set) -> None:
     fastdds_shm_clean()
     # `fastdds shm clean` misses some entries of SIGKILLed participants: remove what this session created
     # and no process holds any more (entries of other live sessions are held, so they stay).
@@ -121,6 +117,42 @@ def _dds_session():
     except ImportError:
         return
     remove_unheld_shm(_fastdds_shm_entries() - before)
+
+
+def _xdist_worker() -> bool:
+    return "PYTEST_XDIST_WORKER" in os.environ
+
+
+def _xdist_controller(config) -> bool:
+    return getattr(config, "workerinput", None) is None and config.getoption("dist", default="no") != "no"
+
+
+# With pytest-xdist the clean-up runs once, in the controller, before the workers start and after they have all
+# ended: a worker that finished early and cleaned then removed the port-queue mutexes of a test still running
+# in the other worker, whose processes could then not unlink their queues (seen as stale entries of its domain).
+_controller_shm_before: list = []
+
+
+def pytest_sessionstart(session):
+    if _xdist_controller(session.config):
+        fastdds_shm_clean()
+        _controller_shm_before.append(_fastdds_shm_entries())
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _xdist_controller(session.config) and _controller_shm_before:
+        _clean_shm_since(_controller_shm_before[0])
+
+
+@pytest.fixture(scope="session")
+def _dds_session():
+    if _xdist_worker():   # the controller cleans (pytest_sessionstart / pytest_sessionfinish)
+        yield
+        return
+    fastdds_shm_clean()
+    before = _fastdds_shm_entries()
+    yield
+    _clean_shm_since(before)
 
 
 # ------------------------------------------------------------------------------------- domain ids

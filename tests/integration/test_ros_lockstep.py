@@ -34,13 +34,13 @@ MODES = {
 FINALS += ("min_distance", "below_ds_steps")
 
 
-@pytest.mark.ros
-@pytest.mark.timeout(150)
 # The rotating and yaw-free tasks move the same messages as the oriented one over DDS (their maths is checked
 # against the distributed backend below, in every mode): their DDS runs are in `make test-slow`.
 SLOW_OVER_DDS = ("rotating", "yaw-free")
 
 
+@pytest.mark.ros
+@pytest.mark.timeout(150)
 @pytest.mark.parametrize("mode", [pytest.param(m, marks=pytest.mark.slow) if m in SLOW_OVER_DDS else m
                                   for m in MODES])
 def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
