@@ -102,6 +102,7 @@ def wait_exit(proc, timeout: float) -> int | None:
 
 
 @pytest.mark.ros
+@pytest.mark.slow   # three network namespaces and a bringup across them: `make test-slow`
 @pytest.mark.timeout(120)
 def test_lockstep_across_network_namespaces_equals_one_process(lan, ros_env, spawn, tmp_path):
     t0 = time.monotonic()
