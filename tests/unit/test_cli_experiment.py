@@ -243,7 +243,10 @@ def test_bench_experiment_smoke(capsys):
     last = json.loads(proc.stdout.strip().splitlines()[-1])
     assert {"experiment_s", "one_at_a_time_s", "speedup", "peak_memory_mb"} <= set(last)
     assert last["experiment_s"] > 0 and last["one_at_a_time_s"] > 0 and last["peak_memory_mb"] > 0
-    assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01)
+    # the JSON gives seconds to 1 ms: the ratio of the printed values carries that rounding (a smoke run's
+    # batched time is a few tens of ms), on top of the speedup's own 2 decimals
+    rounding = 0.0005 / last["experiment_s"] + 0.0005 / last["one_at_a_time_s"]
+    assert last["speedup"] == pytest.approx(last["one_at_a_time_s"] / last["experiment_s"], rel=0.01 + rounding)
 
 
 def test_bench_suite_cpu_smoke_and_bad_forms(capsys):
