@@ -1,4 +1,5 @@
-"""Estimation and formation errors, translation removed (docs/method.md, "Metrics")."""
+"""Estimation and formation errors, translation removed; separation and flown acceleration (docs/method.md,
+"Metrics")."""
 from __future__ import annotations
 
 import numpy as np
@@ -29,3 +30,20 @@ def formation_error_yawfree(p: np.ndarray, p_des: np.ndarray) -> np.ndarray:
     d_c = p_des - p_des.mean(axis=-2, keepdims=True)
     A, B, _ = rotation_sums(p_c, d_c, scale=False)
     return _centered_mean_norm(p - rotate_z(d_c, np.arctan2(B, A)))
+
+
+def pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) of every unordered pair i < j of n drones."""
+    return np.triu_indices(n, 1)
+
+
+def min_pair_distance(p: np.ndarray, pairs) -> np.ndarray:
+    """Smallest |p_j - p_i| over the pairs (pair_index), per run: p (..., N, 3) -> (...)."""
+    d = p[..., pairs[1], :] - p[..., pairs[0], :]
+    return np.sqrt(np.einsum("...kx,...kx->...k", d, d).min(axis=-1))
+
+
+def flown_acceleration(v_after: np.ndarray, v_before: np.ndarray, dt: float) -> np.ndarray:
+    """|v_i(t + dt) - v_i(t)| / dt per drone: (..., N, 3) -> (..., N)."""
+    dv = v_after - v_before
+    return np.sqrt(np.einsum("...ix,...ix->...i", dv, dv)) / dt

@@ -137,17 +137,6 @@ def check_vehicle(params: Params) -> None:
                          f"integrator and lag): use the distributed backend or the bringup", "vehicle")
 
 
-def pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(i, j) of every unordered pair i < j of n drones."""
-    return np.triu_indices(n, 1)
-
-
-def min_pair_distance(p: np.ndarray, pairs) -> np.ndarray:
-    """Smallest |p_j - p_i| over the pairs, per run: p (..., N, 3) -> (...)."""
-    d = p[..., pairs[1], :] - p[..., pairs[0], :]
-    return np.sqrt(np.einsum("...kx,...kx->...k", d, d).min(axis=-1))
-
-
 def sensing_on(cameras, force) -> bool:
     """Whether a batch takes the sensing path: forced, or a limited camera (Camera.limited) among its runs."""
     return bool(force) or any(c.limited for c in cameras)
@@ -214,7 +203,7 @@ class BatchSim:
         self.v = np.zeros_like(self.p)
         self.accel_peak = np.zeros(R)
         self.accel_sum = np.zeros(R)
-        self.pairs = pair_index(n)
+        self.pairs = MET.pair_index(n)
         self.min_distance = np.full(R, np.inf)
         self.below_ds_steps = np.zeros(R, dtype=np.int64)
         self.rec["min_pair_distance"] = np.zeros((R, len(self.rec_steps)))
@@ -429,7 +418,7 @@ class BatchSim:
         """Peak speed and separation (every step); the series at t_k when it is a recorded time."""
         speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
         self.peak = np.maximum(self.peak, speed)
-        dmin = min_pair_distance(self.p, self.pairs)
+        dmin = MET.min_pair_distance(self.p, self.pairs)
         self.min_distance = np.minimum(self.min_distance, dmin)
         self.below_ds_steps += dmin < self.P.d_safe
         if self.P.u_max > 0:
@@ -471,8 +460,7 @@ class BatchSim:
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
         self.p = self.p + dt * self.u if self.lag is None else p
-        dv = v - self.v
-        accel = np.sqrt(np.einsum("rix,rix->ri", dv, dv)) / dt
+        accel = MET.flown_acceleration(v, self.v, dt)
         self.accel_peak = np.maximum(self.accel_peak, accel.max(axis=-1))
         self.accel_sum += accel.mean(axis=-1)
         self.v = v

@@ -96,7 +96,7 @@ class World:
             self.vehicle = None
         else:
             self.vehicle = make_vehicle(params.vehicle, params.vehicle_tau, params.a_max)
-        self._pairs = np.triu_indices(self.n, 1)
+        self._pairs = MET.pair_index(self.n)
         self.min_distance = np.inf
         self.below_ds_steps = 0
         self.accel_peak, self.accel_sum = 0.0, 0.0   # flown acceleration |v(t + dt) - v(t)| / dt, max and sum
@@ -163,7 +163,7 @@ class World:
             self.psi = SE.heading_step(self.psi, omega, dt)
         v_before = self.v
         self._fly(u, omega, dt)
-        accel = np.sqrt(np.einsum("ix,ix->i", self.v - v_before, self.v - v_before)) / dt
+        accel = MET.flown_acceleration(self.v, v_before, dt)
         self.accel_peak = max(self.accel_peak, float(accel.max()))
         self.accel_sum += float(accel.mean())
         self.speed_peak = max(self.speed_peak, float(np.sqrt(np.max(np.einsum("ix,ix->i", self.v, self.v)))))
@@ -196,8 +196,7 @@ class World:
         return self.p[i].copy(), self.v[i].copy(), float(self.psi[i])
 
     def _track_separation(self) -> None:
-        d = self.p[self._pairs[1]] - self.p[self._pairs[0]]
-        dmin = float(np.sqrt(np.min(np.einsum("kx,kx->k", d, d))))
+        dmin = float(MET.min_pair_distance(self.p, self._pairs))
         self.min_distance = min(self.min_distance, dmin)
         self.below_ds_steps += dmin < self.params.d_safe
         self._dmin_now = dmin
