@@ -18,6 +18,9 @@ Symbols follow the paper:
 - ``fov``, ``sensing_range``, ``yaw_rate_max``, ``k_psi``, ``initial_heading``  the sensing model: camera
   field of view F [deg] and range R_s [m] (F = 360, R_s = 0: the paper's omnidirectional, unlimited sensor),
   heading-rate limit, heading gain and initial headings (core/sensing.py)
+- ``as_law``, ``as_modes``, ``as_power``, ``as_rate_weight``  AS's law (docs/method.md, "Smooth active sensing"):
+  "paper" (lambda4 and its tie cluster, the QP (28)) or "smooth" (the power mean of the K = as_modes lowest
+  eigenvalues with exponent r = as_power, and the input-rate term 1/2 mu |u_i - v_i|^2, mu = as_rate_weight)
 - ``vehicle``, ``vehicle_tau``, ``a_max``  the vehicle model (core/vehicle.py): "integrator" (p' = u, the
   paper's), "lag" (v' = sat_{a_max}((u - v)/tau), p' = v) or "rotorpy" (core/rotorpy_vehicle.py); tau [s] and
   a_max [m/s^2] are the lag's, fitted to RotorPy's Crazyflie (TAU_DEFAULT, A_MAX_DEFAULT)
@@ -45,6 +48,9 @@ FORMATION_TASKS = ("oriented", "yaw-free")
 # AS's heading law with a limited camera (docs/method.md, "Heading laws"): the information gradient
 # omega = clip(k_psi dlambda4'/dpsi), or the centroid law that CLF-only always uses
 YAW_LAWS = ("gradient", "centroid")
+# AS's laws (docs/method.md, "Smooth active sensing"): the paper's (lambda4, the QP (28)) and the smooth one
+# (core/spectral_surrogate.py, qp_clf.as_rate_input)
+AS_LAWS = ("paper", "smooth")
 # The named initial headings (core/sensing.py, initial_headings); otherwise n headings [rad].
 INITIAL_HEADINGS = ("centroid", "zero")
 # The vehicle models a run can fly (docs/method.md, "Vehicle models"); "integrator" keeps every result of the
@@ -60,9 +66,9 @@ A_MAX_DEFAULT = 3.1    # a_max [m/s^2]
 
 # Rules of one field alone (check_field); the rules between fields are in Params.__post_init__.
 POSITIVE = ("duration", "dt", "formation_radius", "box", "k_e", "rho", "g0", "k", "eta", "gamma", "d_min",
-            "tie_tol", "d_safe", "gamma_c", "r_prox", "vehicle_tau", "a_max")
+            "tie_tol", "d_safe", "gamma_c", "r_prox", "vehicle_tau", "a_max", "as_power")
 NON_NEGATIVE = ("min_init_dist", "sigma_hat", "u_max", "bearing_noise", "grad_eps", "sensing_range",
-                "yaw_rate_max", "k_psi")
+                "yaw_rate_max", "k_psi", "as_rate_weight")
 
 
 class ParamError(ValueError):
@@ -105,6 +111,11 @@ class Params:
     d_min: float = 0.1             # floor of the estimated distance in (19) [m]
     tie_tol: float = 1e-3          # relative eigen-gap under which lambda4 counts as tied
     grad_eps: float = 1e-9         # |g_i| below grad_eps * (scale of v4) gives c_i = 0
+    # --- AS law (docs/method.md, "Smooth active sensing"); the smooth law's fields act only with as_law smooth ---
+    as_law: str = field(default="paper", metadata={"choices": AS_LAWS})
+    as_modes: int = 3              # K: the lowest non-trivial eigenpairs of the surrogate
+    as_power: float = 8.0          # r of the power mean (sum_k lambda_k^-r)^(-1/r)
+    as_rate_weight: float = 10.0   # mu of the input-rate term 1/2 mu |u_i - v_i|^2
     # --- collision avoidance (CBF) ---
     d_safe: float = 0.3            # D_s [m]
     gamma_c: float = 10.0          # CBF gain, gamma_c * dt <= 1 keeps an Euler step safe
@@ -144,6 +155,10 @@ class Params:
             raise ParamError(f"rotation_rate ({self.rotation_rate}) must be 0 with formation_task yaw-free: "
                              f"that task fixes no heading to rotate", "rotation_rate")
         parse_initial_heading(self.initial_heading, self.n)
+        # G has 3N - 3 non-trivial eigenvalues (lambda4 .. lambda_3N): only the translations are in its null space
+        if not 1 <= self.as_modes <= 3 * self.n - 3:
+            raise ParamError(f"as_modes must be in 1..{3 * self.n - 3} (the non-trivial eigenvalues of G for "
+                             f"n = {self.n}), got {self.as_modes}", "as_modes")
         if self.dt > self.duration:
             raise ParamError(f"dt ({self.dt}) is longer than the duration ({self.duration})")
         if self.gamma_c * self.dt > 1.0:

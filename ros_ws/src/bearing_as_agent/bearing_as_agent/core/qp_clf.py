@@ -12,6 +12,13 @@ S_den = 0 means every a_i = 0 (H_i > 0), hence every b_i = 0: the constraint hol
 optimum is the unconstrained u_i = k H_i^-1 c_i (docs/method.md; the paper sets the input to 0 there).
 CLF-only: minimum-norm input under the same constraint, u_i = -max(0, sum b / sum |a|^2) a_i.
 Distributed: the sums come from consensus estimates; divide by max(S_den_hat, eps).
+
+Rate-bounded AS (the smooth law, docs/method.md, "Smooth active sensing"): the per-drone cost gains
+1/2 mu |u_i - v_i|^2, v_i the drone's measured velocity, so
+    H_i = c_i c_i^T + eta (I - c_i c_i^T) + mu I,   linear term q_i = k c_i + mu v_i,
+    u_i = H_i^-1 q_i - max(0, S_num / S_den) H_i^-1 a_i,
+    S_num = sum_i (a_i^T H_i^-1 q_i + b_i),  S_den = sum_i a_i^T H_i^-1 a_i
+(as_rate_input; mu = 0 gives (28)). H_i^-1 x = (c.x) c / (1 + mu) + (x - (c.x) c) / (eta + mu).
 """
 from __future__ import annotations
 
@@ -100,3 +107,31 @@ def clf_input_from_sums(a_i: np.ndarray, S_b, S_aa, eps: float = 0.0):
 def clf_input(a: np.ndarray, b: np.ndarray):
     """Centralized CLF-only input for all drones: a (..., N, 3), b (..., N)."""
     return clf_input_from_sums(a, b.sum(axis=-1)[..., None], np.sum(a * a, axis=(-2, -1))[..., None])
+
+
+def hinv_rate_apply(c: np.ndarray, x: np.ndarray, eta: float, mu: float) -> np.ndarray:
+    """H_i^-1 x with H_i = c c^T + eta (I - c c^T) + mu I, |c| in {0, 1}; (..., 3)."""
+    cx = np.sum(c * x, axis=-1, keepdims=True) * c
+    return cx / (1.0 + mu) + (x - cx) / (eta + mu)
+
+
+def as_rate_terms(a: np.ndarray, b: np.ndarray, c: np.ndarray, v: np.ndarray, k: float, eta: float, mu: float):
+    """Per-drone pieces of the rate-bounded QP: (Hq = H^-1 (k c + mu v), Ha = H^-1 a, num_i = a^T Hq + b_i,
+    den_i = a^T Ha), what each drone contributes to the sums S_num, S_den."""
+    Hq = hinv_rate_apply(c, k * c + mu * v, eta, mu)
+    Ha = hinv_rate_apply(c, a, eta, mu)
+    num = np.einsum("...x,...x->...", a, Hq) + b
+    den = np.einsum("...x,...x->...", a, Ha)
+    return Hq, Ha, num, den
+
+
+def as_rate_input_from_sums(Hq: np.ndarray, Ha: np.ndarray, S_num, S_den, eps: float = 0.0):
+    """u_i = H^-1 q_i - max(0, S_num / S_den) H^-1 a_i from (estimated) sums; eps as in as_input_from_sums."""
+    return Hq - multiplier(S_num, S_den, eps)[..., None] * Ha
+
+
+def as_rate_input(a: np.ndarray, b: np.ndarray, c: np.ndarray, v: np.ndarray, k: float, eta: float, mu: float):
+    """Centralized rate-bounded AS input for all drones: a, c, v (..., N, 3), b (..., N). Returns (u, lam)."""
+    Hq, Ha, num, den = as_rate_terms(a, b, c, v, k, eta, mu)
+    lam = multiplier(num.sum(axis=-1), den.sum(axis=-1))
+    return Hq - lam[..., None, None] * Ha, lam

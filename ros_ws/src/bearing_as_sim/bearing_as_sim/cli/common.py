@@ -73,6 +73,11 @@ PARAM_HELP = {
     "a_max": "the lag's acceleration limit a_max [m/s^2] (default fitted to RotorPy's Crazyflie)",
     "yaw_law": "AS's heading law with a limited camera: 'gradient' (omega = clip(k_psi dlambda4'/dpsi), the "
                "information gradient) or 'centroid' (aim at the neighbours' estimated centroid, CLF-only's law)",
+    "as_law": "AS's law: 'paper' (lambda4 and the QP (28), the paper's) or 'smooth' (a power mean of the K lowest "
+              "eigenvalues and an input-rate term; docs/method.md, 'Smooth active sensing')",
+    "as_modes": "K: the lowest non-trivial eigenpairs of G in the smooth law's surrogate, 1..3n-3",
+    "as_power": "r of the smooth law's power mean (sum_k lambda_k^-r)^(-1/r), > 0",
+    "as_rate_weight": "mu of the smooth law's input-rate term 1/2 mu |u_i - v_i|^2 (v_i: the measured velocity), >= 0",
 }
 
 
