@@ -28,6 +28,11 @@ CLF-only with the rotating task is the scripted-motion baseline: it excites the 
 eigenvector at all. Every AS cell is paired by seed with CLF-only of the same task (`paired_vs_clf`) and
 with CLF-only rotating (`paired_vs_rotating_clf`).
 
+AS laws (--as-laws paper,smooth; docs/method.md, "Smooth active sensing"): one AS cell per law, each with the
+key `as_law` (None for CLF-only) and paired with the same CLF-only cells; the smooth law's AS runs are a batch of
+their own (the law is a parameter of the whole batch). --clf-only-tasks names tasks on which only CLF-only runs
+(e.g. rotating: the scripted-rotation baseline without its AS cells).
+
 Writes into --out: study.json (schema 1), study.md (the table) and study.png.
 """
 from __future__ import annotations
@@ -41,7 +46,7 @@ import time
 import numpy as np
 
 from bearing_as_agent.core.graphs import bearing_rank
-from bearing_as_agent.core.params import YAW_LAWS, ParamError, Params
+from bearing_as_agent.core.params import AS_LAWS, YAW_LAWS, ParamError, Params
 from bearing_as_agent.core.sensing import Camera
 from bearing_as_sim.cli import backends, cluster
 from bearing_as_sim.cli import common as cli_common
@@ -92,6 +97,10 @@ def build_parser():
     p.add_argument("--yaw-laws", dest="yaw_laws", default=YAW_LAWS[0], metavar="L1,L2",
                    help=f"AS's heading laws with a limited camera, among {', '.join(YAW_LAWS)} (default: "
                         f"{YAW_LAWS[0]}); CLF-only always aims at the neighbours' centroid")
+    p.add_argument("--as-laws", dest="as_laws", default=AS_LAWS[0], metavar="L1,L2",
+                   help=f"AS's laws, among {', '.join(AS_LAWS)} (default: {AS_LAWS[0]}); one AS cell per law")
+    p.add_argument("--clf-only-tasks", dest="clf_only_tasks", default="", metavar="T1,T2",
+                   help="tasks on which only CLF-only runs, no AS cell (default: none), e.g. rotating")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes the runs are split over (default: min(2, CPUs))")
     cluster.add_arguments(p)
@@ -140,6 +149,8 @@ def parse_args(argv):
                 out=a.out, workers=a.workers, profiles=comma_list(profiles, "--profiles", list(PROFILES)),
                 tasks=comma_list(tasks, "--tasks", TASKS), rotation_rate=a.rotation_rate, progress=a.progress,
                 figures=a.figures, yaw_laws=comma_list(a.yaw_laws, "--yaw-laws", YAW_LAWS), cameras=cameras,
+                as_laws=comma_list(a.as_laws, "--as-laws", AS_LAWS),
+                clf_only_tasks=comma_list(a.clf_only_tasks, "--clf-only-tasks", TASKS) if a.clf_only_tasks else [],
                 **cluster.options(a))
     opts["base"] = Params(duration=a.duration)
     opts["cells"] = cells = {}
@@ -147,7 +158,8 @@ def parse_args(argv):
         for dt in dts:
             for task in opts["tasks"]:
                 for law in dict.fromkeys([YAW_LAWS[0], *opts["yaw_laws"]]):
-                    cells[(prof, dt, task, law)] = cell_params(opts, prof, dt, task, law)
+                    for as_law in dict.fromkeys([AS_LAWS[0], *opts["as_laws"]]):
+                        cells[(prof, dt, task, law, as_law)] = cell_params(opts, prof, dt, task, law, as_law)
     for p in cells.values():
         cli_common.check_whole_steps(p)
     if os.path.exists(a.out) and not os.path.isdir(a.out):
@@ -155,12 +167,14 @@ def parse_args(argv):
     return graphs, opts
 
 
-def cell_params(opts: dict, profile: str, dt: float, task: str, yaw_law: str = YAW_LAWS[0]) -> Params:
-    """The parameters of one (profile, dt, task, AS heading law) cell, from the study's base parameters (the
-    cameras travel with the jobs)."""
+def cell_params(opts: dict, profile: str, dt: float, task: str, yaw_law: str = YAW_LAWS[0],
+                as_law: str = AS_LAWS[0]) -> Params:
+    """The parameters of one (profile, dt, task, AS heading law, AS law) cell, from the study's base parameters
+    (the cameras travel with the jobs)."""
     task_fields = {"oriented": {}, "yaw-free": {"formation_task": "yaw-free"},
                    "rotating": {"rotation_rate": opts["rotation_rate"]}}[task]
-    return opts["base"].replace(dt=dt, seed=opts["seed"], yaw_law=yaw_law, **PROFILES[profile], **task_fields)
+    return opts["base"].replace(dt=dt, seed=opts["seed"], yaw_law=yaw_law, as_law=as_law, **PROFILES[profile],
+                                **task_fields)
 
 
 # ---------------------------------------------------------------------------------------- statistics
@@ -203,22 +217,23 @@ def sensing_stats(res: dict, edges: np.ndarray | None) -> dict:
     return {"sensing_edges_mean": stat(np.full(p.shape[0], float(len(edges)))), "rigid_fraction": stat(rigid)}
 
 
-CLF_KEY = ("clf", None)
+CLF_KEY = ("clf", None, None)
 
 
 def make_cells(results: dict, opts: dict, edges: dict | None = None) -> list[dict]:
-    """results[(profile, dt, task, fov, sensing_range)][graph][(method, yaw_law)] -> the cells of study.json
-    (yaw_law: AS's heading law with a limited camera, else None); `edges` {graph: (M, 2)} for the default
+    """results[(profile, dt, task, fov, sensing_range)][graph][(method, yaw_law, as_law)] -> the cells of
+    study.json (yaw_law: AS's heading law with a limited camera, else None; as_law: AS's law, None for CLF-only); `edges` {graph: (M, 2)} for the default
     sensor's sensing statistics (sensing_stats). A cell's `yaw_law` is its heading law: None without a
     heading (the paper's sensor), "centroid" for CLF-only."""
     cells = []
     for (profile, dt, task, fov, rs), by_graph in results.items():
         limited = (fov, rs) != UNLIMITED
         for graph, by_method in by_graph.items():
-            for (method, law), res in by_method.items():
+            for (method, law, as_law), res in by_method.items():
                 cell = {"graph": graph, "dt": dt, "method": method, "task": task, "profile": profile,
                         "fov": fov, "sensing_range": rs, "runs": int(np.asarray(res["lambda4_final"]).size),
-                        "yaw_law": (law if method == "as" else "centroid") if limited else None}
+                        "yaw_law": (law if method == "as" else "centroid") if limited else None,
+                        "as_law": as_law}
                 for key in CELL_STATS:
                     cell[key] = stat(res[key])
                 # safety is a worst case: the smallest pairwise distance of any run of the cell
@@ -252,7 +267,8 @@ def _diff(p) -> str:
 def _method_label(c: dict) -> str:
     if c["method"] != "as":
         return "CLF-only"
-    return "AS" if c.get("yaw_law") in (None, "gradient") else f"AS, {c['yaw_law']} yaw"
+    name = "AS" if c.get("as_law") in (None, AS_LAWS[0]) else f"AS {c['as_law']}"
+    return name if c.get("yaw_law") in (None, "gradient") else f"{name}, {c['yaw_law']} yaw"
 
 
 def format_table(cells: list[dict]) -> str:
@@ -333,28 +349,34 @@ def study(graphs, opts: dict) -> dict:
     combos = [(prof, dt, task, fov, rs) for prof in opts["profiles"] for dt in opts["dts"] for task in opts["tasks"]
               for fov in opts["fovs"] for rs in opts["sensing_ranges"]]
     laws = opts.get("yaw_laws", [YAW_LAWS[0]])
+    as_laws = opts.get("as_laws", [AS_LAWS[0]])
     prov = provenance()
     simulate_many = backends.load("centralized", runner=opts.get("runner")).simulate_many
     results = {combo: {} for combo in combos}   # the cells' order
     sensors = list(dict.fromkeys((fov, rs) for *_, fov, rs in combos))
     # one batch for the paper's sensor (the unlimited law's code path, the default study's cells exactly) and
     # one per AS heading law for every limited camera together (per-run cameras): the step's cost is mostly
-    # per batch, not per run. CLF-only has one heading law: it runs with the first.
-    batches = [(None, ("as", "clf"), [s for s in sensors if s == UNLIMITED])]
-    batches += [(law, ("as", "clf") if k == 0 else ("as",), [s for s in sensors if s != UNLIMITED])
-                for k, law in enumerate(laws)]
-    batches = [b for b in batches if b[2]]
-    plan = [(c, b) for c in dict.fromkeys(c[:3] for c in combos) for b in batches]
+    # per batch, not per run; each AS law is a batch of its own. CLF-only has one heading law and no AS law: it
+    # runs with the first.
+    batches = [(None, as_law, ("as", "clf") if a == 0 else ("as",), [s for s in sensors if s == UNLIMITED])
+               for a, as_law in enumerate(as_laws)]
+    batches += [(law, as_law, ("as", "clf") if k == 0 and a == 0 else ("as",), [s for s in sensors if s != UNLIMITED])
+                for k, law in enumerate(laws) for a, as_law in enumerate(as_laws)]
+    batches = [b for b in batches if b[3]]
+    clf_only = set(opts.get("clf_only_tasks", []))
+    plan = [(c, (law, as_law, tuple(m for m in methods if m == "clf" or c[2] not in clf_only), group))
+            for c in dict.fromkeys(c[:3] for c in combos) for law, as_law, methods, group in batches]
+    plan = [p for p in plan if p[1][2]]
     cells = opts["cells"]
-    total = sum(len(group) * len(graphs) * len(methods) * cells[c + (YAW_LAWS[0],)].steps
-                for c, (_, methods, group) in plan)
+    total = sum(len(group) * len(graphs) * len(methods) * cells[c + (YAW_LAWS[0], AS_LAWS[0])].steps
+                for c, (_, _, methods, group) in plan)
     bar = cli_common.progress_bar(opts["progress"], total)
     t0 = time.perf_counter()
     try:
-        for (prof, dt, task), (law, methods, group) in plan:
-            params = cells[(prof, dt, task, law or YAW_LAWS[0])]
+        for (prof, dt, task), (law, as_law, methods, group) in plan:
+            params = cells[(prof, dt, task, law or YAW_LAWS[0], as_law)]
             if bar is not None:
-                bar.set_description(f"{prof} dt={dt:g} {task}" + ("" if law is None else
+                bar.set_description(f"{prof} dt={dt:g} {task} AS {as_law}" + ("" if law is None else
                                                                   f" {len(group)} cameras, AS {law} yaw"))
             keys = [(s, g, m) for s in group for g in graphs for m in methods]
             jobs = [(g, m, seeds, opts["cameras"][s]) for s, g, m in keys]
@@ -362,7 +384,8 @@ def study(graphs, opts: dict) -> dict:
             out = simulate_many(jobs, params, record_every=default_record_every(params),
                                 workers=opts["workers"], progress=progress)
             for (s, g, m), res in zip(keys, out):
-                results[(prof, dt, task) + s].setdefault(g.name, {})[(m, law if m == "as" else None)] = res
+                key = (m, law, as_law) if m == "as" else CLF_KEY
+                results[(prof, dt, task) + s].setdefault(g.name, {})[key] = res
     finally:
         if bar is not None:
             bar.close()
@@ -374,6 +397,7 @@ def study(graphs, opts: dict) -> dict:
                                                                                      opts["profiles"]},
                       "tasks": opts["tasks"], "rotation_rate": opts["rotation_rate"],
                       "fovs": opts["fovs"], "sensing_ranges": opts["sensing_ranges"], "yaw_laws": laws,
+                      "as_laws": as_laws, "clf_only_tasks": sorted(clf_only),
                       "params": opts["base"].to_dict()},
            "cells": cells}
     table = format_table(cells)

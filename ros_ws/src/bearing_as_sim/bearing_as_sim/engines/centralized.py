@@ -87,6 +87,7 @@ from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core import observer as OBS
 from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core import sensing as SEN
+from bearing_as_agent.core import spectral_surrogate as SS
 from bearing_as_agent.core import vehicle_cbf as VCBF
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
@@ -209,7 +210,13 @@ class BatchSim:
         self.rec["min_pair_distance"] = np.zeros((R, len(self.rec_steps)))
 
         opt = options.get
-        self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
+        # the smooth AS law (docs/method.md, "Smooth active sensing") needs its K lowest pairs inside the
+        # tracked block, with the tracker's margin of two
+        self.smooth = P.as_law == "smooth"
+        block = opt("block", DEFAULT_BLOCK)
+        if self.smooth:
+            block = max(block, P.as_modes + 2)
+        self.tracker = EigenTracker(n, block, opt("refresh", DEFAULT_REFRESH), exact=exact,
                                     shift=opt("shift", DEFAULT_SHIFT), iters=opt("iters", DEFAULT_ITERS),
                                     compiled=opt("compiled"))
         self.noise = BearingNoise(seeds, n, self.edges, P.bearing_noise) if P.bearing_noise > 0 else None
@@ -322,11 +329,13 @@ class BatchSim:
     # 3.
     def spectrum(self) -> None:
         """lambda4, lambda5 of G(t_k) and the tied cluster: AS runs every step, CLF runs when recording."""
-        ia, ic, tie_tol = self.ia, self.ic, self.P.tie_tol
+        P, ia, ic, tie_tol = self.P, self.ia, self.ic, self.P.tie_tol
         self.lam45 = np.zeros((self.R, 2))
         if self.Ra:
             G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
             w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
+            if self.smooth:   # the surrogate's weights pi_k on the K lowest pairs (core.spectral_surrogate)
+                self.pi = SS.surrogate_weights(w[:, :P.as_modes], P.as_power)[1]
             self.weights, size = GR.cluster_weights(w, tie_tol, mask)
             self.sizes = size
             self.lam45[ia] = w[:, :2]
@@ -350,7 +359,7 @@ class BatchSim:
             # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
             # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
             # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
-            kcs = np.unique(self.sizes)
+            kcs = np.unique(self.sizes) if not self.smooth else np.array([P.as_modes])
             for kc in kcs.tolist():
                 g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
                 if len(kcs) == 1:
@@ -368,7 +377,12 @@ class BatchSim:
                                   SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
                                                         P.yaw_rate_max, self.ew_as))
             c = AS.direction(g, scale, P.grad_eps)   # from the position part only
-            self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
+            if self.smooth:
+                # the rate term pulls the QP's input (before the feed-forward) toward the measured velocity
+                v = self.v[ia] if self.u_ff is None else self.v[ia] - self.u_ff
+                self.u[ia], _ = QP.as_rate_input(self.a[ia], self.b[ia], c, v, P.k, P.eta, P.as_rate_weight)
+            else:
+                self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
             self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
             if self.sensing:
@@ -382,13 +396,14 @@ class BatchSim:
         without the sensing model); nominal_input keeps the rows whose cluster has kc vectors."""
         P, ia, n = self.P, self.ia, self.n
         Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(self.Ra, n, 3, kc)
+        weights = self.pi if self.smooth else self.weights[:, :kc]
         if self.sensing:
             # the model's weights at the estimated distances; the heading part h turns the camera
             g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
-                                       P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
+                                       P.d_min, weights=weights, edge_mask=self.ew_as, E=self.E,
                                        weight_grads=self.weight_grads)
             return g, scale, h
-        g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n, P.d_min,
+        g, scale = AS.gradient_cluster(Vc, weights, self.beta_m[ia], d_hat, self.edges, n, P.d_min,
                                        self.ew_as, self.E)
         return g, scale, None
 
