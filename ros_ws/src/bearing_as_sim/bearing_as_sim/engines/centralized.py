@@ -22,6 +22,10 @@ this order:
      tracker.py); CLF runs, only when recording: exact eigvalsh;
   4. `nominal_input`: u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or
      CLF-only, both from the estimates p_hat;
+     With `as_law` "smooth" (docs/method.md, "Smooth active sensing"): c_i from the surrogate's gradient
+     sum_k pi_k grad lambda_k' over the K = as_modes lowest pairs (core.spectral_surrogate; the tracker's block
+     holds K + 2), and the rate-bounded QP (qp_clf.as_rate_input) pulled toward the measured velocity v
+     (the integrator: the last applied input; the lag: the flown velocity), minus u_ff on the rotating task;
   5. `saturate`: optional |u_i| <= u_max (u_max > 0);
   6. `cbf`: CBF filter on the *true* relative positions of drones within r_prox (core.cbf); with the `lag`
      vehicle, the braking-distance filter of core.vehicle_cbf on the true relative positions and flown
