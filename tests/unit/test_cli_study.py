@@ -15,7 +15,8 @@ from bearing_as_sim.cli import study as S
 
 KEYS = ("graph", "dt", "method", "task", "profile", "runs", "estimation_error_final", "formation_error_final",
         "formation_error_yawfree_final", "lambda4_final", "peak_speed", "chatter", "paired_vs_clf",
-        "paired_vs_rotating_clf", "fov", "sensing_range", "sensing_edges_mean", "rigid_fraction", "yaw_law")
+        "paired_vs_rotating_clf", "fov", "sensing_range", "sensing_edges_mean", "rigid_fraction", "yaw_law",
+        "as_law")
 
 
 def run(*argv):
@@ -151,6 +152,31 @@ def test_yaw_laws_add_as_cells_for_the_limited_cameras(tmp_path, capsys):
     assert "| AS, centroid yaw |" in (out / "study.md").read_text()
 
 
+def test_as_laws_add_as_cells_paired_with_the_same_clf_cells(tmp_path, capsys):
+    """--as-laws paper,smooth: one AS cell per law (key as_law; None for CLF-only), each paired with the one
+    CLF-only cell of its task and with the rotating CLF-only cell; --clf-only-tasks rotating leaves only the
+    baseline on that task."""
+    out = tmp_path / "a"
+    r = run_inproc(capsys, "--graphs", "rbr", "--runs", "2", "--duration", "1", "--dts", "0.01", "--profiles", "vehicle",
+                   "--tasks", "yaw-free,rotating", "--clf-only-tasks", "rotating", "--as-laws", "paper,smooth",
+                   "--out", str(out), "--no-progress", "--no-figures", "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["config"]["as_laws"] == ["paper", "smooth"] and doc["config"]["clf_only_tasks"] == ["rotating"]
+    got = sorted((c["task"], c["method"], str(c["as_law"])) for c in doc["cells"])
+    assert got == [("rotating", "clf", "None"), ("yaw-free", "as", "paper"), ("yaw-free", "as", "smooth"),
+                   ("yaw-free", "clf", "None")]
+    cell = {(c["task"], c["method"], c["as_law"]): c for c in doc["cells"]}
+    for law in ("paper", "smooth"):
+        c = cell[("yaw-free", "as", law)]
+        for key, base in (("paired_vs_clf", cell[("yaw-free", "clf", None)]),
+                          ("paired_vs_rotating_clf", cell[("rotating", "clf", None)])):
+            assert c[key]["estimation_error_diff"]["mean"] == pytest.approx(
+                c["estimation_error_final"]["mean"] - base["estimation_error_final"]["mean"], abs=1e-12)
+    assert cell[("yaw-free", "as", "paper")]["chatter"] != cell[("yaw-free", "as", "smooth")]["chatter"]
+    assert "| AS smooth |" in (out / "study.md").read_text()
+
+
 def test_paired_against_hand_computation():
     a = {"estimation_error_final": np.array([0.1, 0.5, 0.2]), "lambda4_final": np.array([2.0, 3.0, 8.0]),
          "formation_error_final": np.array([1.0, 1.0, 1.0]), "formation_error_yawfree_final": np.array([0.1, 0.2, 0.3])}
@@ -177,6 +203,8 @@ def test_paired_against_hand_computation():
     (["--fovs", "0"], "--fovs: fov must be in (0, 360]"),
     (["--fovs", "360,wide"], "--fovs: 'wide' is not a number"),
     (["--yaw-laws", "gradient,north"], "--yaw-laws: unknown 'north'"),
+    (["--as-laws", "paper,soft"], "--as-laws: unknown 'soft'"),
+    (["--clf-only-tasks", "spin"], "--clf-only-tasks: unknown 'spin'"),
     (["--sensing-ranges", "-1"], "--sensing-ranges: sensing_range must be a non-negative"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, text, tmp_path, capsys):
