@@ -57,7 +57,7 @@ CASES = {
     "nan a_max": (["--vehicle", "lag", "--a-max", "nan"], "a_max"),
     "unknown vehicle": (["--vehicle", "boat"], "vehicle"),
     "rotorpy in the batched backend": (["--vehicle", "rotorpy"], "rotorpy"),
-    "unknown AS law": (["--as-law", "soft"], "as_law"),
+    "unknown AS law": (["--as-law", "soft"], "--as-law"),
     "zero AS modes": (["--as-law", "smooth", "--as-modes", "0"], "as_modes"),
     "too many AS modes": (["--as-law", "smooth", "--as-modes", "19"], "as_modes"),
     "negative rate weight": (["--as-law", "smooth", "--as-rate-weight", "-1"], "as_rate_weight"),
