@@ -66,7 +66,8 @@ def test_malformed_messages_are_rejected_counted_and_never_used():
     m0 = world.measurements(0)
     u_bad, msg_bad = agents[0].step(m0, inbox + bad)
     u_ref, msg_ref = twin.step(m0, inbox)
-    assert agents[0].inbox.rejected == {"non_neighbor": 2, "size": 2, "non_finite": 2, "not_newer": 1}
+    assert {k: v for k, v in agents[0].inbox.rejected.items() if v} == {"non_neighbor": 2, "size": 2,
+                                                                     "non_finite": 2, "not_newer": 1}
     np.testing.assert_array_equal(u_bad, u_ref)
     assert msg_bad == msg_ref
     # a replay of an already accepted message is rejected too

@@ -28,9 +28,10 @@ Odometry belongs to the step of its stamp (t = step dt, ros_transport.stamp_step
 unusable (wrong frames, non-finite velocity) is rejected and counted, and its step goes on without odometry:
 the Agent counts the missing measurement (odometry_missing_steps) and never integrates an older velocity.
 
-Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, (step, round)
-newer than the last one accepted from that sender); rejections are counted, logged, and reported to the
-simulator in each StepDone.
+Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, a step within the
+window of the drone's own current step, (step, round) newer than the last one accepted from that sender);
+measurements and odometry of a step outside the window are rejected too (`out_of_window`). Rejections are
+counted by reason, logged, reported to the simulator in each StepDone, and printed by reason at exit.
 """
 from __future__ import annotations
 
@@ -41,6 +42,7 @@ if __name__ == "__main__":  # before the heavy imports below: a stop during star
 
 import json
 import sys
+import time
 
 import numpy as np
 from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
@@ -128,7 +130,7 @@ class AgentNode(Node):
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
-                         if self.mode == "lockstep" else Realtime(optional=("odom",)))
+                         if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
         self.initial_sent = False
         self.ready_sent = False
         self.started = False
@@ -154,6 +156,10 @@ class AgentNode(Node):
         the steps it had no odometry for."""
         print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
         print(f"odometry missing {self.agent.odometry_missing_steps} steps", flush=True)
+        print(f"rejected drone {self.id} " + json.dumps(self.rejected_by_reason()), flush=True)
+
+    def rejected_by_reason(self) -> dict:
+        return {k: self.gate.rejected[k] + self.agent.inbox.rejected[k] for k in self.gate.rejected}
 
     def on_ready_timer(self) -> None:
         """Once every link is matched: send the initial message (step 0, round 0) -- once with reliable QoS,
@@ -172,6 +178,7 @@ class AgentNode(Node):
             self.announce_ready()
 
     def announce_ready(self) -> None:
+        self.protocol.start_clock(time.monotonic())
         ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
         ready.lambda4_hat = float("nan")
         self.publish(self.pub_done, ready)
@@ -181,6 +188,16 @@ class AgentNode(Node):
     def reject(self, what: str) -> None:
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
         self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
+
+    def outside_window(self, step: int, what: str) -> bool:
+        """A message of a step too far ahead of this drone's own (messages.WINDOW_STEPS): rejected, counted."""
+        self.gate.at(self.protocol.current_step(time.monotonic()))
+        if self.gate.in_window(step):
+            return False
+        self.gate.rejected["out_of_window"] += 1
+        self.get_logger().warn(f"rejected {what} of step {step}: out of window (drone at step {self.gate.step}; "
+                               f"total {self.rejected})", throttle_duration_sec=1.0)
+        return True
 
     def ready(self) -> bool:
         """Our initial message is out and every neighbour's is here: the Agent can take a step."""
@@ -198,7 +215,7 @@ class AgentNode(Node):
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"bearings: {why}")
-        if self.too_early("bearings"):
+        if self.outside_window(int(msg.step), "bearings") or self.too_early("bearings"):
             return
         if not self.ready_sent:   # a measurement came before the READY timer: READY still precedes DONE
             self.announce_ready()
@@ -210,7 +227,7 @@ class AgentNode(Node):
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"proximity: {why}")
-        if self.too_early("proximity"):
+        if self.outside_window(int(msg.step), "proximity") or self.too_early("proximity"):
             return
         self.protocol.sense(int(msg.step), "proximity", msg)
         self.advance()
@@ -219,6 +236,8 @@ class AgentNode(Node):
         if self.too_early("odometry"):
             return
         step = rt.stamp_step(msg.header, self.dt)
+        if self.outside_window(step, "odometry"):
+            return
         why = rt.check_odometry(msg, self.id)
         if why:
             self.reject(f"odometry: {why}")
@@ -230,6 +249,7 @@ class AgentNode(Node):
         message = rt.message_from_state(msg)
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
+        self.gate.at(self.protocol.current_step(time.monotonic()))
         why = "non_neighbor" if message.sender != j else self.gate.reason(message)
         if why is not None:
             self.gate.rejected[why] += 1

@@ -265,6 +265,7 @@ class Agent:
         Returns (command (3,) ndarray on the last round else None, NeighborMessage)."""
         if not self.started:
             raise RuntimeError(f"drone {self.i}: initial_message() must be sent before the first step")
+        self.inbox.at(self.t)
         self.inbox.accept(inbox)
         if self.r == 0:
             self._begin(measurements)

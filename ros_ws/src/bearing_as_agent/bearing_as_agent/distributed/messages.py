@@ -6,7 +6,10 @@ heading, seen_ids, seen_weights, seen_bearings (the sender's measurements of `st
 drones; empty in round 0 and without the sensing model: docs/ros.md, "Sensing constraints in the distributed system").
 Round numbering: round 0 of step 0 is the initial message every agent sends once before the first control
 step; the r-th exchange (r = 1..R) of control step t carries (step=t, round=r). A receiver only accepts a
-message whose (step, round) is lexicographically newer than the last one it accepted from that sender.
+message whose (step, round) is lexicographically newer than the last one it accepted from that sender, and
+whose step lies in its window: at most WINDOW_STEPS after the receiver's own current step (`Inbox.at`). The
+window is what keeps one message from the future (a forged step 2^62) from making every later real message
+`not_newer` and from hiding a silent neighbour.
 The `consensus` layout is documented in agent.py (CONSENSUS_LAYOUT).
 """
 from __future__ import annotations
@@ -68,7 +71,15 @@ class NeighborMessage:
         return (int(self.step), int(self.round))
 
 
-REJECT_REASONS = ("non_neighbor", "size", "non_finite", "not_newer")
+# The reasons an Inbox counts; the last three are the signature checks of bearing_as_agent.auth, counted
+# where the signed transport rejects a message (ros_transport), in the same dict.
+REJECT_REASONS = ("non_neighbor", "size", "non_finite", "not_newer", "out_of_window", "bad_signature",
+                  "unknown_key", "replayed")
+# How many control steps past its own current step a receiver accepts: in lockstep no real message is ever
+# ahead of the receiver's step (a neighbour's round of step t + 1 consumes this drone's last round of step t),
+# in realtime the current step is the receiver's clock (protocol.Realtime.current_step), which a real message
+# can lead by the rounding of that clock; 2 covers both with a step to spare.
+WINDOW_STEPS = 2
 
 
 def _all_finite(values) -> bool:
@@ -84,8 +95,9 @@ class Inbox:
     neighbour (held when a round brings nothing new) and counts what it rejects and what it misses.
 
     A message is rejected (counted by reason, never used) if its sender is not a graph neighbour, if a field
-    has the wrong size, if a number is not finite, or if its (step, round) is not newer than the last accepted
-    from that sender. A neighbour from which nothing was accepted for `silent_steps` control steps is
+    has the wrong size, if a number is not finite, if its step is outside the window (after `step` +
+    WINDOW_STEPS, `step` being what the owner last gave `at`, 0 until then) or if its (step, round) is not
+    newer than the last accepted from that sender. A neighbour from which nothing was accepted for `silent_steps` control steps is
     reported by `silent(step)`."""
 
     def __init__(self, own_id: int, neighbors: Sequence[int], n_consensus: int, silent_steps: int):
@@ -100,6 +112,15 @@ class Inbox:
         self.stale_uses = 0          # a neighbour's value used that is not the previous round's (held)
         self.received = 0            # messages offered to `accept` (for the audit)
         self.senders_seen: set[int] = set()
+        self.step = 0                # the receiver's current step (`at`): the window's origin
+
+    def at(self, step: int) -> None:
+        """The receiver is at control step `step` (lockstep: the step it computes; realtime: its clock's)."""
+        self.step = int(step)
+
+    def in_window(self, step: int) -> bool:
+        """A message of control step `step` may be accepted: 0 <= step <= current step + WINDOW_STEPS."""
+        return 0 <= step <= self.step + WINDOW_STEPS
 
     @property
     def rejected_total(self) -> int:
@@ -129,6 +150,8 @@ class Inbox:
                 return "non_finite"
         except (TypeError, ValueError, OverflowError):
             return "size"
+        if not self.in_window(tag[0]):
+            return "out_of_window"
         last = self.latest.get(sender)
         if last is not None and not tag > (last.step, last.round):
             return "not_newer"

@@ -14,6 +14,11 @@ are here, whatever their arrival order. `Realtime` answers each step once, as so
 with whatever neighbour messages were accepted since the previous answer (one round per step; a late input is
 a missed deadline); an `optional` kind (odometry) goes with the answer only if its newest data is of the step
 answered, else as None (missing: the Agent counts it, and never uses an older reading).
+
+`current_step(now)` is the origin of the receiver's window (messages.Inbox.at, WINDOW_STEPS): in lockstep the
+step being computed, in realtime the step the drone's own clock allows since it announced READY (`start_clock`):
+the simulator starts only after every READY and begins step s no earlier than s dt after its start, so no real
+message of a later step can exist yet.
 """
 from __future__ import annotations
 
@@ -69,6 +74,9 @@ class RoundProtocol:
 
     repeats_initial = False     # whether the initial message is sent repeatedly until the run starts
 
+    def start_clock(self, now: float) -> None:
+        """This drone announced READY at wall time `now` (the realtime clock's origin; lockstep has none)."""
+
     def repeated_initial(self, message, heard: bool) -> bool:
         """A repeat of a neighbour's initial message that is already here: neither used nor a stale message."""
         return self.repeats_initial and heard and message.tag == INITIAL_TAG
@@ -86,6 +94,9 @@ class Lockstep(RoundProtocol):
         self.t = 0
         self.r = 0
         self.sensed: dict[int, dict] = {}    # step -> {kind: data}
+
+    def current_step(self, now: float | None = None) -> int:
+        return self.t
 
     @property
     def needed_tag(self) -> tuple:
@@ -121,12 +132,24 @@ class Realtime(RoundProtocol):
 
     repeats_initial = True
 
-    def __init__(self, kinds=("bearings", "proximity"), optional=()):
+    def __init__(self, kinds=("bearings", "proximity"), optional=(), dt: float = 0.0):
+        self.dt = float(dt)
+        self.t0 = None                       # wall time of this drone's first READY (start_clock)
         self.kinds = tuple(kinds)
         self.optional = tuple(optional)
         self.latest: dict[str, tuple] = {}   # kind -> (step, data)
         self.fresh: list = []                # messages accepted since the last answer
         self.acted_step = -1
+
+    def start_clock(self, now: float) -> None:
+        if self.t0 is None:
+            self.t0 = float(now)
+
+    def current_step(self, now: float) -> int:
+        """The newest step that can have begun by wall time `now` (0 before READY)."""
+        if self.t0 is None or self.dt <= 0.0:
+            return 0
+        return int((now - self.t0) / self.dt)
 
     def sense(self, step: int, kind: str, data) -> None:
         self.latest[kind] = (int(step), data)

@@ -341,6 +341,13 @@ class Bringup:
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
+        by_drone = {}
+        for a in self.agents:
+            by_drone.update(agent_rejected(self.group.logs[a]))
+        for entry in summary["agents"]:
+            entry["rejected_by_reason"] = by_drone.get(entry["id"])
+        summary["rejected_by_reason"] = run_summary.rejected_by_reason(
+            list(by_drone.values()) + [res.get("sim_rejected_by_reason") or {}])
         if self.opts["record"]:
             summary["record"], summary["recording"] = self.record_summary(res)
             if summary["recording"]["error"]:
@@ -405,6 +412,24 @@ def agent_published(log_path: str) -> dict:
                 if line.startswith("published {"):
                     try:
                         out.update(json.loads(line[len("published "):]))
+                    except ValueError:
+                        pass
+    except OSError:
+        pass
+    return out
+
+
+def agent_rejected(log_path: str) -> dict:
+    """{drone: {reason: count}} from the `rejected drone <i> {...}` lines of an agent process's log (one per
+    node, written when it exits)."""
+    out = {}
+    try:
+        with open(log_path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("rejected drone "):
+                    try:
+                        i, counts = line[len("rejected drone "):].split(" ", 1)
+                        out[int(i)] = json.loads(counts)
                     except ValueError:
                         pass
     except OSError:

@@ -107,6 +107,15 @@ def summary(params, graph, dist, opts: dict, res: dict, status: str, error: str,
     return s
 
 
+def rejected_by_reason(counts) -> dict:
+    """The rejections of every receiver (the agents' and the simulator's {reason: count}) added up by reason."""
+    total: dict = {}
+    for c in counts:
+        for k, v in c.items():
+            total[k] = total.get(k, 0) + int(v)
+    return total
+
+
 def write(out: str, summary: dict) -> str:
     """summary.json in `out`, written whole or not at all (its presence means "done"); returns its path."""
     path = os.path.join(out, "summary.json")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bearing_as_agent.distributed.messages import WINDOW_STEPS
+
 # Step 0 pays every agent's first-call costs (lazy imports of scipy's solvers, numba's cache, the first DDS
 # match of each publisher): seconds on a loaded machine, where a 1.5 s step timeout called healthy drones dead.
 # Its answers get at least this long; every later step gets `step_timeout`.
@@ -49,6 +51,11 @@ class StepSchedule:
         self.p_hat_next[i] = p_hat
         self.lambda4_hat[i] = lambda4_hat
         return True
+
+    def in_window(self, step: int) -> bool:
+        """An answer to `step` may be looked at: not after the step being answered + WINDOW_STEPS (the agents'
+        window rule, distributed.messages); older answers are late, not forged-looking."""
+        return 0 <= step <= self.step + WINDOW_STEPS
 
     @property
     def complete(self) -> bool:

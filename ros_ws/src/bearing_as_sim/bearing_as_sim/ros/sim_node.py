@@ -40,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core.params import METHODS
+from bearing_as_agent.distributed.messages import REJECT_REASONS
 from bearing_as_agent.node_lifetime import run_node
 from bearing_as_sim.engines.record import Recorder
 from bearing_as_sim.engines.world import World
@@ -95,6 +96,7 @@ class SimNode(Node):
         self.results = Results(Recorder(self.n, record_every, self.world.sensing), self.steps_total, self.dt)
         self.ticker = None
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)  # StepDone messages this node rejected, by reason
 
         qos = rt.qos_for(self.mode)
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
@@ -223,14 +225,20 @@ class SimNode(Node):
             step, self.recorder_wait = self.recorder_wait[0], None
             self.begin_step(step)
 
+    def reject(self, i: int, why: str, what: str) -> None:
+        self.rejected[why] += 1
+        self.get_logger().warn(f"rejected StepDone on drone {i}'s topic: {why} ({what})", throttle_duration_sec=1.0)
+
     def on_step_done(self, i: int, msg) -> None:
         if self.finished:
             return
         now = time.monotonic()
+        if not self.schedule.in_window(int(msg.step)):
+            # a step from the future is no sign of life, and must not overwrite the drone's reported counts
+            return self.reject(i, "out_of_window", f"step {int(msg.step)} while at step {self.schedule.step}")
         self.watchdog.heard(i, now)
         if int(msg.id) != i or not (rt.finite(msg.velocity) and rt.finite(msg.p_hat)):
-            self.get_logger().warn(f"rejected malformed StepDone on drone {i}'s topic")
-            return
+            return self.reject(i, "non_neighbor" if int(msg.id) != i else "non_finite", f"id {int(msg.id)}")
         if msg.status == msg.READY:
             if self.status == "discovering" and not self.ready[i]:
                 self.ready[i] = True
@@ -317,6 +325,7 @@ class SimNode(Node):
                             tick_late_s=ticker.lateness if ticker else [],
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
         result["published"] = {pub.topic_name: k for pub, k in self.published.items()}
+        result["sim_rejected_by_reason"] = dict(self.rejected)
         self.results.write(self.out_dir, result)
 
 
