@@ -52,6 +52,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from bearing_as_agent import ros_transport as rt
+from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
@@ -103,11 +104,20 @@ class AgentNode(Node):
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
         raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
-        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject)
-        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject)
-        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject)
+        # --auth: this drone's signing key and everyone's public keys; every input must verify (signing.py)
+        auth = rt.declare_auth(self, n, [drone(i)])
+        self.signer = auth.signers[drone(i)] if auth else None
+
+        def checked(owner):
+            return rt.verifier(auth, owner, self.in_window, self.reject_signed) if auth else None
+
+        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject, checked(SIM))
+        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject,
+                     checked(SIM))
+        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject, checked(SIM))
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
-                                        lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject)
+                                        lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
+                                        checked(drone(j)))
                            for j in self.neighbors]
         self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
@@ -136,7 +146,7 @@ class AgentNode(Node):
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
         self.get_logger().info(f"drone {i}: neighbours {self.neighbors}, method {self.method}, mode "
-                               f"{self.mode}, rounds {self.rounds}")
+                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}")
 
     @property
     def rejected(self) -> int:
@@ -147,7 +157,10 @@ class AgentNode(Node):
         return (all(pub.get_subscription_count() >= k for pub, k in self.readers_needed.items())
                 and all(s.get_publisher_count() >= 1 for s in self.state_subs))
 
-    def publish(self, pub, msg) -> None:
+    def publish(self, pub, msg, step: int | None = None, rnd: int = 0) -> None:
+        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed."""
+        if self.signer is not None and step is not None:
+            msg = rt.signed(self.signer, pub.topic_name, msg, step, rnd)
         pub.publish(msg)
         self.published[pub] += 1
 
@@ -173,7 +186,7 @@ class AgentNode(Node):
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
-            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state), msg.step, msg.round)
         if self.ready():
             self.announce_ready()
 
@@ -181,7 +194,7 @@ class AgentNode(Node):
         self.protocol.start_clock(time.monotonic())
         ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
         ready.lambda4_hat = float("nan")
-        self.publish(self.pub_done, ready)
+        self.publish(self.pub_done, ready, 0, self.StepDone.READY)
         self.ready_sent = True
 
     # ---------------------------------------------------------------------------------- reception
@@ -189,10 +202,17 @@ class AgentNode(Node):
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
         self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
 
+    def reject_signed(self, why: str) -> None:
+        self.gate.rejected[why] += 1
+        self.get_logger().warn(f"rejected a signed message: {why} (total {self.rejected})", throttle_duration_sec=1.0)
+
+    def in_window(self, step: int) -> bool:
+        self.gate.at(self.protocol.current_step(time.monotonic()))
+        return self.gate.in_window(step)
+
     def outside_window(self, step: int, what: str) -> bool:
         """A message of a step too far ahead of this drone's own (messages.WINDOW_STEPS): rejected, counted."""
-        self.gate.at(self.protocol.current_step(time.monotonic()))
-        if self.gate.in_window(step):
+        if self.in_window(step):
             return False
         self.gate.rejected["out_of_window"] += 1
         self.get_logger().warn(f"rejected {what} of step {step}: out of window (drone at step {self.gate.step}; "
@@ -269,7 +289,7 @@ class AgentNode(Node):
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages)
             t = rnd.step * self.dt
-            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state), message.step, message.round)
             if u is not None:
                 self.publish_answer(rnd.step, t, u)
 
@@ -284,13 +304,13 @@ class AgentNode(Node):
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
         done.omega = float(self.agent.omega)
-        self.publish(self.pub_done, done)
+        self.publish(self.pub_done, done, step, self.StepDone.DONE)
         cmd = self.msg_cmd
         cmd.header.stamp = done.header.stamp
         lin = cmd.twist.linear
         lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])
         cmd.twist.angular.z = float(self.agent.omega)
-        self.publish(self.pub_cmd, cmd)
+        self.publish(self.pub_cmd, cmd, step)
         if step % self.monitor_every:
             return
         est = self.msg_est

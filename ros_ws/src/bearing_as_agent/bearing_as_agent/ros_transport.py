@@ -13,6 +13,9 @@ Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the
   /drone_<i>/cmd_vel    TwistStamped    agent i -> anyone (the command at every step, frame world, ENU)
   /drone_<i>/estimate   PointStamped    agent i -> anyone (p_hat_i, standard type)
   /sim/metrics, /sim/ground_truth, /sim/estimates, /sim/markers, /clock    sim -> anyone
+
+With the ROS parameter `auth` (bringup --auth) the messages on the first six carry a signature (signing.py)
+and receivers take only what verifies (`declare_auth`, `subscribe(..., verify=...)`, `signed`).
 """
 from __future__ import annotations
 
@@ -255,15 +258,20 @@ def measurements_from_msgs(bearings, proximity, odometry=None):
                         weights=np.array(bearings.weights, dtype=np.float64), heading=float(bearings.heading))
 
 
-def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_malformed=None):
+def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_malformed=None, verify=None):
     """create_subscription for the hot-path types; with `raw`, the message arrives serialized and is read by
     ros_cdr (3x cheaper than rclpy's conversion to a Python message; same field names). A buffer that does
-    not decode goes to `on_malformed(reason)` instead of `callback`."""
-    if not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0":  # env: developer aid for A/B measurements
+    not decode goes to `on_malformed(reason)` instead of `callback`. `verify(topic, buf)` (signed messages:
+    `verifier`) returns the body to decode, or None for a rejected message; it needs the raw path."""
+    if verify is None and (not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0"):  # env: A/B developer aid
         return node.create_subscription(cls, topic_name, callback, qos)
     decode = ros_cdr.DECODERS[cls.__name__]
 
     def on_raw(buf):
+        if verify is not None:
+            buf = verify(topic_name, buf)
+            if buf is None:
+                return
         try:
             msg = decode(buf)
         except (ValueError, struct_error) as exc:
@@ -273,6 +281,50 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
         callback(msg)
 
     return node.create_subscription(cls, topic_name, on_raw, qos, raw=True)
+
+
+# ------------------------------------------------------------------------------------ signed messages
+def declare_auth(node, n: int, own):
+    """Declare `auth`, `auth_keystore`, `auth_run` and, with `auth` true, load this process's keys (the
+    participants `own`, keystore identities) and every public key: a signing.Auth, or None with auth off.
+    Raises KeystoreError (one line); with auth on there is no unsigned fallback."""
+    if not bool(declare(node, "auth", False)):
+        return None
+    from bearing_as_agent import keystore
+    from bearing_as_agent.signing import Auth
+
+    path = str(declare(node, "auth_keystore", ""))
+    run = str(declare(node, "auth_run", ""))
+    if not path:
+        raise keystore.KeystoreError("parameter auth is true but auth_keystore is empty")
+    try:
+        run_id = bytes.fromhex(run)
+    except ValueError:
+        raise keystore.KeystoreError(f"parameter auth_run must be hex, got {run!r}") from None
+    return Auth(keystore.load(path, n, own), n, run_id)
+
+
+def verifier(auth, owner: str, in_window, on_reject):
+    """The `verify` of `subscribe` for a topic that `owner` (an identity) publishes: the checks of
+    signing.Verifier against the receiver's window `in_window(step)`; a rejection goes to on_reject(reason)."""
+    check, index = auth.verifier.check, auth.owner(owner)
+
+    def verify(topic_name: str, buf):
+        why, body = check(topic_name, index, buf, in_window)
+        if why is not None:
+            on_reject(why)
+        return body
+
+    return verify
+
+
+def signed(signer, topic_name: str, msg, step: int, rnd: int = 0) -> bytes:
+    """The serialized `msg` (a message, or its bytes) with `signer`'s trailer (signing.py), for publish()."""
+    if not isinstance(msg, (bytes, bytearray)):
+        from rclpy.serialization import serialize_message
+
+        msg = serialize_message(msg)
+    return signer.sign(topic_name, bytes(msg), step, rnd)
 
 
 # ----------------------------------------------------------------------------- generic msg -> dict

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -24,6 +25,7 @@ from dataclasses import fields
 import numpy as np
 import yaml
 
+from bearing_as_agent import keystore
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
 from bearing_as_agent.process_layout import groups, process_name
@@ -70,6 +72,12 @@ def build_parser():
     g.add_argument("--record-every", dest="record_every", type=int, default=None,
                    help="record the time series every this many steps (default: 0.1 s of sim time)")
     g.add_argument("--quiet", action="store_const", const=True, default=None, help="no progress lines")
+    g.add_argument("--auth", action="store_const", const=True, default=None,
+                   help="signed messages (docs/ros.md, \"Authenticated messages\"): every message a drone or "
+                        "the simulator acts on is signed, and only what verifies is used; a fresh keystore in "
+                        "OUT/keys unless --keystore")
+    g.add_argument("--keystore", default=None, metavar="DIR",
+                   help="with --auth: an existing keystore (python -m bearing_as_sim.keys create DIR --n N)")
     g = parser.add_argument_group("recording (docs/recording.md)")
     g.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
                    help="record the run's topics into a rosbag2 bag (MCAP) in DIR (default: OUT/bag); DIR must "
@@ -128,6 +136,7 @@ def parse_args(argv):
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
                 agents_per_process=k or 1)
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
+    opts.update(auth_opts(ex, out, graph.n, opts["transport"]))
     cli_common.print_warnings(ex["warnings"])
     return params, graph, dist, opts
 
@@ -142,6 +151,35 @@ def control_period(dt: float, rate: float | None, dt_given: bool, mode: str) -> 
     if dt_given and abs(1.0 / rate - dt) > 1e-12:
         raise CliError(f"--rate {rate:g} and --dt {dt:g} disagree (the control period is dt = 1/rate)")
     return 1.0 / rate
+
+
+def auth_opts(ex: dict, out: str, n: int, transport: str) -> dict:
+    """--auth, --keystore -> auth, keystore (a path; None: a fresh one in OUT/keys at the start), auth_run.
+    A given keystore is loaded whole here (every key of the run), so that a bad one stops the run before any
+    process starts."""
+    auth, path = bool(ex.get("auth")), ex.get("keystore")
+    if path is not None and not auth:
+        raise CliError("--keystore needs --auth")
+    if auth and transport != "dds":
+        raise CliError("--auth signs the messages between processes: it needs --transport dds")
+    if auth and path is not None:
+        try:
+            keystore.load(path, n, keystore.identities(n))
+        except keystore.KeystoreError as exc:
+            raise CliError(str(exc)) from None
+    return {"auth": auth, "keystore": os.path.abspath(path) if path else None, "keystore_given": path is not None,
+            "auth_run": os.urandom(16).hex() if auth else ""}
+
+
+def fresh_keystore(opts: dict, n: int) -> None:
+    """--auth without --keystore: a new keystore for this run in OUT/keys (an earlier run's is replaced)."""
+    if not opts.get("auth") or opts["keystore_given"]:
+        return
+    path = os.path.join(opts["out"], "keys")
+    if os.path.exists(os.path.join(path, keystore.PUBLIC)):
+        shutil.rmtree(path)
+    keystore.create(path, n)
+    opts["keystore"] = os.path.abspath(path)
 
 
 def record_opts(ex: dict, out: str, n: int, transport: str) -> dict:
@@ -174,6 +212,7 @@ def launch_plan(argv, python: str) -> tuple[str, list[tuple[str, list[str]]]]:
     if opts["record"]:
         raise CliError("--record is the bringup's: the launch file does not record")
     os.makedirs(opts["out"], exist_ok=True)
+    fresh_keystore(opts, graph.n)
     yaml_path = os.path.abspath(os.path.join(opts["out"], "params.yaml"))
     with open(yaml_path, "w", encoding="utf-8") as fh:
         fh.write(ros_params_yaml(params, graph, dist, opts))
@@ -225,6 +264,7 @@ class Bringup:
         for stale in STALE:
             if os.path.exists(os.path.join(self.out, stale)):
                 os.remove(os.path.join(self.out, stale))
+        fresh_keystore(self.opts, self.graph.n)
         yaml_path = os.path.join(self.out, "params.yaml")
         with open(yaml_path, "w", encoding="utf-8") as fh:
             fh.write(self.params_yaml())
@@ -341,6 +381,7 @@ class Bringup:
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
+        summary["auth"] = {"signed": self.opts["auth"], "keystore": self.opts["keystore"]}
         by_drone = {}
         for a in self.agents:
             by_drone.update(agent_rejected(self.group.logs[a]))

@@ -14,6 +14,8 @@ def ros_params_yaml(params, graph, dist, opts) -> str:
     shared.update({f.name: getattr(dist, f.name) for f in fields(dist)})
     shared.update(graph=graph.name, edges=graph.edge_list() if graph.name == "custom" else "",
                   method=opts["method"], mode=opts["mode"])
+    if opts.get("auth"):   # signed messages: every node loads its own key from the keystore (signing.py)
+        shared.update(auth=True, auth_keystore=str(opts["keystore"]), auth_run=str(opts["auth_run"]))
     doc = {"/**": {"ros__parameters": shared}}
     for i in range(graph.n):
         doc[f"/drone_{i}/agent"] = {"ros__parameters": {"id": i, "neighbors": list(graph.neighbors[i])}}

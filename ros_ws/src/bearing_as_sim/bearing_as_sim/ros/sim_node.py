@@ -41,6 +41,7 @@ from visualization_msgs.msg import MarkerArray
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.distributed.messages import REJECT_REASONS
+from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.node_lifetime import run_node
 from bearing_as_sim.engines.record import Recorder
 from bearing_as_sim.engines.world import World
@@ -104,11 +105,16 @@ class SimNode(Node):
         self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
         self.yaw_rate = [0.0] * self.n  # heading rates flown in the last step (odometry's twist.angular.z)
         raw = bool(rt.declare(self, "raw_decode", True))
+        # --auth: the simulator's signing key and everyone's public keys (signing.py); answers must verify
+        auth = rt.declare_auth(self, self.n, [SIM])
+        self.signer = auth.signers[SIM] if auth else None
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
             rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
                          rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
-                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0))
+                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0),
+                         rt.verifier(auth, drone(i), self.schedule.in_window,
+                                     lambda why, i=i: self.reject(i, why, "signature check")) if auth else None)
         self.msg_clock = Clock()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
@@ -143,14 +149,17 @@ class SimNode(Node):
             p_i, v_i, psi_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
-            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]))
-            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi))
-            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v))
+            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]), step)
+            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi), step)
+            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v), step)
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
         self.publish(self.pub_clock, self.msg_clock)
 
-    def publish(self, pub, msg) -> None:
+    def publish(self, pub, msg, step: int | None = None) -> None:
+        """Publish `msg`; with --auth, a drone's input of `step` goes out signed."""
+        if self.signer is not None and step is not None:
+            msg = rt.signed(self.signer, pub.topic_name, msg, step)
         pub.publish(msg)
         self.published[pub] = self.published.get(pub, 0) + 1
 
