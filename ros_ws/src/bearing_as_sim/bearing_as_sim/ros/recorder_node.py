@@ -29,6 +29,7 @@ from rclpy.node import Node
 
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.node_lifetime import make_executor, set_parent_death_signal
+from bearing_as_agent.signing import split
 from bearing_as_sim.ros.recorder import BagWriter, RecordError
 
 DRAIN_IDLE_S = 0.5
@@ -82,6 +83,9 @@ class RecorderNode(Node):
         except RecordError as exc:
             raise ValueError(str(exc)) from exc
         self.decode_done = ros_cdr.DECODERS["StepDone"]
+        # --auth: the bag stores each message's CDR body without its signature trailer (rosbag2 readers check
+        # the CDR size; bearing_as_agent.signing)
+        self.unsigned = split if bool(rt.declare(self, "auth", False)) else None
         self.subs = {}
         self.done_count: dict[int, int] = {}
         self.progress = None
@@ -120,6 +124,8 @@ class RecorderNode(Node):
 
     def on_message(self, topic: str, data) -> None:
         self.last_message = time.monotonic()
+        if self.unsigned is not None:
+            data = self.unsigned(data)
         if not self.bag.write(topic, time.time_ns(), data):
             if self.bag.error and not self.reported:
                 self.stop_early()
