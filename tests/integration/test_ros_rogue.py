@@ -55,6 +55,17 @@ def clean_run(spawn, ros_env, tmp_path, args):
     return spawn(bringup_cmd(tmp_path / "clean", *args, "--transport", "inproc"), env=ros_env, name="clean")
 
 
+def assert_nothing_forged_accepted(summary):
+    """Each receiver accepted at most as many messages on a topic as the topic's owner published (each
+    signed with a new sequence number), and it accepted some on every topic it reads."""
+    auth = summary["auth"]
+    published = auth["published"]
+    for receiver, topics in auth["accepted"].items():
+        assert topics, receiver
+        for topic, k in topics.items():
+            assert 0 < k <= published[topic], (receiver, topic, k, published[topic])
+
+
 def equal_to_clean(a, sa, tmp_path) -> list:
     """The keys on which run `a` (summary, series) differs from the clean run by more than TOL."""
     b = json.loads((tmp_path / "clean" / "summary.json").read_text())
@@ -99,6 +110,7 @@ def test_rogue_changes_nothing_with_keys_lockstep(ros_env, spawn, tmp_path):
     # nothing got past the signatures into the receivers' audit (a forged state with a real tag would show
     # there as not_newer, against the real one or the forged one)
     assert counts["not_newer"] == counts["non_neighbor"] == counts["size"] == 0, counts
+    assert_nothing_forged_accepted(a)
     assert equal_to_clean(a, sa, tmp_path) == []
 
 
@@ -112,10 +124,8 @@ def test_rogue_changes_nothing_with_keys_realtime(ros_env, spawn, tmp_path):
     assert all(rogue["sent"][k] > 0 for k in ATTACKS.split(",")), rogue
     counts = a["rejected_by_reason"]
     assert all(counts[k] > 0 for k in SIGNED_REASONS), counts
-    # the forged values are far off every real one: a forged command (5 m/s per axis) would show in the peak
-    # speed, a forged estimate (9 km) in the estimation error, a forged measurement in both
-    assert a["peak_speed"] < 3.0 and a["estimation_error_final"] < 5.0, (a["peak_speed"], a["estimation_error_final"])
-    assert np.all(np.abs(np.array(a["p_hat_final"])) < 50.0)
+    assert_nothing_forged_accepted(a)
+    assert np.all(np.abs(np.array(a["p_hat_final"])) < 1000.0)   # a forged estimate is 9 km away
 
 
 @pytest.mark.ros

@@ -107,6 +107,7 @@ class AgentNode(Node):
         # --auth: this drone's signing key and everyone's public keys; every input must verify (signing.py)
         auth = rt.declare_auth(self, n, [drone(i)])
         self.signer = auth.signers[drone(i)] if auth else None
+        self.verified = auth.verifier.accepted if auth else None
 
         def checked(owner):
             return rt.verifier(auth, owner, self.in_window, self.reject_signed) if auth else None
@@ -170,6 +171,8 @@ class AgentNode(Node):
         print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
         print(f"odometry missing {self.agent.odometry_missing_steps} steps", flush=True)
         print(f"rejected drone {self.id} " + json.dumps(self.rejected_by_reason()), flush=True)
+        if self.verified is not None:   # --auth: the messages that verified, by topic
+            print(f"accepted drone {self.id} " + json.dumps(self.verified), flush=True)
 
     def rejected_by_reason(self) -> dict:
         return {k: self.gate.rejected[k] + self.agent.inbox.rejected[k] for k in self.gate.rejected}

@@ -18,8 +18,10 @@ What a receiver checks, in this order (the cheap checks first, so that junk cost
                  drone k's key on /drone_j/state), or no such participant
   out_of_window  the signed step is past the receiver's window (distributed.messages.WINDOW_STEPS)
   bad_signature  the signature does not verify with the owner's public key (forged, wrong key, altered)
-  replayed       a valid signature whose sequence number is not newer than the last accepted on that topic
-                 (a captured real message sent again, of an earlier step or round or the same one)
+  replayed       a valid signature whose sequence number was accepted before on that topic, or is more than
+                 REPLAY_WINDOW behind the newest (a captured real message sent again, of an earlier step or
+                 round or the same one); a window rather than "newer than the last" so that a replayed copy
+                 that overtakes the real messages before it does not make those look like replays
 The signed bytes start with the run's id (`auth_run`, fresh for every bringup), so that a message captured in
 another run with the same keystore does not verify either.
 """
@@ -35,6 +37,7 @@ SIG_BYTES = 64
 TRAILER_BYTES = _FIELDS.size + SIG_BYTES + len(MAGIC)
 _DOMAIN = b"bearing-as signed message 1\0"
 REASONS = ("bad_signature", "unknown_key", "out_of_window", "replayed")
+REPLAY_WINDOW = 64
 
 
 def _context(run: bytes, topic: str) -> bytes:
@@ -78,7 +81,8 @@ class Verifier:
 
         self.keys = list(public_keys)
         self.run = bytes(run)
-        self.last_seq: dict[str, int] = {}
+        self.seen: dict[str, tuple] = {}        # topic -> (newest seq, bit k set: seq newest - k accepted)
+        self.accepted: dict[str, int] = {}      # messages that verified, by topic (for the audit)
         self._ctx: dict[str, bytes] = {}
         self._bad = BadSignatureError
 
@@ -101,9 +105,17 @@ class Verifier:
             self.keys[signer].verify(ctx + buf[:sig_at], buf[sig_at:sig_at + SIG_BYTES])
         except self._bad:
             return "bad_signature", None
-        if seq <= self.last_seq.get(topic, 0):
-            return "replayed", None
-        self.last_seq[topic] = seq
+        newest, mask = self.seen.get(topic, (0, 1))
+        if seq > newest:
+            mask = ((mask << (seq - newest)) | 1) & ((1 << REPLAY_WINDOW) - 1)
+            newest = seq
+        else:
+            bit = 1 << (newest - seq)
+            if newest - seq >= REPLAY_WINDOW or mask & bit:
+                return "replayed", None
+            mask |= bit
+        self.seen[topic] = (newest, mask)
+        self.accepted[topic] = self.accepted.get(topic, 0) + 1
         return None, body
 
 

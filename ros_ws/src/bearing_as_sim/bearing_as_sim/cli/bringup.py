@@ -381,14 +381,22 @@ class Bringup:
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
-        summary["auth"] = {"signed": self.opts["auth"], "keystore": self.opts["keystore"]}
-        by_drone = {}
+        by_drone, accepted = {}, {}
         for a in self.agents:
-            by_drone.update(agent_rejected(self.group.logs[a]))
+            by_drone.update(agent_counts(self.group.logs[a], "rejected"))
+            accepted.update({f"drone_{i}": c for i, c in agent_counts(self.group.logs[a], "accepted").items()})
         for entry in summary["agents"]:
             entry["rejected_by_reason"] = by_drone.get(entry["id"])
         summary["rejected_by_reason"] = run_summary.rejected_by_reason(
             list(by_drone.values()) + [res.get("sim_rejected_by_reason") or {}])
+        summary["auth"] = {"signed": self.opts["auth"], "keystore": self.opts["keystore"]}
+        if self.opts["auth"]:
+            # what each receiver accepted, by topic, and what each topic's owner published: a receiver can
+            # never have accepted more than its owner sent (a forged message never verifies)
+            published = dict(res.get("published") or {})
+            for a in self.agents:
+                published.update(agent_published(self.group.logs[a]))
+            summary["auth"].update(accepted={"sim": res.get("sim_accepted"), **accepted}, published=published)
         if self.opts["record"]:
             summary["record"], summary["recording"] = self.record_summary(res)
             if summary["recording"]["error"]:
@@ -460,16 +468,17 @@ def agent_published(log_path: str) -> dict:
     return out
 
 
-def agent_rejected(log_path: str) -> dict:
-    """{drone: {reason: count}} from the `rejected drone <i> {...}` lines of an agent process's log (one per
-    node, written when it exits)."""
+def agent_counts(log_path: str, what: str) -> dict:
+    """{drone: {key: count}} from the `<what> drone <i> {...}` lines of an agent process's log (one per node,
+    written when it exits): `rejected` by reason, `accepted` (--auth) by topic."""
     out = {}
+    head = f"{what} drone "
     try:
         with open(log_path, encoding="utf-8", errors="replace") as fh:
             for line in fh:
-                if line.startswith("rejected drone "):
+                if line.startswith(head):
                     try:
-                        i, counts = line[len("rejected drone "):].split(" ", 1)
+                        i, counts = line[len(head):].split(" ", 1)
                         out[int(i)] = json.loads(counts)
                     except ValueError:
                         pass

@@ -108,6 +108,7 @@ class SimNode(Node):
         # --auth: the simulator's signing key and everyone's public keys (signing.py); answers must verify
         auth = rt.declare_auth(self, self.n, [SIM])
         self.signer = auth.signers[SIM] if auth else None
+        self.verified = auth.verifier.accepted if auth else None
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
             rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
@@ -335,6 +336,8 @@ class SimNode(Node):
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
         result["published"] = {pub.topic_name: k for pub, k in self.published.items()}
         result["sim_rejected_by_reason"] = dict(self.rejected)
+        if self.verified is not None:   # --auth: the answers that verified, by topic
+            result["sim_accepted"] = dict(self.verified)
         self.results.write(self.out_dir, result)
 
 
