@@ -32,7 +32,7 @@ def store(tmp_path_factory):
 
 
 def auth_of(store, *own, run=RUN):
-    return Auth(keystore.load(store, N, own), N, run)
+    return Auth(keystore.load(store, N, own), keystore.identities(N), run)
 
 
 def bearings(step=4):

@@ -301,7 +301,7 @@ def declare_auth(node, n: int, own):
         run_id = bytes.fromhex(run)
     except ValueError:
         raise keystore.KeystoreError(f"parameter auth_run must be hex, got {run!r}") from None
-    return Auth(keystore.load(path, n, own), n, run_id)
+    return Auth(keystore.load(path, n, own), keystore.identities(n), run_id)
 
 
 def verifier(auth, owner: str, in_window, on_reject):

@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import struct
 
-from bearing_as_agent.keystore import Keys, identities
-
 MAGIC = b"BAS1"
 _FIELDS = struct.Struct("<IQIQ")          # signer index, step, round, seq
 SIG_BYTES = 64
@@ -122,8 +120,9 @@ class Verifier:
 class Auth:
     """What one process signs and checks with: a Signer per participant it runs, one Verifier."""
 
-    def __init__(self, keys: Keys, n: int, run: bytes = b""):
-        order = identities(n)
+    def __init__(self, keys, order, run: bytes = b""):
+        """keys: a keystore.Keys; order: every identity of the run (keystore.identities(n)), whose position
+        is the signer index of the trailer."""
         self.index = {ident: k for k, ident in enumerate(order)}
         self.signers = {ident: Signer(key, self.index[ident], run) for ident, key in keys.own.items()}
         self.verifier = Verifier([keys.public[ident] for ident in order], run)

@@ -6,7 +6,11 @@
    the running phase, fraction of one core) and the missed-deadline rate; beside it, the CPU share of a bare
    rclpy node that only spins, and of one that publishes and receives one small message at 50 Hz -- the
    floor that rclpy itself sets;
-3. the largest N among 7, 10, 15, 20, 30, ... that holds 50 Hz realtime with under 1% missed deadlines.
+3. the largest N among 7, 10, 15, 20, 30, ... that holds 50 Hz realtime with under 1% missed deadlines;
+4. signed messages (--auth, docs/ros.md "Authenticated messages"): lockstep steps/s (N = 7) and the agents'
+   CPU at 50 Hz realtime (N = 7), each without and with --auth, run back to back, side by side; before them
+   the cost of one Ed25519 signature and one verification (PyNaCl, and `cryptography` if installed).
+   `--auth-only`: only this part.
 
 `--phases`: also the in-process lockstep run's time per phase (bench/phases.py: per message kind -- the
 NeighborMessages in and out, the Measurements in -- and per piece of the agent's maths, beside the World's and
@@ -134,6 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("--phases", action="store_true", help="also the in-process lockstep's time per phase")
     ap.add_argument("--inproc-only", dest="inproc_only", action="store_true",
                     help="only the in-process lockstep (no DDS, no realtime runs)")
+    ap.add_argument("--auth-only", dest="auth_only", action="store_true",
+                    help="only the cost of signed messages (part 4)")
     ap.add_argument("--bare", choices=("idle", "50hz", "shadow"), default=None, help=argparse.SUPPRESS)
     ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -149,6 +155,12 @@ def main(argv=None) -> int:
 
     if args.inproc_only:
         return inproc_only(root, dom, args)
+    if args.auth_only:
+        res.update(auth_cost(root, dom, args))
+        res["load_average_end"] = os.getloadavg()[0]
+        print(f"load average at the end: {res['load_average_end']:.2f}")
+        print(json.dumps(res))
+        return 0
 
     # 1. lockstep throughput
     s = bringup(os.path.join(root, "lockstep_dds"), dom, "--n", 7, "--mode", "lockstep", "--duration",
@@ -213,6 +225,7 @@ def main(argv=None) -> int:
         else:
             failures = 0
     res["max_n_realtime_50hz"] = best
+    res.update(auth_cost(root, dom, args))
     fastdds_shm_clean()
     res["load_average_end"] = os.getloadavg()[0]
     print(f"load average at the end: {res['load_average_end']:.2f}")
@@ -222,10 +235,70 @@ def main(argv=None) -> int:
                                           "agent_cpu_fraction_50hz", "missed_deadline_rate_50hz",
                                           "max_n_realtime_50hz", "bare_node_cpu_fraction_idle",
                                           "bare_node_cpu_fraction_50hz", "bare_node_cpu_fraction_shadow",
-                                          "load_average_end")
+                                          "load_average_end", *AUTH_KEYS)
                       if k in res}, **({"inproc_phases_us_per_step": res["inproc_phases_us_per_step"]}
                                       if args.phases else {})))
     return 0
+
+
+AUTH_KEYS = ("ed25519_sign_us", "ed25519_verify_us", "lockstep_steps_per_s_dds_auth", "agent_cpu_fraction_50hz_auth",
+             "agent_cpu_auth_increase")
+
+
+def signature_costs(size: int = 400, reps: int = 2000) -> dict:
+    """us per Ed25519 signature and verification of `size` bytes, PyNaCl (what --auth uses) and, when it is
+    installed, the `cryptography` package (the alternative)."""
+    msg = os.urandom(size)
+
+    def per_call(f) -> float:
+        f()
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            f()
+        return (time.perf_counter() - t0) / reps * 1e6
+
+    import nacl.signing
+
+    key = nacl.signing.SigningKey.generate()
+    sig = key.sign(msg).signature
+    out = {"pynacl": (per_call(lambda: key.sign(msg)), per_call(lambda: key.verify_key.verify(msg, sig)))}
+    try:
+        from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+    except ImportError:
+        return out
+    k = Ed25519PrivateKey.generate()
+    s2 = k.sign(msg)
+    out["cryptography"] = (per_call(lambda: k.sign(msg)), per_call(lambda: k.public_key().verify(s2, msg)))
+    return out
+
+
+def auth_cost(root: str, dom: int, args) -> dict:
+    """Part 4: the cost of --auth, each measurement without and with it, back to back."""
+    res = {}
+    costs = signature_costs()
+    for lib, (sign, verify) in costs.items():
+        print(f"ed25519 {lib:<12s}: sign {sign:.1f} us, verify {verify:.1f} us (400 bytes)", flush=True)
+    res["ed25519_sign_us"], res["ed25519_verify_us"] = costs["pynacl"]
+    rows = {}
+    for auth in (False, True):
+        tag = "auth" if auth else "plain"
+        flags = ["--auth"] if auth else []
+        s = bringup(os.path.join(root, f"auth_lockstep_{tag}"), dom, "--n", 7, "--mode", "lockstep", "--duration",
+                    args.lockstep_duration, *flags)
+        t = bringup(os.path.join(root, f"auth_realtime_{tag}"), dom, "--n", 7, "--mode", "realtime", "--duration",
+                    args.realtime_duration, *flags)
+        rows[tag] = (s["steps_per_s"], mean_agent_cpu(t), t["missed_deadline_rate"])
+    for tag, (sps, cpu, missed) in rows.items():
+        print(f"--auth {'on ' if tag == 'auth' else 'off'}: lockstep N=7 {sps:.1f} steps/s; realtime N=7 50 Hz agent "
+              f"CPU {cpu:.3f} of a core, missed {100 * (missed or 0):.2f}%", flush=True)
+    res["lockstep_steps_per_s_dds_auth"] = rows["auth"][0]
+    res["agent_cpu_fraction_50hz_auth"] = rows["auth"][1]
+    res["lockstep_steps_per_s_dds_plain"] = rows["plain"][0]
+    res["agent_cpu_fraction_50hz_plain"] = rows["plain"][1]
+    res["agent_cpu_auth_increase"] = rows["auth"][1] / rows["plain"][1] - 1.0
+    print(f"--auth costs {100 * res['agent_cpu_auth_increase']:+.1f}% agent CPU at 50 Hz (target <= +20%) and "
+          f"{100 * (rows['auth'][0] / rows['plain'][0] - 1.0):+.1f}% lockstep steps/s", flush=True)
+    return res
 
 
 def inproc_only(root: str, dom: int, args) -> int:
