@@ -12,7 +12,7 @@ ENV DEBIAN_FRONTEND=noninteractive \
 # make + the Python libraries from apt (Ubuntu's Python refuses pip installs, PEP 668; apt's ROS is built
 # against apt's numpy 1.26). The same keys are declared in package.xml, so rosdep installs them too.
 RUN apt-get update && apt-get install -y --no-install-recommends make python3-numpy python3-scipy \
-        python3-matplotlib python3-yaml python3-tqdm python3-pytest python3-pytest-timeout \
+        python3-matplotlib python3-yaml python3-tqdm python3-nacl python3-pytest python3-pytest-timeout \
     && rm -rf /var/lib/apt/lists/*
 
 WORKDIR /ws
