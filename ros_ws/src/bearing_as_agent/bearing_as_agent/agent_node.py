@@ -52,7 +52,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from bearing_as_agent import ros_transport as rt
-from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
@@ -60,6 +59,7 @@ from bearing_as_agent.core.sensing import initial_headings
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.messages import Inbox
 from bearing_as_agent.distributed.protocol import Lockstep, Realtime
+from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.node_lifetime import run_node
 
 
