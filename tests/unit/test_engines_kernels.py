@@ -148,3 +148,31 @@ def test_compiled_gramian_input_is_the_formula_bit_for_bit(shape, masked):
     mask = np.ones(shape) if ew is None else ew
     np.testing.assert_allclose(ref, 0.01 * (np.eye(3) - beta[..., :, None] * beta[..., None, :])
                                * mask[..., None, None], rtol=0, atol=1e-17)
+
+
+@pytest.mark.parametrize("R, N", [(1, 7), (150, 7), (3, 20), (2, 112)])
+def test_compiled_motion_metrics_equal_core_metrics(R, N):
+    """Peak speed, smallest pairwise distance and the flown acceleration's max and mean per run: the compiled
+    loops against an independent form (numpy norms) and against core.metrics, for a single run, a batch and
+    large N."""
+    from bearing_as_agent.core import metrics as MET
+    from bearing_as_sim.engines.kernels import metrics as MK
+    rng = np.random.default_rng(R * N)
+    p, u, v = (rng.standard_normal((R, N, 3)) for _ in range(3))
+    pairs = MET.pair_index(N)
+    speed, dmin = MK.speed_and_separation(p, u, pairs)
+    d = p[:, :, None, :] - p[:, None, :, :]
+    dist = np.linalg.norm(d, axis=-1) + np.where(np.eye(N, dtype=bool), np.inf, 0.0)
+    np.testing.assert_allclose(dmin, dist.min(axis=(-1, -2)), rtol=1e-15)
+    np.testing.assert_allclose(speed, np.linalg.norm(u, axis=-1).max(axis=-1), rtol=1e-15)
+    peak, mean = MK.difference_stats(u, v, 0.01)
+    acc = MET.flown_acceleration(u, v, 0.01)
+    np.testing.assert_allclose(peak, acc.max(axis=-1), rtol=1e-15)
+    np.testing.assert_allclose(mean, acc.mean(axis=-1), rtol=1e-14)
+    # and core.metrics' numbers bit for bit (the mean over more than 8 drones: numpy sums pairwise)
+    plain = MK.speed_and_separation_numpy(p, u, pairs) + MK.difference_stats_numpy(u, v, 0.01)
+    for name, a, b in zip(("speed", "dmin", "peak", "mean"), (speed, dmin, peak, mean), plain):
+        if name == "mean" and N > 8:
+            np.testing.assert_allclose(a, b, rtol=1e-14)
+        else:
+            assert np.array_equal(a, b), name

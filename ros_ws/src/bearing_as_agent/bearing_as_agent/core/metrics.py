@@ -37,13 +37,22 @@ def pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(n, 1)
 
 
+def squared_norm(x: np.ndarray) -> np.ndarray:
+    """|x|^2 over the last axis, summed x, y, z in order (numpy's sum of three does that; einsum does not
+    always), so that the compiled metrics of the engines give the same numbers bit for bit."""
+    return (x * x).sum(axis=-1)
+
+
 def min_pair_distance(p: np.ndarray, pairs) -> np.ndarray:
     """Smallest |p_j - p_i| over the pairs (pair_index), per run: p (..., N, 3) -> (...)."""
-    d = p[..., pairs[1], :] - p[..., pairs[0], :]
-    return np.sqrt(np.einsum("...kx,...kx->...k", d, d).min(axis=-1))
+    return np.sqrt(squared_norm(p[..., pairs[1], :] - p[..., pairs[0], :]).min(axis=-1))
+
+
+def peak_speed(u: np.ndarray) -> np.ndarray:
+    """max_i |u_i| per run: (..., N, 3) -> (...)."""
+    return np.sqrt(squared_norm(u).max(axis=-1))
 
 
 def flown_acceleration(v_after: np.ndarray, v_before: np.ndarray, dt: float) -> np.ndarray:
     """|v_i(t + dt) - v_i(t)| / dt per drone: (..., N, 3) -> (..., N)."""
-    dv = v_after - v_before
-    return np.sqrt(np.einsum("...ix,...ix->...i", dv, dv)) / dt
+    return np.sqrt(squared_norm(v_after - v_before)) / dt

@@ -96,6 +96,7 @@ from bearing_as_agent.core.vehicle import Lag
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
 from bearing_as_sim.engines.kernels import gramian as GK
+from bearing_as_sim.engines.kernels import metrics as MK
 from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.kernels import vehicle as VK
@@ -224,6 +225,9 @@ class BatchSim:
         self.lag_filter = VK.lag_filter if fast else VCBF.vehicle_cbf_filter
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
+        # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
+        self.speed_and_separation = MK.speed_and_separation if fast else MK.speed_and_separation_numpy
+        self.difference_stats = MK.difference_stats if fast else MK.difference_stats_numpy
         self.init_sensing(graphs, opt("sensing"), sensors)
 
     def init_sensing(self, graphs, force, sensors=None) -> None:
@@ -350,7 +354,9 @@ class BatchSim:
             # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
             # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
             # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
-            kcs = np.unique(self.sizes)
+            sizes = self.sizes
+            # one pass when every run has the same cluster size (most steps; np.unique costs more than this)
+            kcs = sizes[:1] if (sizes == sizes[0]).all() else np.unique(sizes)
             for kc in kcs.tolist():
                 g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
                 if len(kcs) == 1:
@@ -416,18 +422,16 @@ class BatchSim:
     # 7.
     def record(self) -> None:
         """Peak speed and separation (every step); the series at t_k when it is a recorded time."""
-        speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
-        self.peak = np.maximum(self.peak, speed)
-        dmin = MET.min_pair_distance(self.p, self.pairs)
-        self.min_distance = np.minimum(self.min_distance, dmin)
+        speed, dmin = self.speed_and_separation(self.p, self.u, self.pairs)
+        np.maximum(self.peak, speed, out=self.peak)
+        np.minimum(self.min_distance, dmin, out=self.min_distance)
         self.below_ds_steps += dmin < self.P.d_safe
         if self.P.u_max > 0:
             excess = speed - self.P.u_max
             self.over_u_max_steps += excess > 1e-9 * self.P.u_max
             self.over_u_max = np.maximum(self.over_u_max, excess)
         if 2 * self.k >= self.steps and self.u_last is not None:
-            du = self.u - self.u_last
-            self.chatter_sum += np.sqrt(np.einsum("rix,rix->ri", du, du)).max(axis=-1)
+            self.chatter_sum += self.difference_stats(self.u, self.u_last)[0]
             self.chatter_steps += 1
         self.u_last = self.u
         if self.recording:
@@ -460,9 +464,9 @@ class BatchSim:
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
         self.p = self.p + dt * self.u if self.lag is None else p
-        accel = MET.flown_acceleration(v, self.v, dt)
-        self.accel_peak = np.maximum(self.accel_peak, accel.max(axis=-1))
-        self.accel_sum += accel.mean(axis=-1)
+        accel_peak, accel_mean = self.difference_stats(v, self.v, dt)
+        np.maximum(self.accel_peak, accel_peak, out=self.accel_peak)
+        self.accel_sum += accel_mean
         self.v = v
         if self.sensing:
             self.psi = SEN.heading_step(self.psi, self.omega, dt)
@@ -566,6 +570,7 @@ def warm_up(jobs=None, params: Params | None = None, options: dict | None = None
     TK.warm_up()
     CK.warm_up()
     GK.warm_up()
+    MK.warm_up()
     if params is None or params.vehicle == "lag":
         VK.warm_up()
     if jobs is None or sensing_on(run_cameras(params, [j.sensor for j in jobs]), (options or {}).get("sensing")):

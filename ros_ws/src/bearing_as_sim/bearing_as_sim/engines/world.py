@@ -166,7 +166,7 @@ class World:
         accel = MET.flown_acceleration(self.v, v_before, dt)
         self.accel_peak = max(self.accel_peak, float(accel.max()))
         self.accel_sum += float(accel.mean())
-        self.speed_peak = max(self.speed_peak, float(np.sqrt(np.max(np.einsum("ix,ix->i", self.v, self.v)))))
+        self.speed_peak = max(self.speed_peak, float(MET.peak_speed(self.v)))
         self.steps_done += 1
         self._track_separation()
 
