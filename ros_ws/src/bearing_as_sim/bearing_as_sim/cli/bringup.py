@@ -26,7 +26,7 @@ import yaml
 
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_agent.process_layout import groups, process_name
+from bearing_as_agent.process_layout import available_cores, groups, parse_k, process_name
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli import run_summary
 from bearing_as_sim.cli.backends import check_vehicle
@@ -56,10 +56,12 @@ def build_parser():
                    help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, "
                         f"{DEFAULT_REALTIME_RATE:g} realtime)")
     g.add_argument("--transport", choices=("dds", "inproc"), default=None, help="default: dds")
-    g.add_argument("--agents-per-process", dest="agents_per_process", type=int, default=None, metavar="K",
+    g.add_argument("--agents-per-process", dest="agents_per_process", default=None, metavar="K|auto",
                    help="run K drones' agent nodes in one process, on one executor (each keeps its node name "
                         "and /drone_<i> namespace; a dead process is reported as all of its drones; lockstep "
-                        "results are the same for every K). Default 1: one process per drone")
+                        "results are the same for every K). 'auto': one agent process per core, "
+                        "K = ceil(N / cores), and the bringup says which K it picked. Default 1: one process "
+                        "per drone")
     g.add_argument("--domain-id", dest="domain_id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 0)")
     g.add_argument("--out", default=None, help="output folder (default: results/run-<date>-<mode>)")
@@ -110,8 +112,14 @@ def parse_args(argv):
     if ex.get("record_every") is not None and ex["record_every"] < 1:
         raise CliError(f"--record-every must be at least 1, got {ex['record_every']}")
     k = ex.get("agents_per_process")
-    if k is not None and k < 1:
-        raise CliError(f"--agents-per-process must be at least 1, got {k}")
+    if k is not None:
+        try:
+            k, picked = parse_k(k, graph.n, available_cores())
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        if picked and not ex.get("quiet"):
+            print(f"bringup: --agents-per-process auto: K = {k} ({graph.n} drones, {available_cores()} cores)",
+                  flush=True)
     domain = ex.get("domain_id")
     if domain is None:
         env_domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
