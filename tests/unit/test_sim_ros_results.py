@@ -63,3 +63,16 @@ def test_sim_result_keys_and_counts(tmp_path):
     assert back["p_hat_final"] == np.asarray(p_hat).tolist() and back["missed_steps_histogram_s"] == {"0": 2}
     assert not (tmp_path / "o" / "sim_result.json.tmp").exists()
     assert np.load(tmp_path / "o" / "series.npz")["t"].shape == (1,)
+
+
+def test_keep_up_verdict_names_the_part_that_was_behind():
+    from bearing_as_sim.ros.results import keep_up_verdict
+    base = {"mode": "realtime", "steps": 1000, "dt": 0.02}
+    assert keep_up_verdict({**base, "missed_deadline_rate": 0.004, "sim_overruns": 3}) is None
+    agents = keep_up_verdict({**base, "missed_deadline_rate": 0.54, "sim_overruns": 2})
+    assert agents.startswith("realtime: could not keep up at 50 Hz: 54.0 % of deadlines missed")
+    assert "behind: the agents" in agents and "\n" not in agents
+    sim = keep_up_verdict({**base, "missed_deadline_rate": 0.002, "sim_overruns": 40})
+    assert "behind: the simulator (40 of 1000 ticks overran)" in sim
+    assert keep_up_verdict({**base, "mode": "lockstep", "missed_deadline_rate": 0.9}) is None
+    assert keep_up_verdict({**base, "missed_deadline_rate": None, "sim_overruns": None}) is None

@@ -36,6 +36,7 @@ from bearing_as_sim.cli.log_tail import LogTail
 from bearing_as_sim.cli.ros_params import ros_params_yaml
 from bearing_as_sim.engines.distributed import simulate
 from bearing_as_sim.ros import processes as rp
+from bearing_as_sim.ros.results import keep_up_verdict
 from bearing_as_sim.ros.recorder import DEFAULT_MIN_FREE_MB, RecordError, check_target, parse_topics, run_topics
 
 DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
@@ -443,6 +444,9 @@ def finish(out: str, summary: dict) -> None:
         except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
             say(f"warning: no figure: {exc}", err=True)
     say(run_summary.result_line(run_summary.write(out, summary), summary))
+    verdict = keep_up_verdict(summary)
+    if verdict:
+        say(verdict)
 
 
 def main(argv=None) -> int:

@@ -127,3 +127,26 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         "sim_overruns": sim_overruns,
         "lambda4_hat_final": [None if not np.isfinite(v) else float(v) for v in lambda4_hat],
     }
+
+
+KEEP_UP_MISSED = 0.01        # a realtime run keeps up below 1 % missed deadlines (docs/performance.md)
+SIM_BEHIND_OVERRUNS = 0.01   # the simulator was behind when over 1 % of its ticks overran
+
+
+def keep_up_verdict(summary: dict) -> str | None:
+    """One line for a realtime run that could not keep up (missed-deadline rate >= 1 %, or the simulator's
+    own ticks overran in over 1 % of the steps), naming which part was behind; None when it kept up or the
+    run was not realtime. The simulator is behind when its overruns exceed 1 % of the steps (it could not
+    even send the steps on time); otherwise the agents are (they answered late)."""
+    if summary.get("mode") != "realtime":
+        return None
+    steps = max(1, int(summary.get("steps") or 0))
+    rate = float(summary.get("missed_deadline_rate") or 0.0)
+    overruns = int(summary.get("sim_overruns") or 0)
+    sim_behind = overruns / steps > SIM_BEHIND_OVERRUNS
+    if rate < KEEP_UP_MISSED and not sim_behind:
+        return None
+    part = (f"the simulator ({overruns} of {steps} ticks overran)" if sim_behind else
+            "the agents (their answers came after the deadline)")
+    return (f"realtime: could not keep up at {1.0 / float(summary['dt']):g} Hz: {100.0 * rate:.1f} % of "
+            f"deadlines missed; behind: {part}")
