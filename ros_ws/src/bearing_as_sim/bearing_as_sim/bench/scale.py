@@ -26,9 +26,27 @@ import tempfile
 import time
 
 from bearing_as_sim.bench.ros import bringup, mean_agent_cpu
+from bearing_as_sim.bench.load import load_average, verdict
 
 TARGETS = ("inproc cost per drone-step at N = 112 within 1.5x of N = 7; with composition >= 40 drones at 50 Hz "
            "with < 1% missed deadlines; an agent <= 0.03 of a core at 50 Hz with composition")
+
+
+def judged_targets(res: dict, ns: list[int], load_start: float) -> list[str]:
+    """One line per target with its figure and bench.load.verdict (judged only on a quiet machine)."""
+    lines = []
+    sps = dict(zip(ns, res.get("inproc_agent_steps_per_s") or []))
+    if sps.get(7) and sps.get(112):
+        ratio = (sps[7] * 7) / (sps[112] * 112)   # cost per drone-step, 1 / (steps/s x N), at 112 over 7
+        lines.append(f"target inproc cost per drone-step N=112 / N=7 <= 1.5: {ratio:.2f} -> "
+                     f"{verdict(ratio <= 1.5, load_start)}")
+    best = (res.get("max_n_realtime_50hz") or {}).get("best")
+    lines.append(f"target >= 40 drones at 50 Hz with composition: largest N {best} -> "
+                 f"{verdict(None if best is None else best >= 40, load_start)}")
+    cpu = (res.get("agent_cpu_fraction_50hz") or {}).get("best")
+    lines.append(f"target agent <= 0.03 of a core at 50 Hz with composition: {cpu} -> "
+                 f"{verdict(None if cpu is None else cpu <= 0.03, load_start)}")
+    return lines
 
 
 def ints(text: str) -> list[int]:
@@ -127,8 +145,9 @@ def main(argv=None) -> int:
     def budget_left() -> bool:
         return time.monotonic() - t_start < args.budget_s
 
+    load_start = load_average()
     print(f"bench scale: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.2f}, budget {args.budget_s:g} s", flush=True)
+          f"{load_start:.2f}, budget {args.budget_s:g} s", flush=True)
     ns = args.ns
     res = {"n": ns, "inproc_agent_steps_per_s": [], "centralized_run_steps_per_s": [],
            "lockstep_steps_per_s_dds": [], "sim_cpu_ms_per_step_lockstep": [], "figure_s": []}
@@ -224,6 +243,10 @@ def main(argv=None) -> int:
     print(f"figure: {os.path.join(root, 'scale.png')}; wall {time.monotonic() - t_start:.0f} s; load average "
           f"{os.getloadavg()[0]:.2f}")
     print(f"targets (reported, not asserted): {TARGETS}")
+    for line in judged_targets(res, ns, load_start):
+        print(line)
+    res["load_average_start"] = load_start
+    res["load_average_end"] = load_average()
     print(json.dumps({k: res[k] for k in ("n", "inproc_agent_steps_per_s", "centralized_run_steps_per_s",
                                           "lockstep_steps_per_s_dds", "agent_cpu_fraction_50hz",
                                           "max_n_realtime_50hz", "rss_mb_per_agent", "figure_s",

@@ -1,0 +1,23 @@
+"""The benches judge a figure against its target only when the machine was quiet at the start."""
+import math
+
+from bearing_as_sim.bench.load import QUIET_LOAD, load_average, verdict
+from bearing_as_sim.bench.scale import judged_targets
+
+
+def test_verdict_only_on_a_quiet_machine():
+    assert verdict(True, 0.4) == "met" and verdict(False, QUIET_LOAD) == "missed"
+    assert verdict(True, 2.01).startswith("not judged (load average 2.01")
+    assert verdict(False, float("nan")).startswith("not judged")
+    assert verdict(None, 0.1) == "not measured"
+    assert math.isnan(load_average()) or load_average() >= 0
+
+
+def test_scale_targets_are_judged_from_the_figures():
+    res = {"inproc_agent_steps_per_s": [700.0, 35.0], "max_n_realtime_50hz": {"best": 40},
+           "agent_cpu_fraction_50hz": {"best": 0.037}}
+    quiet = judged_targets(res, [7, 112], 1.0)
+    assert quiet[0].endswith("1.25 -> met")          # (700 x 7) / (35 x 112)
+    assert quiet[1].endswith("-> met") and quiet[2].endswith("-> missed")
+    loaded = judged_targets(res, [7, 112], 6.3)
+    assert all("not judged (load average 6.30" in line for line in loaded)
