@@ -89,3 +89,12 @@ def test_the_simulator_looks_at_no_answer_from_the_future():
     s.begin(7, 0.0)
     assert s.in_window(7 + WINDOW_STEPS) and s.in_window(0) and not s.in_window(8 + WINDOW_STEPS)
     assert not s.in_window(FORGED_STEP)
+
+
+def test_realtime_keeps_the_newest_data_of_each_kind():
+    rt = Realtime(kinds=("b", "p"))
+    rt.sense(5, "b", "b5")
+    rt.sense(3, "b", "b3")          # late (or replayed late): ignored
+    rt.sense(5, "p", "p5")
+    got = rt.step()
+    assert got is not None and got.step == 5 and got.sensed == {"b": "b5", "p": "p5"}

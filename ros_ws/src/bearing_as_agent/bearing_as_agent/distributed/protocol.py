@@ -152,6 +152,10 @@ class Realtime(RoundProtocol):
         return int((now - self.t0) / self.dt)
 
     def sense(self, step: int, kind: str, data) -> None:
+        # data of an older step than the newest of its kind (late, or a real message replayed late) never
+        # displaces the newer: it would only make the kinds disagree and the newer step go unanswered
+        if kind in self.latest and step < self.latest[kind][0]:
+            return
         self.latest[kind] = (int(step), data)
 
     def receive(self, message) -> None:
