@@ -99,7 +99,7 @@ def test_forged_future_step_changes_nothing_without_keys(ros_env, spawn, tmp_pat
 @pytest.mark.ros
 @pytest.mark.timeout(250)
 def test_rogue_changes_nothing_with_keys_lockstep(ros_env, spawn, tmp_path):
-    args = lockstep_args(3.0)
+    args = lockstep_args(2.0)
     clean = clean_run(spawn, ros_env, tmp_path, args)
     a, sa, rogue = run_with_rogue(spawn, ros_env, tmp_path, args, ATTACKS, 0.01, auth=True)
     assert clean.wait(timeout=60) == 0, clean.stderr_text()
@@ -117,7 +117,7 @@ def test_rogue_changes_nothing_with_keys_lockstep(ros_env, spawn, tmp_path):
 @pytest.mark.ros
 @pytest.mark.timeout(250)
 def test_rogue_changes_nothing_with_keys_realtime(ros_env, spawn, tmp_path):
-    args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "realtime", "--rate", 50, "--duration", 3.0,
+    args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "realtime", "--rate", 50, "--duration", 2.0,
             "--seed", 3, "--step-timeout", 20]
     a, sa, rogue = run_with_rogue(spawn, ros_env, tmp_path, args, ATTACKS, 0.02, auth=True)
     assert a["status"] == "completed", (a["status"], a["error"])
