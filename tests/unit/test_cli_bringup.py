@@ -74,7 +74,7 @@ def test_the_launch_file_maps_its_arguments_to_bringup_flags(tmp_path, monkeypat
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
 
-    values = {"n": "4", "agents_per_process": "2", "out_dir": str(tmp_path), "mode": ""}
+    values = {"n": "4", "agents_per_process": "2", "out_dir": str(tmp_path), "mode": "", "auth": "true"}
 
     class LaunchConfiguration:
         def __init__(self, name):
@@ -102,3 +102,4 @@ def test_the_launch_file_maps_its_arguments_to_bringup_flags(tmp_path, monkeypat
     assert [p.kwargs["name"] for p in processes] == ["sim", "drones_0-1", "drones_2-3"]
     shared = yaml.safe_load((tmp_path / "params.yaml").read_text())["/**"]["ros__parameters"]
     assert shared["n"] == 4 and shared["mode"] == "lockstep" and shared["dt"] == Params().dt
+    assert shared["auth"] is True and shared["auth_keystore"] == str(tmp_path / "keys")   # auth:=true is --auth

@@ -5,7 +5,7 @@
         duration:=60 seed:=0 agents_per_process:=1 out_dir:=/tmp/bearing_as_run params_file:=<YAML>
 
 Every argument is a bringup flag (`agents_per_process` is --agents-per-process, `out_dir` is --out,
-`params_file` is --params); an argument left empty takes the bringup's default, so the two start the same
+`params_file` is --params; `auth:=true` is --auth, with `keystore:=DIR` for --keystore); an argument left empty takes the bringup's default, so the two start the same
 processes with the same params.yaml (written into out_dir): the simulator and the agents, one process per
 drone or K drones' nodes per process. Results (series.npz, sim_result.json) go to out_dir; the bringup's
 summary.json and figure are made by the bringup only.
@@ -19,7 +19,8 @@ from launch.substitutions import LaunchConfiguration
 from bearing_as_sim.cli.bringup import launch_plan
 
 ARGS = ("n", "graph", "edges", "method", "mode", "duration", "seed", "rate", "rounds", "agents_per_process",
-        "out_dir", "params_file")
+        "out_dir", "params_file", "keystore")
+SWITCHES = ("auth",)  # flags without a value: given when the argument is true
 FLAG = {"out_dir": "--out", "params_file": "--params"}
 
 
@@ -29,6 +30,9 @@ def _processes(context):
         value = LaunchConfiguration(name).perform(context)
         if value:
             argv += [FLAG.get(name, "--" + name.replace("_", "-")), value]
+    for name in SWITCHES:
+        if LaunchConfiguration(name).perform(context).lower() in ("true", "1"):
+            argv.append("--" + name)
     yaml_path, commands = launch_plan(argv, sys.executable)
     print(f"bearing_as: parameters in {yaml_path}")
     return [ExecuteProcess(cmd=cmd, name=name, output="screen", additional_env={"PYTHONUNBUFFERED": "1"})
@@ -37,4 +41,4 @@ def _processes(context):
 
 def generate_launch_description():
     return LaunchDescription([DeclareLaunchArgument(k, default_value="", description="bringup default if empty")
-                              for k in ARGS] + [OpaqueFunction(function=_processes)])
+                              for k in ARGS + SWITCHES] + [OpaqueFunction(function=_processes)])
