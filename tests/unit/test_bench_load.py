@@ -21,3 +21,9 @@ def test_scale_targets_are_judged_from_the_figures():
     assert quiet[1].endswith("-> met") and quiet[2].endswith("-> missed")
     loaded = judged_targets(res, [7, 112], 6.3)
     assert all("not judged (load average 6.30" in line for line in loaded)
+
+
+def test_ros_targets_parse_their_bounds():
+    from bearing_as_sim.bench.ros import TARGETS, target_met
+    assert target_met(144.0, ">= 100") and not target_met(0.06, "<= 0.05") and target_met(None, ">= 20") is None
+    assert all(target_met(1.0, t) is not None for t in TARGETS.values())

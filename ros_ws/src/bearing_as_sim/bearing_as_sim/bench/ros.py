@@ -29,8 +29,18 @@ import sys
 import tempfile
 import time
 
+from bearing_as_sim.bench.load import load_average, verdict
+
 TARGETS = {"lockstep_steps_per_s_dds": ">= 100", "agent_cpu_fraction_50hz": "<= 0.05",
            "max_n_realtime_50hz": ">= 20"}
+
+
+def target_met(value, target: str) -> bool | None:
+    """Whether `value` meets a TARGETS text (">= 100", "<= 0.05"); None without a figure."""
+    if value is None:
+        return None
+    op, bound = target.split()
+    return value >= float(bound) if op == ">=" else value <= float(bound)
 
 
 def bringup(out: str, domain: int, *args, timeout: float = 600, sampler=None) -> dict:
@@ -149,9 +159,10 @@ def main(argv=None) -> int:
 
     root = args.out or tempfile.mkdtemp(prefix="bench_ros_")
     dom = args.domain_id
-    res: dict = {}
+    res: dict = {"load_average_start": load_average()}
+    args.load_start = res["load_average_start"]
     print(f"bench ros: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.2f} (other work on the machine competes for the cores)", flush=True)
+          f"{res['load_average_start']:.2f} (other work on the machine competes for the cores)", flush=True)
 
     if args.inproc_only:
         return inproc_only(root, dom, args)
@@ -230,12 +241,12 @@ def main(argv=None) -> int:
     res["load_average_end"] = os.getloadavg()[0]
     print(f"load average at the end: {res['load_average_end']:.2f}")
     for k, target in TARGETS.items():
-        print(f"target {k} {target}: measured {res[k]}")
+        print(f"target {k} {target}: measured {res[k]} -> {verdict(target_met(res[k], target), res['load_average_start'])}")
     print(json.dumps({k: res[k] for k in ("lockstep_steps_per_s_dds", "lockstep_steps_per_s_inproc",
                                           "agent_cpu_fraction_50hz", "missed_deadline_rate_50hz",
                                           "max_n_realtime_50hz", "bare_node_cpu_fraction_idle",
                                           "bare_node_cpu_fraction_50hz", "bare_node_cpu_fraction_shadow",
-                                          "load_average_end", *AUTH_KEYS)
+                                          "load_average_start", "load_average_end", *AUTH_KEYS)
                       if k in res}, **({"inproc_phases_us_per_step": res["inproc_phases_us_per_step"]}
                                       if args.phases else {})))
     return 0
@@ -296,7 +307,8 @@ def auth_cost(root: str, dom: int, args) -> dict:
     res["lockstep_steps_per_s_dds_plain"] = rows["plain"][0]
     res["agent_cpu_fraction_50hz_plain"] = rows["plain"][1]
     res["agent_cpu_auth_increase"] = rows["auth"][1] / rows["plain"][1] - 1.0
-    print(f"--auth costs {100 * res['agent_cpu_auth_increase']:+.1f}% agent CPU at 50 Hz (target <= +20%) and "
+    print(f"--auth costs {100 * res['agent_cpu_auth_increase']:+.1f}% agent CPU at 50 Hz (target <= +20%: "
+          f"{verdict(res['agent_cpu_auth_increase'] <= 0.20, getattr(args, 'load_start', load_average()))}) and "
           f"{100 * (rows['auth'][0] / rows['plain'][0] - 1.0):+.1f}% lockstep steps/s", flush=True)
     return res
 
