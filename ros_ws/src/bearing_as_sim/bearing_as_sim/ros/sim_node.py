@@ -40,6 +40,8 @@ from visualization_msgs.msg import MarkerArray
 
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core.params import METHODS
+from bearing_as_agent.distributed.messages import REJECT_REASONS
+from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.node_lifetime import run_node
 from bearing_as_sim.engines.record import Recorder
 from bearing_as_sim.engines.world import World
@@ -95,6 +97,7 @@ class SimNode(Node):
         self.results = Results(Recorder(self.n, record_every, self.world.sensing), self.steps_total, self.dt)
         self.ticker = None
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)  # StepDone messages this node rejected, by reason
 
         qos = rt.qos_for(self.mode)
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
@@ -102,11 +105,17 @@ class SimNode(Node):
         self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
         self.yaw_rate = [0.0] * self.n  # heading rates flown in the last step (odometry's twist.angular.z)
         raw = bool(rt.declare(self, "raw_decode", True))
+        # --auth: the simulator's signing key and everyone's public keys (signing.py); answers must verify
+        auth = rt.declare_auth(self, self.n, [SIM])
+        self.signer = auth.signers[SIM] if auth else None
+        self.verified = auth.verifier.accepted if auth else None
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
             rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
                          rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
-                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0))
+                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0),
+                         rt.verifier(auth, drone(i), self.schedule.in_window,
+                                     lambda why, i=i: self.reject(i, why, "signature check")) if auth else None)
         self.msg_clock = Clock()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
@@ -141,14 +150,17 @@ class SimNode(Node):
             p_i, v_i, psi_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
-            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]))
-            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi))
-            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v))
+            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]), step)
+            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi), step)
+            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v), step)
         self.latency.sent(step, time.monotonic())
         rt.set_stamp(self.msg_clock.clock, t)
         self.publish(self.pub_clock, self.msg_clock)
 
-    def publish(self, pub, msg) -> None:
+    def publish(self, pub, msg, step: int | None = None) -> None:
+        """Publish `msg`; with --auth, a drone's input of `step` goes out signed."""
+        if self.signer is not None and step is not None:
+            msg = rt.signed(self.signer, pub.topic_name, msg, step)
         pub.publish(msg)
         self.published[pub] = self.published.get(pub, 0) + 1
 
@@ -223,14 +235,20 @@ class SimNode(Node):
             step, self.recorder_wait = self.recorder_wait[0], None
             self.begin_step(step)
 
+    def reject(self, i: int, why: str, what: str) -> None:
+        self.rejected[why] += 1
+        self.get_logger().warn(f"rejected StepDone on drone {i}'s topic: {why} ({what})", throttle_duration_sec=1.0)
+
     def on_step_done(self, i: int, msg) -> None:
         if self.finished:
             return
         now = time.monotonic()
+        if not self.schedule.in_window(int(msg.step)):
+            # a step from the future is no sign of life, and must not overwrite the drone's reported counts
+            return self.reject(i, "out_of_window", f"step {int(msg.step)} while at step {self.schedule.step}")
         self.watchdog.heard(i, now)
         if int(msg.id) != i or not (rt.finite(msg.velocity) and rt.finite(msg.p_hat)):
-            self.get_logger().warn(f"rejected malformed StepDone on drone {i}'s topic")
-            return
+            return self.reject(i, "non_neighbor" if int(msg.id) != i else "non_finite", f"id {int(msg.id)}")
         if msg.status == msg.READY:
             if self.status == "discovering" and not self.ready[i]:
                 self.ready[i] = True
@@ -317,6 +335,9 @@ class SimNode(Node):
                             tick_late_s=ticker.lateness if ticker else [],
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
         result["published"] = {pub.topic_name: k for pub, k in self.published.items()}
+        result["sim_rejected_by_reason"] = dict(self.rejected)
+        if self.verified is not None:   # --auth: the answers that verified, by topic
+            result["sim_accepted"] = dict(self.verified)
         self.results.write(self.out_dir, result)
 
 
