@@ -1,0 +1,231 @@
+"""Distributed orthogonal iteration for the K lowest non-trivial eigenpairs of the Gramian G, one drone's share
+(docs/method.md, "Distributed pieces"): power_iteration.py on K vectors at once, with the inner products that
+orthogonalise them from the same dynamic average consensus, in the same message rounds.
+
+Drone i holds X_i = [x_i^1 .. x_i^K] (K vectors in R^3, its block of the K global iterates x^a in R^3N) and,
+once per communication round,
+
+    y_i^b = x_i^b - h (G x^b)_i - k1 m_hat_i^b                     (power_iteration.py, column by column)
+    X_i  <- Y_i C_hat_i^(-k3),   C_hat_ab = Q_hat_ab - m_hat^a . m_hat^b ~ avg(x^a . x^b) - avg x^a . avg x^b
+
+with m_hat^a ~ avg(x^a) and Q_hat_ab ~ avg(x_i^a . x_i^b) from the consensus. The span of the columns evolves as
+span((I - hG - k1 P_T)^t X(0)) whatever invertible K x K matrix multiplies them from the right (P_T the
+projector on the translations, which k1 deflates), so this is subspace (orthogonal) iteration on I - hG and
+the span converges to that of v4 .. v(K+3) at about h (lambda_(K+4) - lambda_(K+3)) per round. The right factor
+only keeps the basis well conditioned: C^(-k3) is the geometric normalisation of power_iteration.py made a
+matrix (symmetric, Loewdin's orthonormalisation for k3 = 1/2). Along the singular values s of the basis it acts
+as s <- s^(1 - 2 k3) while I - hG stretches them apart by at most 1 + h (lambda_(K+3) - lambda4) per round, so
+the condition number settles at about exp(h (lambda_(K+3) - lambda4) / (2 k3)) ~ 1: the columns never collapse
+onto v4, and no Gram-Schmidt sweep (K sequential consensus passes) is needed. For K = 1, C^(-k3) = q^(-k3):
+power_iteration.py's update, float for float (tests/unit/test_distributed_orthogonal_iteration.py).
+
+Eigenpairs by Rayleigh-Ritz on the span, from two K x K consensus estimates:
+
+    B_hat_ab ~ avg(x_i^a . (G x^b)_i) = x^a^T G x^b / N,     B_hat z = theta C_hat z,  z^T C_hat z = 1,
+
+theta_1 <= .. <= theta_K estimate lambda4 .. lambda(K+3), and the Ritz vectors
+v_k,i = (X_i - m_hat) z_k / sqrt(N) their blocks (unit norm; v_k,i - v_k,j = (X_i - X_j) z_k / sqrt(N) with one
+normalisation, this drone's, for both ends). Ritz vector k converges at about h (lambda_(K+4) - lambda_(k+3)) per
+round, faster than the span's rate for the lowest ones; a tie inside the block (lambda_(k+3) = lambda_(k+4),
+k < K) costs nothing, the span is determined, and a function of the eigenvalues that is symmetric in the tied
+ones (the smooth surrogate) is too. What the iteration cannot resolve is a tie across the block's edge,
+lambda_(K+3) ~ lambda_(K+4): choose K so that the surrogate's weight on the K-th mode is small there.
+x^T G x is translation invariant (1^T G = 0), so the translation left in X changes B_hat not at all and C_hat
+only through the centring.
+
+Consensus channel layout of this module (first in the message's `consensus` list; n_channels(K) numbers):
+    [0 : 3K]             avg(x^a), a = 1..K (3 each)
+    [3K : 3K + P]        avg(x_i^a . x_i^b), a <= b in pairs(K) order (P = K (K + 1) / 2)
+    [3K + P : 3K + 2P]   avg(x_i^a . (G x^b)_i), a <= b
+For K = 1 it is power_iteration.py's [avg x (3), avg|x|^2, avg x^T G x]. The message's `x` field carries X_i
+flattened column by column: [x_i^1 (3), .., x_i^K (3)]. Plain float math on 3-vectors (consensus.py says why);
+numpy only for the K x K eigenproblems (K > 1).
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import scipy.linalg
+
+from .power_iteration import g_times_x
+
+# Largest translation deflation (deflation_gain): k1 -> 1 feeds the consensus disagreement of avg(x) back whole.
+K1_MAX = 0.5
+DEFLATION_MARGIN = 2.0
+GS_GAIN = 0.25
+RATE_MAX = 0.1
+
+
+def pairs(K: int) -> list[tuple[int, int]]:
+    """The index pairs (a, b), a <= b, of the K x K symmetric estimates, in channel order."""
+    return [(a, b) for a in range(K) for b in range(a, K)]
+
+
+def n_channels(K: int) -> int:
+    """Consensus channels of K vectors: K means (3 each), then the two symmetric K x K estimates."""
+    return 3 * K + K * (K + 1)
+
+
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def block_inputs(X: Sequence[Sequence[float]], GX: Sequence[Sequence[float]]) -> list[float]:
+    """This drone's inputs to the channels: [x^a (3 each), x^a . x^b, x^a . (G x^b)] (module docstring)."""
+    K = len(X)
+    out = [v for x in X for v in x]
+    P = pairs(K)
+    out.extend(_dot(X[a], X[b]) for a, b in P)
+    out.extend(_dot(X[a], GX[b]) for a, b in P)
+    return out
+
+
+def _symmetric(z: Sequence[float], K: int, off: int) -> np.ndarray:
+    M = np.empty((K, K))
+    for n, (a, b) in enumerate(pairs(K)):
+        M[a, b] = M[b, a] = z[off + n]
+    return M
+
+
+def centred_gram(z: Sequence[float], K: int) -> np.ndarray:
+    """C_hat (K, K): avg(x^a . x^b) - avg x^a . avg x^b from this drone's estimates."""
+    Q = _symmetric(z, K, 3 * K)
+    m = np.asarray(z[:3 * K], dtype=float).reshape(K, 3)
+    return Q - m @ m.T
+
+
+def rayleigh_matrix(z: Sequence[float], K: int) -> np.ndarray:
+    """B_hat (K, K): avg(x^a . (G x^b)) from this drone's estimates (symmetric: only a <= b is carried)."""
+    return _symmetric(z, K, 3 * K + K * (K + 1) // 2)
+
+
+def block_update(X, GX, z: Sequence[float], h: float, k1: float, k3: float, g: float) -> list[list[float]]:
+    """Column by column (module docstring): x^b <- (x^b - h_b (G x^b) - k1_b m_hat^b - g sum_(a<b) (C_ab / C_aa)
+    x^a) (C_bb)^(-k3); column 0 is power_iteration.pi_update float for float."""
+    K = len(X)
+    out = []
+    P = K * (K + 1) // 2
+    for b in range(K):
+        mb = z[3 * b:3 * b + 3]
+        cbb = _centred(z, K, b, b)
+        hb, k1b = h, k1
+        if b > 0:
+            rq = z[3 * K + P + _pair_index(K, b, b)] / cbb if cbb > 0.0 else math.nan
+            if rq > 0.0:
+                hb = min(h, RATE_MAX / rq)
+                k1b = min(max(k1, DEFLATION_MARGIN * hb * rq), K1_MAX)
+            else:
+                k1b = K1_MAX
+        y = [X[b][c] - hb * GX[b][c] - k1b * mb[c] for c in range(3)]
+        for a in range(b):
+            caa = _centred(z, K, a, a)
+            if caa > 0.0 and cbb > 0.0:
+                # |C_ab| <= sqrt(C_aa C_bb) holds for the true moments; clipping an estimate that breaks it
+                # bounds what the projection can inject into column b by g |x^b|
+                lim = math.sqrt(caa * cbb)
+                f = g * min(max(_centred(z, K, a, b), -lim), lim) / caa
+                y = [y[c] - f * X[a][c] for c in range(3)]
+        s = math.exp(-k3 * math.log(cbb)) if cbb > 0.0 else 1.0
+        out.append([s * y[c] for c in range(3)])
+    return out
+
+
+def _pair_index(K: int, a: int, b: int) -> int:
+    """Position of (a, b), a <= b, in pairs(K)."""
+    return a * K - a * (a - 1) // 2 + (b - a)
+
+
+def _centred(z, K: int, a: int, b: int) -> float:
+    """C_hat_ab = Q_hat_ab - m_hat^a . m_hat^b (for a = b = 0 the float of power_iteration.centred_moment)."""
+    if a > b:
+        a, b = b, a
+    ma, mb = z[3 * a:3 * a + 3], z[3 * b:3 * b + 3]
+    return z[3 * K + _pair_index(K, a, b)] - (ma[0] * mb[0] + ma[1] * mb[1] + ma[2] * mb[2])
+
+
+def ritz(z: Sequence[float], K: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(theta (K,) ascending, Z (K, K)) with B_hat Z = C_hat Z diag(theta), Z^T C_hat Z = I; None while C_hat is
+    not positive definite."""
+    C = centred_gram(z, K)
+    try:
+        theta, Z = scipy.linalg.eigh(rayleigh_matrix(z, K), C)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return theta, Z
+
+
+class OrthogonalIterationState:
+    """One drone's orthogonal-iteration state: X_i and (G X)_i of the current iterate (K vectors).
+
+    A communication round is power_iteration.PowerIterationState's: (1) `inputs(X_j received, W)`: (G x^a)_i
+    and this drone's inputs (block_inputs); (2) the consensus round (run by the owner with its other
+    channels); (3) `update(z)`. `X_used` is the iterate the estimates refer to; `flat()` is the message's x."""
+
+    __slots__ = ("K", "X", "X_used", "GX")
+
+    def __init__(self, x0: Sequence[float], K: int):
+        x0 = [float(v) for v in x0]
+        if len(x0) != 3 * K:
+            raise ValueError(f"{K} vectors need {3 * K} initial numbers, got {len(x0)}")
+        self.K = int(K)
+        self.X = [x0[3 * a:3 * a + 3] for a in range(K)]
+        self.X_used = self.X
+        self.GX = [[0.0, 0.0, 0.0] for _ in range(K)]
+
+    def flat(self) -> list[float]:
+        return [v for x in self.X for v in x]
+
+    def initial_inputs(self) -> list[float]:
+        """Inputs before (G X)_i is known: the Rayleigh inputs are 0 (z(0) = r(0) keeps sum z = sum r)."""
+        return block_inputs(self.X, [[0.0, 0.0, 0.0]] * self.K)
+
+    def inputs(self, x_neighbors: Sequence[Sequence[float]], W_blocks) -> list[float]:
+        """x_neighbors: each neighbour's flat X_j (3K), sorted-id order; W_blocks: W_ij as sym6."""
+        K = self.K
+        self.GX = [g_times_x(self.X[a], [xj[3 * a:3 * a + 3] for xj in x_neighbors], W_blocks) for a in range(K)]
+        self.X_used = self.X
+        return block_inputs(self.X, self.GX)
+
+    def update(self, z: Sequence[float], h: float, k1: float, k3: float, g: float | None = None) -> None:
+        self.X = block_update(self.X_used, self.GX, z, h, k1, k3, GS_GAIN if g is None else g)
+
+    def eigvec_differences(self, x_neighbors: Sequence[Sequence[float]], Z: np.ndarray, n: int) -> np.ndarray:
+        """v_k,i - v_k,j = (X_i - X_j) z_k / sqrt(N) for each neighbour: (neighbours, 3, K) (X of X_used)."""
+        Xi = np.array(self.X_used).T                                          # (3, K)
+        Xj = np.array([np.reshape(xj, (self.K, 3)).T for xj in x_neighbors])  # (nbrs, 3, K)
+        return ((Xi - Xj) @ Z) / math.sqrt(n)
+
+    def eigvecs(self, z: Sequence[float], Z: np.ndarray, n: int) -> np.ndarray:
+        """This drone's blocks of the K unit Ritz vectors, (3, K): (X_i - m_hat) Z / sqrt(N)."""
+        m = np.asarray(z[:3 * self.K], dtype=float).reshape(self.K, 3).T
+        return ((np.array(self.X_used).T - m) @ Z) / math.sqrt(n)
+
+
+def run_fixed(W, edges, n: int, X0, K: int, rounds: int, h: float, k1: float, k3: float, eps: float = 1.0):
+    """Reference network loop on a fixed Gramian (tests, docs), as power_iteration.run_fixed: all N drones in
+    lockstep with EdgeFlowConsensus. X0 (N, 3K). Returns (states, consensus) lists, one entry per drone."""
+    from .consensus import EdgeFlowConsensus, metropolis_weights
+    from .power_iteration import sym6
+    nbrs = [[] for _ in range(n)]
+    for k, (i, j) in enumerate(edges):
+        i, j = int(i), int(j)
+        nbrs[i].append((j, sym6(W[k])))
+        nbrs[j].append((i, sym6(W[k])))
+    for i in range(n):
+        nbrs[i].sort(key=lambda t: t[0])
+    ids = [[j for j, _ in nbrs[i]] for i in range(n)]
+    blk = [[b for _, b in nbrs[i]] for i in range(n)]
+    deg = [len(ids[i]) for i in range(n)]
+    wts = [metropolis_weights(deg[i], [deg[j] for j in ids[i]], eps) for i in range(n)]
+    states = [OrthogonalIterationState(X0[i], K) for i in range(n)]
+    cons = [EdgeFlowConsensus(i, ids[i], wts[i], states[i].initial_inputs()) for i in range(n)]
+    for _ in range(rounds):
+        xs = [s.flat() for s in states]
+        pays = [c.payload() for c in cons]
+        for i in range(n):
+            r = states[i].inputs([xs[j] for j in ids[i]], blk[i])
+            z = cons[i].round(r, {j: pays[j] for j in ids[i]})
+            states[i].update(z, h, k1, k3)
+    return states, cons
