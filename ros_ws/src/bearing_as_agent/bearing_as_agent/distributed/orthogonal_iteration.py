@@ -1,37 +1,43 @@
 """Distributed orthogonal iteration for the K lowest non-trivial eigenpairs of the Gramian G, one drone's share
-(docs/method.md, "Distributed pieces"): power_iteration.py on K vectors at once, with the inner products that
-orthogonalise them from the same dynamic average consensus, in the same message rounds.
+(docs/method.md, "Distributed pieces"): power_iteration.py on K vectors, orthogonalised by Gram-Schmidt with
+inner products from the same dynamic average consensus, in the same message rounds, then Rayleigh-Ritz.
 
-Drone i holds X_i = [x_i^1 .. x_i^K] (K vectors in R^3, its block of the K global iterates x^a in R^3N) and,
-once per communication round,
+Drone i holds X_i = [x_i^1 .. x_i^K] (its blocks of K global iterates x^b in R^3N) and, once per round, column by
+column (b = 1..K; C_hat_ab = Q_hat_ab - m_hat^a . m_hat^b, the centred inner products estimated by consensus):
 
-    y_i^b = x_i^b - h (G x^b)_i - k1 m_hat_i^b                     (power_iteration.py, column by column)
-    X_i  <- Y_i C_hat_i^(-k3),   C_hat_ab = Q_hat_ab - m_hat^a . m_hat^b ~ avg(x^a . x^b) - avg x^a . avg x^b
+    y_i^b = x_i^b - h_b (G x^b)_i - k1_b m_hat^b - g sum_(a<b) (C_hat_ab / C_hat_aa) x_i^a
+    x_i^b <- y_i^b  C_hat_bb^(-k3)
 
-with m_hat^a ~ avg(x^a) and Q_hat_ab ~ avg(x_i^a . x_i^b) from the consensus. The span of the columns evolves as
-span((I - hG - k1 P_T)^t X(0)) whatever invertible K x K matrix multiplies them from the right (P_T the
-projector on the translations, which k1 deflates), so this is subspace (orthogonal) iteration on I - hG and
-the span converges to that of v4 .. v(K+3) at about h (lambda_(K+4) - lambda_(K+3)) per round. The right factor
-only keeps the basis well conditioned: C^(-k3) is the geometric normalisation of power_iteration.py made a
-matrix (symmetric, Loewdin's orthonormalisation for k3 = 1/2). Along the singular values s of the basis it acts
-as s <- s^(1 - 2 k3) while I - hG stretches them apart by at most 1 + h (lambda_(K+3) - lambda4) per round, so
-the condition number settles at about exp(h (lambda_(K+3) - lambda4) / (2 k3)) ~ 1: the columns never collapse
-onto v4, and no Gram-Schmidt sweep (K sequential consensus passes) is needed. For K = 1, C^(-k3) = q^(-k3):
-power_iteration.py's update, float for float (tests/unit/test_distributed_orthogonal_iteration.py).
+- Column 1 is power_iteration.py exactly (h_1 = h, k1_1 = k1, nothing subtracted): float for float today's
+  v4 iterate, whatever K (tests/unit/test_distributed_orthogonal_iteration.py). No column depends on the ones
+  above it, so a higher column still in its transient cannot disturb a lower one.
+- Gram-Schmidt as a gain g = GS_GAIN < 1, not a full projection: each drone projects with its own lagging
+  estimates, and a full projection with a lagging estimate is a delayed dead-beat loop (measured unstable, as is
+  the hard renormalisation k3 = 1/2 of power_iteration.py). A component of x^b along x^a grows relative to x^b by
+  (1 - h_b lambda_a) / (1 - h_b lambda_b) per round and loses the fraction g; hence
+- h_b = min(h, RATE_MAX / rho_b) for b > 1, rho_b = B_hat_bb / C_hat_bb the column's Rayleigh quotient: the
+  growth stays <= 1 / (1 - RATE_MAX) per round whatever the spectrum (on the complete graph h lambda6 ~ 0.25), and
+  the geometric normalisation's equilibrium C_bb = (1 - h_b rho_b)^(1/k3) stays >= 0.12 instead of collapsing to
+  ~1e-3, where the consensus error of the centred moments swamps it (measured). The price: the higher columns
+  converge at h_b / h of the rate.
+- k1_b = max(k1, 2 h_b rho_b) (<= K1_MAX): the translations, which k1 deflates (eigenvalue 1 - k1 of the
+  iteration), must shrink faster than column b's mode (1 - h_b lambda_b); K1_MAX while rho_b is unknown.
+- |C_hat_ab| is clipped to sqrt(C_hat_aa C_hat_bb) (true of the exact moments), which bounds what a projection
+  with a bad estimate can inject.
+Each column converges to the dominant eigenvector of I - h_b G on the complement of the translations and of the
+columns below it, i.e. to v_(b+3) (b = 1: v4), at about h_b (lambda_(b+4) - lambda_(b+3)) per round.
 
-Eigenpairs by Rayleigh-Ritz on the span, from two K x K consensus estimates:
+Eigenpairs by Rayleigh-Ritz on the span, from two K x K consensus estimates (ritz):
 
     B_hat_ab ~ avg(x_i^a . (G x^b)_i) = x^a^T G x^b / N,     B_hat z = theta C_hat z,  z^T C_hat z = 1,
 
-theta_1 <= .. <= theta_K estimate lambda4 .. lambda(K+3), and the Ritz vectors
-v_k,i = (X_i - m_hat) z_k / sqrt(N) their blocks (unit norm; v_k,i - v_k,j = (X_i - X_j) z_k / sqrt(N) with one
-normalisation, this drone's, for both ends). Ritz vector k converges at about h (lambda_(K+4) - lambda_(k+3)) per
-round, faster than the span's rate for the lowest ones; a tie inside the block (lambda_(k+3) = lambda_(k+4),
-k < K) costs nothing, the span is determined, and a function of the eigenvalues that is symmetric in the tied
-ones (the smooth surrogate) is too. What the iteration cannot resolve is a tie across the block's edge,
-lambda_(K+3) ~ lambda_(K+4): choose K so that the surrogate's weight on the K-th mode is small there.
-x^T G x is translation invariant (1^T G = 0), so the translation left in X changes B_hat not at all and C_hat
-only through the centring.
+theta_1 <= .. <= theta_K estimate lambda4 .. lambda(K+3), and v_k,i = (X_i - m_hat) z_k / sqrt(N) the drone's
+blocks of the unit Ritz vectors (v_k,i - v_k,j = (X_i - X_j) z_k / sqrt(N), one normalisation, this drone's, for
+both ends). Rayleigh-Ritz makes the result independent of the basis the columns settled in: a tie inside the
+block (lambda_(k+3) = lambda_(k+4), k < K) leaves the span determined, and a symmetric function of the
+eigenvalues in it (the smooth surrogate) is too; a tie across the block's edge is what it cannot resolve, which
+the surrogate's small weight on the K-th mode covers. x^T G x is translation invariant (1^T G = 0), so the
+translation left in X changes B_hat not at all and C_hat only through the centring.
 
 Consensus channel layout of this module (first in the message's `consensus` list; n_channels(K) numbers):
     [0 : 3K]             avg(x^a), a = 1..K (3 each)
@@ -39,7 +45,7 @@ Consensus channel layout of this module (first in the message's `consensus` list
     [3K + P : 3K + 2P]   avg(x_i^a . (G x^b)_i), a <= b
 For K = 1 it is power_iteration.py's [avg x (3), avg|x|^2, avg x^T G x]. The message's `x` field carries X_i
 flattened column by column: [x_i^1 (3), .., x_i^K (3)]. Plain float math on 3-vectors (consensus.py says why);
-numpy only for the K x K eigenproblems (K > 1).
+numpy only for the Rayleigh-Ritz problem (once per control step in the Agent).
 """
 from __future__ import annotations
 
@@ -51,11 +57,12 @@ import scipy.linalg
 
 from .power_iteration import g_times_x
 
-# Largest translation deflation (deflation_gain): k1 -> 1 feeds the consensus disagreement of avg(x) back whole.
-K1_MAX = 0.5
-DEFLATION_MARGIN = 2.0
+# Gains of the higher columns (module docstring). Measured on the runs' spectra (line, cycle, rbr, complete):
+# GS_GAIN 0.5 and 1 diverge, 0.25 converges; RATE_MAX 0.05 and 0.1 both converge, 0.1 faster.
 GS_GAIN = 0.25
 RATE_MAX = 0.1
+K1_MAX = 0.5           # k1 -> 1 feeds the consensus disagreement of avg(x) back whole
+DEFLATION_MARGIN = 2.0
 
 
 def pairs(K: int) -> list[tuple[int, int]]:
@@ -146,14 +153,21 @@ def _centred(z, K: int, a: int, b: int) -> float:
 
 
 def ritz(z: Sequence[float], K: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """(theta (K,) ascending, Z (K, K)) with B_hat Z = C_hat Z diag(theta), Z^T C_hat Z = I; None while C_hat is
-    not positive definite."""
-    C = centred_gram(z, K)
-    try:
-        theta, Z = scipy.linalg.eigh(rayleigh_matrix(z, K), C)
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    return theta, Z
+    """(theta (k,) ascending, Z (K, k)) with B_hat Z = C_hat Z diag(theta), Z^T C_hat Z = I over the leading
+    k <= K columns: the largest k whose C_hat block is positive definite and whose Ritz values are positive
+    (a column still in its transient drops out with the ones above it; rows of Z past k are 0). None when not
+    even column 0 qualifies."""
+    C, B = centred_gram(z, K), rayleigh_matrix(z, K)
+    for k in range(K, 0, -1):
+        try:
+            theta, Zk = scipy.linalg.eigh(B[:k, :k], C[:k, :k])
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        if theta[0] > 0.0:
+            Z = np.zeros((K, k))
+            Z[:k] = Zk
+            return theta, Z
+    return None
 
 
 class OrthogonalIterationState:
