@@ -34,3 +34,15 @@ def test_formation_and_qp_terms_match_core(seed):
         assert lam == float(qp_clf.multiplier(S_num, S_den, 1e-9))
         np.testing.assert_allclose([0.2 * got[0][q] - lam * got[1][q] for q in range(3)], u_ref, rtol=1e-12,
                                    atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_rate_bounded_qp_terms_match_core(seed):
+    rng = np.random.default_rng(100 + seed)
+    a, b, v = rng.normal(size=3), float(rng.uniform(0, 2)), rng.normal(size=3)
+    mu = float(rng.uniform(0, 20))
+    for c in (_unit(rng.normal(size=3)), np.zeros(3)):
+        ref = qp_clf.as_rate_terms(a, b, c, v, 0.2, 0.01, mu)
+        got = fm.as_rate_terms(a.tolist(), b, c.tolist(), v.tolist(), 0.2, 0.01, mu)
+        for x, y in zip(got, ref):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)

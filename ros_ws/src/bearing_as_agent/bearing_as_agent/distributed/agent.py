@@ -50,8 +50,18 @@ v_i(t) = u_i(t-1) -- and never reuses an older odometry reading.
 Determinism: neighbours are always processed in sorted-id order, everything is float64, and the only random
 number (the initial x_i) comes from numpy's generator seeded with (seed, i).
 
-CONSENSUS_LAYOUT (the first K numbers of the flat `consensus` list of every message: the sender's estimates;
-K = consensus_channels(yaw_free): all N_CONSENSUS = 10 with the yaw-free task, the first 7 with the others)
+Smooth AS law (Params.as_law "smooth"; docs/method.md, "Smooth active sensing"): the power iteration becomes the
+orthogonal iteration on K = as_modes vectors (orthogonal_iteration.py; its first vector is the power iteration's,
+float for float), and at r = 0 the direction comes from the smooth surrogate over the K Ritz pairs
+(core.spectral_surrogate: g_i = sum_k pi_k grad_i lambda_k', with the camera model core.sensing.gradient_i with
+weights pi_k), and the QP is the rate-bounded one (core.qp_clf.as_rate_terms, plain floats in fastmath), pulled
+toward the drone's odometry v_i(t) (minus u_ff,i on the rotating task), the velocity the centralized engine uses.
+The message layout then follows StateLayout(K, yaw_free) (messages.py): x carries 3K numbers and the consensus
+list the channels below with the power iteration's five replaced by orthogonal_iteration.n_channels(K).
+
+CONSENSUS_LAYOUT (the paper's law, K = 1: the first n numbers of the flat `consensus` list of every message: the
+sender's estimates; n = consensus_channels(yaw_free): all N_CONSENSUS = 10 with the yaw-free task, the first 7
+with the others)
     [0:3] avg(x)  [3] avg|x|^2  [4] avg x_i^T (G x)_i   (power_iteration.py)
     [5] avg num_i  [6] avg den_i   with AS:  num_i = k a_i^T H_i^-1 c_i + b_i,  den_i = a_i^T H_i^-1 a_i
                                    with CLF: num_i = b_i,                     den_i = |a_i|^2
@@ -70,25 +80,33 @@ import numpy as np
 from ..core import active_sensing, cbf, gramian, observer, vehicle_cbf
 from ..core import formation as FT
 from ..core import sensing as SE
+from ..core import spectral_surrogate as SS
 from ..core.params import METHODS, ParamError, Params
 from . import fastmath as fm
+from . import orthogonal_iteration as oi
 from . import power_iteration as pi
 from .config import DistParams
 from .consensus import EdgeFlowConsensus, metropolis_weights
-from .messages import Inbox, Measurements, NeighborMessage
+from .messages import Inbox, Measurements, NeighborMessage, StateLayout
 from .sensing_links import SensingLinks, blocks_step_weighted_i_fast, observer_rate_weighted_i_fast
 
-CONSENSUS_LAYOUT = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh", "qp_num", "qp_den",
-                    "yaw_A", "yaw_B", "yaw_S")
+CONSENSUS_LAYOUT = StateLayout(1, yaw_free=True).names()
 N_CONSENSUS = len(CONSENSUS_LAYOUT)
 CH_NUM, CH_DEN = CONSENSUS_LAYOUT.index("qp_num"), CONSENSUS_LAYOUT.index("qp_den")
 CH_YAW = CONSENSUS_LAYOUT.index("yaw_A")      # yaw_A, yaw_B, yaw_S: the last three
 
 
 def consensus_channels(yaw_free: bool) -> int:
-    """K, the consensus channels a task's messages carry (CONSENSUS_LAYOUT[:K]): the yaw-free sums only with
-    the yaw-free task."""
-    return N_CONSENSUS if yaw_free else CH_YAW
+    """The consensus channels a task's messages carry with the paper's law (CONSENSUS_LAYOUT[:n]): the
+    yaw-free sums only with the yaw-free task."""
+    return StateLayout(1, yaw_free).n_consensus
+
+
+def state_layout(params: Params, method: str) -> StateLayout:
+    """The run's message layout: K = as_modes vectors with the smooth AS law, 1 otherwise (CLF-only never
+    reads the eigenvectors; the paper's AS law uses v4 only)."""
+    smooth = method == "as" and params.as_law == "smooth"
+    return StateLayout(int(params.as_modes) if smooth else 1, params.yaw_free)
 
 
 class Agent:
@@ -137,7 +155,11 @@ class Agent:
         self.theta = 0.0                   # orientation of the desired formation used at this step
         # this drone's inputs (A_i, B_i, S_i) to the consensus; no such channels with the other tasks
         self._yaw_raw = [0.0, 0.0, 0.0] if self.yaw_free else []
-        self.n_consensus = consensus_channels(self.yaw_free)
+        self.smooth = method == "as" and params.as_law == "smooth"
+        self.layout = state_layout(params, method)
+        self.n_consensus = self.layout.n_consensus
+        self._qp_ch = self.layout.qp
+        self._yaw_ch = self.layout.yaw
         self._u_ff = None
         if self.rot_W != 0.0:
             if p_des_centroid is None:
@@ -150,19 +172,23 @@ class Agent:
         self.W = [[g0, 0.0, 0.0, g0, 0.0, g0] for _ in self.nbrs]
         self.w_bar = g0
         rng = np.random.default_rng([int(seed), self.i])
-        self.pi = pi.PowerIterationState(rng.normal(size=3))
+        if self.smooth:
+            self.pi = oi.OrthogonalIterationState(rng.normal(size=self.layout.x_len), self.layout.modes)
+        else:
+            self.pi = pi.PowerIterationState(rng.normal(size=3))
+        self._ritz = None                  # (theta, Z) of this step (smooth law)
         self.r_qp = [0.0, 0.0]
         self.z_qp = [0.0, 0.0]
         self._qp_raw = [0.0, 0.0]
         self.cons = EdgeFlowConsensus(self.i, self.nbrs, self.weights,
                                       self.pi.initial_inputs() + self.r_qp + self._yaw_raw)
-        self.inbox = Inbox(self.i, self.nbrs, self.n_consensus, self.dist.silent_steps)
+        self.inbox = Inbox(self.i, self.nbrs, self.n_consensus, self.dist.silent_steps, self.layout.x_len)
         self.t = 0                         # control step being processed
         self.r = 0                         # next round within it
         self.last_tag = (0, 0)             # tag of the last message this agent sent
         self.u_cmd = [0.0, 0.0, 0.0]       # last command (what the agent believes it flew)
         self.c = (0.0, 0.0, 0.0)
-        self._Hc = self._Ha = self._a = (0.0, 0.0, 0.0)
+        self._Hc = self._Ha = self._a = (0.0, 0.0, 0.0)       # smooth law: _Hc holds H^-1 q
         self._beta = None
         self._p_hat_nbrs = None
         self._prox = np.zeros((0, 3))
@@ -188,15 +214,18 @@ class Agent:
         self._nb = None
 
     # ----------------------------------------------------------------------------------------- messages
+    def _x_out(self) -> tuple:
+        return tuple(self.pi.flat()) if self.smooth else tuple(self.pi.x)
+
     def _message(self, step: int, rnd: int) -> NeighborMessage:
         self.last_tag = (step, rnd)
         if self.links is not None and rnd >= 1:
             ids, ws, bs = self.links.shared()
             return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
-                                   x=tuple(self.pi.x), consensus=tuple(self.cons.payload()), heading=self.psi,
+                                   x=self._x_out(), consensus=tuple(self.cons.payload()), heading=self.psi,
                                    seen_ids=ids, seen_weights=ws, seen_bearings=bs)
         return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
-                               x=tuple(self.pi.x), consensus=tuple(self.cons.payload()), heading=self.psi)
+                               x=self._x_out(), consensus=tuple(self.cons.payload()), heading=self.psi)
 
     def initial_message(self) -> NeighborMessage:
         """The message sent once before step 0 (step 0, round 0): p_hat_i(0), x_i(0), consensus(0)."""
@@ -230,11 +259,25 @@ class Agent:
 
     @property
     def lambda4_hat(self) -> float:
+        if self.smooth:
+            rz = oi.ritz(self.cons.z, self.layout.modes)
+            return math.nan if rz is None else float(rz[0][0])
         return pi.rayleigh(self.cons.z)
+
+    @property
+    def lambdas_hat(self) -> list:
+        """The Ritz values theta_1..theta_k (k <= K healthy columns) of the smooth law; [lambda4_hat] otherwise."""
+        if self.smooth:
+            rz = oi.ritz(self.cons.z, self.layout.modes)
+            return [] if rz is None else [float(v) for v in rz[0]]
+        return [self.lambda4_hat]
 
     @property
     def v4_hat(self) -> list:
         """This drone's block of the unit v4 estimate (for monitoring)."""
+        if self.smooth:
+            rz = oi.ritz(self.cons.z, self.layout.modes)
+            return [0.0, 0.0, 0.0] if rz is None else self.pi.eigvecs(self.cons.z, rz[1], self.n)[:, 0].tolist()
         return pi.v4_estimate(self.pi.x_used, self.cons.z, self.n)
 
     @property
@@ -247,8 +290,8 @@ class Agent:
         """Consensus estimates of the yaw-free sums (A, B, S) = N * averages (zeros with the other tasks)."""
         if not self.yaw_free:
             return 0.0, 0.0, 0.0
-        z = self.cons.z
-        return self.n * z[CH_YAW], self.n * z[CH_YAW + 1], self.n * z[CH_YAW + 2]
+        z, y = self.cons.z, self._yaw_ch
+        return self.n * z[y], self.n * z[y + 1], self.n * z[y + 2]
 
     @property
     def yaw_held_count(self) -> int:
@@ -286,7 +329,7 @@ class Agent:
         self.r_qp = r_qp
         z = self.cons.round(r_pi + r_qp + self._yaw_raw, {m.sender: m.consensus for m in nb},
                             self.dist.cons_leak, self._ages)
-        self.z_qp = z[CH_NUM:CH_DEN + 1]
+        self.z_qp = z[self._qp_ch:self._qp_ch + 2]
         self.pi.update(z, self.dist.pi_step / (self.w_bar * self.lap_bound), self.dist.pi_k1, self.dist.pi_k3)
         t, rnd = self.t, self.r
         if rnd < self.R - 1:
@@ -356,8 +399,8 @@ class Agent:
             A, B, S = FT.yaw_sums_i(rel_hat, self._rel_des)
             self._yaw_raw = [float(A), float(B), float(S)]
             if self.t > 0:               # step 0: the estimates have seen no input yet (theta = 0)
-                z = self.cons.z
-                self.theta = float(self.yaw_fit.step(z[CH_YAW], z[CH_YAW + 1], z[CH_YAW + 2]))
+                z, y = self.cons.z, self._yaw_ch
+                self.theta = float(self.yaw_fit.step(z[y], z[y + 1], z[y + 2]))
             a, b = FT.yaw_free_terms_i(rel_hat, self._rel_des, self.theta, p.gamma)
             return (float(a[0]), float(a[1]), float(a[2])), float(b)
         if self.rot_W != 0.0:
@@ -386,6 +429,8 @@ class Agent:
                                                       self.psi, p.k_psi, p.yaw_rate_max))
         if self.method == "clf":
             return [b, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]]
+        if self.smooth:
+            return self._smooth_inputs(nb, a, b, centroid_law)
         q = pi.centred_moment(self.cons.z)
         if self.sensing:
             self.c, self.h = self._sensing_direction(nb, q)
@@ -402,7 +447,34 @@ class Agent:
         self._Hc, self._Ha = Hc, Ha
         return [num, den]
 
-    def _sensing_direction(self, nb, q: float) -> tuple:
+    def _smooth_inputs(self, nb, a, b, centroid_law: bool) -> list:
+        """The smooth law's c_i (surrogate over the Ritz pairs) and its rate-bounded QP inputs (module docstring)."""
+        p = self.params
+        K = self.layout.modes
+        self._ritz = rz = oi.ritz(self.cons.z, K)
+        if rz is None:                 # no positive Ritz value yet (consensus transient): nothing to steer for
+            self.c, self.h = (0.0, 0.0, 0.0), 0.0
+        else:
+            theta, Z = rz
+            _, weights = SS.surrogate_weights(theta, p.as_power)
+            vd = self.pi.eigvec_differences([m.x for m in nb], Z, self.n)        # (J, 3, k)
+            if self.sensing:
+                self.c, self.h = self._sensing_direction(nb, 1.0, vd, weights)
+            else:
+                ph = self.p_hat
+                d_hat = np.array([math.sqrt((q[0] - ph[0]) ** 2 + (q[1] - ph[1]) ** 2 + (q[2] - ph[2]) ** 2)
+                                  for q in self._p_hat_nbrs])
+                g, scale = active_sensing.gradient_i(vd, np.array(self._beta), d_hat, p.d_min, weights=weights)
+                c = active_sensing.direction(g, scale, p.grad_eps)
+                self.c = (float(c[0]), float(c[1]), float(c[2]))
+        if self.sensing and not centroid_law:
+            self.omega = float(SE.heading_command(self.h, p.k_psi, p.yaw_rate_max))
+        v = self.v_meas if self._u_ff is None else [self.v_meas[c] - self._u_ff[c] for c in range(3)]
+        Hq, Ha, num, den = fm.as_rate_terms(a, b, self.c, v, p.k, p.eta, p.as_rate_weight)
+        self._Hc, self._Ha = Hq, Ha
+        return [num, den]
+
+    def _sensing_direction(self, nb, q: float, vdiff=None, weights=None) -> tuple:
         """(c_i, h_i) from core.sensing.gradient_i over the links with a bearing now (sensing_links.py), the
         neighbours' latest headings, v4_i - v4_j = (x_i - x_j) / sqrt(N q_c); c_i normalised from g_i alone."""
         p = self.params
@@ -415,7 +487,10 @@ class Agent:
             b = self.links.gradient_bearing(a, m)
             if b is None:
                 continue
-            vd.append([(xi[c] - float(m.x[c])) * scale_v for c in range(3)])
+            if vdiff is not None:          # smooth law: the K Ritz vectors' differences, weighted by pi_k
+                vd.append(vdiff[a])
+            else:
+                vd.append([(xi[c] - float(m.x[c])) * scale_v for c in range(3)])
             bt.append(b)
             qj = self._p_hat_nbrs[a]
             # products, not ** 2: Python's float pow and numpy's square may round differently, and the values
@@ -426,7 +501,7 @@ class Agent:
         if not vd:                  # nobody in view at either end: no information to steer for
             return (0.0, 0.0, 0.0), 0.0
         g, h, scale = SE.gradient_i(np.array(vd), np.array(bt), np.array(dh), self.psi, np.array(pj), self.camera,
-                                    p.d_min)
+                                    p.d_min, weights=weights)
         c = active_sensing.direction(g, scale, p.grad_eps)
         return (float(c[0]), float(c[1]), float(c[2])), float(h)
 
@@ -445,6 +520,9 @@ class Agent:
         if self.method == "clf":
             a = self._a
             u = [-lam * a[0], -lam * a[1], -lam * a[2]]
+        elif self.smooth:
+            Hq, Ha = self._Hc, self._Ha
+            u = [Hq[c] - lam * Ha[c] for c in range(3)]
         else:
             Hc, Ha, k = self._Hc, self._Ha, p.k
             u = [k * Hc[c] - lam * Ha[c] for c in range(3)]

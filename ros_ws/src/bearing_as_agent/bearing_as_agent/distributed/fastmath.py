@@ -45,3 +45,21 @@ def as_terms(a, b, c, k, eta):
 def multiplier(num, den, eps):
     """core.qp_clf.multiplier with eps > 0 (estimated sums): max(0, num) / max(den, eps)."""
     return max(0.0, num) / max(den, eps)
+
+
+def hinv_rate(c, x, eta, mu):
+    """core.qp_clf.hinv_rate_apply: H^-1 x = (c.x) c / (1 + mu) + (x - (c.x) c) / (eta + mu), |c| in {0, 1}."""
+    cx = c[0] * x[0] + c[1] * x[1] + c[2] * x[2]
+    p0, p1, p2 = cx * c[0], cx * c[1], cx * c[2]
+    s, t = 1.0 + mu, eta + mu
+    return (p0 / s + (x[0] - p0) / t, p1 / s + (x[1] - p1) / t, p2 / s + (x[2] - p2) / t)
+
+
+def as_rate_terms(a, b, c, v, k, eta, mu):
+    """core.qp_clf.as_rate_terms: (H^-1 q with q = k c + mu v, H^-1 a, num = a.H^-1 q + b, den = a.H^-1 a)."""
+    q = (k * c[0] + mu * v[0], k * c[1] + mu * v[1], k * c[2] + mu * v[2])
+    Hq = hinv_rate(c, q, eta, mu)
+    Ha = hinv_rate(c, a, eta, mu)
+    num = a[0] * Hq[0] + a[1] * Hq[1] + a[2] * Hq[2] + b
+    den = a[0] * Ha[0] + a[1] * Ha[1] + a[2] * Ha[2]
+    return Hq, Ha, num, den

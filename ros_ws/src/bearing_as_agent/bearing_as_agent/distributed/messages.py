@@ -1,13 +1,14 @@
 """What a drone receives (Measurements, from its sensors / the simulator) and what drones exchange
 (NeighborMessage, mirrors bearing_as_msgs/NeighborState field for field), and the receiver's audit.
 
-NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x[3], consensus (flat float64),
+NeighborMessage <-> NeighborState:  sender <-> sender_id, step, round, p_hat[3], x (3K), consensus (flat float64),
 heading, seen_ids, seen_weights, seen_bearings (the sender's measurements of `step`, shared with the measured
 drones; empty in round 0 and without the sensing model: docs/ros.md, "Sensing constraints in the distributed system").
 Round numbering: round 0 of step 0 is the initial message every agent sends once before the first control
 step; the r-th exchange (r = 1..R) of control step t carries (step=t, round=r). A receiver only accepts a
 message whose (step, round) is lexicographically newer than the last one it accepted from that sender.
-The `consensus` layout is documented in agent.py (CONSENSUS_LAYOUT).
+The lengths of `x` and of the `consensus` estimates come from the run's StateLayout (below; documented channel by
+channel in agent.py), never from a constant: the paper's law carries K = 1 vector, the smooth law K = as_modes.
 """
 from __future__ import annotations
 
@@ -16,6 +17,52 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+
+from . import orthogonal_iteration as oi
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """The layout of a NeighborState for a run: `modes` K eigenvectors iterated (1 with the paper's AS law and
+    CLF-only, Params.as_modes with the smooth law) and whether the yaw-free task's sums ride along.
+
+    x: 3K numbers, the sender's K iterates [x^1 (3) .. x^K (3)] (orthogonal_iteration.py; power_iteration.py for
+    K = 1). consensus: n_consensus estimates, channel by channel
+        [0 : pi]          the eigen-iteration's channels, orthogonal_iteration.n_channels(K) = 3K + K (K + 1)
+        [qp], [qp + 1]    avg num_i, avg den_i (the QP sums)
+        [yaw : yaw + 3]   avg A_i, avg B_i, avg S_i (yaw-free task only)
+    then, per higher-id neighbour, [j, F (n_consensus)] (consensus.EdgeFlowConsensus). K = 1 is the paper's
+    layout: x[3], 7 or 10 estimates."""
+    modes: int = 1
+    yaw_free: bool = False
+
+    @property
+    def x_len(self) -> int:
+        return 3 * self.modes
+
+    @property
+    def qp(self) -> int:
+        return oi.n_channels(self.modes)
+
+    @property
+    def yaw(self) -> int:
+        return self.qp + 2
+
+    @property
+    def n_consensus(self) -> int:
+        return self.yaw + (3 if self.yaw_free else 0)
+
+    def names(self) -> tuple:
+        """One name per consensus estimate, in order (K = 1: agent.CONSENSUS_LAYOUT)."""
+        K = self.modes
+        if K == 1:
+            pi_names = ("mean_x0", "mean_x1", "mean_x2", "mean_sq", "rayleigh")
+        else:
+            pairs = oi.pairs(K)
+            pi_names = (tuple(f"mean_x{a}_{c}" for a in range(K) for c in range(3))
+                        + tuple(f"gram_{a}{b}" for a, b in pairs) + tuple(f"rayleigh_{a}{b}" for a, b in pairs))
+        yaw = ("yaw_A", "yaw_B", "yaw_S") if self.yaw_free else ()
+        return pi_names + ("qp_num", "qp_den") + yaw
 
 
 @dataclass
@@ -88,8 +135,9 @@ class Inbox:
     from that sender. A neighbour from which nothing was accepted for `silent_steps` control steps is
     reported by `silent(step)`."""
 
-    def __init__(self, own_id: int, neighbors: Sequence[int], n_consensus: int, silent_steps: int):
+    def __init__(self, own_id: int, neighbors: Sequence[int], n_consensus: int, silent_steps: int, x_len: int = 3):
         self.own_id = int(own_id)
+        self.x_len = int(x_len)          # StateLayout.x_len
         self.neighbors = tuple(sorted(int(j) for j in neighbors))
         self._nbr_set = frozenset(self.neighbors)
         self.n_consensus = int(n_consensus)
@@ -114,7 +162,7 @@ class Inbox:
         if sender not in self._nbr_set:
             return "non_neighbor"
         try:
-            if len(msg.p_hat) != 3 or len(msg.x) != 3 or not self._consensus_shape_ok(sender, msg.consensus):
+            if len(msg.p_hat) != 3 or len(msg.x) != self.x_len or not self._consensus_shape_ok(sender, msg.consensus):
                 return "size"
             k = len(msg.seen_ids)
             if len(msg.seen_weights) != k or len(msg.seen_bearings) != 3 * k:
