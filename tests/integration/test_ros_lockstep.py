@@ -30,13 +30,22 @@ MODES = {
     # the lag vehicle: the agents integrate their odometry (/drone_<i>/odom) and filter with the relative
     # velocities in Proximity
     "lag": (["--vehicle", "lag"], {"vehicle": "lag"}),
+    # the smooth AS law (K = 3 eigenvectors: the NeighborState layout of distributed.messages.StateLayout(3)) in
+    # the recommended configuration: yaw-free task, lag vehicle, speed limit, bearing noise
+    "smooth": (["--as-law", "smooth", "--formation-task", "yaw-free", "--vehicle", "lag", "--u-max", U_MAX,
+                "--bearing-noise", 0.01],
+               {"as_law": "smooth", "formation_task": "yaw-free", "vehicle": "lag", "u_max": U_MAX,
+                "bearing_noise": 0.01}),
+    # and with the limited camera and the centroid heading law
+    "smooth-sensing": (["--as-law", "smooth", "--fov", 120, "--sensing-range", 5, "--yaw-law", "centroid"],
+                       {"as_law": "smooth", "fov": 120.0, "sensing_range": 5.0, "yaw_law": "centroid"}),
 }
 FINALS += ("min_distance", "below_ds_steps")
 
 
 # The rotating and yaw-free tasks move the same messages as the oriented one over DDS (their maths is checked
 # against the distributed backend below, in every mode): their DDS runs are in `make test-slow`.
-SLOW_OVER_DDS = ("rotating", "yaw-free")
+SLOW_OVER_DDS = ("rotating", "yaw-free", "smooth-sensing")
 
 
 @pytest.mark.ros
@@ -83,6 +92,15 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
         omni = simulate(make_graph("cycle", 5), P.replace(fov=360.0, sensing_range=0.0), [3], "as", rounds=2,
                         record_every=5)
         assert abs(omni["estimation_error_final"][0] - a["estimation_error_final"]) > 1e-6
+    elif "as_law" in fields:   # the ROS run flies the smooth law: with the paper's law the same run differs
+        from bearing_as_agent.core.graphs import make_graph
+        from bearing_as_agent.core.params import Params
+        from bearing_as_sim.engines.distributed import simulate
+
+        P = Params.from_mapping(a["params"])
+        paper = simulate(make_graph("cycle", 5), P.replace(as_law="paper"), [3], "as", rounds=2, record_every=5)
+        assert abs(paper["estimation_error_final"][0] - a["estimation_error_final"]) > 1e-6
+        assert np.max(np.abs(paper["p_final"][0] - np.array(a["p_final"]))) > 1e-3
     elif "vehicle" in fields:   # the ROS run flies the lag: with the integrator the same run differs
         from bearing_as_agent.core.graphs import make_graph
         from bearing_as_agent.core.params import Params

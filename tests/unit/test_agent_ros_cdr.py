@@ -54,7 +54,7 @@ def _random_messages(rng):
         yield "Proximity", p
         s = NeighborState(sender_id=k, step=k * 7, round=int(rng.integers(0, 2**32)))
         s.header.frame_id = frame
-        s.p_hat, s.x = rng.normal(size=3), rng.normal(size=3)
+        s.p_hat, s.x = rng.normal(size=3), rng.normal(size=3 * (1 + k % 4))   # K = 1..4 vectors
         s.consensus = rng.normal(size=CONSENSUS_SIZES[k % len(CONSENSUS_SIZES)])
         if k % 5 == 0:
             s.p_hat[1] = math.nan
@@ -129,18 +129,30 @@ def test_agent_messages_survive_the_wire():
     from bearing_as_agent.distributed.agent import make_agent
     from bearing_as_agent.distributed.messages import Inbox
 
+    from bearing_as_agent.distributed.messages import StateLayout
+
     g = make_graph("rbr", 7)
-    for task in ({}, {"formation_task": "yaw-free"}, {"rotation_rate": 0.2}, {"fov": 120.0, "sensing_range": 5.0}):
+    for task in ({}, {"formation_task": "yaw-free"}, {"rotation_rate": 0.2}, {"fov": 120.0, "sensing_range": 5.0},
+                 {"as_law": "smooth"}, {"as_law": "smooth", "as_modes": 2, "formation_task": "yaw-free"}):
         P = Params(**task)
         agents = [make_agent(g, i, P, np.zeros(3) + i) for i in range(7)]
+        K = P.as_modes if P.as_law == "smooth" else 1
+        layout = StateLayout(K, P.yaw_free)
         for a in agents:
             msg = a.initial_message()
-            assert a.n_consensus == consensus_channels(P.yaw_free)
+            assert a.layout == layout and a.n_consensus == layout.n_consensus == len(layout.names())
+            if K == 1:
+                assert a.n_consensus == consensus_channels(P.yaw_free)
+            assert len(msg.x) == layout.x_len == 3 * K
             assert len(msg.consensus) == EdgeFlowConsensus.payload_size(a.n_consensus, len(a.cons.up))
             got = rt.message_from_state(ros_cdr.DECODERS["NeighborState"](serialize_message(rt.state_msg(msg, 0.0))))
             assert np.array_equal(got.consensus, msg.consensus) and got.tag == msg.tag
+            assert np.array_equal(got.x, msg.x)
             for j in a.nbrs:
-                assert Inbox(j, g.neighbors[j], a.n_consensus, 50).reason(got) is None
+                assert Inbox(j, g.neighbors[j], a.n_consensus, 50, layout.x_len).reason(got) is None
+                # a receiver expecting another layout rejects it by size
+                if K > 1:
+                    assert Inbox(j, g.neighbors[j], a.n_consensus, 50).reason(got) == "size"
 
 
 def test_malformed_buffers_raise_value_error():

@@ -92,7 +92,8 @@ class AgentNode(Node):
                                 dist=dist.replace(rounds=self.rounds), seed=params.seed, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
-        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps)
+        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps,
+                          self.agent.layout.x_len)
         self.dt = params.dt
         if params.cbf:
             cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout

@@ -290,7 +290,9 @@ def neighbor_state(raw) -> SimpleNamespace:
     h, p = _fast_header(buf)
     sender, step, p = _id_step(buf, p)
     rnd, p = _u32(buf, p)
-    px, p = _f8(buf, p, 6)
+    ph, p = _f8(buf, p, 3)
+    m, p = _seq_len(buf, p, 8)
+    x, p = _f8(buf, p, m)
     m, p = _seq_len(buf, p, 8)
     cons, p = _f8(buf, p, m)
     psi, p = _f8(buf, p, 1)
@@ -299,7 +301,7 @@ def neighbor_state(raw) -> SimpleNamespace:
     sw, p = _f8(buf, p, m)
     m, p = _seq_len(buf, p, 8)
     sb, p = _f8(buf, p, m)
-    return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=px[:3], x=px[3:],
+    return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=ph, x=x,
                            consensus=cons, heading=float(psi[0]), seen_ids=seen, seen_weights=sw, seen_bearings=sb)
 
 
@@ -337,7 +339,7 @@ def _general(kind):
             return _odometry(h, child, r.f64_array(_ODOM_F8))
         if kind == "NeighborState":
             return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
-                                   x=r.f64_array(3), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
+                                   x=r.f64_seq(), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
                                    seen_weights=r.f64_seq(), seen_bearings=r.f64_seq())
         return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), status=r.u8(), velocity=r.f64_array(3),
                                p_hat=r.f64_array(3), lambda4_hat=r.f64(), rejected_messages=r.u32(),

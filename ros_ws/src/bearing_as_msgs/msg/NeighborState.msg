@@ -15,10 +15,12 @@ uint64 step
 uint32 round
 # Sender's position estimate p_hat_i [m] (observer, eq. 8).
 float64[3] p_hat
-# Sender's block x_i of the distributed power iteration for the Gramian eigenvector v4 (3 numbers).
-float64[3] x
+# Sender's blocks of the K iterates of the distributed eigen-iteration, [x_i^1 (3) .. x_i^K (3)]: K = 1 (the power
+# iteration for v4) with the paper's AS law and CLF-only, K = as_modes with the smooth AS law (orthogonal
+# iteration). Length 3K, from the run's layout (bearing_as_agent.distributed.messages.StateLayout).
+float64[] x
 # Sender's dynamic-average-consensus states, flattened float64; the layout (which sums, in which order) is
-# documented in bearing_as_agent.distributed.messages and checked for length by the receiver.
+# StateLayout's (bearing_as_agent.distributed.messages), and the receiver checks the lengths against it.
 float64[] consensus
 # Sender's heading psi_i [rad] at step `step` (0 before its first measurement: the initial heading).
 float64 heading

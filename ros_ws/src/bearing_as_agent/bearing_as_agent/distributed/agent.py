@@ -480,8 +480,10 @@ class Agent:
         p = self.params
         if q <= 0.0:
             return (0.0, 0.0, 0.0), 0.0
-        scale_v = 1.0 / math.sqrt(self.n * q)
-        xi, ph = self.pi.x_used, self.p_hat
+        if vdiff is None:
+            scale_v = 1.0 / math.sqrt(self.n * q)
+            xi = self.pi.x_used
+        ph = self.p_hat
         vd, bt, dh, pj = [], [], [], []
         for a, m in enumerate(nb):
             b = self.links.gradient_bearing(a, m)

@@ -53,7 +53,6 @@ import math
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
 
 from .power_iteration import g_times_x
 
@@ -158,14 +157,18 @@ def ritz(z: Sequence[float], K: int) -> tuple[np.ndarray, np.ndarray] | None:
     (a column still in its transient drops out with the ones above it; rows of Z past k are 0). None when not
     even column 0 qualifies."""
     C, B = centred_gram(z, K), rayleigh_matrix(z, K)
+    if not (np.all(np.isfinite(C)) and np.all(np.isfinite(B))):
+        return None
     for k in range(K, 0, -1):
+        # C = L L^T, z = L^-T u: L^-1 B L^-T u = theta u (numpy: scipy's generalized eigh costs ~10x on 3x3)
         try:
-            theta, Zk = scipy.linalg.eigh(B[:k, :k], C[:k, :k])
-        except (np.linalg.LinAlgError, ValueError):
+            Li = np.linalg.inv(np.linalg.cholesky(C[:k, :k]))
+        except np.linalg.LinAlgError:
             continue
+        theta, U = np.linalg.eigh(Li @ B[:k, :k] @ Li.T)
         if theta[0] > 0.0:
             Z = np.zeros((K, k))
-            Z[:k] = Zk
+            Z[:k] = Li.T @ U
             return theta, Z
     return None
 

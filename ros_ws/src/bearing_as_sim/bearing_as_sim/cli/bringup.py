@@ -33,6 +33,7 @@ from bearing_as_sim.cli.backends import check_vehicle
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.inproc import run_inproc
 from bearing_as_sim.cli.log_tail import LogTail
+from bearing_as_sim.cli.presets import DEFAULT_PRESET, PRESETS, apply_preset, describe
 from bearing_as_sim.cli.ros_params import ros_params_yaml
 from bearing_as_sim.engines.distributed import simulate
 from bearing_as_sim.ros import processes as rp
@@ -51,6 +52,10 @@ def build_parser():
                                     multi_graph=False, default_graphs="cycle")
     g = parser.add_argument_group("bringup")
     g.add_argument("--method", choices=("as", "clf"), default=None, help="controller (default: as)")
+    g.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help="named Params values under the flags and the --params file: 'paper' (the paper's, the "
+                        "default) or 'recommended' (smooth AS, yaw-free task, the study's vehicle profile; "
+                        "bearing_as_sim.cli.presets)")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="default: lockstep")
     g.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, "
@@ -91,6 +96,8 @@ def parse_args(argv):
     parser = build_parser()
     params, graphs, ex = cli_common.parse(argv, parser)
     graph = graphs[0]
+    preset = ex.get("preset") or DEFAULT_PRESET
+    params = apply_preset(params, preset, ex["given"])
     mode = ex.get("mode") or "lockstep"
     changes = {} if "duration" in ex["given"] else {"duration": DEFAULT_DURATION}  # a demo: 60 s, not 200 s
     dt = control_period(params.dt, ex.get("rate"), "dt" in ex["given"], mode)
@@ -126,7 +133,7 @@ def parse_args(argv):
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
                 record_every=ex.get("record_every") or max(1, int(round(0.1 / params.dt))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
-                agents_per_process=k or 1)
+                agents_per_process=k or 1, preset=preset)
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
     cli_common.print_warnings(ex["warnings"])
     return params, graph, dist, opts
@@ -440,6 +447,8 @@ def finish(out: str, summary: dict) -> None:
 def main(argv=None) -> int:
     def _main(av):
         params, graph, dist, opts = parse_args(av)
+        say(f"bringup: {describe(opts['preset'], params)}; method {opts['method']}, {graph.name} graph of "
+            f"{graph.n} drones, {opts['mode']} over {opts['transport']}")
         if opts["transport"] == "inproc":
             finish(opts["out"], run_inproc(params, graph, dist, opts, simulate))
             return 0

@@ -90,7 +90,8 @@ def summary(params, graph, dist, opts: dict, res: dict, status: str, error: str,
                 discovery_range=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
                 rmw=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
     s = {"schema": SCHEMA, "provenance": prov, "n": graph.n, "graph": graph.name,
-         "method": opts["method"], "mode": opts["mode"], "transport": opts["transport"]}
+         "method": opts["method"], "mode": opts["mode"], "transport": opts["transport"],
+         "preset": opts.get("preset", "paper")}
     for k in KEYS_FROM_RESULT:
         s[k] = res.get(k)
     s["agents"] = agents
