@@ -1,6 +1,7 @@
 # bearing-as: one-command set-up, run and tests. See README.md, "Quick start".
 #   make setup      venv with ROS 2 Jazzy wheels (or colcon build when /opt/ros/jazzy is sourced)
-#   make run        setup, then the main job (ROS bringup of N drones) writing results/run-<timestamp>/
+#   make run        setup, then the main job (ROS bringup of N drones, the recommended preset) -> results/run-*/
+#   make run-paper  the same with the paper's method and defaults (bringup --preset paper)
 #   make test       setup, then the fast test suite (2 processes; the 15 slowest tests at the end)
 #   make test-slow  setup, then the long statistical checks (pytest -m slow)
 #   make figures    setup, then the 50-run experiment and the README figures in docs/figures/
@@ -15,16 +16,28 @@ PYTEST_ARGS ?=
 # Every recipe works in the environment env.sh gives (venv or colcon overlay, LOCALHOST discovery, ...).
 IN_ENV := source ./env.sh --quiet &&
 
-.PHONY: help setup run test test-slow figures clean
+.PHONY: help setup run run-paper test test-slow figures clean
 
 help:
-	@sed -n '2,7p' Makefile | sed 's/^# //'
+	@sed -n '2,8p' Makefile | sed 's/^# //'
 
 setup:
 	@bash scripts/setup.sh
 
-run: setup
-	@$(IN_ENV) bash scripts/run.sh $(RUN_ARGS)
+# What each run flies, said on the first line of its output (before setup's): bearing_as_sim.cli.presets
+# describe(); tests/unit/test_cli_presets.py keeps these lines equal to it.
+RUN_WHAT := preset recommended, flying smooth AS (K = 3 modes, r = 8, rate weight mu = 10), yaw-free formation task, lag vehicle, u_max 1 m/s, bearing noise 0.01 rad
+RUN_PAPER_WHAT := preset paper, flying the paper's AS law (lambda4, QP (28)), oriented formation task, integrator vehicle
+
+run:
+	@echo "run: $(RUN_WHAT) (make run-paper: the paper's)"
+	@bash scripts/setup.sh
+	@$(IN_ENV) bash scripts/run.sh --preset recommended $(RUN_ARGS)
+
+run-paper:
+	@echo "run: $(RUN_PAPER_WHAT)"
+	@bash scripts/setup.sh
+	@$(IN_ENV) bash scripts/run.sh --preset paper $(RUN_ARGS)
 
 # Two pytest processes (pytest-xdist, when installed: the venv has it, apt may not); worksteal spreads the
 # long ROS tests over both. PYTEST_ARGS="-n 0" runs in one process.
