@@ -257,10 +257,14 @@ class Agent:
         """This drone's consensus estimates (CONSENSUS_LAYOUT)."""
         return self.cons.z
 
+    def _ritz_now(self):
+        """The smooth law's Ritz pairs from the current estimates, bounded by lambda_max(G) <= w_bar lap_bound."""
+        return oi.ritz(self.cons.z, self.layout.modes, self.w_bar * self.lap_bound)
+
     @property
     def lambda4_hat(self) -> float:
         if self.smooth:
-            rz = oi.ritz(self.cons.z, self.layout.modes)
+            rz = self._ritz_now()
             return math.nan if rz is None else float(rz[0][0])
         return pi.rayleigh(self.cons.z)
 
@@ -268,7 +272,7 @@ class Agent:
     def lambdas_hat(self) -> list:
         """The Ritz values theta_1..theta_k (k <= K healthy columns) of the smooth law; [lambda4_hat] otherwise."""
         if self.smooth:
-            rz = oi.ritz(self.cons.z, self.layout.modes)
+            rz = self._ritz_now()
             return [] if rz is None else [float(v) for v in rz[0]]
         return [self.lambda4_hat]
 
@@ -276,7 +280,7 @@ class Agent:
     def v4_hat(self) -> list:
         """This drone's block of the unit v4 estimate (for monitoring)."""
         if self.smooth:
-            rz = oi.ritz(self.cons.z, self.layout.modes)
+            rz = self._ritz_now()
             return [0.0, 0.0, 0.0] if rz is None else self.pi.eigvecs(self.cons.z, rz[1], self.n)[:, 0].tolist()
         return pi.v4_estimate(self.pi.x_used, self.cons.z, self.n)
 
@@ -451,7 +455,7 @@ class Agent:
         """The smooth law's c_i (surrogate over the Ritz pairs) and its rate-bounded QP inputs (module docstring)."""
         p = self.params
         K = self.layout.modes
-        self._ritz = rz = oi.ritz(self.cons.z, K)
+        self._ritz = rz = self._ritz_now()
         if rz is None:                 # no positive Ritz value yet (consensus transient): nothing to steer for
             self.c, self.h = (0.0, 0.0, 0.0), 0.0
         else:

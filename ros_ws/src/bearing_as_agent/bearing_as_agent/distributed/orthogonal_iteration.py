@@ -151,11 +151,12 @@ def _centred(z, K: int, a: int, b: int) -> float:
     return z[3 * K + _pair_index(K, a, b)] - (ma[0] * mb[0] + ma[1] * mb[1] + ma[2] * mb[2])
 
 
-def ritz(z: Sequence[float], K: int) -> tuple[np.ndarray, np.ndarray] | None:
+def ritz(z: Sequence[float], K: int, lam_max: float = math.inf) -> tuple[np.ndarray, np.ndarray] | None:
     """(theta (k,) ascending, Z (K, k)) with B_hat Z = C_hat Z diag(theta), Z^T C_hat Z = I over the leading
-    k <= K columns: the largest k whose C_hat block is positive definite and whose Ritz values are positive
-    (a column still in its transient drops out with the ones above it; rows of Z past k are 0). None when not
-    even column 0 qualifies."""
+    k <= K columns: the largest k whose C_hat block is positive definite and whose Ritz values lie in
+    (0, lam_max] (lam_max >= lambda_max(G), the a-priori bound of power_iteration.py: a Ritz value above it is a
+    consensus transient, not an eigenvalue; a column still in its transient drops out with the ones above it;
+    rows of Z past k are 0). None when not even column 0 qualifies."""
     C, B = centred_gram(z, K), rayleigh_matrix(z, K)
     if not (np.all(np.isfinite(C)) and np.all(np.isfinite(B))):
         return None
@@ -166,7 +167,7 @@ def ritz(z: Sequence[float], K: int) -> tuple[np.ndarray, np.ndarray] | None:
         except np.linalg.LinAlgError:
             continue
         theta, U = np.linalg.eigh(Li @ B[:k, :k] @ Li.T)
-        if theta[0] > 0.0:
+        if theta[0] > 0.0 and theta[-1] <= lam_max:
             Z = np.zeros((K, k))
             Z[:k] = Li.T @ U
             return theta, Z
