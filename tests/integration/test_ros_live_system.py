@@ -12,6 +12,7 @@ import time
 import pytest
 
 from bearing_as_agent.distributed.agent import consensus_channels
+from bearing_as_agent.distributed.messages import StateLayout
 
 from ros_bringup_helpers import (Observer, bringup_cmd, read_json, shm_snapshot, stale_shm, wait_for_text,
                                  wait_gone)
@@ -81,12 +82,15 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         bad = []
         m = NeighborState(sender_id=0, step=10**9, round=1)
         m.p_hat[0] = math.nan
+        m.x = [0.0] * StateLayout().x_len                  # the paper's layout: one vector
         m.consensus = [0.0] * consensus_channels(False)   # the oriented task's K
         bad.append(m)
         m = NeighborState(sender_id=0, step=10**9, round=2)
+        m.x = [0.0] * StateLayout().x_len
         m.consensus = [0.0] * 3
         bad.append(m)
         m = NeighborState(sender_id=3, step=10**9, round=3)
+        m.x = [0.0] * StateLayout().x_len
         m.consensus = [0.0] * consensus_channels(False)   # the oriented task's K
         bad.append(m)
         # Best effort into depth-1 queues: copies get dropped, so keep sending (each copy is rejected again)

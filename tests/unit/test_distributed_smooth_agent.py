@@ -70,3 +70,28 @@ def test_messages_carry_k_vectors(K):
     assert a.n_consensus == 3 * K + K * (K + 1) + 2 + 3
     clf = make_agent(g, 0, P, np.zeros(3), method="clf")     # CLF-only never reads the eigenvectors
     assert len(clf.initial_message().x) == 3 and clf.layout.modes == 1
+
+
+@pytest.mark.parametrize("law", ["smooth", "paper"])
+def test_the_smooth_law_extrapolates_the_yaw_fit_by_one_step(law):
+    # the fit of step t holds the sums of step t-1; the smooth law turns it on by its last change (wrapped)
+    g = graphs.make_graph("rbr", 7)
+    a = make_agent(g, 0, Params(as_law=law, formation_task="yaw-free"), np.zeros(3))
+    a._p_hat_nbrs = [[1.0, 0.0, 0.0]] * len(a.nbrs)
+    fits = iter([0.1, 0.15, np.pi - 0.01, -np.pi + 0.01])
+
+    class Fit:
+        held_count = 0
+
+        def step(self, A, B, S):
+            return next(fits)
+    a.yaw_fit = Fit()
+    got = []
+    for t in range(1, 5):
+        a.t = t
+        a._formation_terms()
+        got.append(a.theta)
+    if law == "paper":
+        np.testing.assert_allclose(got, [0.1, 0.15, np.pi - 0.01, -np.pi + 0.01])
+    else:
+        np.testing.assert_allclose(got, [0.1, 0.2, 2 * np.pi - 0.17, -np.pi + 0.03], atol=1e-12)

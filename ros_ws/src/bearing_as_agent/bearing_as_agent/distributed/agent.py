@@ -153,6 +153,7 @@ class Agent:
         self._rel_des = np.array([[self.p_des_i[c] - d[c] for c in range(3)] for d in self.p_des_nbrs])
         self.yaw_fit = FT.YawFit(0.0) if self.yaw_free else None
         self.theta = 0.0                   # orientation of the desired formation used at this step
+        self._fit_prev = None              # the yaw fit of the previous step (the smooth law extrapolates it)
         # this drone's inputs (A_i, B_i, S_i) to the consensus; no such channels with the other tasks
         self._yaw_raw = [0.0, 0.0, 0.0] if self.yaw_free else []
         self.smooth = method == "as" and params.as_law == "smooth"
@@ -404,7 +405,15 @@ class Agent:
             self._yaw_raw = [float(A), float(B), float(S)]
             if self.t > 0:               # step 0: the estimates have seen no input yet (theta = 0)
                 z, y = self.cons.z, self._yaw_ch
-                self.theta = float(self.yaw_fit.step(z[y], z[y + 1], z[y + 2]))
+                fit = float(self.yaw_fit.step(z[y], z[y + 1], z[y + 2]))
+                if self.smooth and self._fit_prev is not None:
+                    # the fit holds the sums of step t-1: extrapolate its turn by one step (docs/results.md, "The
+                    # smooth law: the distributed gap": the one-step lag alone takes the estimation error from
+                    # 0.006 to 0.053 m on rbr; the extrapolated fit gives 0.005, the centralized engine 0.0035)
+                    self.theta = fit + math.remainder(fit - self._fit_prev, 2.0 * math.pi)
+                else:
+                    self.theta = fit
+                self._fit_prev = fit
             a, b = FT.yaw_free_terms_i(rel_hat, self._rel_des, self.theta, p.gamma)
             return (float(a[0]), float(a[1]), float(a[2])), float(b)
         if self.rot_W != 0.0:
