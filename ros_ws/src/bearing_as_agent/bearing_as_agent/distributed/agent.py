@@ -407,9 +407,9 @@ class Agent:
                 z, y = self.cons.z, self._yaw_ch
                 fit = float(self.yaw_fit.step(z[y], z[y + 1], z[y + 2]))
                 if self.smooth and self._fit_prev is not None:
-                    # the fit holds the sums of step t-1: extrapolate its turn by one step (docs/results.md, "The
-                    # smooth law: the distributed gap": the one-step lag alone takes the estimation error from
-                    # 0.006 to 0.053 m on rbr; the extrapolated fit gives 0.005, the centralized engine 0.0035)
+                    # the fit holds the sums of step t-1: extrapolate its turn by one step. Measured on rbr, the
+                    # one-step lag alone takes the estimation error from 0.006 to 0.053 m; the extrapolated fit
+                    # gives 0.006, the centralized engine 0.0035 (results.md, "The smooth law: the distributed gap")
                     self.theta = fit + math.remainder(fit - self._fit_prev, 2.0 * math.pi)
                 else:
                     self.theta = fit
