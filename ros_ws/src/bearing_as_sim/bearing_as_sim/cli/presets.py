@@ -1,9 +1,9 @@
 """The bringup's `--preset`: named sets of Params values, under the user's own flags and --params file.
 
 - ``paper``: the paper's method and every default (the experiment's defaults; the bringup's default preset).
-- ``recommended``: what the smooth-AS study says to fly (docs/method.md, "Smooth active sensing"): the smooth
-  AS law with its defaults (K = as_modes, r = as_power, mu = as_rate_weight), the yaw-free formation task, and
-  the study's vehicle profile (`python -m bearing_as_sim.study --profiles vehicle`: the lag vehicle, the 1 m/s
+- ``recommended``: what the smooth-AS study says to fly with omnidirectional cameras (docs/results.md, "Smooth
+  active sensing: the study", "Settings to fly"): the smooth AS law with its defaults (K = as_modes,
+  r = as_power, mu = as_rate_weight), the yaw-free formation task, and the study's vehicle profile (`python -m bearing_as_sim.study --profiles vehicle`: the lag vehicle, the 1 m/s
   speed limit, 0.01 rad of bearing noise; tests/unit/test_cli_presets.py keeps the two equal).
 
 A value the user gives (a flag, or a key of the --params file) wins over the preset's.
