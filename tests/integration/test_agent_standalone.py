@@ -22,7 +22,10 @@ N = 3
 DT = 0.02              # the agents' control period (50 Hz)
 STEPS = 25             # measurement steps the stand-in publishes
 STRIDE = 3             # steps ..., s, s + 3, s + 6, ...: strictly increasing, not consecutive
-PERIOD_S = 0.05        # the stand-in's publishing period (a modest 20 Hz)
+# the stand-in's publishing period (12.5 Hz): its steps advance by STRIDE per period, 37.5 steps/s, slower than
+# the agents' clocks (50 steps/s since READY), as the step window requires of a measurement source (docs/ros.md,
+# "The step window")
+PERIOD_S = 0.08
 READY_WAIT_S = 60.0
 ANSWER_WAIT_S = 20.0
 QUIET_S = 2.0          # how long a repeated/older step must stay unanswered
@@ -156,17 +159,18 @@ def test_agents_driven_by_a_foreign_measurement_node(ros_env, rclpy_context, spa
 
     try:
         # like a camera detector, publish from the start: an agent ignores measurements until it is READY
-        # (an agent that is READY before its neighbours may answer some of these: the replica takes them too)
+        # (an agent that is READY before its neighbours may answer some of these: the replica takes them too).
+        # Before the agents are READY their clocks have not started, so the stand-in holds step 0: a step
+        # numbered ahead of an agent's clock is out of its window.
         step = 0
         last = time.monotonic() - PERIOD_S
 
         def publish_early():
-            nonlocal step, last
+            nonlocal last
             if time.monotonic() - last >= PERIOD_S:
                 last = time.monotonic()
                 for i in range(N):
                     publish(i, step, np.zeros(3))
-                step += 1
 
         end = time.monotonic() + READY_WAIT_S
         while ready != set(range(N)) and time.monotonic() < end:

@@ -98,3 +98,28 @@ def test_realtime_keeps_the_newest_data_of_each_kind():
     rt.sense(5, "p", "p5")
     got = rt.step()
     assert got is not None and got.step == 5 and got.sensed == {"b": "b5", "p": "p5"}
+
+
+def test_a_realtime_window_follows_the_clock_not_the_step_count():
+    """In realtime drones skip different numbers of steps, so their step counts drift apart: a neighbour that
+    skipped fewer steps sends a count past this drone's own count + WINDOW_STEPS. With the clock's step as the
+    origin (what the agent node gives, protocol.Realtime.current_step) its messages are accepted; a forged
+    step past the clock is still rejected."""
+    p = Params(duration=0.1)
+    g = make_graph("cycle", p.n)
+    world = World(g, p, 0)
+    agents = [make_agent(g, i, p, world.p_hat0[i], method="as", dist=DistParams(rounds=1), seed=0)
+              for i in range(g.n)]
+    hello = [a.initial_message() for a in agents]
+    first = [m for m in hello if m.sender in g.neighbors[0]]
+    ahead = WINDOW_STEPS + 3                       # drone 1's count, drone 0 still at count 0
+    real = NeighborMessage(1, ahead, 1, hello[1].p_hat, hello[1].x, hello[1].consensus)
+    forged = NeighborMessage(1, 10 * ahead, 1, (9000.0, 9000.0, 9000.0), hello[1].x, hello[1].consensus)
+    a0 = agents[0]
+    a0.step(world.measurements(0), first + [real, forged], window_step=ahead)
+    assert a0.inbox.latest[1].step == ahead and a0.inbox.rejected["out_of_window"] == 1
+    # without the clock, the count alone would have rejected the real message too
+    b0 = make_agent(g, 0, p, world.p_hat0[0], method="as", dist=DistParams(rounds=1), seed=0)
+    b0.initial_message()
+    b0.step(world.measurements(0), first + [real])
+    assert b0.inbox.rejected["out_of_window"] == 1 and b0.inbox.latest[1].step == 0

@@ -291,7 +291,7 @@ class AgentNode(Node):
         while (rnd := self.protocol.step()) is not None:
             meas = (rt.measurements_from_msgs(rnd.sensed["bearings"], rnd.sensed["proximity"], rnd.sensed["odom"])
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
-            u, message = self.agent.step(meas, rnd.messages)
+            u, message = self.agent.step(meas, rnd.messages, self.protocol.current_step(time.monotonic()))
             t = rnd.step * self.dt
             self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state), message.step, message.round)
             if u is not None:

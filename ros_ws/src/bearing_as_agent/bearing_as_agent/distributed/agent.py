@@ -307,13 +307,17 @@ class Agent:
         return self.inbox.silent(self.t)
 
     # --------------------------------------------------------------------------------------------- step
-    def step(self, measurements: Measurements | None, inbox) -> tuple:
+    def step(self, measurements: Measurements | None, inbox, window_step: int | None = None) -> tuple:
         """One communication round (see module docstring). `measurements` is required on the first round of
         a control step and ignored on the others; `inbox` is an iterable of NeighborMessages (any order).
-        Returns (command (3,) ndarray on the last round else None, NeighborMessage)."""
+        `window_step`: the origin of the Inbox's step window (messages.WINDOW_STEPS), default this drone's own
+        step count. A realtime node gives its clock's step (protocol.Realtime.current_step): there drones
+        that skipped different numbers of steps count differently, and a neighbour that skipped fewer would
+        look ahead of the window. Returns (command (3,) ndarray on the last round else None,
+        NeighborMessage)."""
         if not self.started:
             raise RuntimeError(f"drone {self.i}: initial_message() must be sent before the first step")
-        self.inbox.at(self.t)
+        self.inbox.at(self.t if window_step is None else max(self.t, int(window_step)))
         self.inbox.accept(inbox)
         if self.r == 0:
             self._begin(measurements)
