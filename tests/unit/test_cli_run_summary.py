@@ -87,3 +87,12 @@ def test_a_live_neighbour_that_waited_for_the_dead_one_is_not_named_dead():
     assert out["fault"] == {"drones": [2], "silent_s": 1.5}
     assert out["error"].startswith("drone(s) 2 did not answer step 54") and "3, alive, waited" in out["error"]
     assert run_summary.with_dead_processes(res, []) is res    # no process known dead: the simulator's word
+
+
+def test_result_line_gives_the_task_own_formation_error():
+    from bearing_as_sim.cli.run_summary import result_line
+    s = {"status": "completed", "steps": 10, "lambda4_final": 1.0, "estimation_error_final": 0.1,
+         "formation_error_final": 2.2, "formation_error_yawfree_final": 0.14, "min_distance": 0.31}
+    assert "formation error 2.2," in result_line("x", {**s, "params": {"formation_task": "oriented"}})
+    line = result_line("x", {**s, "params": {"formation_task": "yaw-free"}})
+    assert "formation error (yaw-free) 0.14," in line and "2.2" not in line

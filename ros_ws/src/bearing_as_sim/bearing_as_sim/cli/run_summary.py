@@ -129,9 +129,13 @@ def write(out: str, summary: dict) -> str:
 
 def result_line(path: str, summary: dict) -> str:
     """The bringup's last line: where the summary is and the run's headline numbers."""
+    # the yaw-free task leaves the formation free to turn about z: its error is the one after the best turn
+    yaw_free = (summary.get("params") or {}).get("formation_task") == "yaw-free"
+    formation = (f"formation error (yaw-free) {summary.get('formation_error_yawfree_final')}" if yaw_free else
+                 f"formation error {summary.get('formation_error_final')}")
     return (f"results: {path} (status {summary['status']}, {summary.get('steps')} steps, lambda4 "
             f"{summary.get('lambda4_final')}, estimation error {summary.get('estimation_error_final')}, "
-            f"formation error {summary.get('formation_error_final')}, min distance {summary.get('min_distance')})")
+            f"{formation}, min distance {summary.get('min_distance')})")
 
 
 def jsonable(v):

@@ -74,6 +74,8 @@ class SimNode(Node):
         record_every = int(rt.declare(self, "record_every", 1))
         self.viz_period = float(rt.declare(self, "viz_period", 0.1))  # wall seconds between RViz updates
         self.progress_period = float(rt.declare(self, "progress_period", 1.0))
+        # the progress line shows the task's own formation error (yaw-free: after the best turn about z)
+        self.formation_key = "formation_error_yawfree" if p.yaw_free else "formation_error"
         # topics a recorder (ros/recorder_node.py) stores: each of our publishers on one of them waits for
         # its reader, and lockstep steps wait for its progress (RECORD_WINDOW)
         self.recorded = set(t for t in str(rt.declare(self, "record_topics", "")).split(",") if t)
@@ -185,7 +187,7 @@ class SimNode(Node):
         if now - self.t_last_progress >= self.progress_period:
             self.t_last_progress = now
             print(f"progress t={t:.2f}/{self.steps_total * self.dt:.2f} s lambda4={m['lambda4']:.4g} "
-                  f"est_err={m['estimation_error']:.4g} form_err={m['formation_error']:.4g} "
+                  f"est_err={m['estimation_error']:.4g} form_err={m[self.formation_key]:.4g} "
                   f"rejected={rejected} missed={missed}", flush=True)
 
     # ---------------------------------------------------------------------------------- stepping
