@@ -1,6 +1,7 @@
 """Safety filter for the vehicle (core/vehicle_cbf.py): today's CBF bit for bit with the integrator; for the lag
-model the barrier's derivative against finite differences, the per-drone QP against SLSQP on the same
-constraints, braking feasibility, and a closed loop where today's CBF lets a pair below D_s and this one not."""
+model the next step's barrier against its affine lower bound under the lag's exact steps, the per-drone QP
+against SLSQP on constraints built from the lag's own step, braking feasibility, and closed loops where today's
+CBF lets a pair below D_s and this one not, also under adversarial chattering commands."""
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -24,76 +25,81 @@ def test_integrator_is_todays_cbf_bit_for_bit():
         assert np.array_equal(g, w)
 
 
-def h_fd(rel, rel_v, acc_rel, a_b, t, d_b=D_S):
-    """h along the relative double-integrator flow for time t (the barrier's own definition, no derivative)."""
-    r = rel + rel_v * t + 0.5 * acc_rel * t * t
-    w = rel_v + acc_rel * t
-    d = np.linalg.norm(r)
-    x = d - d_b
-    phi = min(np.sqrt(2 * a_b * max(x, 0.0)), GAMMA_C * x)
-    return phi + r @ w / d
-
-
 def random_pair(rng):
     rel = rng.standard_normal(3)
-    rel *= rng.uniform(0.32, 1.5) / np.linalg.norm(rel)
+    rel *= rng.uniform(0.30, 1.5) / np.linalg.norm(rel)
     return rel, rng.standard_normal(3) * rng.uniform(0.05, 1.5)
 
 
-def test_barrier_derivative_matches_finite_differences():
+@pytest.mark.parametrize("dt", [0.0025, 0.01, 0.02])
+def test_next_step_barrier_is_above_its_affine_lower_bound_for_every_flight(dt):
+    """h at t + dt, from the two drones' exact lag steps, against h0 + G^T dr + rhat0^T dw - E (both drones
+    fly any command, from gentle to saturating the lag), near D_s, at the kink of phi and far from it."""
     rng = np.random.default_rng(2)
-    a_b, eps = 1.1, 1e-6
-    for _ in range(200):
-        rel, rel_v = random_pair(rng)
-        acc = rng.standard_normal(3) * 2          # a_j - a_i
-        h, c, rhat = VC.barrier(rel, rel_v, D_S, a_b, GAMMA_C)
-        assert h == pytest.approx(h_fd(rel, rel_v, acc, a_b, 0.0), abs=1e-12)
-        fd = (h_fd(rel, rel_v, acc, a_b, eps) - h_fd(rel, rel_v, acc, a_b, -eps)) / (2 * eps)
-        assert rhat @ acc + c == pytest.approx(fd, rel=1e-5, abs=1e-5)
+    model = VH.Lag(VH.TAU_DEFAULT, VH.A_MAX_DEFAULT)
+    _, a_b = VC.braking_budget(model, dt)
+    M = 20000
+    rel = rng.standard_normal((M, 3))
+    gap = np.concatenate([rng.uniform(0.0, 1.2, M // 3),                              # anywhere
+                          2 * a_b / GAMMA_C ** 2 + rng.uniform(-1e-3, 1e-3, M // 3),  # at the kink of phi
+                          rng.uniform(0.0, 2e-3, M - 2 * (M // 3))])                  # just outside D_s
+    rel *= ((D_S + gap) / np.linalg.norm(rel, axis=1))[:, None]
+    rel_v = rng.standard_normal((M, 3)) * rng.uniform(0.05, 1.5, (M, 1))
+    p_i, v_i = rng.standard_normal((M, 3)), rng.standard_normal((M, 3)) * 0.7
+    p_j, v_j = p_i + rel, v_i + rel_v
+    jump = lambda: rng.standard_normal((M, 3)) * rng.choice([0.05, 0.3, 1.5], (M, 1))   # noqa: E731
+    pi1, vi1 = model.step(p_i, v_i, v_i + jump(), dt)
+    pj1, vj1 = model.step(p_j, v_j, v_j + jump(), dt)
+    h_next = VC.barrier(pj1 - pi1, vj1 - vi1, D_S, a_b, GAMMA_C)
+    h0, G, rhat0, E = VC.drift_bound(model, rel, rel_v, D_S, a_b, GAMMA_C, dt)
+    dr = (pj1 - p_j - dt * v_j) - (pi1 - p_i - dt * v_i)
+    dw = (vj1 - v_j) - (vi1 - v_i)
+    slack = h_next - (h0 + np.sum(G * dr, -1) + np.sum(rhat0 * dw, -1) - E)
+    assert slack.min() >= -1e-12
+    # and it is tight: E is of the order of the step's second-order terms, not a wide margin
+    assert np.median(slack) < 2 * model.a_max * dt * dt / D_S
 
 
-def test_braking_satisfies_the_row_whenever_h_is_nonnegative():
+def test_braking_keeps_the_share_whenever_h_is_nonnegative():
     rng = np.random.default_rng(3)
     model, dt = VH.Lag(0.16, 3.1), 0.01
-    tau_d, a_b = VC.braking_budget(model, dt)
+    _, a_b = VC.braking_budget(model, dt)
+    hw = VC.box_half_width(model)
     checked = 0
     for _ in range(2000):
         rel, rel_v = random_pair(rng)
         v_i = rng.standard_normal(3)
-        h, c, rhat = VC.barrier(rel, rel_v, D_S, a_b, GAMMA_C)
-        if h < 0:
+        if VC.barrier(rel, rel_v, D_S, a_b, GAMMA_C) < 0:
             continue
-        A, b = VC.lag_constraints(rel[None], rel_v[None], v_i, D_S, GAMMA_C, tau_d, a_b)
-        u_brake = v_i - tau_d * a_b * rhat                        # a_i = -a_b rhat, inside the box
+        A, b = VC.lag_constraints(model, rel[None], rel_v[None], v_i, D_S, GAMMA_C, dt)
+        u_brake = v_i - hw * rel / np.linalg.norm(rel)            # braking along -rhat, inside the box
         assert A[0] @ u_brake <= b[0] + 1e-12
-        assert np.abs(u_brake - v_i).max() <= tau_d * a_b + 1e-15
         checked += 1
     assert checked > 500
 
 
-def slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b, d_b=D_S):
-    """min |u - u0|^2 with, per neighbour, h' + gamma_c h >= 0 under the mirror split (a_j = -a_i, so the
-    relative acceleration is -2 a_i) with h' by central differences of h along the flow, and the box."""
-    eps = 1e-5
+def slsqp_filter(model, u0, v_i, rels, rel_vs, dt):
+    """min |u - u0|^2 over each neighbour's share G^T dp_i + rhat0^T dv_i <= beta, with (dp_i, dv_i) of the lag's
+    own step under u (not the filter's rows), and the box."""
+    G, rhat0, beta = VC.shares(model, rels, rel_vs, D_S, GAMMA_C, dt)
+    hw = VC.box_half_width(model)
 
-    def pair(u, rel, rel_v):
-        acc = -2.0 * (u - v_i) / tau_d
-        dh = (h_fd(rel, rel_v, acc, a_b, eps, d_b) - h_fd(rel, rel_v, acc, a_b, -eps, d_b)) / (2 * eps)
-        return 0.5 * (dh + GAMMA_C * h_fd(rel, rel_v, acc, a_b, 0.0, d_b))
+    def share(u, k):
+        dp, v1 = model.step(np.zeros(3), v_i, u, dt)
+        return beta[k] - (G[k] @ (dp - dt * v_i) + rhat0[k] @ (v1 - v_i))
 
-    cons = [{"type": "ineq", "fun": (lambda u, r=r, w=w: pair(u, r, w))} for r, w in zip(rels, rel_vs)]
-    cons.append({"type": "ineq", "fun": lambda u: np.concatenate([tau_d * a_b - (u - v_i), tau_d * a_b + (u - v_i)])})
+    cons = [{"type": "ineq", "fun": (lambda u, k=k: share(u, k))} for k in range(len(rels))]
+    cons.append({"type": "ineq", "fun": lambda u: np.concatenate([hw - (u - v_i), hw + (u - v_i)])})
     res = minimize(lambda u: np.sum((u - u0) ** 2), v_i.copy(), constraints=cons, method="SLSQP",
-                   options={"ftol": 1e-12, "maxiter": 500})
+                   options={"ftol": 1e-14, "maxiter": 500})
     return res, cons
 
 
 def test_lag_filter_qp_matches_slsqp_on_random_cases():
     rng = np.random.default_rng(4)
     model, dt = VH.Lag(0.2, 2.0), 0.01
-    tau_d, a_b = VC.braking_budget(model, dt)
     compared = 0
-    for _ in range(2000):
+    for _ in range(3000):
         if compared == 30:
             break
         K = rng.integers(1, 4)
@@ -104,14 +110,11 @@ def test_lag_filter_qp_matches_slsqp_on_random_cases():
         u, active, infeasible = VC.lag_filter_i(model, u0, v_i, rels, rel_vs, D_S, GAMMA_C, dt)
         if not active or infeasible:
             continue
-        # the filter's barrier sits at D_s + its discrete margin (core/vehicle_cbf.py, "Discrete margin")
-        res, cons = slsqp_filter(u0, v_i, rels, rel_vs, tau_d, a_b, D_S + VC.step_margin(model, GAMMA_C, dt))
-        # SLSQP stops on the finite differences' noise ("positive directional derivative") near its optimum,
-        # so compare what matters: both points satisfy the independently built constraints, same cost, same u
+        res, cons = slsqp_filter(model, u0, v_i, rels, rel_vs, dt)
         for con in cons:
-            assert np.all(con["fun"](u) >= -1e-7) and np.all(con["fun"](res.x) >= -1e-7)
+            assert np.all(con["fun"](u) >= -1e-10) and np.all(con["fun"](res.x) >= -1e-8)
         assert np.sum((u - u0) ** 2) <= res.fun + 1e-7
-        np.testing.assert_allclose(u, res.x, atol=1e-4)
+        np.testing.assert_allclose(u, res.x, atol=1e-5)
         compared += 1
     assert compared == 30
 
@@ -168,3 +171,35 @@ def test_todays_cbf_lets_the_lag_below_ds_and_the_vehicle_filter_does_not(p0):
 @pytest.mark.parametrize("dt", [0.0025, 0.02])
 def test_vehicle_filter_holds_at_other_steps_and_the_fitted_defaults(dt):
     assert closed_loop("vehicle", THREE, VH.TAU_DEFAULT, VH.A_MAX_DEFAULT, dt) >= D_S
+
+
+def orbiting_pair(dt, seconds=1.5, seed=0):
+    """An adversarial pair on the lag with the fitted defaults: the two drones orbit their centre at 0.3 m/s
+    while their commands press them together at u_max = 1 m/s, with a random jump of up to 0.5 m/s per axis at
+    every step (AS's chatter near the barrier); the smallest distance over the run. A filter that puts the
+    condition on h' at the start of the step (not on h at its end) lets this pair 0.1-0.3 mm inside D_s."""
+    rng = np.random.default_rng(seed)
+    model = VH.Lag(VH.TAU_DEFAULT, VH.A_MAX_DEFAULT)
+    p = np.array([[0.25, 0.0, 0.0], [-0.25, 0.0, 0.001]])
+    v = np.zeros_like(p)
+    dmin = np.inf
+    for _ in range(int(round(seconds / dt))):
+        out = (p - p.mean(axis=0)) / np.linalg.norm(p - p.mean(axis=0), axis=1, keepdims=True)
+        u = 0.3 * np.cross([0.0, 0.0, 1.0], out) - out + 0.5 * rng.uniform(-1, 1, p.shape)
+        u *= np.minimum(1.0, 1.0 / np.linalg.norm(u, axis=1, keepdims=True))
+        u = VC.vehicle_cbf_filter(model, u, p, v, D_S, GAMMA_C, R_PROX, dt)[0]
+        p, v = model.step(p, v, u, dt)
+        dmin = min(dmin, float(np.linalg.norm(p[1] - p[0])))
+    return dmin
+
+
+@pytest.mark.parametrize("dt", [0.005, 0.01, 0.02])
+def test_vehicle_filter_holds_an_orbiting_pair_pressed_together_with_chatter(dt):
+    """The discrete closed loop of the lag never gets below D_s, and not far above it either (the bound's
+    conservatism costs less than a millimetre)."""
+    assert D_S <= orbiting_pair(dt) < D_S + 1e-3
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.02])
+def test_vehicle_filter_holds_head_on_at_u_max_with_the_fitted_defaults(dt):
+    assert closed_loop("vehicle", HEAD_ON, VH.TAU_DEFAULT, VH.A_MAX_DEFAULT, dt, seconds=3.0) >= D_S

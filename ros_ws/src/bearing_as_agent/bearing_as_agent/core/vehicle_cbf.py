@@ -1,4 +1,4 @@
-"""Pairwise collision avoidance that holds for the vehicle model (docs/method.md, "Vehicle models").
+"""Pairwise collision avoidance that holds for the vehicle model (docs/method.md, "Collision avoidance for the lag").
 
 `integrator`: today's filter (core/cbf.py), called as is, so its results are the same bit for bit.
 
@@ -10,36 +10,49 @@ d = |r|, rhat = r/d, relative velocity w = v_j - v_i, separation rate d' = rhat^
     h_ij = phi(x) + d',    phi(x) = min(sqrt(2 a_b x), k x),   k = gamma_c,
 
 the closing speed must stay below what the pair can still cancel before D_s. phi's root branch is the
-stopping distance at a_b per pair (half the pair's budget 2 a_b); its linear branch, on the last
-x* = 2 a_b/k^2 before D_s, makes the approach to D_s exponential instead of reaching it in finite time (with
-the root alone the discrete steps overshoot D_s by millimetres and the rows become infeasible). Since
-phi' phi <= 2 a_b on both branches, a pair braking at a_b each keeps h_ij' >= 0 on h_ij = 0. With
-d'' = rhat^T (a_j - a_i) + (|w|^2 - d'^2)/d,
+stopping distance at a_b per drone; its linear branch, on the last x* = 2 a_b/k^2 before D_s, makes the
+approach to D_s exponential instead of reaching it in finite time. phi is increasing and concave.
 
-    h_ij' = rhat^T (a_j - a_i) + c_ij,     c_ij = (|w|^2 - d'^2)/d + phi'(x) d',
+Discrete-time condition. The filter acts once a step and the command is held over it, so the condition is
+put on the state the step reaches, not on the derivative at its start:
 
-and the condition h_ij' >= -gamma_c h_ij is split half-and-half as today: drone i alone must satisfy
-rhat^T a_i <= (c_ij + gamma_c h_ij)/2 (j takes the mirror half). It is always feasible for one neighbour with
-|a_i| <= a_b: braking, a_i = -a_b rhat, gives -a_b, and c_ij >= -2 a_b whenever h_ij >= 0.
+    h_ij(t + dt) >= exp(-gamma_c dt) h_ij(t).
 
-Acceleration budget and the discrete step: the lag flies the acceleration only while |u - v| <= tau a_max.
-Over one step of the exact zero-order-hold solution (core/vehicle.py), the unsaturated velocity change is
-v(t + dt) - v = dt (u - v)/tau_d with tau_d = dt/(1 - exp(-dt/tau)) (-> tau as dt -> 0), so we write the
-step's mean acceleration as a_i = (u_i - v_i)/tau_d: each pair row is a half-space in u_i,
-rhat^T u_i <= rhat^T v_i + tau_d (c_ij + gamma_c h_ij)/2, and the acceleration limit is kept by the box
-|u_i - v_i|_inf <= tau_d a_b with a_b = a_max tau/(tau_d sqrt 3) (the box lies inside the ball where the lag
-does not saturate, and contains the ball of radius a_b: braking at a_b along any rhat is in it). Each drone
-then solves the same exact small QP as today, min |u_i - u_nom_i|^2 over its pair rows and the 6 box rows
-(core/cbf.solve_halfspace_qp), only when the acceleration its nominal command would fly (saturated, as the
-lag flies it) violates one of its pair rows. The filter needs, from each drone j in proximity, the relative
-position and the relative velocity: it stays pairwise and local.
+(A condition h' >= -gamma_c h at the start of the step misses the change of d' and of the centripetal term
+over the step, O(dt) in h' and up to ~5e-4 m/s of h per step when AS presses a pair with a tangential
+relative speed of 0.5 m/s onto the barrier: measured, such pairs came 0.2 mm inside D_s.) Over one step
+each drone's flight leaves its drift by dp_i = p_i(t + dt) - p_i - dt v_i and dv_i = v_i(t + dt) - v_i, and
+since |v_i'| <= a_max, |dp_i| <= a_max dt^2/2 and |dv_i| <= a_max dt. With the pair's drift r0 = r + dt w,
+d0 = |r0|, rhat0 = r0/d0, x0 = d0 - D_s and its deviations dr = dp_j - dp_i (|dr| <= rho_r = a_max dt^2),
+dw = dv_j - dv_i (|dw| <= rho_w = 2 a_max dt), h at t + dt has the exact affine lower bound
 
-Discrete margin: over one step the lag's exact displacement, u dt - tau (1 - exp(-dt/tau)) (u - v), exceeds
-that of the constant mean acceleration the rows assume, v dt + dt (v(t + dt) - v)/2, by dt^3 |u - v|/(12 tau^2)
-+ O(dt^4) along u - v, at most dt^3 a_max/(12 tau) per drone inside the box (|u - v| <= tau a_max), twice that
-for a pair. Held at the boundary, where h decays at the rate gamma_c, these steps add up to at most
-delta = dt^2 a_max/(6 tau gamma_c) (3.2e-5 m at dt = 0.01 with the defaults): measured, pairs pushed
-together by AS came 6e-6 m inside D_s without it. So the barrier is placed at D_s + delta (`step_margin`).
+    h(t + dt) >= h0 + G^T dr + rhat0^T dw - E,
+    h0 = phi(x0) + rhat0^T w,   G = s rhat0 + (w - rhat0 rhat0^T w)/d0,
+    E = (2 phi(x0) - phi(x0 + rho_r) - phi(x0 - rho_r))/2 + 2 rho_r rho_w/d0 + 3 |w| rho_r^2/(2 (d0 - rho_r)^2),
+
+with s = (phi(x0 + rho_r) - phi(x0 - rho_r))/(2 rho_r): |r0 + dr| >= d0 + rhat0^T dr (the norm is convex)
+and phi is increasing, a concave phi lies above this chord-slope line less the first term of E on
+[x0 - rho_r, x0 + rho_r]; the derivative of rhat^T w in r is (w - rhat rhat^T w)/|r| and its second
+derivative is at most 3 |w|/|r|^2 (the last term); |rhat(r0 + dr) - rhat0| <= 2 |dr|/d0 bounds the cross term
+with dw. The condition is split half and half as today: drone i alone keeps its share,
+
+    G^T dp_i + rhat0^T dv_i <= beta_ij = (h0 - E - exp(-gamma_c dt) h_ij)/2,
+
+and j the mirror one (G, rhat0 change sign, beta_ij does not), so that their sum gives the condition.
+
+Rows. While the lag does not saturate, its exact zero-order-hold step (core/vehicle.py) is affine in u:
+dv_i = a1 (u_i - v_i), dp_i = a2 (u_i - v_i), a1 = 1 - exp(-dt/tau), a2 = dt - tau a1. Each share is then a
+half-space in u_i, q^T u_i <= q^T v_i + beta_ij/a1 with q = rhat0 + (a2/a1) G (-> rhat as dt -> 0), and the
+box |u_i - v_i|_inf <= tau a_max/sqrt 3 keeps u_i where the lag does not saturate (it lies inside the ball
+|u - v| <= tau a_max and holds braking at a_b = a_max tau/(tau_d sqrt 3) along any direction, tau_d =
+dt/a1). Each drone solves the same exact small QP as today, min |u_i - u_nom_i|^2 over its pair rows and the
+6 box rows (core/cbf.solve_halfspace_qp), only when the step its nominal command flies (saturated or not,
+exactly as the lag flies it) breaks one of its shares. The filter needs, from each drone j in proximity, the
+relative position and the relative velocity: it stays pairwise and local.
+
+Separation at the steps: h >= 0 at t and t + dt with gamma_c dt < 1 gives d(t + dt) >= D_s when d' varies
+monotonically over the step (a lag's acceleration keeps its direction over a step); the closed-loop tests
+check it on adversarial cases (tests/unit/test_core_vehicle_cbf.py).
 """
 from __future__ import annotations
 
@@ -71,32 +84,65 @@ def braking_budget(model: Lag, dt: float) -> tuple[float, float]:
     return tau_d, model.a_max * model.tau / (tau_d * math.sqrt(3.0))
 
 
+def phi(x, a_b: float, k: float):
+    """phi(x) = min(sqrt(2 a_b max(x, 0)), k x): increasing and concave (module docstring)."""
+    x = np.asarray(x, dtype=float)
+    return np.minimum(np.sqrt(2.0 * a_b * np.maximum(x, 0.0)), k * x)
+
+
+def _norm(x):
+    return np.sqrt(np.sum(x * x, axis=-1))
+
+
 def barrier(rel: np.ndarray, rel_v: np.ndarray, d_safe: float, a_b: float, k: float):
-    """(h, c, rhat) of the braking-distance barrier h = phi(d - D_s) + d' for rel = p_j - p_i,
-    rel_v = v_j - v_i (..., K, 3); phi(x) = min(sqrt(2 a_b x), k x) (module docstring)."""
-    d = np.sqrt(np.sum(rel * rel, axis=-1))
-    rhat = rel / np.where(d > 0, d, 1.0)[..., None]
-    ddot = np.sum(rhat * rel_v, axis=-1)
-    x = d - d_safe
-    root = np.sqrt(2.0 * a_b * np.maximum(x, 0.0))
-    linear = k * x <= root                      # the last x* = 2 a_b / k^2 before D_s (and inside it)
-    phi = np.where(linear, k * x, root)
-    dphi = np.where(linear, k, a_b / np.where(linear, 1.0, root))
-    h = phi + ddot
-    c = (np.sum(rel_v * rel_v, axis=-1) - ddot ** 2) / np.where(d > 0, d, 1.0) + dphi * ddot
-    return h, c, rhat
+    """h = phi(d - D_s) + d' of the pairs rel = p_j - p_i, rel_v = v_j - v_i (..., K, 3)."""
+    d = _norm(rel)
+    ddot = np.sum(rel * rel_v, axis=-1) / np.where(d > 0, d, 1.0)
+    return phi(d - d_safe, a_b, k) + ddot
 
 
-def step_margin(model: Lag, gamma_c: float, dt: float) -> float:
-    """delta = dt^2 a_max/(6 tau gamma_c): how far inside the barrier the discrete steps can drift (module
-    docstring, "Discrete margin"); the barrier sits at D_s + delta."""
-    return dt * dt * model.a_max / (6.0 * model.tau * gamma_c)
+def step_gains(tau: float, dt: float) -> tuple[float, float]:
+    """(a1, a2): the unsaturated lag's step leaves its drift by dv = a1 (u - v), dp = a2 (u - v)."""
+    a1 = -math.expm1(-dt / tau)
+    return a1, dt - tau * a1
 
 
-def lag_constraints(rel, rel_v, v_i, d_safe: float, gamma_c: float, tau_d: float, a_b: float):
-    """(A (..., K, 3), b (..., K)): drone i's pair rows A u_i <= b (module docstring)."""
-    h, c, rhat = barrier(rel, rel_v, d_safe, a_b, gamma_c)
-    return rhat, np.sum(rhat * v_i[..., None, :], axis=-1) + 0.5 * tau_d * (c + gamma_c * h)
+def drift_bound(model: Lag, rel, rel_v, d_safe: float, a_b: float, k: float, dt: float):
+    """(h0, G (..., K, 3), rhat0 (..., K, 3), E) of the exact affine lower bound on h at t + dt:
+    h(t + dt) >= h0 + G^T dr + rhat0^T dw - E for every flight of the two drones (module docstring)."""
+    rho_r, rho_w = model.a_max * dt * dt, 2.0 * model.a_max * dt
+    r0 = rel + dt * rel_v
+    d0 = _norm(r0)
+    rhat0 = r0 / d0[..., None]
+    x0 = d0 - d_safe
+    f0, fp, fm = phi(x0, a_b, k), phi(x0 + rho_r, a_b, k), phi(x0 - rho_r, a_b, k)
+    s = (fp - fm) / (2.0 * rho_r)
+    wr = np.sum(rhat0 * rel_v, axis=-1)
+    G = s[..., None] * rhat0 + (rel_v - rhat0 * wr[..., None]) / d0[..., None]
+    E = (0.5 * (2.0 * f0 - fp - fm) + 2.0 * rho_r * rho_w / d0
+         + 1.5 * _norm(rel_v) * rho_r * rho_r / (d0 - rho_r) ** 2)
+    return f0 + wr, G, rhat0, E
+
+
+def shares(model: Lag, rel, rel_v, d_safe: float, gamma_c: float, dt: float):
+    """(G, rhat0, beta): drone i's share of each pair, G^T dp_i + rhat0^T dv_i <= beta (module docstring)."""
+    _, a_b = braking_budget(model, dt)
+    h0, G, rhat0, E = drift_bound(model, rel, rel_v, d_safe, a_b, gamma_c, dt)
+    h = barrier(rel, rel_v, d_safe, a_b, gamma_c)
+    return G, rhat0, 0.5 * (h0 - E - math.exp(-gamma_c * dt) * h)
+
+
+def lag_constraints(model: Lag, rel, rel_v, v_i, d_safe: float, gamma_c: float, dt: float):
+    """(A (..., K, 3), b (..., K)): drone i's pair rows A u_i <= b for an unsaturated step (module docstring)."""
+    G, rhat0, beta = shares(model, rel, rel_v, d_safe, gamma_c, dt)
+    a1, a2 = step_gains(model.tau, dt)
+    A = rhat0 + (a2 / a1) * G
+    return A, np.sum(A * v_i[..., None, :], axis=-1) + beta / a1
+
+
+def box_half_width(model: Lag) -> float:
+    """tau a_max/sqrt 3: the box |u - v|_inf <= this lies inside the ball where the lag does not saturate."""
+    return model.tau * model.a_max / math.sqrt(3.0)
 
 
 def box_rows(v_i: np.ndarray, half_width: float):
@@ -106,27 +152,30 @@ def box_rows(v_i: np.ndarray, half_width: float):
     return A, np.concatenate([v_i + half_width, half_width - v_i], axis=-1)
 
 
-def flown_command(model: Lag, v, u, dt: float):
-    """v + tau_d (mean acceleration the lag flies over the step under u), i.e. u itself when unsaturated."""
-    _, v1 = model.step(np.zeros_like(v), v, u, dt)
-    return v + step_tau(model.tau, dt) * (v1 - v) / dt
+def flown_deviation(model: Lag, v, u, dt: float):
+    """(dp, dv): how the step the lag flies under u (saturated or not) leaves its drift p + dt v, v."""
+    dp, v1 = model.step(np.zeros_like(v), v, u, dt)
+    return dp - dt * v, v1 - v
 
 
 def lag_filter_i(model: Lag, u_nom_i, v_i, rel, rel_v, d_safe: float, gamma_c: float, dt: float, mask=None):
     """One drone's filter: u_nom_i, v_i (..., 3); rel, rel_v (..., K, 3) of the drones it senses (mask (..., K)).
     Returns (u, active, infeasible) as core/cbf.solve_halfspace_qp."""
-    tau_d, a_b = braking_budget(model, dt)
     u_nom_i = np.asarray(u_nom_i, dtype=float)
-    A, b = lag_constraints(rel, rel_v, v_i, d_safe + step_margin(model, gamma_c, dt), gamma_c, tau_d, a_b)
-    valid = np.ones(b.shape, bool) if mask is None else np.broadcast_to(mask, b.shape)
-    uf = flown_command(model, v_i, u_nom_i, dt)
-    g = np.sum(A * uf[..., None, :], axis=-1) - b
-    tol = 1e-9 * (1.0 + np.abs(b) + np.linalg.norm(uf, axis=-1)[..., None])
+    v_i = np.asarray(v_i, dtype=float)
+    G, rhat0, beta = shares(model, rel, rel_v, d_safe, gamma_c, dt)
+    valid = np.ones(beta.shape, bool) if mask is None else np.broadcast_to(mask, beta.shape)
+    dp, dv = flown_deviation(model, v_i, u_nom_i, dt)
+    g = np.sum(G * dp[..., None, :] + rhat0 * dv[..., None, :], axis=-1) - beta
+    tol = 1e-12 * (1.0 + np.abs(beta))
     active = np.any(valid & (g > tol), axis=-1)
     u = u_nom_i.copy()
     infeasible = np.zeros(active.shape, bool)
     if active.any():
-        Ab, bb = box_rows(v_i, tau_d * a_b)
+        a1, a2 = step_gains(model.tau, dt)
+        A = rhat0 + (a2 / a1) * G
+        b = np.sum(A * v_i[..., None, :], axis=-1) + beta / a1
+        Ab, bb = box_rows(v_i, box_half_width(model))
         Aall = np.concatenate([A, Ab], axis=-2)[active]
         ball = np.concatenate([b, bb], axis=-1)[active]
         vall = np.concatenate([valid, np.ones(bb.shape, bool)], axis=-1)[active]

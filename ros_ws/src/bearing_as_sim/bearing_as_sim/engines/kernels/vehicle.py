@@ -3,8 +3,8 @@
 
 Why: on (runs, 7, 3) arrays the numpy forms spend ~100 array operations per step (the exact two-phase step,
 twice, the barrier's rows of every pair, the small QP of each active drone), which would more than double the
-cost of a step. The loops below do the same formulas per (run, drone): the step, the flown command, the pair
-rows and the activity test with their tolerances, and the exact small QP of core.cbf.solve_halfspace_qp over
+cost of a step. The loops below do the same formulas per (run, drone): the step, the flown deviation, the
+pair rows and the activity test with their tolerances, and the exact small QP of core.cbf.solve_halfspace_qp over
 the valid rows in the same order (active sets of size 1, then 2, then 3: the first feasible one of size 1 or
 2, the closest feasible triple). An infeasible instance is handed to the numpy filter, unchanged. The results
 agree with the numpy forms to round-off (tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy
@@ -118,7 +118,12 @@ def _project(u0, A, b, K, out):
     return 1 if best < np.inf else 2
 
 
-def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, rest):
+def _phi(x, a_b, k):
+    """core.vehicle_cbf.phi for one number."""
+    return min(math.sqrt(2.0 * a_b * max(x, 0.0)), k * x)
+
+
+def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw, u, active, rest):
     """vehicle_cbf_filter per (run, drone); rest marks the infeasible instances left to numpy."""
     R, n, _ = p.shape
     r2 = r_prox * r_prox
@@ -129,7 +134,8 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, 
     one_p = np.empty((1, 3))
     zero = np.zeros((1, 3))
     out = np.empty(3)
-    hw = tau_d * a_b
+    rho_r, rho_w = am * dt * dt, 2.0 * am * dt
+    c21 = a2 / a1
     for r in range(R):
         for i in range(n):
             u0 = u_nom[r, i]
@@ -139,10 +145,8 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, 
             rest[r, i] = False
             one[0, 0], one[0, 1], one[0, 2] = u0[0], u0[1], u0[2]
             _lag_step(zero, v[r, i:i + 1], one, tau, am, dt, one_p, one_v)
-            uf0 = vi[0] + tau_d * (one_v[0, 0] - vi[0]) / dt
-            uf1 = vi[1] + tau_d * (one_v[0, 1] - vi[1]) / dt
-            uf2 = vi[2] + tau_d * (one_v[0, 2] - vi[2]) / dt
-            nuf = math.sqrt(uf0 * uf0 + uf1 * uf1 + uf2 * uf2)
+            dp0, dp1, dp2 = one_p[0, 0] - dt * vi[0], one_p[0, 1] - dt * vi[1], one_p[0, 2] - dt * vi[2]
+            dv0, dv1, dv2 = one_v[0, 0] - vi[0], one_v[0, 1] - vi[1], one_v[0, 2] - vi[2]
             K = 0
             hit = False
             for j in range(n):
@@ -155,26 +159,29 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, 
                 wx, wy, wz = v[r, j, 0] - vi[0], v[r, j, 1] - vi[1], v[r, j, 2] - vi[2]
                 d = math.sqrt(dd)
                 ds = d if d > 0 else 1.0
-                hx, hy, hz = rx / ds, ry / ds, rz / ds
-                ddot = hx * wx + hy * wy + hz * wz
-                x = d - d_safe
-                root = math.sqrt(2.0 * a_b * max(x, 0.0))
-                if k * x <= root:
-                    phi, dphi = k * x, k
-                else:
-                    phi, dphi = root, a_b / root
-                h = phi + ddot
-                c = ((wx * wx + wy * wy + wz * wz) - ddot * ddot) / ds + dphi * ddot
-                A[K, 0], A[K, 1], A[K, 2] = hx, hy, hz
-                b[K] = (hx * vi[0] + hy * vi[1] + hz * vi[2]) + 0.5 * tau_d * (c + k * h)
-                g = hx * uf0 + hy * uf1 + hz * uf2 - b[K]
-                if g > 1e-9 * (1.0 + abs(b[K]) + nuf):
+                h = _phi(d - d_safe, a_b, k) + (rx * wx + ry * wy + rz * wz) / ds
+                qx, qy, qz = rx + dt * wx, ry + dt * wy, rz + dt * wz
+                d0 = math.sqrt(qx * qx + qy * qy + qz * qz)
+                hx, hy, hz = qx / d0, qy / d0, qz / d0
+                x0 = d0 - d_safe
+                f0, fp, fm = _phi(x0, a_b, k), _phi(x0 + rho_r, a_b, k), _phi(x0 - rho_r, a_b, k)
+                s = (fp - fm) / (2.0 * rho_r)
+                wr = hx * wx + hy * wy + hz * wz
+                gx, gy, gz = s * hx + (wx - hx * wr) / d0, s * hy + (wy - hy * wr) / d0, s * hz + (wz - hz * wr) / d0
+                nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+                E = 0.5 * (2.0 * f0 - fp - fm) + 2.0 * rho_r * rho_w / d0 + 1.5 * nw * rho_r * rho_r / (d0 - rho_r) ** 2
+                beta = 0.5 * (f0 + wr - E - decay * h)
+                g = (gx * dp0 + hx * dv0) + (gy * dp1 + hy * dv1) + (gz * dp2 + hz * dv2) - beta
+                if g > 1e-12 * (1.0 + abs(beta)):
                     hit = True
+                ax, ay, az = hx + c21 * gx, hy + c21 * gy, hz + c21 * gz
+                A[K, 0], A[K, 1], A[K, 2] = ax, ay, az
+                b[K] = (ax * vi[0] + ay * vi[1] + az * vi[2]) + beta / a1
                 K += 1
             if not hit:
                 continue
             active[r, i] = True
-            for c3 in range(3):              # the box |u - v|_inf <= tau_d a_b, after the pair rows
+            for c3 in range(3):              # the box |u - v|_inf <= hw, after the pair rows
                 A[K + c3, 0], A[K + c3, 1], A[K + c3, 2] = 0.0, 0.0, 0.0
                 A[K + c3, c3] = 1.0
                 b[K + c3] = vi[c3] + hw
@@ -190,7 +197,7 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, tau_d, a_b, u, active, 
 
 # The helpers the kernels call must be compiled themselves: on first use the module's names are rebound to
 # their compiled forms (numba resolves a kernel's callees among its globals when it compiles it).
-_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project": _project}
+_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project": _project, "_phi": _phi}
 
 
 def _kernel(fn):
@@ -222,16 +229,16 @@ def lag_filter(model, u_nom, p, v, d_safe: float, gamma_c: float, r_prox: float,
     kernel = _kernel(_filter)
     if kernel is None:
         return VCBF.vehicle_cbf_filter(model, u_nom, p, v, d_safe, gamma_c, r_prox, dt)
-    tau_d, a_b = VCBF.braking_budget(model, dt)
+    _, a_b = VCBF.braking_budget(model, dt)
+    a1, a2 = VCBF.step_gains(model.tau, dt)
     uf = np.ascontiguousarray(u_nom, dtype=float)
     pf = np.ascontiguousarray(p, dtype=float)
     vf = np.ascontiguousarray(v, dtype=float)
     u = np.empty_like(uf)
     active = np.empty(uf.shape[:2], dtype=np.bool_)
     rest = np.empty(uf.shape[:2], dtype=np.bool_)
-    d_b = float(d_safe) + VCBF.step_margin(model, gamma_c, dt)      # the barrier's distance, as lag_filter_i's
-    kernel(uf, pf, vf, d_b, float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), tau_d, a_b,
-           u, active, rest)
+    kernel(uf, pf, vf, float(d_safe), float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), a_b, a1, a2,
+           math.exp(-gamma_c * dt), VCBF.box_half_width(model), u, active, rest)
     infeasible = np.zeros(uf.shape[:2], dtype=np.bool_)
     rr, ii = np.nonzero(rest)
     if rr.size:                              # infeasible: the numpy filter's least-violating input
