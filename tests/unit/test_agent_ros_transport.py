@@ -176,9 +176,3 @@ def test_stamp_step_inverts_the_stamps_of_every_step():
         for step in list(range(0, 3000, 7)) + [10**7 + 3]:
             m = odometry_msg(0, step * dt, np.zeros(3), np.zeros(3))
             assert rt.stamp_step(m.header, dt) == step, (dt, step)
-
-
-def test_yaw_rate_is_the_wrapped_heading_change():
-    assert rt.yaw_rate(0.1, 0.3, 0.1) == pytest.approx(2.0)
-    assert rt.yaw_rate(math.pi - 0.01, -math.pi + 0.01, 0.01) == pytest.approx(2.0)
-    assert rt.yaw_rate(-math.pi + 0.01, math.pi - 0.01, 0.01) == pytest.approx(-2.0)

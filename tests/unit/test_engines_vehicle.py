@@ -33,9 +33,25 @@ def test_world_flies_what_the_batched_engine_flies():
     m = world.measurements(2)
     np.testing.assert_array_equal(m.applied_velocity, sim.v[0, 2])
     np.testing.assert_array_equal(m.prox_rel_v, sim.v[0, list(m.prox_ids)] - sim.v[0, 2])
-    p, v, psi = world.odometry(2)
+    p, v, psi, _ = world.odometry(2)
     np.testing.assert_array_equal(p, sim.p[0, 2]) and np.testing.assert_array_equal(v, sim.v[0, 2])
     assert np.abs(sim.v).max() > 0.05            # the lag really flew
+
+
+def test_world_odometry_reports_the_wrapped_heading_rate_flown():
+    """The odometry's yaw rate is the heading change over the last step, wrapped (-pi and pi are one heading),
+    0 at rest at t = 0."""
+    P = Params(fov=120.0, duration=1.0)
+    world = World(make_graph("cycle", 7), P, 0)
+    assert world.odometry(3)[3] == 0.0
+    world.psi = np.array([0.1, np.pi - 0.01, -np.pi + 0.01, 0.0, 1.0, -1.0, 2.0])
+    omega = np.array([2.0, 2.0, -2.0, 0.0, -1.5, 1.5, 0.5])       # drones 1 and 2 cross +-pi
+    psi_before = world.psi.copy()
+    world.step(np.zeros((7, 3)), omega)
+    for i in range(7):
+        p, v, psi, rate = world.odometry(i)
+        assert psi == world.psi[i] and rate == pytest.approx(omega[i], abs=1e-9)
+    assert world.psi[1] < 0 < psi_before[1] and world.psi[2] > 0 > psi_before[2]
 
 
 def test_observer_integrates_the_measured_velocity():

@@ -148,11 +148,6 @@ def odometry_bytes(i: int, t: float, position, velocity, heading: float, yaw_rat
                                    (0.0, 0.0, math.sin(half), math.cos(half)), velocity, (0.0, 0.0, float(yaw_rate)))
 
 
-def yaw_rate(psi_before: float, psi_after: float, dt: float) -> float:
-    """The heading rate flown over a step of dt: the wrapped heading change over dt."""
-    return math.remainder(float(psi_after) - float(psi_before), 2.0 * math.pi) / dt
-
-
 def stamp_step(header, dt: float) -> int:
     """The control step a stamp belongs to: the nearest t = step * dt (stamps are set by stamp_parts)."""
     return int(round((int(header.stamp.sec) + 1e-9 * int(header.stamp.nanosec)) / dt))

@@ -26,6 +26,8 @@ import numpy as np
 from .params import A_MAX_DEFAULT, TAU_DEFAULT, VEHICLES, ParamError, Params, check_field
 
 # VEHICLES, TAU_DEFAULT and A_MAX_DEFAULT (the lag's defaults fitted to RotorPy) live with the other parameters.
+# The core models, which make_vehicle builds and the batched engine flies; "rotorpy" is core/rotorpy_vehicle.py's.
+MODELS = ("integrator", "lag")
 
 
 def check_lag(tau: float, a_max: float) -> None:

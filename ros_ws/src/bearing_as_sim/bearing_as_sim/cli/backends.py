@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from bearing_as_agent.core.params import VEHICLES, Params
+from bearing_as_agent.core.vehicle import MODELS
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.stats import REQUIRED_STATS
 
@@ -36,7 +37,7 @@ class Declaration:
 
 DECLARED = {
     "centralized": Declaration(frozenset({"exact", "progress", "workers"}), batched=True,
-                               vehicles=frozenset({"integrator", "lag"})),
+                               vehicles=frozenset(MODELS)),     # the core models, as engines/centralized.check_vehicle
     "distributed": Declaration(frozenset({"progress", "workers"}), batched=False),
 }
 

@@ -91,7 +91,7 @@ from bearing_as_agent.core import vehicle_cbf as VCBF
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
 from bearing_as_agent.core.scenario import batch_initial_conditions, desired_formation
-from bearing_as_agent.core.vehicle import Lag
+from bearing_as_agent.core.vehicle import MODELS, Lag
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
@@ -131,10 +131,10 @@ def run_cameras(params: Params, sensors) -> list[SEN.Camera]:
 
 
 def check_vehicle(params: Params) -> None:
-    """One-line ParamError for a vehicle the batch cannot fly (rotorpy)."""
-    if params.vehicle not in ("integrator", "lag"):
+    """One-line ParamError for a vehicle the batch cannot fly (it flies the core models, core.vehicle.MODELS)."""
+    if params.vehicle not in MODELS:
         raise ParamError(f"vehicle {params.vehicle!r} cannot run in the batched centralized engine (it flies "
-                         f"integrator and lag): use the distributed backend or the bringup", "vehicle")
+                         f"{' and '.join(MODELS)}): use the distributed backend or the bringup", "vehicle")
 
 
 def sensing_on(cameras, force) -> bool:

@@ -27,7 +27,8 @@ Vehicle (Params.vehicle; docs/method.md, "Vehicle models"): "integrator" steps p
 Euler, as the centralized engine); "lag" the exact zero-order-hold step of core.vehicle.Lag, the centralized
 engine's; "rotorpy" one RotorPy Crazyflie per drone (core.rotorpy_vehicle.RotorPyFleet: position, velocity and,
 with the sensing model, the yaw come from the quadrotor, which tracks the heading rate omega). All start at rest.
-`odometry(i)` is what a drone's odometry reports at step t: (p_i, v_i, psi_i). The run's separation,
+`odometry(i)` is what a drone's odometry reports at step t: (p_i, v_i, psi_i, psi_i'), the last the heading
+rate flown over the step that led to t (the wrapped heading change over dt; 0 at t = 0). The run's separation,
 `min_distance` and `below_ds_steps` (states with a pair closer than d_safe), is tracked at every state t = 0..T,
 the flown acceleration |v_i(t + dt) - v_i(t)| / dt at every step (accel_peak; accel_mean()) and the flown
 speed's peak (speed_peak).
@@ -67,6 +68,7 @@ class World:
         self.edges = graph.edges
         self.W = GR.initial_blocks(graph.m, params.g0)
         self.v = np.zeros((self.n, 3))     # flown velocities (odometry); at rest at t = 0
+        self.yaw_rate = np.zeros(self.n)   # heading rates flown over the last step (odometry); 0 at t = 0
         self.steps_done = 0
         # (edge index, sign) of each drone's neighbours in sorted order: beta_ij = sign * beta_edge
         index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.edges)}
@@ -159,10 +161,12 @@ class World:
         dt = self.params.dt
         blocks = SE.weighted_blocks(beta, self.w_ij, self.w_ji) if self.sensing else B.projectors(beta)
         self.W = self.W + dt * GR.blocks_rate(self.W, blocks, self.params.rho)
+        psi_before = self.psi
         if omega is not None:
             self.psi = SE.heading_step(self.psi, omega, dt)
         v_before = self.v
         self._fly(u, omega, dt)
+        self.yaw_rate = SE.wrap_angle(self.psi - psi_before) / dt
         accel = MET.flown_acceleration(self.v, v_before, dt)
         self.accel_peak = max(self.accel_peak, float(accel.max()))
         self.accel_sum += float(accel.mean())
@@ -191,9 +195,9 @@ class World:
         return self.accel_sum / max(self.steps_done, 1)
 
     def odometry(self, i: int) -> tuple:
-        """Drone i's odometry at the current step: (position p_i (3,), velocity v_i (3,), heading psi_i), in the
-        world frame (what /drone_<i>/odom carries)."""
-        return self.p[i].copy(), self.v[i].copy(), float(self.psi[i])
+        """Drone i's odometry at the current step: (position p_i (3,), velocity v_i (3,), heading psi_i, heading
+        rate flown over the last step), in the world frame (what /drone_<i>/odom carries)."""
+        return self.p[i].copy(), self.v[i].copy(), float(self.psi[i]), float(self.yaw_rate[i])
 
     def _track_separation(self) -> None:
         dmin = float(MET.min_pair_distance(self.p, self._pairs))

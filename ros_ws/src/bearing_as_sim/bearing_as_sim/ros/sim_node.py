@@ -100,7 +100,6 @@ class SimNode(Node):
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
         self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
-        self.yaw_rate = [0.0] * self.n  # heading rates flown in the last step (odometry's twist.angular.z)
         raw = bool(rt.declare(self, "raw_decode", True))
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
@@ -138,10 +137,10 @@ class SimNode(Node):
         t = step * self.dt
         for i in range(self.n):
             ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = rt.measurement_arrays(self.world.measurements(i))
-            p_i, v_i, psi_i = self.world.odometry(i)
+            p_i, v_i, psi_i, yaw_rate_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
-            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]))
+            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, yaw_rate_i))
             self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi))
             self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v))
         self.latency.sent(step, time.monotonic())
@@ -205,9 +204,7 @@ class SimNode(Node):
         if t >= self.steps_total:
             self.end("completed", 0)
             return
-        psi_before = self.world.psi.copy()
         self.world.step(cmds, self.omega if self.world.sensing else None)
-        self.yaw_rate = [rt.yaw_rate(a, b, self.dt) for a, b in zip(psi_before, self.world.psi)]
         if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
             self.recorder_wait = (t + 1, time.monotonic())
             self.schedule.deadline = None  # waiting for the recorder, not for the agents
