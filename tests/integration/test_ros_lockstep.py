@@ -73,6 +73,9 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
     # the run is not trivial: the drones moved and the estimate improved
     assert a["estimation_error_final"] < sa["estimation_error"][0]
     assert a["rejected_messages"] == 0
+    # the agents' steps without odometry, reported in StepDone and summed (none here: lockstep waits for it)
+    assert a["odometry_missing"] == b["odometry_missing"] == 0
+    assert [ag["odometry_missing"] for ag in a["agents"]] == [0] * 5
     assert a["params"] == b["params"] and all(a["params"][k] == v for k, v in fields.items())
     if "fov" in fields:   # the ROS run honours the camera: with the omnidirectional one the same run differs
         from bearing_as_agent.core.graphs import make_graph

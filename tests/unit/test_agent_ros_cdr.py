@@ -70,6 +70,7 @@ def _random_messages(rng):
         d.lambda4_hat = math.nan if k % 3 == 0 else float(rng.normal())
         d.rejected_messages = int(rng.integers(0, 2**32))
         d.omega = float(rng.normal())
+        d.odometry_missing = int(rng.integers(0, 2**32))
         yield "StepDone", d
 
 

@@ -90,7 +90,7 @@ def test_results_record_headings_camera_and_sensing_series(tmp_path):
     assert final["sensing_edges_mean"] == np.mean([s[1] for s in seen])
     keys = sim_result(run={}, step=50, steps_total=50, dt=0.02, wall=1.0, final=final, rejected=[0] * 5,
                       missed=[0] * 5, missed_steps=[], latency_s=[], tick_late_s=[], sim_overruns=0,
-                      lambda4_hat=[0.0] * 5)
+                      lambda4_hat=[0.0] * 5, odometry_missing=[0] * 5)
     for key in ("sensing_edges_mean", "rigid_fraction"):
         assert keys[key] == final[key], key
 

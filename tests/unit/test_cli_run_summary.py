@@ -32,11 +32,12 @@ def test_agent_entries():
     procs = {f"drone_{i}": SimpleNamespace(pid=100 + i, returncode=0) for i in range(3)}
     start = {"_t": 10.0, "drone_0": 1.0, "drone_1": 1.0}
     end = {"_t": 12.0, "drone_0": 2.0, "drone_1": 1.5}
-    res = {"rejected_by_drone": [0, 4, 0], "missed_by_drone": [1]}
+    res = {"rejected_by_drone": [0, 4, 0], "missed_by_drone": [1], "odometry_missing_by_drone": [0, 0, 2]}
     a = run_summary.agent_entries(graph, procs, ["drone_2"], res, start, end)
     assert [e["cpu_fraction"] for e in a] == [0.5, 0.25, None]  # drone_2 never sampled
     assert [e["killed"] for e in a] == [False, False, True]
     assert a[1]["rejected_messages"] == 4 and a[1]["missed_deadlines"] is None
+    assert [e["odometry_missing"] for e in a] == [0, 0, 2]
     assert a[1]["neighbors"] == [0, 2] and a[2]["log"] == os.path.join("logs", "drone_2.log")
     assert all(e["cpu_fraction"] is None for e in run_summary.agent_entries(graph, procs, [], res, {}, end))
 

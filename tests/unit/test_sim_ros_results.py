@@ -50,10 +50,11 @@ def test_sim_result_keys_and_counts(tmp_path):
     out = sim_result(run=RUN, step=5, steps_total=p.steps, dt=p.dt, wall=0.5, final=res.final(world, p_hat),
                      rejected=np.array([0, 2, 0, 1]), missed=np.array([1, 0, 0, 1]), missed_steps=[1, 3],
                      latency_s=[0.001, 0.003], tick_late_s=[], sim_overruns=0,
-                     lambda4_hat=np.array([0.5, np.nan, 0.5, 0.5]))
+                     lambda4_hat=np.array([0.5, np.nan, 0.5, 0.5]), odometry_missing=np.array([0, 0, 3, 1]))
     assert list(out)[:len(RUN)] == list(RUN)
     assert out["steps"] == 5 and out["sim_time_s"] == 5 * p.dt and out["steps_per_s"] == 10.0
     assert out["rejected_messages"] == 3 and out["rejected_by_drone"] == [0, 2, 0, 1]
+    assert out["odometry_missing"] == 4 and out["odometry_missing_by_drone"] == [0, 0, 3, 1]
     assert out["missed_deadlines"] == 2 and out["missed_deadline_rate"] == 2 / 20
     assert out["missed_steps_histogram_s"] == {0: 2}
     assert out["latency_ms"]["count"] == 2 and abs(out["latency_ms"]["mean"] - 2.0) < 1e-12

@@ -13,8 +13,8 @@ def test_first_answer_to_the_due_step_is_used_others_only_report_rejections():
     s = _schedule()
     s.begin(4, now=10.0)
     assert not s.answer(0, 3, [9, 9, 9], [9, 9, 9], 9.0, rejected=2)     # late
-    assert not s.answer(0, 5, [9, 9, 9], [9, 9, 9], 9.0, rejected=3)     # early
-    assert s.rejected[0] == 3 and not s.answered.any()
+    assert not s.answer(0, 5, [9, 9, 9], [9, 9, 9], 9.0, rejected=3, odometry_missing=1)     # early
+    assert s.rejected[0] == 3 and s.odometry_missing[0] == 1 and not s.answered.any()
     assert s.answer(0, 4, [1, 0, 0], [0.5, 0.5, 0.5], 0.7, rejected=3)
     assert not s.answer(0, 4, [7, 7, 7], [7, 7, 7], 7.0, rejected=3)     # repeated: the first one stays
     np.testing.assert_array_equal(s.cmds[0], [1, 0, 0])

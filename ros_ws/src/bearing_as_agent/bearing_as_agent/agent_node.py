@@ -264,6 +264,7 @@ class AgentNode(Node):
         done.lambda4_hat = float(self.agent.lambda4_hat)
         done.rejected_messages = int(self.rejected)
         done.omega = float(self.agent.omega)
+        done.odometry_missing = int(self.agent.odometry_missing_steps)
         self.publish(self.pub_done, done)
         cmd = self.msg_cmd
         cmd.header.stamp = done.header.stamp

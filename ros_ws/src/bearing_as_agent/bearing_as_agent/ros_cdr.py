@@ -316,9 +316,10 @@ def step_done(raw) -> SimpleNamespace:
     vals, p = _f8(buf, p + 1, 7)
     rej, p = _u32(buf, p)
     om, p = _f8(buf, p, 1)
+    odo, p = _u32(buf, p)
     return SimpleNamespace(header=h, id=i, step=step, status=status, velocity=vals[:3], p_hat=vals[3:6],
-                           lambda4_hat=float(vals[6]), rejected_messages=rej, omega=float(om[0]), READY=READY,
-                           DONE=DONE)
+                           lambda4_hat=float(vals[6]), rejected_messages=rej, omega=float(om[0]),
+                           odometry_missing=odo, READY=READY, DONE=DONE)
 
 
 def _general(kind):
@@ -341,7 +342,7 @@ def _general(kind):
                                    seen_weights=r.f64_seq(), seen_bearings=r.f64_seq())
         return SimpleNamespace(header=h, id=r.u32(), step=r.u64(), status=r.u8(), velocity=r.f64_array(3),
                                p_hat=r.f64_array(3), lambda4_hat=r.f64(), rejected_messages=r.u32(),
-                               omega=r.f64(), READY=READY, DONE=DONE)
+                               omega=r.f64(), odometry_missing=r.u32(), READY=READY, DONE=DONE)
     return decode
 
 

@@ -24,3 +24,5 @@ float64 lambda4_hat
 uint32 rejected_messages
 # The agent's heading-rate command omega_i [rad/s] for step t (the simulator integrates psi += dt omega).
 float64 omega
+# Number of steps so far at which the agent had no odometry (it assumed it flew its command).
+uint32 odometry_missing

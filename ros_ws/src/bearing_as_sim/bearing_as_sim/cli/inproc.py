@@ -38,6 +38,7 @@ def run_inproc(params, graph, dist, opts, simulate) -> dict:
     sim = {"status": "completed", "error": "",
            **run_outcome(step=params.steps, steps_total=params.steps, dt=params.dt, wall=wall, final=final),
            "rejected_messages": int(res["rejected_count"][0]), "missed_deadlines": 0,
+           "odometry_missing": int(res["odometry_missing_count"][0]),
            "missed_deadline_rate": 0.0, "latency_ms": None}
     agents = [{"id": i, "pid": os.getpid(), "neighbors": list(graph.neighbors[i])} for i in range(graph.n)]
     summary = run_summary.summary(params, graph, dist, opts, sim, "completed", "", wall, agents, 0)

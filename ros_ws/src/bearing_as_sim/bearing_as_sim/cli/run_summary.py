@@ -16,6 +16,7 @@ FILES = {"series": "series.npz", "figure": "run.png", "ros_params": "params.yaml
 # copied from the simulator's result (sim_result.json) as they are, null when absent
 KEYS_FROM_RESULT = ("steps", "sim_time_s", "wall_time_s", "lambda4_final", "estimation_error_final",
                     "formation_error_final", "formation_error_yawfree_final", "peak_speed", "rejected_messages", "missed_deadlines", "latency_ms",
+                    "odometry_missing",
                     "sensing_edges_mean", "rigid_fraction", "min_distance", "below_ds_steps",
                     "flown_speed_peak", "accel_peak")
 NO_RESULT = "the simulator wrote no result (see logs/sim.log)"
@@ -77,6 +78,7 @@ def agent_entries(graph, procs: dict, killed, res: dict, cpu_start: dict, cpu_en
                        "exit_code": p.returncode, "killed": k in killed,
                        "rejected_messages": _idx(res.get("rejected_by_drone"), i),
                        "missed_deadlines": _idx(res.get("missed_by_drone"), i),
+                       "odometry_missing": _idx(res.get("odometry_missing_by_drone"), i),
                        "cpu_fraction": _num(cpu / run_wall) if run_wall > 0 else None,
                        "log": os.path.join("logs", f"{k}.log")})
     return agents

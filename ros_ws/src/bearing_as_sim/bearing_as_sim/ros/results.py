@@ -107,10 +107,10 @@ def run_outcome(*, step: int, steps_total: int, dt: float, wall: float, final: d
 
 
 def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float, final: dict, rejected, missed,
-               missed_steps, latency_s, tick_late_s, sim_overruns: int, lambda4_hat) -> dict:
+               missed_steps, latency_s, tick_late_s, sim_overruns: int, lambda4_hat, odometry_missing) -> dict:
     """The content of sim_result.json. `run`: status, error, fault and the configuration (mode, method, n,
     graph, edges, rate_hz, dt, rounds), in that order; `final`: Results.final(); the rest are the run's
-    counts and samples (seconds)."""
+    counts (per drone: rejected messages, missed deadlines, steps without odometry) and samples (seconds)."""
     n = len(rejected)
     missed = np.asarray(missed)
     return {
@@ -118,6 +118,8 @@ def sim_result(*, run: dict, step: int, steps_total: int, dt: float, wall: float
         **run_outcome(step=step, steps_total=steps_total, dt=dt, wall=wall, final=final),
         "rejected_messages": int(np.sum(rejected)),
         "rejected_by_drone": [int(v) for v in rejected],
+        "odometry_missing": int(np.sum(odometry_missing)),
+        "odometry_missing_by_drone": [int(v) for v in odometry_missing],
         "missed_deadlines": int(missed.sum()),
         "missed_by_drone": [int(v) for v in missed],
         "missed_deadline_rate": float(missed.sum() / max(1, n * step)),

@@ -28,6 +28,7 @@ class StepSchedule:
         self.p_hat_next = self.p_hat.copy()                 # p_hat(t+1), from the answers to step t
         self.lambda4_hat = np.full(self.n, np.nan)
         self.rejected = np.zeros(self.n, dtype=np.int64)    # as last reported by each drone
+        self.odometry_missing = np.zeros(self.n, dtype=np.int64)   # likewise: steps it had no odometry
         self.missed = np.zeros(self.n, dtype=np.int64)      # realtime: missed deadlines per drone
         self.missed_steps: list[int] = []                   # realtime: steps with at least one missed answer
 
@@ -38,10 +39,13 @@ class StepSchedule:
         self.timeout = self.step_timeout if self.step > 0 else max(self.step_timeout, FIRST_STEP_TIMEOUT_S)
         self.deadline = now + self.timeout
 
-    def answer(self, i: int, step: int, velocity, p_hat, lambda4_hat: float, rejected: int) -> bool:
+    def answer(self, i: int, step: int, velocity, p_hat, lambda4_hat: float, rejected: int,
+               odometry_missing: int = 0) -> bool:
         """Drone i's answer to `step`. True if it is drone i's first answer to the step being waited for (it is
-        then used); a late, early or repeated answer only updates the drone's rejected-message count."""
+        then used); a late, early or repeated answer only updates the drone's counts (rejected messages, steps
+        without odometry)."""
         self.rejected[i] = int(rejected)
+        self.odometry_missing[i] = int(odometry_missing)
         if step != self.step or self.answered[i]:
             return False
         self.answered[i] = True

@@ -238,7 +238,8 @@ class SimNode(Node):
             return
         step = int(msg.step)
         due = self.schedule.step
-        used = self.schedule.answer(i, step, msg.velocity, msg.p_hat, msg.lambda4_hat, msg.rejected_messages)
+        used = self.schedule.answer(i, step, msg.velocity, msg.p_hat, msg.lambda4_hat, msg.rejected_messages,
+                                    msg.odometry_missing)
         if used:
             self.omega[i] = float(msg.omega) if rt.finite([msg.omega]) else 0.0
         self.latency.step(step, now, due, used)
@@ -310,6 +311,7 @@ class SimNode(Node):
                "rate_hz": 1.0 / self.dt, "dt": self.dt, "rounds": self.dist.rounds}
         result = sim_result(run=run, step=s.step, steps_total=self.steps_total, dt=self.dt, wall=wall,
                             final=self.results.final(self.world, s.p_hat), rejected=s.rejected, missed=s.missed,
+                            odometry_missing=s.odometry_missing,
                             missed_steps=s.missed_steps, latency_s=self.latency.samples,
                             tick_late_s=ticker.lateness if ticker else [],
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
