@@ -110,9 +110,11 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
           f"{s['formation_error_final']:.4g} m, peak commanded speed {s['peak_speed']:.4g} m/s, flown "
           f"{s['flown_speed_peak']:.4g} m/s, {s['accel_peak']:.4g} m/s^2")
     if s["min_distance"] < D_SAFE - MISMATCH:
-        # A known, open miss (docs/method.md, "Vehicle models"): the safety filter assumes the fitted lag, which
-        # RotorPy's quadrotor does not follow under the paper's AS chatter (0.244 m measured). Reported as an
-        # expected failure with its number, so that the suite shows it and shows when it is fixed.
+        # A known, open miss (docs/method.md, "Collision avoidance for the lag", "Under rotorpy"): the filter
+        # assumes the fitted lag, which RotorPy's quadrotor does not follow under the paper's AS chatter (its
+        # position set-point winds up ahead of it). With the measured margin FILTER_MARGIN this seed passes in
+        # process (0.296 m) but another does not (seed 6: 0.271 m), so a miss here is reported as an expected
+        # failure with its number.
         pytest.xfail(f"min distance {s['min_distance']:.4g} m < d_safe - {MISMATCH} m with RotorPy under the "
                      f"paper's AS law (the filter's lag model does not hold)")
 

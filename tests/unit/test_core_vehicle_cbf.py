@@ -203,3 +203,12 @@ def test_vehicle_filter_holds_an_orbiting_pair_pressed_together_with_chatter(dt)
 @pytest.mark.parametrize("dt", [0.01, 0.02])
 def test_vehicle_filter_holds_head_on_at_u_max_with_the_fitted_defaults(dt):
     assert closed_loop("vehicle", HEAD_ON, VH.TAU_DEFAULT, VH.A_MAX_DEFAULT, dt, seconds=3.0) >= D_S
+
+
+def test_filter_distance_is_ds_for_the_lag_and_ds_plus_the_measured_margin_for_rotorpy():
+    from bearing_as_agent.core.params import Params
+    from bearing_as_agent.core.rotorpy_vehicle import FILTER_MARGIN
+
+    assert VC.filter_distance(Params(vehicle="lag")) == VC.filter_distance(Params()) == D_S
+    assert VC.filter_distance(Params(vehicle="rotorpy")) == D_S + FILTER_MARGIN and FILTER_MARGIN > 0
+    assert isinstance(VC.filter_model(Params(vehicle="rotorpy")), VH.Lag)

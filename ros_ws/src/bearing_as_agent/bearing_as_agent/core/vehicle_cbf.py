@@ -73,6 +73,15 @@ def filter_model(params: Params):
     return Lag(params.vehicle_tau, params.a_max)
 
 
+def filter_distance(params: Params) -> float:
+    """The distance the vehicle's filter keeps: D_s, and for "rotorpy" D_s + core.rotorpy_vehicle.FILTER_MARGIN,
+    what the fitted lag misses of the quadrotor's overshoot (measured there)."""
+    if params.vehicle == "rotorpy":
+        from .rotorpy_vehicle import FILTER_MARGIN
+        return params.d_safe + FILTER_MARGIN
+    return params.d_safe
+
+
 def step_tau(tau: float, dt: float) -> float:
     """tau_d = dt/(1 - exp(-dt/tau)): the unsaturated lag's velocity change over one step is dt (u - v)/tau_d."""
     return dt / -math.expm1(-dt / tau)

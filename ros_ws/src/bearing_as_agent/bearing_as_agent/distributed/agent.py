@@ -173,6 +173,7 @@ class Agent:
         self.odometry_missing_steps = 0    # steps without odometry (the drone assumed it flew its command)
         safety = vehicle_cbf.filter_model(params)
         self.lag = None if params.vehicle == "integrator" else safety   # the vehicle filter's model
+        self.d_filter = vehicle_cbf.filter_distance(params)               # and the distance it keeps
         self.v_meas = [0.0, 0.0, 0.0]      # odometry v_i(t) of the current step
         self.started = False
         self.p_hat_used = list(self.p_hat)
@@ -458,7 +459,7 @@ class Agent:
         self.cbf_active_last = False
         if p.cbf and len(self._prox) and self.lag is not None:
             uf, active, infeasible = vehicle_cbf.lag_filter_i(self.lag, np.array(u)[None], np.array(self.v_meas)[None],
-                                                              self._prox[None], self._prox_rel_v[None], p.d_safe,
+                                                              self._prox[None], self._prox_rel_v[None], self.d_filter,
                                                               p.gamma_c, p.dt)
             u = uf[0].tolist()
             self.cbf_active_last = bool(active[0])
