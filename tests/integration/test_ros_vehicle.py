@@ -103,20 +103,14 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
     p = spawn(bringup_cmd(tmp_path / "run", "--n", 7, "--graph", "cycle", "--mode", "lockstep", "--duration", 20,
                           "--seed", 0, "--vehicle", "rotorpy", "--step-timeout", 10), env=ros_env, name="rotorpy7")
     assert p.wait(timeout=850) == 0, p.stderr_text()
-    s = check_run(tmp_path / "run", 2000, separation=False)
+    # the filter keeps D_s + FILTER_MARGIN under rotorpy: this seed 0.2955 m over DDS, as in process (without the
+    # margin: 0.244 m); a measured margin, not a guarantee (docs/method.md, "Under rotorpy": seed 6, 0.271 m)
+    s = check_run(tmp_path / "run", 2000)
     assert s["formation_error_final"] <= FORMATION_ERROR_FINAL_MAX, s["formation_error_final"]
     print(f"rotorpy 7 drones 20 s: estimation error {s['estimation_error_final']:.4g} m, "
           f"min distance {s['min_distance']:.4g} m, below d_safe {s['below_ds_steps']} steps, formation error "
           f"{s['formation_error_final']:.4g} m, peak commanded speed {s['peak_speed']:.4g} m/s, flown "
           f"{s['flown_speed_peak']:.4g} m/s, {s['accel_peak']:.4g} m/s^2")
-    if s["min_distance"] < D_SAFE - MISMATCH:
-        # A known, open miss (docs/method.md, "Collision avoidance for the lag", "Under rotorpy"): the filter
-        # assumes the fitted lag, which RotorPy's quadrotor does not follow under the paper's AS chatter (its
-        # position set-point winds up ahead of it). With the measured margin FILTER_MARGIN this seed passes in
-        # process (0.296 m) but another does not (seed 6: 0.271 m), so a miss here is reported as an expected
-        # failure with its number.
-        pytest.xfail(f"min distance {s['min_distance']:.4g} m < d_safe - {MISMATCH} m with RotorPy under the "
-                     f"paper's AS law (the filter's lag model does not hold)")
 
 
 def run_bringup(args, env, tmp_path):
