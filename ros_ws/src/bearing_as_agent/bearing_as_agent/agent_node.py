@@ -28,9 +28,10 @@ Odometry belongs to the step of its stamp (t = step dt, ros_transport.stamp_step
 unusable (wrong frames, non-finite velocity) is rejected and counted, and its step goes on without odometry:
 the Agent counts the missing measurement (odometry_missing_steps) and never integrates an older velocity.
 
-Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, (step, round)
-newer than the last one accepted from that sender); rejections are counted, logged, and reported to the
-simulator in each StepDone.
+Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, a step within the
+window of the drone's own current step, (step, round) newer than the last one accepted from that sender);
+measurements and odometry of a step outside the window are rejected too (`out_of_window`). Rejections are
+counted by reason, logged, reported to the simulator in each StepDone, and printed by reason at exit.
 """
 from __future__ import annotations
 
@@ -41,6 +42,7 @@ if __name__ == "__main__":  # before the heavy imports below: a stop during star
 
 import json
 import sys
+import time
 
 import numpy as np
 from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
@@ -57,6 +59,7 @@ from bearing_as_agent.core.sensing import initial_headings
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.messages import Inbox
 from bearing_as_agent.distributed.protocol import Lockstep, Realtime
+from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.node_lifetime import run_node
 
 
@@ -92,7 +95,8 @@ class AgentNode(Node):
                                 dist=dist.replace(rounds=self.rounds), seed=params.seed, psi0=psi0)
         # Gate in front of the Agent: the same checks as its own Inbox, applied on arrival, so that the
         # lockstep buffer below only ever holds valid messages (and each rejection is counted once).
-        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps)
+        self.gate = Inbox(self.id, self.neighbors, self.agent.n_consensus, dist.silent_steps,
+                          self.agent.layout.x_len)
         self.dt = params.dt
         if params.cbf:
             cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout
@@ -101,11 +105,21 @@ class AgentNode(Node):
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
         raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
-        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject)
-        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject)
-        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject)
+        # --auth: this drone's signing key and everyone's public keys; every input must verify (signing.py)
+        auth = rt.declare_auth(self, n, [drone(i)])
+        self.signer = auth.signers[drone(i)] if auth else None
+        self.verified = auth.verifier.accepted if auth else None
+
+        def checked(owner):
+            return rt.verifier(auth, owner, self.in_window, self.reject_signed) if auth else None
+
+        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject, checked(SIM))
+        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject,
+                     checked(SIM))
+        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject, checked(SIM))
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
-                                        lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject)
+                                        lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
+                                        checked(drone(j)))
                            for j in self.neighbors]
         self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
@@ -128,13 +142,13 @@ class AgentNode(Node):
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
-                         if self.mode == "lockstep" else Realtime(optional=("odom",)))
+                         if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
         self.initial_sent = False
         self.ready_sent = False
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
         self.get_logger().info(f"drone {i}: neighbours {self.neighbors}, method {self.method}, mode "
-                               f"{self.mode}, rounds {self.rounds}")
+                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}")
 
     @property
     def rejected(self) -> int:
@@ -145,7 +159,10 @@ class AgentNode(Node):
         return (all(pub.get_subscription_count() >= k for pub, k in self.readers_needed.items())
                 and all(s.get_publisher_count() >= 1 for s in self.state_subs))
 
-    def publish(self, pub, msg) -> None:
+    def publish(self, pub, msg, step: int | None = None, rnd: int = 0) -> None:
+        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed."""
+        if self.signer is not None and step is not None:
+            msg = rt.signed(self.signer, pub.topic_name, msg, step, rnd)
         pub.publish(msg)
         self.published[pub] += 1
 
@@ -154,6 +171,12 @@ class AgentNode(Node):
         the steps it had no odometry for."""
         print("published " + json.dumps({pub.topic_name: k for pub, k in self.published.items()}), flush=True)
         print(f"odometry missing {self.agent.odometry_missing_steps} steps", flush=True)
+        print(f"rejected drone {self.id} " + json.dumps(self.rejected_by_reason()), flush=True)
+        if self.verified is not None:   # --auth: the messages that verified, by topic
+            print(f"accepted drone {self.id} " + json.dumps(self.verified), flush=True)
+
+    def rejected_by_reason(self) -> dict:
+        return {k: self.gate.rejected[k] + self.agent.inbox.rejected[k] for k in self.gate.rejected}
 
     def on_ready_timer(self) -> None:
         """Once every link is matched: send the initial message (step 0, round 0) -- once with reliable QoS,
@@ -167,20 +190,38 @@ class AgentNode(Node):
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
-            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state), msg.step, msg.round)
         if self.ready():
             self.announce_ready()
 
     def announce_ready(self) -> None:
+        self.protocol.start_clock(time.monotonic())
         ready = self.StepDone(header=rt.header(0.0), id=self.id, step=0, status=self.StepDone.READY)
         ready.lambda4_hat = float("nan")
-        self.publish(self.pub_done, ready)
+        self.publish(self.pub_done, ready, 0, self.StepDone.READY)
         self.ready_sent = True
 
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
         self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
+
+    def reject_signed(self, why: str) -> None:
+        self.gate.rejected[why] += 1
+        self.get_logger().warn(f"rejected a signed message: {why} (total {self.rejected})", throttle_duration_sec=1.0)
+
+    def in_window(self, step: int) -> bool:
+        self.gate.at(self.protocol.current_step(time.monotonic()))
+        return self.gate.in_window(step)
+
+    def outside_window(self, step: int, what: str) -> bool:
+        """A message of a step too far ahead of this drone's own (messages.WINDOW_STEPS): rejected, counted."""
+        if self.in_window(step):
+            return False
+        self.gate.rejected["out_of_window"] += 1
+        self.get_logger().warn(f"rejected {what} of step {step}: out of window (drone at step {self.gate.step}; "
+                               f"total {self.rejected})", throttle_duration_sec=1.0)
+        return True
 
     def ready(self) -> bool:
         """Our initial message is out and every neighbour's is here: the Agent can take a step."""
@@ -198,7 +239,7 @@ class AgentNode(Node):
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"bearings: {why}")
-        if self.too_early("bearings"):
+        if self.outside_window(int(msg.step), "bearings") or self.too_early("bearings"):
             return
         if not self.ready_sent:   # a measurement came before the READY timer: READY still precedes DONE
             self.announce_ready()
@@ -210,7 +251,7 @@ class AgentNode(Node):
         why = rt.check_measurement(msg, self.id, self.neighbors)
         if why:
             return self.reject(f"proximity: {why}")
-        if self.too_early("proximity"):
+        if self.outside_window(int(msg.step), "proximity") or self.too_early("proximity"):
             return
         self.protocol.sense(int(msg.step), "proximity", msg)
         self.advance()
@@ -219,6 +260,8 @@ class AgentNode(Node):
         if self.too_early("odometry"):
             return
         step = rt.stamp_step(msg.header, self.dt)
+        if self.outside_window(step, "odometry"):
+            return
         why = rt.check_odometry(msg, self.id)
         if why:
             self.reject(f"odometry: {why}")
@@ -230,6 +273,7 @@ class AgentNode(Node):
         message = rt.message_from_state(msg)
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
+        self.gate.at(self.protocol.current_step(time.monotonic()))
         why = "non_neighbor" if message.sender != j else self.gate.reason(message)
         if why is not None:
             self.gate.rejected[why] += 1
@@ -249,7 +293,7 @@ class AgentNode(Node):
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages)
             t = rnd.step * self.dt
-            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state))
+            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state), message.step, message.round)
             if u is not None:
                 self.publish_answer(rnd.step, t, u)
 
@@ -265,13 +309,13 @@ class AgentNode(Node):
         done.rejected_messages = int(self.rejected)
         done.omega = float(self.agent.omega)
         done.odometry_missing = int(self.agent.odometry_missing_steps)
-        self.publish(self.pub_done, done)
+        self.publish(self.pub_done, done, step, self.StepDone.DONE)
         cmd = self.msg_cmd
         cmd.header.stamp = done.header.stamp
         lin = cmd.twist.linear
         lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])
         cmd.twist.angular.z = float(self.agent.omega)
-        self.publish(self.pub_cmd, cmd)
+        self.publish(self.pub_cmd, cmd, step)
         if step % self.monitor_every:
             return
         est = self.msg_est

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -24,18 +25,21 @@ from dataclasses import fields
 import numpy as np
 import yaml
 
+from bearing_as_agent import keystore
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_agent.process_layout import groups, process_name
+from bearing_as_agent.process_layout import available_cores, groups, parse_k, process_name
 from bearing_as_sim.cli import common as cli_common
 from bearing_as_sim.cli import run_summary
 from bearing_as_sim.cli.backends import check_vehicle
 from bearing_as_sim.cli.common import CliError
 from bearing_as_sim.cli.inproc import run_inproc
 from bearing_as_sim.cli.log_tail import LogTail
+from bearing_as_sim.cli.presets import DEFAULT_PRESET, PRESETS, apply_preset, describe
 from bearing_as_sim.cli.ros_params import ros_params_yaml
 from bearing_as_sim.engines.distributed import simulate
 from bearing_as_sim.ros import processes as rp
+from bearing_as_sim.ros.results import keep_up_verdict
 from bearing_as_sim.ros.recorder import DEFAULT_MIN_FREE_MB, RecordError, check_target, parse_topics, run_topics
 
 DEFAULT_DURATION = 60.0  # simulated seconds when neither --duration nor the --params file gives one
@@ -51,15 +55,21 @@ def build_parser():
                                     multi_graph=False, default_graphs="cycle")
     g = parser.add_argument_group("bringup")
     g.add_argument("--method", choices=("as", "clf"), default=None, help="controller (default: as)")
+    g.add_argument("--preset", choices=tuple(PRESETS), default=None,
+                   help="named Params values under the flags and the --params file: 'paper' (the paper's, the "
+                        "default) or 'recommended' (smooth AS, yaw-free task, the study's vehicle profile; "
+                        "bearing_as_sim.cli.presets)")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="default: lockstep")
     g.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz]; dt = 1/rate (default: 1/dt = 100 lockstep, "
                         f"{DEFAULT_REALTIME_RATE:g} realtime)")
     g.add_argument("--transport", choices=("dds", "inproc"), default=None, help="default: dds")
-    g.add_argument("--agents-per-process", dest="agents_per_process", type=int, default=None, metavar="K",
+    g.add_argument("--agents-per-process", dest="agents_per_process", default=None, metavar="K|auto",
                    help="run K drones' agent nodes in one process, on one executor (each keeps its node name "
                         "and /drone_<i> namespace; a dead process is reported as all of its drones; lockstep "
-                        "results are the same for every K). Default 1: one process per drone")
+                        "results are the same for every K). 'auto': one agent process per core, "
+                        "K = ceil(N / cores), and the bringup says which K it picked. Default 1: one process "
+                        "per drone")
     g.add_argument("--domain-id", dest="domain_id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 0)")
     g.add_argument("--out", default=None, help="output folder (default: results/run-<date>-<mode>)")
@@ -70,6 +80,12 @@ def build_parser():
     g.add_argument("--record-every", dest="record_every", type=int, default=None,
                    help="record the time series every this many steps (default: 0.1 s of sim time)")
     g.add_argument("--quiet", action="store_const", const=True, default=None, help="no progress lines")
+    g.add_argument("--auth", action="store_const", const=True, default=None,
+                   help="signed messages (docs/ros.md, \"Authenticated messages\"): every message a drone or "
+                        "the simulator acts on is signed, and only what verifies is used; a fresh keystore in "
+                        "OUT/keys unless --keystore")
+    g.add_argument("--keystore", default=None, metavar="DIR",
+                   help="with --auth: an existing keystore (python -m bearing_as_sim.keys create DIR --n N)")
     g = parser.add_argument_group("recording (docs/recording.md)")
     g.add_argument("--record", nargs="?", const="", default=None, metavar="DIR",
                    help="record the run's topics into a rosbag2 bag (MCAP) in DIR (default: OUT/bag); DIR must "
@@ -91,6 +107,8 @@ def parse_args(argv):
     parser = build_parser()
     params, graphs, ex = cli_common.parse(argv, parser)
     graph = graphs[0]
+    preset = ex.get("preset") or DEFAULT_PRESET
+    params = apply_preset(params, preset, ex["given"])
     mode = ex.get("mode") or "lockstep"
     changes = {} if "duration" in ex["given"] else {"duration": DEFAULT_DURATION}  # a demo: 60 s, not 200 s
     dt = control_period(params.dt, ex.get("rate"), "dt" in ex["given"], mode)
@@ -110,8 +128,14 @@ def parse_args(argv):
     if ex.get("record_every") is not None and ex["record_every"] < 1:
         raise CliError(f"--record-every must be at least 1, got {ex['record_every']}")
     k = ex.get("agents_per_process")
-    if k is not None and k < 1:
-        raise CliError(f"--agents-per-process must be at least 1, got {k}")
+    if k is not None:
+        try:
+            k, picked = parse_k(k, graph.n, available_cores())
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        if picked and not ex.get("quiet"):
+            print(f"bringup: --agents-per-process auto: K = {k} ({graph.n} drones, {available_cores()} cores)",
+                  flush=True)
     domain = ex.get("domain_id")
     if domain is None:
         env_domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
@@ -126,8 +150,9 @@ def parse_args(argv):
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
                 record_every=ex.get("record_every") or max(1, int(round(0.1 / params.dt))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
-                agents_per_process=k or 1)
+                agents_per_process=k or 1, preset=preset)
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
+    opts.update(auth_opts(ex, out, graph.n, opts["transport"]))
     cli_common.print_warnings(ex["warnings"])
     return params, graph, dist, opts
 
@@ -142,6 +167,35 @@ def control_period(dt: float, rate: float | None, dt_given: bool, mode: str) -> 
     if dt_given and abs(1.0 / rate - dt) > 1e-12:
         raise CliError(f"--rate {rate:g} and --dt {dt:g} disagree (the control period is dt = 1/rate)")
     return 1.0 / rate
+
+
+def auth_opts(ex: dict, out: str, n: int, transport: str) -> dict:
+    """--auth, --keystore -> auth, keystore (a path; None: a fresh one in OUT/keys at the start), auth_run.
+    A given keystore is loaded whole here (every key of the run), so that a bad one stops the run before any
+    process starts."""
+    auth, path = bool(ex.get("auth")), ex.get("keystore")
+    if path is not None and not auth:
+        raise CliError("--keystore needs --auth")
+    if auth and transport != "dds":
+        raise CliError("--auth signs the messages between processes: it needs --transport dds")
+    if auth and path is not None:
+        try:
+            keystore.load(path, n, keystore.identities(n))
+        except keystore.KeystoreError as exc:
+            raise CliError(str(exc)) from None
+    return {"auth": auth, "keystore": os.path.abspath(path) if path else None, "keystore_given": path is not None,
+            "auth_run": os.urandom(16).hex() if auth else ""}
+
+
+def fresh_keystore(opts: dict, n: int) -> None:
+    """--auth without --keystore: a new keystore for this run in OUT/keys (an earlier run's is replaced)."""
+    if not opts.get("auth") or opts["keystore_given"]:
+        return
+    path = os.path.join(opts["out"], "keys")
+    if os.path.exists(os.path.join(path, keystore.PUBLIC)):
+        shutil.rmtree(path)
+    keystore.create(path, n)
+    opts["keystore"] = os.path.abspath(path)
 
 
 def record_opts(ex: dict, out: str, n: int, transport: str) -> dict:
@@ -174,6 +228,7 @@ def launch_plan(argv, python: str) -> tuple[str, list[tuple[str, list[str]]]]:
     if opts["record"]:
         raise CliError("--record is the bringup's: the launch file does not record")
     os.makedirs(opts["out"], exist_ok=True)
+    fresh_keystore(opts, graph.n)
     yaml_path = os.path.abspath(os.path.join(opts["out"], "params.yaml"))
     with open(yaml_path, "w", encoding="utf-8") as fh:
         fh.write(ros_params_yaml(params, graph, dist, opts))
@@ -225,6 +280,7 @@ class Bringup:
         for stale in STALE:
             if os.path.exists(os.path.join(self.out, stale)):
                 os.remove(os.path.join(self.out, stale))
+        fresh_keystore(self.opts, self.graph.n)
         yaml_path = os.path.join(self.out, "params.yaml")
         with open(yaml_path, "w", encoding="utf-8") as fh:
             fh.write(self.params_yaml())
@@ -341,6 +397,22 @@ class Bringup:
         summary = run_summary.summary(self.params, self.graph, self.dist, self.opts, res, status, error, wall,
                                       agents, code)
         summary["sim"] = {"pid": sim.pid, "exit_code": sim.returncode, "log": "logs/sim.log"}
+        by_drone, accepted = {}, {}
+        for a in self.agents:
+            by_drone.update(agent_counts(self.group.logs[a], "rejected"))
+            accepted.update({f"drone_{i}": c for i, c in agent_counts(self.group.logs[a], "accepted").items()})
+        for entry in summary["agents"]:
+            entry["rejected_by_reason"] = by_drone.get(entry["id"])
+        summary["rejected_by_reason"] = run_summary.rejected_by_reason(
+            list(by_drone.values()) + [res.get("sim_rejected_by_reason") or {}])
+        summary["auth"] = {"signed": self.opts["auth"], "keystore": self.opts["keystore"]}
+        if self.opts["auth"]:
+            # what each receiver accepted, by topic, and what each topic's owner published: a receiver can
+            # never have accepted more than its owner sent (a forged message never verifies)
+            published = dict(res.get("published") or {})
+            for a in self.agents:
+                published.update(agent_published(self.group.logs[a]))
+            summary["auth"].update(accepted={"sim": res.get("sim_accepted"), **accepted}, published=published)
         if self.opts["record"]:
             summary["record"], summary["recording"] = self.record_summary(res)
             if summary["recording"]["error"]:
@@ -412,6 +484,25 @@ def agent_published(log_path: str) -> dict:
     return out
 
 
+def agent_counts(log_path: str, what: str) -> dict:
+    """{drone: {key: count}} from the `<what> drone <i> {...}` lines of an agent process's log (one per node,
+    written when it exits): `rejected` by reason, `accepted` (--auth) by topic."""
+    out = {}
+    head = f"{what} drone "
+    try:
+        with open(log_path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith(head):
+                    try:
+                        i, counts = line[len(head):].split(" ", 1)
+                        out[int(i)] = json.loads(counts)
+                    except ValueError:
+                        pass
+    except OSError:
+        pass
+    return out
+
+
 def say(text: str, err: bool = False) -> None:
     print(text, file=sys.stderr if err else sys.stdout, flush=True)
 
@@ -435,11 +526,16 @@ def finish(out: str, summary: dict) -> None:
         except Exception as exc:  # noqa: BLE001 - a figure failure must not lose the summary
             say(f"warning: no figure: {exc}", err=True)
     say(run_summary.result_line(run_summary.write(out, summary), summary))
+    verdict = keep_up_verdict(summary)
+    if verdict:
+        say(verdict)
 
 
 def main(argv=None) -> int:
     def _main(av):
         params, graph, dist, opts = parse_args(av)
+        say(f"bringup: {describe(opts['preset'], params)}; method {opts['method']}, {graph.name} graph of "
+            f"{graph.n} drones, {opts['mode']} over {opts['transport']}")
         if opts["transport"] == "inproc":
             finish(opts["out"], run_inproc(params, graph, dist, opts, simulate))
             return 0

@@ -92,7 +92,8 @@ def summary(params, graph, dist, opts: dict, res: dict, status: str, error: str,
                 discovery_range=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
                 rmw=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
     s = {"schema": SCHEMA, "provenance": prov, "n": graph.n, "graph": graph.name,
-         "method": opts["method"], "mode": opts["mode"], "transport": opts["transport"]}
+         "method": opts["method"], "mode": opts["mode"], "transport": opts["transport"],
+         "preset": opts.get("preset", "paper")}
     for k in KEYS_FROM_RESULT:
         s[k] = res.get(k)
     s["agents"] = agents
@@ -107,6 +108,15 @@ def summary(params, graph, dist, opts: dict, res: dict, status: str, error: str,
              params=params.to_dict(), dist_params={f.name: getattr(dist, f.name) for f in fields(dist)},
              files=dict(FILES))
     return s
+
+
+def rejected_by_reason(counts) -> dict:
+    """The rejections of every receiver (the agents' and the simulator's {reason: count}) added up by reason."""
+    total: dict = {}
+    for c in counts:
+        for k, v in c.items():
+            total[k] = total.get(k, 0) + int(v)
+    return total
 
 
 def write(out: str, summary: dict) -> str:

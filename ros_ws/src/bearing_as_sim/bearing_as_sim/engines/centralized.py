@@ -22,6 +22,10 @@ this order:
      tracker.py); CLF runs, only when recording: exact eigvalsh;
   4. `nominal_input`: u_nom: AS (28) with c_i from the tie-averaged gradient (estimated distances), or
      CLF-only, both from the estimates p_hat;
+     With `as_law` "smooth" (docs/method.md, "Smooth active sensing"): c_i from the surrogate's gradient
+     sum_k pi_k grad lambda_k' over the K = as_modes lowest pairs (core.spectral_surrogate; the tracker's block
+     holds K + 2), and the rate-bounded QP (qp_clf.as_rate_input) pulled toward the measured velocity v
+     (the integrator: the last applied input; the lag: the flown velocity), minus u_ff on the rotating task;
   5. `saturate`: optional |u_i| <= u_max (u_max > 0);
   6. `cbf`: CBF filter on the *true* relative positions of drones within r_prox (core.cbf); with the `lag`
      vehicle, the braking-distance filter of core.vehicle_cbf on the true relative positions and flown
@@ -87,6 +91,7 @@ from bearing_as_agent.core import metrics as MET
 from bearing_as_agent.core import observer as OBS
 from bearing_as_agent.core import qp_clf as QP
 from bearing_as_agent.core import sensing as SEN
+from bearing_as_agent.core import spectral_surrogate as SS
 from bearing_as_agent.core import vehicle_cbf as VCBF
 from bearing_as_agent.core.graphs import Graph
 from bearing_as_agent.core.params import ParamError, Params
@@ -96,6 +101,7 @@ from bearing_as_agent.core.vehicle import MODELS, Lag
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
 from bearing_as_sim.engines.kernels import gramian as GK
+from bearing_as_sim.engines.kernels import metrics as MK
 from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.kernels import vehicle as VK
@@ -209,7 +215,13 @@ class BatchSim:
         self.rec["min_pair_distance"] = np.zeros((R, len(self.rec_steps)))
 
         opt = options.get
-        self.tracker = EigenTracker(n, opt("block", DEFAULT_BLOCK), opt("refresh", DEFAULT_REFRESH), exact=exact,
+        # the smooth AS law (docs/method.md, "Smooth active sensing") needs its K lowest pairs inside the
+        # tracked block, with the tracker's margin of two
+        self.smooth = P.as_law == "smooth"
+        block = opt("block", DEFAULT_BLOCK)
+        if self.smooth:
+            block = max(block, P.as_modes + 2)
+        self.tracker = EigenTracker(n, block, opt("refresh", DEFAULT_REFRESH), exact=exact,
                                     shift=opt("shift", DEFAULT_SHIFT), iters=opt("iters", DEFAULT_ITERS),
                                     compiled=opt("compiled"))
         self.noise = BearingNoise(seeds, n, self.edges, P.bearing_noise) if P.bearing_noise > 0 else None
@@ -224,6 +236,9 @@ class BatchSim:
         self.lag_filter = VK.lag_filter if fast else VCBF.vehicle_cbf_filter
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
+        # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
+        self.speed_and_separation = MK.speed_and_separation if fast else MK.speed_and_separation_numpy
+        self.difference_stats = MK.difference_stats if fast else MK.difference_stats_numpy
         self.init_sensing(graphs, opt("sensing"), sensors)
 
     def init_sensing(self, graphs, force, sensors=None) -> None:
@@ -322,11 +337,13 @@ class BatchSim:
     # 3.
     def spectrum(self) -> None:
         """lambda4, lambda5 of G(t_k) and the tied cluster: AS runs every step, CLF runs when recording."""
-        ia, ic, tie_tol = self.ia, self.ic, self.P.tie_tol
+        P, ia, ic, tie_tol = self.P, self.ia, self.ic, self.P.tie_tol
         self.lam45 = np.zeros((self.R, 2))
         if self.Ra:
             G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
             w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
+            if self.smooth:   # the surrogate's weights pi_k on the K lowest pairs (core.spectral_surrogate)
+                self.pi = SS.surrogate_weights(w[:, :P.as_modes], P.as_power)[1]
             self.weights, size = GR.cluster_weights(w, tie_tol, mask)
             self.sizes = size
             self.lam45[ia] = w[:, :2]
@@ -350,7 +367,11 @@ class BatchSim:
             # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
             # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
             # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
-            kcs = np.unique(self.sizes)
+            sizes = self.sizes
+            # one pass when every run has the same cluster size (most steps; np.unique costs more than this);
+            # the smooth law: one pass over its K lowest pairs
+            kcs = (np.array([P.as_modes]) if self.smooth else
+                   sizes[:1] if (sizes == sizes[0]).all() else np.unique(sizes))
             for kc in kcs.tolist():
                 g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
                 if len(kcs) == 1:
@@ -368,7 +389,12 @@ class BatchSim:
                                   SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
                                                         P.yaw_rate_max, self.ew_as))
             c = AS.direction(g, scale, P.grad_eps)   # from the position part only
-            self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
+            if self.smooth:
+                # the rate term pulls the QP's input (before the feed-forward) toward the measured velocity
+                v = self.v[ia] if self.u_ff is None else self.v[ia] - self.u_ff
+                self.u[ia], _ = QP.as_rate_input(self.a[ia], self.b[ia], c, v, P.k, P.eta, P.as_rate_weight)
+            else:
+                self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
             self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
             if self.sensing:
@@ -382,13 +408,14 @@ class BatchSim:
         without the sensing model); nominal_input keeps the rows whose cluster has kc vectors."""
         P, ia, n = self.P, self.ia, self.n
         Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(self.Ra, n, 3, kc)
+        weights = self.pi if self.smooth else self.weights[:, :kc]
         if self.sensing:
             # the model's weights at the estimated distances; the heading part h turns the camera
             g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
-                                       P.d_min, weights=self.weights[:, :kc], edge_mask=self.ew_as, E=self.E,
+                                       P.d_min, weights=weights, edge_mask=self.ew_as, E=self.E,
                                        weight_grads=self.weight_grads)
             return g, scale, h
-        g, scale = AS.gradient_cluster(Vc, self.weights[:, :kc], self.beta_m[ia], d_hat, self.edges, n, P.d_min,
+        g, scale = AS.gradient_cluster(Vc, weights, self.beta_m[ia], d_hat, self.edges, n, P.d_min,
                                        self.ew_as, self.E)
         return g, scale, None
 
@@ -416,18 +443,16 @@ class BatchSim:
     # 7.
     def record(self) -> None:
         """Peak speed and separation (every step); the series at t_k when it is a recorded time."""
-        speed = np.sqrt(np.einsum("rix,rix->ri", self.u, self.u)).max(axis=-1)
-        self.peak = np.maximum(self.peak, speed)
-        dmin = MET.min_pair_distance(self.p, self.pairs)
-        self.min_distance = np.minimum(self.min_distance, dmin)
+        speed, dmin = self.speed_and_separation(self.p, self.u, self.pairs)
+        np.maximum(self.peak, speed, out=self.peak)
+        np.minimum(self.min_distance, dmin, out=self.min_distance)
         self.below_ds_steps += dmin < self.P.d_safe
         if self.P.u_max > 0:
             excess = speed - self.P.u_max
             self.over_u_max_steps += excess > 1e-9 * self.P.u_max
             self.over_u_max = np.maximum(self.over_u_max, excess)
         if 2 * self.k >= self.steps and self.u_last is not None:
-            du = self.u - self.u_last
-            self.chatter_sum += np.sqrt(np.einsum("rix,rix->ri", du, du)).max(axis=-1)
+            self.chatter_sum += self.difference_stats(self.u, self.u_last)[0]
             self.chatter_steps += 1
         self.u_last = self.u
         if self.recording:
@@ -460,9 +485,9 @@ class BatchSim:
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
         self.p = self.p + dt * self.u if self.lag is None else p
-        accel = MET.flown_acceleration(v, self.v, dt)
-        self.accel_peak = np.maximum(self.accel_peak, accel.max(axis=-1))
-        self.accel_sum += accel.mean(axis=-1)
+        accel_peak, accel_mean = self.difference_stats(v, self.v, dt)
+        np.maximum(self.accel_peak, accel_peak, out=self.accel_peak)
+        self.accel_sum += accel_mean
         self.v = v
         if self.sensing:
             self.psi = SEN.heading_step(self.psi, self.omega, dt)
@@ -566,6 +591,7 @@ def warm_up(jobs=None, params: Params | None = None, options: dict | None = None
     TK.warm_up()
     CK.warm_up()
     GK.warm_up()
+    MK.warm_up()
     if params is None or params.vehicle == "lag":
         VK.warm_up()
     if jobs is None or sensing_on(run_cameras(params, [j.sensor for j in jobs]), (options or {}).get("sensing")):
