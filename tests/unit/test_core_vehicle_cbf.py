@@ -205,13 +205,11 @@ def test_vehicle_filter_holds_head_on_at_u_max_with_the_fitted_defaults(dt):
     assert closed_loop("vehicle", HEAD_ON, VH.TAU_DEFAULT, VH.A_MAX_DEFAULT, dt, seconds=3.0) >= D_S
 
 
-def test_the_rotorpy_filter_is_the_lag_with_the_measured_margin_and_braking_budget():
+def test_the_rotorpy_filter_is_the_fitted_lag_at_ds_plus_the_measured_margin():
     from bearing_as_agent.core.params import Params
     from bearing_as_agent.core.rotorpy_vehicle import FILTER_MARGIN
 
     assert VC.filter_distance(Params(vehicle="lag")) == VC.filter_distance(Params()) == D_S
     assert VC.filter_distance(Params(vehicle="rotorpy")) == D_S + FILTER_MARGIN and FILTER_MARGIN > 0
-    from bearing_as_agent.core.rotorpy_vehicle import FILTER_A_MAX
     model = VC.filter_model(Params(vehicle="rotorpy"))
-    assert isinstance(model, VH.Lag) and model.a_max == min(VH.A_MAX_DEFAULT, FILTER_A_MAX) < VH.A_MAX_DEFAULT
-    assert VC.filter_model(Params(vehicle="lag")).a_max == VH.A_MAX_DEFAULT
+    assert isinstance(model, VH.Lag) and (model.tau, model.a_max) == (VH.TAU_DEFAULT, VH.A_MAX_DEFAULT)

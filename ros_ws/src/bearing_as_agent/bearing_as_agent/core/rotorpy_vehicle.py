@@ -40,16 +40,14 @@ G = 9.81                      # RotorPy's gravity [m/s^2]
 TILT_MAX = np.radians(30.0)   # largest tilt the position loop may ask for [rad]
 A_Z_MAX = 0.5 * G             # largest vertical acceleration it may ask for, up or down [m/s^2]
 LEAD_MAX = 0.5                # largest lead of the position set-point over the flown position [m]
-# The vehicle's filter under rotorpy (core.vehicle_cbf.filter_model, filter_distance): the fitted lag with a
-# braking budget of at most FILTER_A_MAX, kept at D_s + FILTER_MARGIN. What the lag misses of the quadrotor:
-# SE3Control also tracks the position set-point, and under the unbounded AS law's chatter the set-point leads
-# the drone by up to LEAD_MAX per axis, so the quadrotor keeps accelerating (k_p |x - p|, 3.6 m/s^2 at a 0.55 m
-# lead) toward its set-point while the lag predicts braking. Measured in process (World, 7 drones, cycle, the
-# paper's parameters, 20 s; docs/method.md, "Under rotorpy"): the lag as fitted at D_s let pairs come to
-# 0.210 m (seeds 0-4); at D_s + 0.2 m to 0.271 m (seeds 0-6); with a_max 1.5 m/s^2 as well, to ROTORPY_A15.
-# Measured margins, not a guarantee.
+# The vehicle's filter under rotorpy (core.vehicle_cbf.filter_model, filter_distance): the fitted lag, kept at
+# D_s + FILTER_MARGIN. What the lag misses of the quadrotor: SE3Control also tracks the position set-point, and
+# under the unbounded AS law's chatter the set-point leads the drone by up to LEAD_MAX per axis, so the quadrotor
+# keeps accelerating (k_p |x - p|, 3.6 m/s^2 at a 0.55 m lead) toward its set-point while the lag predicts
+# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s; docs/method.md, "Under
+# rotorpy"): at D_s pairs came to 0.210 m (seeds 0-4); at D_s + 0.2 m to 0.271 m (seeds 0-6, six of seven at or
+# above D_s - 0.02 m). A measured margin, not a guarantee.
 FILTER_MARGIN = 0.2           # [m]
-FILTER_A_MAX = 1.5            # [m/s^2]
 
 
 def limit_acceleration(a: np.ndarray) -> np.ndarray:

@@ -67,13 +67,10 @@ from .vehicle import Integrator, Lag
 
 def filter_model(params: Params):
     """The vehicle model the safety filter assumes for a run: Integrator for "integrator" (today's CBF), the
-    Lag(vehicle_tau, a_max) for "lag", and for "rotorpy" the lag fitted to RotorPy with a braking budget of at
-    most core.rotorpy_vehicle.FILTER_A_MAX (a conservative model of the quadrotor, measured there)."""
+    Lag(vehicle_tau, a_max) for "lag" and for "rotorpy" (the lag fitted to RotorPy stands for the quadrotor, at
+    the distance filter_distance)."""
     if params.vehicle == "integrator":
         return Integrator()
-    if params.vehicle == "rotorpy":
-        from .rotorpy_vehicle import FILTER_A_MAX
-        return Lag(params.vehicle_tau, min(params.a_max, FILTER_A_MAX))
     return Lag(params.vehicle_tau, params.a_max)
 
 
