@@ -44,8 +44,8 @@ LEAD_MAX = 0.5                # largest lead of the position set-point over the 
 # D_s + FILTER_MARGIN. What the lag misses of the quadrotor: SE3Control also tracks the position set-point, and
 # under the unbounded AS law's chatter the set-point leads the drone by up to LEAD_MAX per axis, so the quadrotor
 # keeps accelerating (k_p |x - p|, 3.6 m/s^2 at a 0.55 m lead) toward its set-point while the lag predicts
-# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s; docs/method.md, "Under
-# rotorpy"): at D_s pairs came to 0.210 m (seeds 0-4); at D_s + 0.2 m to 0.271 m (seeds 0-6, six of seven at or
+# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s; docs/method.md,
+# "Collision avoidance for the lag"): at D_s pairs came to 0.210 m (seeds 0-4); at D_s + 0.2 m to 0.271 m (seeds 0-6, six of seven at or
 # above D_s - 0.02 m). A measured margin, not a guarantee.
 FILTER_MARGIN = 0.2           # [m]
 
