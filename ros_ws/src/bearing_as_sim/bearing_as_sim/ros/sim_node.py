@@ -105,7 +105,6 @@ class SimNode(Node):
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
         self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
-        self.yaw_rate = [0.0] * self.n  # heading rates flown in the last step (odometry's twist.angular.z)
         raw = bool(rt.declare(self, "raw_decode", True))
         # --auth: the simulator's signing key and everyone's public keys (signing.py); answers must verify
         auth = rt.declare_auth(self, self.n, [SIM])
@@ -149,10 +148,10 @@ class SimNode(Node):
         t = step * self.dt
         for i in range(self.n):
             ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = rt.measurement_arrays(self.world.measurements(i))
-            p_i, v_i, psi_i = self.world.odometry(i)
+            p_i, v_i, psi_i, yaw_rate_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
-            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, self.yaw_rate[i]), step)
+            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, yaw_rate_i), step)
             self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi), step)
             self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v), step)
         self.latency.sent(step, time.monotonic())
@@ -219,9 +218,7 @@ class SimNode(Node):
         if t >= self.steps_total:
             self.end("completed", 0)
             return
-        psi_before = self.world.psi.copy()
         self.world.step(cmds, self.omega if self.world.sensing else None)
-        self.yaw_rate = [rt.yaw_rate(a, b, self.dt) for a, b in zip(psi_before, self.world.psi)]
         if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
             self.recorder_wait = (t + 1, time.monotonic())
             self.schedule.deadline = None  # waiting for the recorder, not for the agents
@@ -261,7 +258,8 @@ class SimNode(Node):
             return
         step = int(msg.step)
         due = self.schedule.step
-        used = self.schedule.answer(i, step, msg.velocity, msg.p_hat, msg.lambda4_hat, msg.rejected_messages)
+        used = self.schedule.answer(i, step, msg.velocity, msg.p_hat, msg.lambda4_hat, msg.rejected_messages,
+                                    msg.odometry_missing)
         if used:
             self.omega[i] = float(msg.omega) if rt.finite([msg.omega]) else 0.0
         self.latency.step(step, now, due, used)
@@ -333,6 +331,7 @@ class SimNode(Node):
                "rate_hz": 1.0 / self.dt, "dt": self.dt, "rounds": self.dist.rounds}
         result = sim_result(run=run, step=s.step, steps_total=self.steps_total, dt=self.dt, wall=wall,
                             final=self.results.final(self.world, s.p_hat), rejected=s.rejected, missed=s.missed,
+                            odometry_missing=s.odometry_missing,
                             missed_steps=s.missed_steps, latency_s=self.latency.samples,
                             tick_late_s=ticker.lateness if ticker else [],
                             sim_overruns=ticker.overruns if ticker else 0, lambda4_hat=s.lambda4_hat)
