@@ -256,12 +256,16 @@ def test_bench_suite_cpu_smoke_and_bad_forms(capsys):
     base = ["cpu", "--duration", "0.2", "--runs", "1", "--workers", "1"]
     proc = run_inproc(capsys, bench, *base)
     assert proc.returncode == 0, proc.stderr
-    assert "[numpy]" in proc.stdout and "extrapolated to T = 200 s" in proc.stdout
+    assert "[numpy, integrator]" in proc.stdout and "extrapolated to T = 200 s" in proc.stdout
     from bearing_as_sim.engines.kernels import jit as _numba
     if _numba.available():
-        assert "[compiled]" in proc.stdout and "numpy / compiled CPU" in proc.stdout
+        assert "[compiled, integrator]" in proc.stdout and "numpy / compiled CPU" in proc.stdout
     bad = run_inproc(capsys, bench, *base, "--forms", "fortran")
     assert bad.returncode == 2 and "--forms" in bad.stderr and "Traceback" not in bad.stderr
+    lag = run_inproc(capsys, bench, *base, "--forms", "numpy", "--vehicles", "integrator,lag")
+    assert lag.returncode == 0 and "[numpy, lag]" in lag.stdout and "lag / integrator CPU" in lag.stdout
+    bad = run_inproc(capsys, bench, *base, "--vehicles", "rotorpy")
+    assert bad.returncode == 2 and "--vehicles" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_paired_table_counts_and_differences():

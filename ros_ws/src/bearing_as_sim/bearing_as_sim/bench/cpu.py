@@ -1,6 +1,6 @@
 """CPU-time benchmark of the centralized simulator on the full experiment's job list (core owner):
 `python -m bearing_as_sim.bench cpu [--duration 20] [--runs 50] [--workers 2] [--record-every 10]
-[--forms compiled,numpy]`.
+[--forms compiled,numpy] [--vehicles integrator,lag]`.
 
 Runs graphs line, cycle, rbr x --runs seeds x methods as, clf through `simulate_many(..., workers=)` on a
 reduced horizon and prints the CPU time summed over the main process and the (waited-for) workers, and
@@ -8,7 +8,9 @@ its linear extrapolation to T = 200 s. CPU time, not wall time, because the mach
 the wall time measures the other processes. `wall on 2 idle cores` = extrapolated CPU / 2 (the two
 workers get equal shares of AS and CLF runs). With --forms compiled,numpy (the default when numba is
 installed) the same work runs with the numba kernels and with the numpy forms, back to back, and the ratio
-is printed: paired, so that the machine's load affects both alike. Reported, never asserted.
+is printed: paired, so that the machine's load affects both alike. With --vehicles integrator,lag each form
+runs once per vehicle model, alternating, and the lag's CPU over the integrator's is printed (the lag's cost
+per step in the batched engine). Reported, never asserted.
 """
 from __future__ import annotations
 
@@ -33,6 +35,8 @@ def main(argv=None) -> int:
                    help="steps between records (default 10 = the experiment's 0.1 s)")
     p.add_argument("--forms", default=None,
                    help="comma-separated: compiled (numba kernels), numpy (default: both if numba is installed)")
+    p.add_argument("--vehicles", default="integrator",
+                   help="comma-separated vehicle models to time (integrator, lag; default integrator)")
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -57,20 +61,34 @@ def main(argv=None) -> int:
     if "compiled" in forms and not _numba.available():
         print("error: --forms compiled needs numba (not installed, or BEARING_AS_NUMBA=0)", file=sys.stderr)
         return 2
+    vehicles = [v.strip() for v in args.vehicles.split(",") if v.strip()]
+    if not vehicles or any(v not in ("integrator", "lag") for v in vehicles):
+        print(f"error: --vehicles takes integrator and/or lag, got {args.vehicles!r}", file=sys.stderr)
+        return 2
+    import os
+    print(f"bench cpu: load average {os.getloadavg()[0]:.2f} at the start", flush=True)
     cpus = {}
     for form in forms:
-        c_child0, c0, t0 = _cpu_children(), time.process_time(), time.time()
-        simulate_many(jobs, params, record_every=args.record_every, workers=args.workers,
-                      compiled=(form == "compiled"))
-        wall = time.time() - t0
-        cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
-        cpus[form] = cpu
-        full = cpu * 200.0 / args.duration
-        print(f"bench cpu [{form}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
-              f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
-              f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s", flush=True)
-    if len(cpus) == 2:
-        print(f"bench cpu: numpy / compiled CPU = {cpus['numpy'] / cpus['compiled']:.2f}")
+        for vehicle in vehicles:
+            c_child0, c0, t0 = _cpu_children(), time.process_time(), time.time()
+            simulate_many(jobs, params.replace(vehicle=vehicle), record_every=args.record_every,
+                          workers=args.workers, compiled=(form == "compiled"))
+            wall = time.time() - t0
+            cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
+            cpus[form, vehicle] = cpu
+            full = cpu * 200.0 / args.duration
+            print(f"bench cpu [{form}, {vehicle}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
+                  f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
+                  f"extrapolated to T = 200 s: CPU {full:.0f} s, wall on 2 idle cores ~{full / 2:.0f} s", flush=True)
+    for vehicle in vehicles:
+        if ("numpy", vehicle) in cpus and ("compiled", vehicle) in cpus:
+            print(f"bench cpu [{vehicle}]: numpy / compiled CPU = "
+                  f"{cpus['numpy', vehicle] / cpus['compiled', vehicle]:.2f}")
+    for form in forms:
+        if (form, "lag") in cpus and (form, "integrator") in cpus:
+            print(f"bench cpu [{form}]: lag / integrator CPU = {cpus[form, 'lag'] / cpus[form, 'integrator']:.2f} "
+                  f"(target <= 1.10)")
+    print(f"bench cpu: load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 
 
