@@ -12,6 +12,7 @@ SUMMARY_KEYS = ("steps", "lambda4_final", "estimation_error_final", "formation_e
                 "formation_error_yawfree_final", "peak_speed", "p_final", "p_hat_final", "rejected_messages")
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(150)
 def test_lockstep_is_bit_identical_for_every_k(ros_env, spawn, tmp_path):

@@ -45,7 +45,9 @@ FINALS += ("min_distance", "below_ds_steps")
 
 # The rotating and yaw-free tasks move the same messages as the oriented one over DDS (their maths is checked
 # against the distributed backend below, in every mode): their DDS runs are in `make test-slow`.
-SLOW_OVER_DDS = ("rotating", "yaw-free", "smooth-sensing")
+# make test keeps the paper's mode and the smooth law (which flies the lag vehicle) over DDS; the other modes run
+# over DDS in make test-slow (each still equals the distributed backend in process in make test, below)
+SLOW_OVER_DDS = ("rotating", "yaw-free", "smooth-sensing", "lag", "sensing")
 
 
 @pytest.mark.ros

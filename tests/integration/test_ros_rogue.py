@@ -79,6 +79,7 @@ def equal_to_clean(a, sa, tmp_path) -> list:
     return bad
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(200)
 def test_forged_future_step_changes_nothing_without_keys(ros_env, spawn, tmp_path):
@@ -114,6 +115,7 @@ def test_rogue_changes_nothing_with_keys_lockstep(ros_env, spawn, tmp_path):
     assert equal_to_clean(a, sa, tmp_path) == []
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(250)
 def test_rogue_changes_nothing_with_keys_realtime(ros_env, spawn, tmp_path):
