@@ -128,7 +128,10 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
     r = inspect(ros_env, "--domain-id", dom, "hz", "/drone_0/bearings", "--duration", 3)
     assert r.returncode == 0, r.stderr
     rates = [float(line.split()[-1]) for line in r.stdout.splitlines() if line.startswith("average rate")]
-    assert rates and 30 < rates[-1] < 70, r.stdout  # realtime default 50 Hz (loaded machine: wide band)
+    # what `inspect hz` reports is checked against the rate the simulator published at (its steps per second,
+    # from the summary below), not against the nominal 50 Hz: on a loaded machine a realtime run falls behind,
+    # and the tool must say so rather than match a constant
+    assert rates, r.stdout
     r = inspect(ros_env, "--domain-id", dom, "echo", "/no/such/topic", "--wait", "1")
     assert r.returncode == 2 and "not found" in r.stderr
 
@@ -138,6 +141,7 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["exit_code"] == 143
     assert s["steps"] > 50
+    assert 0.5 * s["steps_per_s"] < rates[-1] < min(70.0, 1.5 * s["steps_per_s"]), (rates, s["steps_per_s"])
     assert s["rejected_messages"] >= 2 * 3, (s["agents"], seen)
     assert {a["id"] for a in s["agents"] if a["rejected_messages"]} <= set(cycle_neighbors(0))
     assert wait_gone([procs[k] for k in procs if k not in ("bringup", "pgid")], 5) == []
