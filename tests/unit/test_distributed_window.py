@@ -52,13 +52,18 @@ def test_the_window_edge():
     assert list(box.latest) == [1] and box.rejected["out_of_window"] == 1
 
 
-def test_the_agent_sets_its_inbox_window_to_its_own_step():
+def _cycle_agents():
+    """(params, graph, world, agents, initial messages) of AS agents on the cycle, initial messages sent."""
     p = Params(duration=0.1)
     g = make_graph("cycle", p.n)
     world = World(g, p, 0)
     agents = [make_agent(g, i, p, world.p_hat0[i], method="as", dist=DistParams(rounds=1), seed=0)
               for i in range(g.n)]
-    hello = [a.initial_message() for a in agents]
+    return p, g, world, agents, [a.initial_message() for a in agents]
+
+
+def test_the_agent_sets_its_inbox_window_to_its_own_step():
+    p, g, world, agents, hello = _cycle_agents()
     a0 = agents[0]
     inbox = [m for m in hello if m.sender in g.neighbors[0]]
     forged = NeighborMessage(1, FORGED_STEP, 1, (9000.0, 9000.0, 9000.0), inbox[0].x, hello[1].consensus)
@@ -105,12 +110,7 @@ def test_a_realtime_window_follows_the_clock_not_the_step_count():
     skipped fewer steps sends a count past this drone's own count + WINDOW_STEPS. With the clock's step as the
     origin (what the agent node gives, protocol.Realtime.current_step) its messages are accepted; a forged
     step past the clock is still rejected."""
-    p = Params(duration=0.1)
-    g = make_graph("cycle", p.n)
-    world = World(g, p, 0)
-    agents = [make_agent(g, i, p, world.p_hat0[i], method="as", dist=DistParams(rounds=1), seed=0)
-              for i in range(g.n)]
-    hello = [a.initial_message() for a in agents]
+    p, g, world, agents, hello = _cycle_agents()
     first = [m for m in hello if m.sender in g.neighbors[0]]
     ahead = WINDOW_STEPS + 3                       # drone 1's count, drone 0 still at count 0
     real = NeighborMessage(1, ahead, 1, hello[1].p_hat, hello[1].x, hello[1].consensus)

@@ -224,26 +224,6 @@ class OrthogonalIterationState:
 def run_fixed(W, edges, n: int, X0, K: int, rounds: int, h: float, k1: float, k3: float, eps: float = 1.0):
     """Reference network loop on a fixed Gramian (tests, docs), as power_iteration.run_fixed: all N drones in
     lockstep with EdgeFlowConsensus. X0 (N, 3K). Returns (states, consensus) lists, one entry per drone."""
-    from .consensus import EdgeFlowConsensus, metropolis_weights
-    from .power_iteration import sym6
-    nbrs = [[] for _ in range(n)]
-    for k, (i, j) in enumerate(edges):
-        i, j = int(i), int(j)
-        nbrs[i].append((j, sym6(W[k])))
-        nbrs[j].append((i, sym6(W[k])))
-    for i in range(n):
-        nbrs[i].sort(key=lambda t: t[0])
-    ids = [[j for j, _ in nbrs[i]] for i in range(n)]
-    blk = [[b for _, b in nbrs[i]] for i in range(n)]
-    deg = [len(ids[i]) for i in range(n)]
-    wts = [metropolis_weights(deg[i], [deg[j] for j in ids[i]], eps) for i in range(n)]
-    states = [OrthogonalIterationState(X0[i], K) for i in range(n)]
-    cons = [EdgeFlowConsensus(i, ids[i], wts[i], states[i].initial_inputs()) for i in range(n)]
-    for _ in range(rounds):
-        xs = [s.flat() for s in states]
-        pays = [c.payload() for c in cons]
-        for i in range(n):
-            r = states[i].inputs([xs[j] for j in ids[i]], blk[i])
-            z = cons[i].round(r, {j: pays[j] for j in ids[i]})
-            states[i].update(z, h, k1, k3)
-    return states, cons
+    from .power_iteration import run_network
+    return run_network(W, edges, n, [OrthogonalIterationState(X0[i], K) for i in range(n)], lambda s: s.flat(),
+                       rounds, h, k1, k3, eps)

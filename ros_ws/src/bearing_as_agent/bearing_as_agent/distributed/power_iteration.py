@@ -150,6 +150,14 @@ def run_fixed(W, edges, n: int, x0, rounds: int, h: float, k1: float, k3: float,
     """Reference network loop on a *fixed* Gramian (tests, docs): all N drones in lockstep, each using only
     its neighbours' previous-round values, with the Agent's consensus (EdgeFlowConsensus). W: per-edge blocks
     (M, 3, 3) in `edges` order; x0 (N, 3). Returns (states, consensus) lists, one entry per drone."""
+    return run_network(W, edges, n, [PowerIterationState(x0[i]) for i in range(n)], lambda s: s.x, rounds,
+                       h, k1, k3, eps, leak)
+
+
+def run_network(W, edges, n: int, states, vector, rounds: int, h: float, k1: float, k3: float,
+                eps: float = 1.0, leak: float = 0.0):
+    """The lockstep network loop of run_fixed for any per-drone iteration state with inputs / update
+    (this module's, or orthogonal_iteration's): `vector(state)` is what a drone sends its neighbours."""
     from .consensus import EdgeFlowConsensus, metropolis_weights
     nbrs = [[] for _ in range(n)]
     for k, (i, j) in enumerate(edges):
@@ -162,10 +170,9 @@ def run_fixed(W, edges, n: int, x0, rounds: int, h: float, k1: float, k3: float,
     blk = [[b for _, b in nbrs[i]] for i in range(n)]
     deg = [len(ids[i]) for i in range(n)]
     wts = [metropolis_weights(deg[i], [deg[j] for j in ids[i]], eps) for i in range(n)]
-    states = [PowerIterationState(x0[i]) for i in range(n)]
     cons = [EdgeFlowConsensus(i, ids[i], wts[i], states[i].initial_inputs()) for i in range(n)]
     for _ in range(rounds):
-        xs = [s.x for s in states]
+        xs = [vector(s) for s in states]
         pays = [c.payload() for c in cons]
         for i in range(n):
             r = states[i].inputs([xs[j] for j in ids[i]], blk[i])
