@@ -13,6 +13,10 @@ SHELL := /bin/bash
 # Extra arguments: make run RUN_ARGS="--n 5"; make test PYTEST_ARGS="-x -k dds".
 RUN_ARGS ?=
 PYTEST_ARGS ?=
+# The suite starts a few hundred Python processes (agents, simulators, CLIs): let them keep the compiled bytecode of
+# the project's modules (__pycache__, ignored by git) rather than compile every module again in every process, as
+# they would under a PYTHONDONTWRITEBYTECODE inherited from the shell.
+unexport PYTHONDONTWRITEBYTECODE
 # Every recipe works in the environment env.sh gives (venv or colcon overlay, LOCALHOST discovery, ...).
 IN_ENV := source ./env.sh --quiet &&
 

@@ -11,8 +11,11 @@ from pathlib import Path
 BRINGUP = [sys.executable, "-m", "bearing_as_sim.bringup"]
 
 
-def bringup_cmd(out: Path, *args) -> list:
-    return BRINGUP + ["--out", str(out), "--quiet", *[str(a) for a in args]]
+def bringup_cmd(out: Path, *args, figure: bool = False) -> list:
+    """The bringup command line into `out`, quiet; without run.png unless `figure` (matplotlib's start-up and
+    drawing cost about 3 s of CPU per run; the tests that check the figure ask for it)."""
+    return BRINGUP + ["--out", str(out), "--quiet", *([] if figure else ["--no-figure"]),
+                      *[str(a) for a in args]]
 
 
 def wait_for_text(proc, text: str, timeout: float) -> bool:

@@ -122,12 +122,16 @@ def test_record_replay_animate(ros_env, spawn, tmp_path):
         assert abs(rp[key] - summary[key]) <= TOL * max(1.0, abs(summary[key])), key
     assert (tmp_path / "rp" / "run.png").stat().st_size > 1000
 
-    # animate from the run folder and from the bag
-    for src, name in ((out, "a.gif"), (bag, "b.gif")):
-        r = subprocess.run([sys.executable, "-m", "bearing_as_sim.animate", str(src), "--out",
-                            str(tmp_path / name), "--fps", "5", "--quiet"],
-                           env=env, capture_output=True, text=True, timeout=60)
-        assert r.returncode == 0, r.stderr
+    # animate from the run folder (the real command) and from the bag (in this process: the same code, without
+    # a second start-up of matplotlib)
+    r = subprocess.run([sys.executable, "-m", "bearing_as_sim.animate", str(out), "--out",
+                        str(tmp_path / "a.gif"), "--fps", "5", "--quiet"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    from bearing_as_sim.cli import animate
+
+    assert animate.main([str(bag), "--out", str(tmp_path / "b.gif"), "--fps", "5", "--quiet"]) == 0
+    for name in ("a.gif", "b.gif"):
         assert (tmp_path / name).read_bytes()[:6] == b"GIF89a"
 
     # a truncated bag: one line, exit 2, how far it can be read

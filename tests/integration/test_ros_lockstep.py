@@ -59,7 +59,7 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
     args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "lockstep", "--duration", 1.5,
             "--seed", 3, "--rounds", 2, "--record-every", 5, *flags]
     shm_before = shm_snapshot()
-    dds = spawn(bringup_cmd(tmp_path / "dds", *args), env=ros_env, name="dds")
+    dds = spawn(bringup_cmd(tmp_path / "dds", *args, figure=True), env=ros_env, name="dds")
     inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
     assert inproc.wait(timeout=60) == 0, inproc.stderr_text()
     assert dds.wait(timeout=120) == 0, dds.stderr_text()

@@ -80,6 +80,8 @@ def build_parser():
     g.add_argument("--record-every", dest="record_every", type=int, default=None,
                    help="record the time series every this many steps (default: 0.1 s of sim time)")
     g.add_argument("--quiet", action="store_const", const=True, default=None, help="no progress lines")
+    g.add_argument("--no-figure", dest="no_figure", action="store_const", const=True, default=None,
+                   help="skip run.png (matplotlib adds about 3 s of CPU to a run: batch runs and tests)")
     g.add_argument("--auth", action="store_const", const=True, default=None,
                    help="signed messages (docs/ros.md, \"Authenticated messages\"): every message a drone or "
                         "the simulator acts on is signed, and only what verifies is used; a fresh keystore in "
@@ -150,7 +152,7 @@ def parse_args(argv):
                 discovery_timeout=ex.get("discovery_timeout") or 60.0,
                 record_every=ex.get("record_every") or max(1, int(round(0.1 / params.dt))),
                 quiet=bool(ex.get("quiet")), config_file=ex.get("config_file"),
-                agents_per_process=k or 1, preset=preset)
+                agents_per_process=k or 1, preset=preset, figure=not ex.get("no_figure"))
     opts.update(record_opts(ex, out, graph.n, opts["transport"]))
     opts.update(auth_opts(ex, out, graph.n, opts["transport"]))
     cli_common.print_warnings(ex["warnings"])
@@ -417,7 +419,7 @@ class Bringup:
             summary["record"], summary["recording"] = self.record_summary(res)
             if summary["recording"]["error"]:
                 say(f"error: {summary['recording']['error']}", err=True)
-        finish(self.out, summary)
+        finish(self.out, summary, self.opts["figure"])
         if code == 1 and error:
             say(f"error: {error}", err=True)
         return code
@@ -507,11 +509,11 @@ def say(text: str, err: bool = False) -> None:
     print(text, file=sys.stderr if err else sys.stdout, flush=True)
 
 
-def finish(out: str, summary: dict) -> None:
-    """Figure from the series (if any), then summary.json last (its presence means 'done'), and the result
-    line on stdout."""
+def finish(out: str, summary: dict, figure: bool = True) -> None:
+    """Figure from the series (if any, unless --no-figure), then summary.json last (its presence means
+    'done'), and the result line on stdout."""
     series_path = os.path.join(out, "series.npz")
-    if os.path.exists(series_path):
+    if figure and os.path.exists(series_path):
         try:
             # matplotlib costs over a second of start-up: imported only when a run has a figure to draw
             from bearing_as_sim.cli.figures import run_figure
@@ -537,7 +539,7 @@ def main(argv=None) -> int:
         say(f"bringup: {describe(opts['preset'], params)}; method {opts['method']}, {graph.name} graph of "
             f"{graph.n} drones, {opts['mode']} over {opts['transport']}")
         if opts["transport"] == "inproc":
-            finish(opts["out"], run_inproc(params, graph, dist, opts, simulate))
+            finish(opts["out"], run_inproc(params, graph, dist, opts, simulate), opts["figure"])
             return 0
         b = Bringup(params, graph, dist, opts)
         signal.signal(signal.SIGINT, b.on_signal)
