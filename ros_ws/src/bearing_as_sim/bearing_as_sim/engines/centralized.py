@@ -110,6 +110,7 @@ from bearing_as_sim.engines.tracker import (DEFAULT_BLOCK, DEFAULT_ITERS, DEFAUL
                                             EigenTracker)
 
 PROGRESS_EVERY = 200   # steps between progress reports
+ERROR_CHUNK = 64       # recorded states whose errors are computed in one call (BatchSim.flush_errors)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -213,6 +214,10 @@ class BatchSim:
         self.min_distance = np.full(R, np.inf)
         self.below_ds_steps = np.zeros(R, dtype=np.int64)
         self.rec["min_pair_distance"] = np.zeros((R, len(self.rec_steps)))
+        # the errors of the recorded states, computed ERROR_CHUNK records at a time (record, flush_errors)
+        self.err_p = np.empty((R, ERROR_CHUNK, n, 3))
+        self.err_p_hat = np.empty((R, ERROR_CHUNK, n, 3))
+        self.err_used, self.err_first = 0, 0
 
         opt = options.get
         # the smooth AS law (docs/method.md, "Smooth active sensing") needs its K lowest pairs inside the
@@ -459,9 +464,7 @@ class BatchSim:
             rec, ri = self.rec, self.ri
             rec["lambda4"][:, ri] = self.lam45[:, 0]
             rec["lambda5"][:, ri] = self.lam45[:, 1]
-            rec["estimation_error"][:, ri] = MET.estimation_error(self.p_hat, self.p)
-            rec["formation_error"][:, ri] = MET.formation_error(self.p, self.p_des)
-            rec["formation_error_yawfree"][:, ri] = MET.formation_error_yawfree(self.p, self.p_des)
+            self.defer_errors(ri)
             rec["max_speed"][:, ri] = speed
             rec["min_pair_distance"][:, ri] = dmin
             if self.sensing:
@@ -469,6 +472,34 @@ class BatchSim:
                 rec["sensing_edges"][:, ri] = count
                 rec["sensing_rigid"][:, ri] = rigid
             self.ri += 1
+
+    def defer_errors(self, ri: int) -> None:
+        """Keep the state of record column ri for its errors (flush_errors)."""
+        if self.err_used == 0:
+            self.err_first = ri
+        self.err_p[:, self.err_used] = self.p
+        self.err_p_hat[:, self.err_used] = self.p_hat
+        self.err_used += 1
+        if self.err_used == ERROR_CHUNK:
+            self.flush_errors()
+
+    def flush_errors(self) -> None:
+        """The estimation, formation and yaw-free formation errors of the kept records, in one call each.
+        Why: at one run per batch each error is a dozen small numpy calls per record (most of a CLF step's
+        record cost); over a chunk of records the call overhead is paid once. Exact: each error is a
+        per-state formula (elementwise, and sums over the drones and over x, y, z, whose order the extra
+        axis of records does not change), so every number is the one-record call's, bit for bit
+        (tests/unit/test_engines_centralized.py)."""
+        m = self.err_used
+        if m == 0:
+            return
+        p = np.ascontiguousarray(self.err_p[:, :m])
+        p_hat = np.ascontiguousarray(self.err_p_hat[:, :m])
+        cols = slice(self.err_first, self.err_first + m)
+        self.rec["estimation_error"][:, cols] = MET.estimation_error(p_hat, p)
+        self.rec["formation_error"][:, cols] = MET.formation_error(p, self.p_des)
+        self.rec["formation_error_yawfree"][:, cols] = MET.formation_error_yawfree(p, self.p_des)
+        self.err_used = 0
 
     # 8.
     def integrate(self) -> None:
@@ -495,6 +526,7 @@ class BatchSim:
 
     def result(self) -> dict:
         """The result dict of the batch's runs (docs/DESIGN.md, "Simulator result contract")."""
+        self.flush_errors()
         rec, steps = self.rec, self.steps
         out = dict(rec)
         out["t"] = np.array(self.rec_steps, dtype=float) * self.P.dt
