@@ -199,3 +199,25 @@ def test_kernel_that_fails_to_compile_falls_back_to_numpy(monkeypatch, capsys):
     assert not _numba.available()
     ref = simulate(make_graph("cycle", 7), P, [0], "as", record_every=5, compiled=False)
     np.testing.assert_array_equal(r["lambda4"], ref["lambda4"])
+
+
+def test_errors_of_chunked_records_are_those_of_single_records():
+    """BatchSim.flush_errors takes the errors of up to ERROR_CHUNK records in one call: every number is the
+    one-record call's (core.metrics on each recorded state), bit for bit, across a chunk boundary."""
+    from bearing_as_agent.core import metrics as MET
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.engines import centralized as C
+    P = Params(duration=1.4, dt=0.01)
+    g = make_graph("cycle", 7)
+    sim = C.BatchSim([g, g], ["as", "clf"], [3, 4], P, 1)
+    states = []
+    for _ in range(sim.steps):
+        states.append((sim.p.copy(), sim.p_hat.copy()))
+        sim.step()
+    states.append((sim.p.copy(), sim.p_hat.copy()))
+    res = sim.finish()
+    assert len(states) > C.ERROR_CHUNK
+    for c, (p, p_hat) in enumerate(states):
+        assert np.array_equal(res["estimation_error"][:, c], MET.estimation_error(p_hat, p))
+        assert np.array_equal(res["formation_error"][:, c], MET.formation_error(p, sim.p_des))
+        assert np.array_equal(res["formation_error_yawfree"][:, c], MET.formation_error_yawfree(p, sim.p_des))

@@ -176,3 +176,37 @@ def test_compiled_motion_metrics_equal_core_metrics(R, N):
             np.testing.assert_allclose(a, b, rtol=1e-14)
         else:
             assert np.array_equal(a, b), name
+
+
+@pytest.mark.parametrize("R, name, masked", [(1, "cycle", False), (150, "rbr", True), (4, "complete", True)])
+def test_compiled_edge_quantities_are_the_core_formulas_bit_for_bit(R, name, masked):
+    """kernels/edges.py against the numpy forms (core.bearings, the einsums of core.qp_clf and core.observer):
+    equal bit for bit, for a single run, a masked batch, and scales from 1e-3 to 1e3."""
+    from bearing_as_agent.core import observer as OBS
+    from bearing_as_sim.engines.kernels import edges as EK
+    g = make_graph(name, 7)
+    rng = np.random.default_rng(R)
+    scale = 10.0 ** rng.uniform(-3, 3, (R, 1, 1))
+    p = rng.standard_normal((R, 7, 3)) * scale
+    p_hat = p + 0.3 * rng.standard_normal((R, 7, 3)) * scale
+    z_task = rng.standard_normal((g.m, 3))
+    fast = EK.measure(p, p_hat, g.edges, z_task)
+    plain = EK.measure_numpy(p, p_hat, g.edges, z_task)
+    for label, a, b in zip(("beta", "d", "z_hat", "z_err", "sq", "d_hat"), fast, plain):
+        assert a.shape == b.shape and np.array_equal(a, b), label
+    beta, d = B.bearings(p, g.edges)
+    assert np.array_equal(fast[0], beta) and np.array_equal(fast[1], d)
+    ew = rng.integers(0, 2, (R, g.m)).astype(float) if masked else None
+    Pz = EK.project(fast[2], fast[0], ew)
+    assert np.array_equal(Pz, EK.project_numpy(fast[2], fast[0], ew))
+    assert np.array_equal(Pz, OBS.project_edges(fast[2], fast[0], ew))
+
+
+def test_einsum_order_of_three_terms():
+    """The order kernels/edges.py relies on: numpy's einsum over x, y, z sums (x x' + z z') + y y'."""
+    from bearing_as_sim.engines.kernels import edges as EK
+    rng = np.random.default_rng(5)
+    a, b = rng.standard_normal((2, 100000, 3)) * 10.0 ** rng.uniform(-3, 3, (2, 100000, 1))
+    ordered = (a[:, 0] * b[:, 0] + a[:, 2] * b[:, 2]) + a[:, 1] * b[:, 1]
+    assert np.array_equal(EK.dot3_numpy(a, b), ordered)
+    assert not np.array_equal(EK.dot3_numpy(a, b), (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) + a[:, 2] * b[:, 2])

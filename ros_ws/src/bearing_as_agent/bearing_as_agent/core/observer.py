@@ -16,13 +16,20 @@ from .bearings import edge_vectors, incidence
 
 
 def observer_rate_from_edges(z: np.ndarray, u: np.ndarray, beta: np.ndarray, E: np.ndarray, k_e: float,
-                             edge_weight: np.ndarray | None = None) -> np.ndarray:
+                             edge_weight: np.ndarray | None = None, Pz: np.ndarray | None = None) -> np.ndarray:
     """Eq. (8) from the per-edge estimate differences z_k = p_hat_j - p_hat_i (..., M, 3), the applied inputs
-    u (..., N, 3), the measured bearings beta (..., M, 3) and the incidence matrix E (N, M)."""
-    Pz = z - beta * np.einsum("...kx,...kx->...k", beta, z)[..., None]   # Pi_k z_k without forming Pi
+    u (..., N, 3), the measured bearings beta (..., M, 3) and the incidence matrix E (N, M). `Pz`: the
+    projection project_edges(z, beta, edge_weight) when the caller has it (the engine's compiled form)."""
+    Pz = project_edges(z, beta, edge_weight) if Pz is None else Pz
+    return u - k_e * np.matmul(E, Pz)                    # L_beta p_hat = E (Pi z)
+
+
+def project_edges(z: np.ndarray, beta: np.ndarray, edge_weight: np.ndarray | None = None) -> np.ndarray:
+    """Pi_k z_k (..., M, 3) without forming Pi, times edge_weight (..., M) when given."""
+    Pz = z - beta * np.einsum("...kx,...kx->...k", beta, z)[..., None]
     if edge_weight is not None:
         Pz = Pz * edge_weight[..., None]
-    return u - k_e * np.matmul(E, Pz)                    # L_beta p_hat = E (Pi z)
+    return Pz
 
 
 def observer_rate(p_hat: np.ndarray, u: np.ndarray, beta: np.ndarray, edges: np.ndarray,

@@ -35,9 +35,10 @@ def formation_terms(p_hat: np.ndarray, p_des: np.ndarray, edges: np.ndarray, gam
     return formation_terms_from_edges(edge_vectors(p_hat - p_des, edges), E, gamma, edge_weight)
 
 
-def formation_terms_from_edges(z: np.ndarray, E: np.ndarray, gamma: float, edge_weight=None):
-    """(a, b) from the per-edge error differences z_k = e_j - e_i (..., M, 3) and the incidence matrix."""
-    sq = np.einsum("...kx,...kx->...k", z, z)
+def formation_terms_from_edges(z: np.ndarray, E: np.ndarray, gamma: float, edge_weight=None, sq=None):
+    """(a, b) from the per-edge error differences z_k = e_j - e_i (..., M, 3) and the incidence matrix.
+    `sq`: |z_k|^2 (..., M) when the caller has it (the engine's compiled form of this einsum)."""
+    sq = np.einsum("...kx,...kx->...k", z, z) if sq is None else sq
     if edge_weight is not None:
         z = z * edge_weight[..., None]
         sq = sq * edge_weight

@@ -100,6 +100,7 @@ from bearing_as_agent.core.vehicle import MODELS, Lag
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every
 from bearing_as_sim.engines.kernels import cbf as CK
+from bearing_as_sim.engines.kernels import edges as EK
 from bearing_as_sim.engines.kernels import gramian as GK
 from bearing_as_sim.engines.kernels import metrics as MK
 from bearing_as_sim.engines.kernels import sensing as SK
@@ -239,6 +240,10 @@ class BatchSim:
         # and the lag's step and safety filter (kernels/vehicle.py; the numpy forms of core.vehicle, core.vehicle_cbf)
         self.lag_step = VK.lag_step if fast else (lambda model, p, v, u, dt: model.step(p, v, u, dt))
         self.lag_filter = VK.lag_filter if fast else VCBF.vehicle_cbf_filter
+        # and the per-edge quantities of measure and the observer's projection (kernels/edges.py)
+        self.fixed_task = not self.yaw_free and P.rotation_rate == 0.0
+        self.measure_edges = EK.measure if fast else EK.measure_numpy
+        self.project = EK.project if fast else EK.project_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
         # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
@@ -299,7 +304,16 @@ class BatchSim:
     # 1.
     def measure(self) -> None:
         """True bearings, measured bearings, per-edge estimate differences and the formation terms."""
-        self.beta, self.d = B.bearings(self.p, self.edges)
+        if self.fixed_task:
+            # the paper's oriented task aims at the fixed p^d_ij: the per-edge quantities in one compiled loop
+            # (kernels/edges.py, the numbers of the numpy forms below)
+            self.beta, self.d, self.z_hat, z_err, sq, self.d_hat = self.measure_edges(self.p, self.p_hat,
+                                                                                      self.edges, self.z_des)
+        else:
+            self.beta, self.d = B.bearings(self.p, self.edges)
+            # per-edge estimate differences, shared by the formation terms, the distances and the observer
+            self.z_hat = B.edge_vectors(self.p_hat, self.edges)
+            z_err, sq, self.d_hat = self.z_hat - self.task_edges(), None, None
         self.beta_m = self.beta if self.noise is None else self.noise.apply(self.beta, self.k)
         if self.sensing:
             # what the cameras see: the true geometry and headings
@@ -307,10 +321,7 @@ class BatchSim:
             if self.ew is not None:
                 self.w_ij, self.w_ji = self.w_ij * self.ew, self.w_ji * self.ew
             self.Wk = SEN.edge_weights(self.w_ij, self.w_ji)
-        # per-edge estimate differences, shared by the formation terms, the distances and the observer
-        self.z_hat = B.edge_vectors(self.p_hat, self.edges)
-        self.a, self.b = QP.formation_terms_from_edges(self.z_hat - self.task_edges(), self.E, self.P.gamma,
-                                                       self.ew)
+        self.a, self.b = QP.formation_terms_from_edges(z_err, self.E, self.P.gamma, self.ew, sq=sq)
 
     def task_edges(self) -> np.ndarray:
         """The desired edge vectors the formation terms aim at: p^d_ij (oriented), R_z(theta*) p^d_ij per run
@@ -367,8 +378,11 @@ class BatchSim:
         P, ia, ic, Ra, n = self.P, self.ia, self.ic, self.Ra, self.n
         self.u = np.empty_like(self.p)
         if Ra:
-            z = self.z_hat[ia]
-            d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
+            if self.d_hat is None:
+                z = self.z_hat[ia]
+                d_hat = np.sqrt(np.einsum("rkx,rkx->rk", z, z))
+            else:
+                d_hat = self.d_hat[ia]
             # Each run's gradient over exactly its own tied cluster (size kc): padding a run's cluster with
             # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
             # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
@@ -510,8 +524,9 @@ class BatchSim:
         else:
             p, v = self.lag_step(self.lag, self.p, self.v, self.u, dt)
         # the observer integrates the velocity the drone measures (module docstring, "Vehicle")
+        Pz = self.project(self.z_hat, self.beta_m, self.Wk)
         self.p_hat = self.p_hat + dt * OBS.observer_rate_from_edges(self.z_hat, v, self.beta_m, self.E,
-                                                                    self.P.k_e, self.Wk)
+                                                                    self.P.k_e, self.Wk, Pz=Pz)
         # W += dt (-rho W + Pi) (9), fused and in place (W is not referenced elsewhere)
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
@@ -622,6 +637,7 @@ def warm_up(jobs=None, params: Params | None = None, options: dict | None = None
     """Compile (or load from numba's cache) the kernels a batch of these jobs uses (no jobs: every kernel)."""
     TK.warm_up()
     CK.warm_up()
+    EK.warm_up()
     GK.warm_up()
     MK.warm_up()
     if params is None or params.vehicle == "lag":
