@@ -210,3 +210,23 @@ def test_einsum_order_of_three_terms():
     ordered = (a[:, 0] * b[:, 0] + a[:, 2] * b[:, 2]) + a[:, 1] * b[:, 1]
     assert np.array_equal(EK.dot3_numpy(a, b), ordered)
     assert not np.array_equal(EK.dot3_numpy(a, b), (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) + a[:, 2] * b[:, 2])
+
+
+@pytest.mark.parametrize("R, N", [(1, 7), (150, 7), (3, 20)])
+def test_compiled_as_input_is_the_core_law_bit_for_bit(R, N):
+    """kernels/qp.py against core.qp_clf.as_input of core.active_sensing.direction: equal bit for bit, with
+    gradients below the threshold (c = 0), zero gradients, and a batch where the constraint is inactive."""
+    from bearing_as_agent.core import active_sensing as AS
+    from bearing_as_agent.core import qp_clf as QP
+    from bearing_as_sim.engines.kernels import qp as QK
+    rng = np.random.default_rng(R + N)
+    g = rng.standard_normal((R, N, 3)) * 10.0 ** rng.uniform(-6, 1, (R, N, 1))
+    g[0, 0] = 0.0
+    scale = np.abs(rng.standard_normal((R, N)))
+    a = rng.standard_normal((R, N, 3))
+    b = rng.uniform(-1.0, 1.0, (R, N))
+    b[-1] = -5.0                                   # S_num < 0 in the last run: lam = 0
+    u, lam = QK.as_input(g, scale, a, b, 1e-3, 0.8, 0.3)
+    ur, lr = QP.as_input(a, b, AS.direction(g, scale, 1e-3), 0.8, 0.3)
+    assert np.array_equal(u, ur) and np.array_equal(lam, lr)
+    assert (AS.direction(g, scale, 1e-3) == 0).all(axis=-1).any() and (lr == 0).any() and (lr > 0).any()

@@ -95,7 +95,11 @@ def as_input_from_sums(Hc: np.ndarray, Ha: np.ndarray, S_num, S_den, k: float, e
 def as_input(a: np.ndarray, b: np.ndarray, c: np.ndarray, k: float, eta: float):
     """Centralized AS input (28) for all drones: a, c (..., N, 3), b (..., N). Returns (u, lam) with
     lam = max(0, S_num/S_den) the Lagrange multiplier (27)."""
-    Hc, Ha, num, den = as_terms(a, b, c, k, eta)
+    return as_input_from_terms(*as_terms(a, b, c, k, eta), k)
+
+
+def as_input_from_terms(Hc: np.ndarray, Ha: np.ndarray, num: np.ndarray, den: np.ndarray, k: float):
+    """(u, lam) of as_input from the per-drone terms of as_terms (exact sums over the drones)."""
     lam = multiplier(num.sum(axis=-1), den.sum(axis=-1))
     return k * Hc - lam[..., None, None] * Ha, lam
 

@@ -103,6 +103,7 @@ from bearing_as_sim.engines.kernels import cbf as CK
 from bearing_as_sim.engines.kernels import edges as EK
 from bearing_as_sim.engines.kernels import gramian as GK
 from bearing_as_sim.engines.kernels import metrics as MK
+from bearing_as_sim.engines.kernels import qp as QK
 from bearing_as_sim.engines.kernels import sensing as SK
 from bearing_as_sim.engines.kernels import tracker as TK
 from bearing_as_sim.engines.kernels import vehicle as VK
@@ -244,6 +245,7 @@ class BatchSim:
         self.fixed_task = not self.yaw_free and P.rotation_rate == 0.0
         self.measure_edges = EK.measure if fast else EK.measure_numpy
         self.project = EK.project if fast else EK.project_numpy
+        self.as_input = QK.as_input if fast else QK.as_input_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
         # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
@@ -407,13 +409,13 @@ class BatchSim:
                 self.omega[ia] = (SEN.heading_command(h, P.k_psi, P.yaw_rate_max) if P.yaw_law == "gradient" else
                                   SEN.centroid_yaw_rate(self.p_hat[ia], self.psi[ia], self.edges, P.k_psi,
                                                         P.yaw_rate_max, self.ew_as))
-            c = AS.direction(g, scale, P.grad_eps)   # from the position part only
-            if self.smooth:
+            if not self.smooth:   # the direction and the QP's per-drone terms in one compiled loop (kernels/qp.py)
+                self.u[ia], _ = self.as_input(g, scale, self.a[ia], self.b[ia], P.grad_eps, P.k, P.eta)
+            else:
+                c = AS.direction(g, scale, P.grad_eps)   # from the position part only
                 # the rate term pulls the QP's input (before the feed-forward) toward the measured velocity
                 v = self.v[ia] if self.u_ff is None else self.v[ia] - self.u_ff
                 self.u[ia], _ = QP.as_rate_input(self.a[ia], self.b[ia], c, v, P.k, P.eta, P.as_rate_weight)
-            else:
-                self.u[ia], _ = QP.as_input(self.a[ia], self.b[ia], c, P.k, P.eta)
         if Ra < self.R:
             self.u[ic] = QP.clf_input(self.a[ic], self.b[ic])
             if self.sensing:
@@ -640,6 +642,7 @@ def warm_up(jobs=None, params: Params | None = None, options: dict | None = None
     EK.warm_up()
     GK.warm_up()
     MK.warm_up()
+    QK.warm_up()
     if params is None or params.vehicle == "lag":
         VK.warm_up()
     if jobs is None or sensing_on(run_cameras(params, [j.sensor for j in jobs]), (options or {}).get("sensing")):

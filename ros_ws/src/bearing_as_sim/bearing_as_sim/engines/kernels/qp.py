@@ -1,0 +1,66 @@
+"""Compiled per-drone terms of the AS input (28) in the batched engine: the direction c_i of the gradient
+(core.active_sensing.direction) and the QP's pieces H^-1 a_i, num_i, den_i (core.qp_clf.as_terms), in one loop
+over the drones; the sums over the drones, the multiplier and the input stay core.qp_clf's (as_input_from_terms).
+
+Why: direction and as_terms are about twenty small numpy calls per step (einsums, a where, the closed-form
+H^-1), whose fixed cost per call is what a single run's step pays.
+
+Exact: every number is the numpy form's, bit for bit (tests/unit/test_engines_kernels.py): elementwise operations
+in the same order, the sum over x, y, z of np.sum as ((x + y) + z), and numpy's einsum over x, y, z as
+(x x' + z z') + y y' (kernels/edges.py). Without numba the numpy forms run.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bearing_as_agent.core import active_sensing as AS
+from bearing_as_agent.core import qp_clf as QP
+
+from bearing_as_sim.engines.kernels.jit import available, compiled, disable
+
+
+def _terms(g, scale, a, b, grad_eps, k, eta, c, Ha, num, den):
+    for r in range(g.shape[0]):
+        for i in range(g.shape[1]):
+            g0, g1, g2 = g[r, i, 0], g[r, i, 1], g[r, i, 2]
+            norm = np.sqrt((g0 * g0 + g2 * g2) + g1 * g1)                      # direction
+            if norm > grad_eps * scale[r, i] and norm > 0.0:
+                c0, c1, c2 = g0 / norm, g1 / norm, g2 / norm
+            else:
+                c0, c1, c2 = 0.0, 0.0, 0.0
+            c[r, i, 0], c[r, i, 1], c[r, i, 2] = c0, c1, c2
+            a0, a1, a2 = a[r, i, 0], a[r, i, 1], a[r, i, 2]
+            ca = (c0 * a0 + c1 * a1) + c2 * a2                                # hinv_apply: np.sum(c * x)
+            x0, x1, x2 = ca * c0, ca * c1, ca * c2
+            h0, h1, h2 = x0 + (a0 - x0) / eta, x1 + (a1 - x1) / eta, x2 + (a2 - x2) / eta
+            Ha[r, i, 0], Ha[r, i, 1], Ha[r, i, 2] = h0, h1, h2
+            num[r, i] = k * ((a0 * c0 + a2 * c2) + a1 * c1) + b[r, i]           # as_terms' einsums
+            den[r, i] = (a0 * h0 + a2 * h2) + a1 * h1
+
+
+def as_input(g: np.ndarray, scale: np.ndarray, a: np.ndarray, b: np.ndarray, grad_eps: float, k: float,
+             eta: float):
+    """(u, lam) = core.qp_clf.as_input(a, b, core.active_sensing.direction(g, scale, grad_eps), k, eta) for a
+    batch g, a (R, N, 3), scale, b (R, N)."""
+    kernel = compiled(_terms) if available() else None
+    if kernel is None or g.ndim != 3 or any(x.dtype != np.float64 for x in (g, scale, a, b)):
+        return as_input_numpy(g, scale, a, b, grad_eps, k, eta)
+    c, Ha = np.empty(g.shape), np.empty(g.shape)
+    num, den = np.empty(g.shape[:2]), np.empty(g.shape[:2])
+    kernel(g, scale, a, b, float(grad_eps), float(k), float(eta), c, Ha, num, den)
+    return QP.as_input_from_terms(c, Ha, num, den, k)
+
+
+def as_input_numpy(g, scale, a, b, grad_eps, k, eta):
+    """The plain forms of as_input."""
+    return QP.as_input(a, b, AS.direction(g, scale, grad_eps), k, eta)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) before worker processes fork."""
+    if available():
+        try:
+            x = np.ones((1, 2, 3))
+            as_input(x, np.ones((1, 2)), x, np.ones((1, 2)), 1e-3, 1.0, 0.5)
+        except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
+            disable(e)
