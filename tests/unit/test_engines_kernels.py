@@ -225,8 +225,10 @@ def test_compiled_as_input_is_the_core_law_bit_for_bit(R, N):
     scale = np.abs(rng.standard_normal((R, N)))
     a = rng.standard_normal((R, N, 3))
     b = rng.uniform(-1.0, 1.0, (R, N))
-    b[-1] = -5.0                                   # S_num < 0 in the last run: lam = 0
+    if R > 1:
+        b[-1] = -5.0                               # S_num < 0 in the last run: lam = 0
     u, lam = QK.as_input(g, scale, a, b, 1e-3, 0.8, 0.3)
     ur, lr = QP.as_input(a, b, AS.direction(g, scale, 1e-3), 0.8, 0.3)
     assert np.array_equal(u, ur) and np.array_equal(lam, lr)
-    assert (AS.direction(g, scale, 1e-3) == 0).all(axis=-1).any() and (lr == 0).any() and (lr > 0).any()
+    assert (AS.direction(g, scale, 1e-3) == 0).all(axis=-1).any() and (lr > 0).any()
+    assert R == 1 or (lr == 0).any()
