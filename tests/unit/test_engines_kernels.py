@@ -225,6 +225,7 @@ def test_compiled_as_input_is_the_core_law_bit_for_bit(R, N):
     scale = np.abs(rng.standard_normal((R, N)))
     a = rng.standard_normal((R, N, 3))
     b = rng.uniform(-1.0, 1.0, (R, N))
+    b[0] = 10.0                                    # S_num > 0 in the first run: lam > 0
     if R > 1:
         b[-1] = -5.0                               # S_num < 0 in the last run: lam = 0
     u, lam = QK.as_input(g, scale, a, b, 1e-3, 0.8, 0.3)
