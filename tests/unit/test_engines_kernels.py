@@ -233,3 +233,33 @@ def test_compiled_as_input_is_the_core_law_bit_for_bit(R, N):
     assert np.array_equal(u, ur) and np.array_equal(lam, lr)
     assert (AS.direction(g, scale, 1e-3) == 0).all(axis=-1).any() and (lr > 0).any()
     assert R == 1 or (lr == 0).any()
+
+
+def test_compiled_running_figures_equal_numpy_forms():
+    """The engine's running figures updated in the kernels (kernels/metrics.py track_motion, accumulate_*;
+    kernels/cbf.py count_steps) against their numpy forms, bit for bit."""
+    from bearing_as_agent.core import metrics as MET
+    from bearing_as_sim.engines.kernels import metrics as MK
+    rng = np.random.default_rng(9)
+    R, N = 40, 7
+    pairs = MET.pair_index(N)
+    fast = [np.full(R, 0.5), np.full(R, 0.8), np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros(R), np.zeros(R)]
+    plain = [x.copy() for x in fast]
+    for step in range(6):
+        p, u, v = (rng.standard_normal((R, N, 3)) for _ in range(3))
+        s1 = MK.track_motion(p, u, pairs, 0.6, *fast[:3])
+        s2 = MK.track_motion_numpy(p, u, pairs, 0.6, *plain[:3])
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(s1, s2))
+        MK.accumulate_acceleration(u, v, 0.01, fast[3], fast[4])
+        MK.accumulate_acceleration_numpy(u, v, 0.01, plain[3], plain[4])
+        MK.accumulate_chatter(v, p, fast[5])
+        MK.accumulate_chatter_numpy(v, p, plain[5])
+    for a, b in zip(fast, plain):
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    assert fast[2].any() and not fast[2].all()
+    active, infeas = rng.random((R, N)) < 0.1, rng.random((R, N)) < 0.05
+    c1 = [np.zeros(R), np.zeros(R, dtype=np.int64)]
+    c2 = [np.zeros(R), np.zeros(R, dtype=np.int64)]
+    cbf_kernel.count_steps(active, infeas, *c1)
+    cbf_kernel.count_steps_numpy(active, infeas, *c2)
+    assert all(np.array_equal(a, b) for a, b in zip(c1, c2)) and c1[1].max() > 0

@@ -246,11 +246,13 @@ class BatchSim:
         self.measure_edges = EK.measure if fast else EK.measure_numpy
         self.project = EK.project if fast else EK.project_numpy
         self.as_input = QK.as_input if fast else QK.as_input_numpy
+        self.count_cbf = CK.count_steps if fast else CK.count_steps_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
         # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
-        self.speed_and_separation = MK.speed_and_separation if fast else MK.speed_and_separation_numpy
-        self.difference_stats = MK.difference_stats if fast else MK.difference_stats_numpy
+        self.track_motion = MK.track_motion if fast else MK.track_motion_numpy
+        self.accumulate_chatter = MK.accumulate_chatter if fast else MK.accumulate_chatter_numpy
+        self.accumulate_acceleration = MK.accumulate_acceleration if fast else MK.accumulate_acceleration_numpy
         self.init_sensing(graphs, opt("sensing"), sensors)
 
     def init_sensing(self, graphs, force, sensors=None) -> None:
@@ -454,26 +456,22 @@ class BatchSim:
         if P.cbf and self.lag is not None:
             self.u, active, infeas = self.lag_filter(self.lag, self.u, self.p, self.v, P.d_safe, P.gamma_c, P.r_prox,
                                                      P.dt)
-            self.cbf_active_steps += active.any(axis=-1)
-            self.cbf_infeasible += infeas.sum(axis=-1)
+            self.count_cbf(active, infeas, self.cbf_active_steps, self.cbf_infeasible)
         elif P.cbf:
             self.u, active, infeas = self.cbf_filter(self.u, self.p, P.d_safe, P.gamma_c, P.r_prox)
-            self.cbf_active_steps += active.any(axis=-1)
-            self.cbf_infeasible += infeas.sum(axis=-1)
+            self.count_cbf(active, infeas, self.cbf_active_steps, self.cbf_infeasible)
 
     # 7.
     def record(self) -> None:
         """Peak speed and separation (every step); the series at t_k when it is a recorded time."""
-        speed, dmin = self.speed_and_separation(self.p, self.u, self.pairs)
-        np.maximum(self.peak, speed, out=self.peak)
-        np.minimum(self.min_distance, dmin, out=self.min_distance)
-        self.below_ds_steps += dmin < self.P.d_safe
+        speed, dmin = self.track_motion(self.p, self.u, self.pairs, self.P.d_safe, self.peak, self.min_distance,
+                                        self.below_ds_steps)
         if self.P.u_max > 0:
             excess = speed - self.P.u_max
             self.over_u_max_steps += excess > 1e-9 * self.P.u_max
             self.over_u_max = np.maximum(self.over_u_max, excess)
         if 2 * self.k >= self.steps and self.u_last is not None:
-            self.chatter_sum += self.difference_stats(self.u, self.u_last)[0]
+            self.accumulate_chatter(self.u, self.u_last, self.chatter_sum)
             self.chatter_steps += 1
         self.u_last = self.u
         if self.recording:
@@ -533,9 +531,7 @@ class BatchSim:
         self.W *= 1.0 - dt * self.P.rho
         self.W += self.dt_pi
         self.p = self.p + dt * self.u if self.lag is None else p
-        accel_peak, accel_mean = self.difference_stats(v, self.v, dt)
-        np.maximum(self.accel_peak, accel_peak, out=self.accel_peak)
-        self.accel_sum += accel_mean
+        self.accumulate_acceleration(v, self.v, dt, self.accel_peak, self.accel_sum)
         self.v = v
         if self.sensing:
             self.psi = SEN.heading_step(self.psi, self.omega, dt)

@@ -105,10 +105,40 @@ def cbf_filter(u_nom: np.ndarray, p: np.ndarray, d_safe: float, gamma_c: float, 
     return u.reshape(batch + (n, 3)), active.reshape(batch + (n,)), infeasible.reshape(batch + (n,))
 
 
+def _count(active, infeasible, active_steps, infeasible_count):
+    for r in range(active.shape[0]):
+        hit = False
+        k = 0
+        for i in range(active.shape[1]):
+            hit = hit or active[r, i]
+            k += infeasible[r, i]
+        active_steps[r] += hit
+        infeasible_count[r] += k
+
+
+def count_steps(active: np.ndarray, infeasible: np.ndarray, active_steps: np.ndarray,
+                infeasible_count: np.ndarray) -> None:
+    """active_steps += active.any(axis=-1), infeasible_count += infeasible.sum(axis=-1) in place, for the
+    filter's (R, N) flags: the engine's counters, in one compiled loop (two numpy reductions cost more than
+    the filter at one run; integer counts, so the same numbers)."""
+    kernel = compiled(_count) if available() else None
+    if kernel is None or active.ndim != 2:
+        count_steps_numpy(active, infeasible, active_steps, infeasible_count)
+        return
+    kernel(active, infeasible, active_steps, infeasible_count)
+
+
+def count_steps_numpy(active, infeasible, active_steps, infeasible_count) -> None:
+    """The plain form of count_steps."""
+    active_steps += active.any(axis=-1)
+    infeasible_count += infeasible.sum(axis=-1)
+
+
 def warm_up() -> None:
     if available():
         p = np.array([[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]])
         try:
-            cbf_filter(np.ones_like(p), p, 0.3, 10.0, 2.0)
+            _, a, f = cbf_filter(np.ones_like(p), p, 0.3, 10.0, 2.0)
+            count_steps(a, f, np.zeros(1), np.zeros(1, dtype=np.int64))
         except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
             disable(e)

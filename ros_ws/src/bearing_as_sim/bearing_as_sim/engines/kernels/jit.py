@@ -35,12 +35,17 @@ def disable(why: BaseException) -> None:
     _disabled = True
 
 
-@functools.lru_cache(maxsize=None)
-def _jit(fn):
-    return _numba().njit(cache=True, nogil=True, error_model="numpy")(fn)
+_kernels = {}   # fn -> its compiled form (a dict look-up: the engines ask for each kernel every step)
 
 
 def compiled(fn):
     """fn compiled in nopython mode, cached on disk by numba (the first process compiles, ~5 s; later ones
     load the machine code); None without numba."""
-    return _jit(fn) if available() else None
+    if _disabled:
+        return None
+    kernel = _kernels.get(fn)
+    if kernel is None:
+        if _numba() is None:
+            return None
+        kernel = _kernels[fn] = _numba().njit(cache=True, nogil=True, error_model="numpy")(fn)
+    return kernel
