@@ -263,3 +263,24 @@ def test_compiled_running_figures_equal_numpy_forms():
     cbf_kernel.count_steps(active, infeas, *c1)
     cbf_kernel.count_steps_numpy(active, infeas, *c2)
     assert all(np.array_equal(a, b) for a, b in zip(c1, c2)) and c1[1].max() > 0
+
+
+@pytest.mark.parametrize("R, masked", [(1, False), (75, True)])
+def test_compiled_gradient_edge_terms_are_core_bit_for_bit(R, masked):
+    """kernels/qp.py edge_terms against core.active_sensing.edge_terms, distances below d_min included, and the
+    gradient they give against core.active_sensing.gradient_cluster."""
+    from bearing_as_agent.core import active_sensing as AS
+    from bearing_as_sim.engines.kernels import qp as QK
+    g = make_graph("rbr", 7)
+    rng = np.random.default_rng(R)
+    V = rng.standard_normal((R, 7, 3, 2))
+    w = np.full((R, 2), 0.5)
+    beta, _ = B.bearings(rng.standard_normal((R, 7, 3)), g.edges)
+    d_hat = rng.uniform(0.0, 3.0, (R, g.m))
+    ew = rng.integers(0, 2, (R, g.m)).astype(float) if masked else None
+    Sb, trS, _ = AS.cluster_products(V, w, beta, g.edges)
+    fast, plain = QK.edge_terms(Sb, trS, beta, d_hat, 0.5, ew), AS.edge_terms(Sb, trS, beta, d_hat, 0.5, ew)
+    assert all(np.array_equal(a, b) for a, b in zip(fast, plain)) and (d_hat < 0.5).any()
+    E = B.incidence(7, g.edges)
+    ref = AS.gradient_cluster(V, w, beta, d_hat, g.edges, 7, 0.5, ew, E)
+    assert all(np.array_equal(a, b) for a, b in zip(AS.gradient_from_edge_terms(*fast, E), ref))

@@ -61,12 +61,24 @@ def gradient_from_products(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_
     """(g, scale) from S_k beta_k (..., M, 3) and tr S_k (..., M): edge k = (i, j) adds
     q_k = (2/d) Pi_k S_k beta_k to g_i and -q_k to g_j (the derivative with respect to p_j has the opposite
     sign), and (2/d) tr S_k to both scales; d = max(d_hat_k, d_min)."""
+    return gradient_from_edge_terms(*edge_terms(Sb, trS, beta, d_hat, d_min, edge_weight), E)
+
+
+def edge_terms(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, d_min: float,
+               edge_weight: np.ndarray | None):
+    """Per edge k: (q_k = (2/d) Pi_k S_k beta_k (..., M, 3), (2/d) tr S_k (..., M)), d = max(d_hat_k, d_min),
+    times edge_weight when given (gradient_from_products)."""
     inv = 2.0 / np.maximum(d_hat, d_min)
     if edge_weight is not None:
         inv = inv * edge_weight
     q = (Sb - beta * np.einsum("...mx,...mx->...m", beta, Sb)[..., None]) * inv[..., None]
+    return q, trS * inv
+
+
+def gradient_from_edge_terms(q: np.ndarray, t: np.ndarray, E: np.ndarray):
+    """(g, scale): edge k = (i, j) adds q_k to g_i, -q_k to g_j and t_k to both scales (gradient_from_products)."""
     g = -np.matmul(E, q)
-    scale = np.matmul(np.abs(E), (trS * inv)[..., None])[..., 0]
+    scale = np.matmul(np.abs(E), t[..., None])[..., 0]
     return g, scale
 
 

@@ -246,6 +246,7 @@ class BatchSim:
         self.measure_edges = EK.measure if fast else EK.measure_numpy
         self.project = EK.project if fast else EK.project_numpy
         self.as_input = QK.as_input if fast else QK.as_input_numpy
+        self.edge_terms = QK.edge_terms if fast else AS.edge_terms
         self.count_cbf = CK.count_steps if fast else CK.count_steps_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
@@ -438,8 +439,10 @@ class BatchSim:
                                        P.d_min, weights=weights, edge_mask=self.ew_as, E=self.E,
                                        weight_grads=self.weight_grads)
             return g, scale, h
-        g, scale = AS.gradient_cluster(Vc, weights, self.beta_m[ia], d_hat, self.edges, n, P.d_min,
-                                       self.ew_as, self.E)
+        # AS.gradient_cluster, its per-edge terms in one compiled loop (kernels/qp.py)
+        beta = self.beta_m[ia]
+        Sb, trS, _ = AS.cluster_products(Vc, weights, beta, self.edges)
+        g, scale = AS.gradient_from_edge_terms(*self.edge_terms(Sb, trS, beta, d_hat, P.d_min, self.ew_as), self.E)
         return g, scale, None
 
     # 5.

@@ -1,8 +1,10 @@
-"""Compiled per-drone terms of the AS input (28) in the batched engine: the direction c_i of the gradient
-(core.active_sensing.direction) and the QP's pieces H^-1 a_i, num_i, den_i (core.qp_clf.as_terms), in one loop
-over the drones; the sums over the drones, the multiplier and the input stay core.qp_clf's (as_input_from_terms).
+"""Compiled terms of the AS law (28) in the batched engine: the gradient's per-edge terms q_k, (2/d) tr S_k
+(core.active_sensing.edge_terms; the cluster products and the sums over the edges stay core's), and per drone
+the direction c_i of the gradient (core.active_sensing.direction) and the QP's pieces H^-1 a_i, num_i, den_i
+(core.qp_clf.as_terms), in one loop over the drones; the sums over the drones, the multiplier and the input stay
+core.qp_clf's (as_input_from_terms).
 
-Why: direction and as_terms are about twenty small numpy calls per step (einsums, a where, the closed-form
+Why: edge_terms, direction and as_terms are about twenty-five small numpy calls per step (einsums, a where, the closed-form
 H^-1), whose fixed cost per call is what a single run's step pays.
 
 Exact: every number is the numpy form's, bit for bit (tests/unit/test_engines_kernels.py): elementwise operations
@@ -38,6 +40,34 @@ def _terms(g, scale, a, b, grad_eps, k, eta, c, Ha, num, den):
             den[r, i] = (a0 * h0 + a2 * h2) + a1 * h1
 
 
+def _edge_terms(Sb, trS, beta, d_hat, d_min, ew, weighted, q, t):
+    for r in range(Sb.shape[0]):
+        for k in range(Sb.shape[1]):
+            d = d_hat[r, k]
+            inv = 2.0 / (d if (d >= d_min or d != d) else d_min)                # np.maximum(d_hat, d_min)
+            if weighted:
+                inv = inv * ew[r, k]
+            b0, b1, b2 = beta[r, k, 0], beta[r, k, 1], beta[r, k, 2]
+            s0, s1, s2 = Sb[r, k, 0], Sb[r, k, 1], Sb[r, k, 2]
+            bs = (b0 * s0 + b2 * s2) + b1 * s1                                  # the einsum's order
+            q[r, k, 0] = (s0 - b0 * bs) * inv
+            q[r, k, 1] = (s1 - b1 * bs) * inv
+            q[r, k, 2] = (s2 - b2 * bs) * inv
+            t[r, k] = trS[r, k] * inv
+
+
+def edge_terms(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, d_min: float,
+               edge_weight: np.ndarray | None):
+    """core.active_sensing.edge_terms for a batch (R, M, 3): (q (R, M, 3), t (R, M))."""
+    kernel = compiled(_edge_terms) if available() else None
+    if kernel is None or Sb.ndim != 3 or any(x.dtype != np.float64 for x in (Sb, trS, beta, d_hat)):
+        return AS.edge_terms(Sb, trS, beta, d_hat, d_min, edge_weight)
+    q, t = np.empty(Sb.shape), np.empty(Sb.shape[:2])
+    weighted = edge_weight is not None
+    kernel(Sb, trS, beta, d_hat, float(d_min), edge_weight if weighted else np.zeros((1, 1)), weighted, q, t)
+    return q, t
+
+
 def as_input(g: np.ndarray, scale: np.ndarray, a: np.ndarray, b: np.ndarray, grad_eps: float, k: float,
              eta: float):
     """(u, lam) = core.qp_clf.as_input(a, b, core.active_sensing.direction(g, scale, grad_eps), k, eta) for a
@@ -62,5 +92,7 @@ def warm_up() -> None:
         try:
             x = np.ones((1, 2, 3))
             as_input(x, np.ones((1, 2)), x, np.ones((1, 2)), 1e-3, 1.0, 0.5)
+            edge_terms(x, np.ones((1, 2)), x, np.ones((1, 2)), 0.1, None)
+            edge_terms(x, np.ones((1, 2)), x, np.ones((1, 2)), 0.1, np.ones((1, 2)))
         except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
             disable(e)
