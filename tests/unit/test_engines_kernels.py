@@ -284,3 +284,18 @@ def test_compiled_gradient_edge_terms_are_core_bit_for_bit(R, masked):
     E = B.incidence(7, g.edges)
     ref = AS.gradient_cluster(V, w, beta, d_hat, g.edges, 7, 0.5, ew, E)
     assert all(np.array_equal(a, b) for a, b in zip(AS.gradient_from_edge_terms(*fast, E), ref))
+
+
+def test_compiled_tie_cluster_is_core_tie_mask():
+    """kernels/gramian.py tie_cluster against core.gramian.tie_mask and its count, with exact ties, ties
+    within tie_tol, lambda4 = 0 (the eps floor) and a negative lambda4."""
+    rng = np.random.default_rng(4)
+    w = np.sort(rng.uniform(0.0, 1.0, (200, 5)), axis=-1)
+    w[:50, 1] = w[:50, 0]
+    w[50:100, 1:3] = w[50:100, :1] * (1.0 + 5e-4)
+    w[100:110] = 0.0
+    w[110:120, 0] = -1e-3
+    mask, size = gramian_kernel.tie_cluster(w, 1e-3)
+    ref = GR.tie_mask(w, 1e-3)
+    assert np.array_equal(mask, ref) and np.array_equal(size, ref.sum(axis=-1)) and size.dtype == np.int64
+    assert size.max() == 5 and (size == 1).any() and (size == 3).any()

@@ -107,10 +107,10 @@ def tie_mask(w: np.ndarray, tie_tol: float, eps: float = 1e-12) -> np.ndarray:
     return (w - lam4) <= tie_tol * np.maximum(np.abs(lam4), eps)
 
 
-def cluster_weights(w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None):
+def cluster_weights(w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None, size: np.ndarray | None = None):
     """(weights (..., K), size (...,)): weight 1/m on each of the m eigenvectors tied with lambda4, 0 elsewhere.
     Averaging the gradient with these weights is basis independent (see active_sensing).
-    `mask`: a tie_mask(w, tie_tol) already computed."""
+    `mask`: a tie_mask(w, tie_tol) already computed; `size`: its count mask.sum(axis=-1)."""
     mask = tie_mask(w, tie_tol) if mask is None else mask
-    size = mask.sum(axis=-1)
+    size = mask.sum(axis=-1) if size is None else size
     return mask / size[..., None], size

@@ -362,10 +362,10 @@ class BatchSim:
         self.lam45 = np.zeros((self.R, 2))
         if self.Ra:
             G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
-            w, self.V, mask = self.tracker.eigenpairs(G_as, self.k, tie_tol)
+            w, self.V, mask, size = self.tracker.eigenpairs(G_as, self.k, tie_tol)
             if self.smooth:   # the surrogate's weights pi_k on the K lowest pairs (core.spectral_surrogate)
                 self.pi = SS.surrogate_weights(w[:, :P.as_modes], P.as_power)[1]
-            self.weights, size = GR.cluster_weights(w, tie_tol, mask)
+            self.weights, size = GR.cluster_weights(w, tie_tol, mask, size)
             self.sizes = size
             self.lam45[ia] = w[:, :2]
             self.tie_steps[ia] += size > 1

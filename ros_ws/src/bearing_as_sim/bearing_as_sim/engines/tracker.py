@@ -26,6 +26,7 @@ import numpy as np
 from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core.params import ParamError
 
+from bearing_as_sim.engines.kernels import gramian as GK
 from bearing_as_sim.engines.kernels import tracker as TK
 
 DEFAULT_BLOCK = 5
@@ -50,6 +51,8 @@ class EigenTracker:
         self.block_gap = DEFAULT_BLOCK_GAP
         # compiled: the same step in numba (kernels/tracker.py), ~1.9x faster; None = whenever numba is installed
         self.compiled = TK.available() if compiled is None else bool(compiled) and TK.available()
+        # the tie mask and its count: one compiled loop with the tracker step (kernels/gramian.py, the same mask)
+        self.tie = GK.tie_cluster if self.compiled else GK.tie_cluster_numpy
         self.sticky = None   # (R,) runs that must be solved exactly at the next step
         self.theta4 = None   # (R,) lambda4 of the last step (exact or Ritz)
         self.X = None        # (R, 3N-3, b) Ritz vectors of Gd, orthonormal
@@ -58,11 +61,11 @@ class EigenTracker:
 
     def eigenpairs(self, G: np.ndarray, step: int, tie_tol: float):
         """What the simulator uses at one step: `update`, then an exact solve for the runs `needs_exact`
-        names. G: Gd (R, 3N-3, 3N-3). Returns (w (R, K), V (R, 3N-3, K), tie mask (R, K)) ascending, the
-        tied cluster of lambda4 complete in every run."""
+        names. G: Gd (R, 3N-3, 3N-3). Returns (w (R, K), V (R, 3N-3, K), tie mask (R, K), its count (R,))
+        ascending, the tied cluster of lambda4 complete in every run."""
         w, V = self.update(G, step)
-        mask = GR.tie_mask(w, tie_tol)
-        redo = self.needs_exact(w, tie_tol, mask)
+        mask, size = self.tie(w, tie_tol)
+        redo = self.needs_exact(w, tie_tol, mask, size)
         if redo.any():
             # the cluster may extend past the block: exact eigh for these runs; the other rows are
             # padded with +inf eigenvalues (never tied) and zero vectors
@@ -73,8 +76,8 @@ class EigenTracker:
             w_full[:, : w.shape[-1]], V_full[..., : V.shape[-1]] = w, V
             w_full[redo], V_full[redo] = w_r, V_r
             w, V = w_full, V_full
-            mask = GR.tie_mask(w, tie_tol)
-        return w, V, mask
+            mask, size = self.tie(w, tie_tol)
+        return w, V, mask, size
 
     def _exact(self, G, idx=None):
         w, V = np.linalg.eigh(G)
@@ -133,10 +136,12 @@ class EigenTracker:
         self.theta4 = w[:, 0].copy()
         return w, np.matmul(Qb, Z)
 
-    def needs_exact(self, w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None) -> np.ndarray:
+    def needs_exact(self, w: np.ndarray, tie_tol: float, mask: np.ndarray | None = None,
+                    size: np.ndarray | None = None) -> np.ndarray:
         """Runs to solve exactly at this step: the tied cluster does not fit the block with a margin
         (size >= b - 1), or the block did not end at a gap at the last exact solve."""
         if w.shape[-1] > self.b:
             return np.zeros(w.shape[0], bool)
         mask = GR.tie_mask(w, tie_tol) if mask is None else mask
-        return (mask.sum(axis=-1) >= self.b - 1) | self.sticky
+        size = mask.sum(axis=-1) if size is None else size
+        return (size >= self.b - 1) | self.sticky

@@ -5,11 +5,14 @@ Why: the numpy form is four passes over an (R, M, 3, 3) array (outer product, tw
 identity), each a temporary of a few hundred kB for the paper's batch; one compiled loop writes each number
 once. Every number is the numpy form's, bit for bit: the same operations in the same order,
 ((beta_a beta_b) (-dt)) ew + dt (delta_ab ew), and (beta_a beta_b) (-dt) + dt delta_ab without a mask
-(tests/unit/test_engines_kernels.py).
+(tests/unit/test_engines_kernels.py). And the tie mask of the tracked eigenvalues with its count
+(tie_cluster: core.gramian.tie_mask's five numpy calls and a sum, every AS step).
 """
 from __future__ import annotations
 
 import numpy as np
+
+from bearing_as_agent.core import gramian as GR
 
 from bearing_as_sim.engines.kernels.jit import available, compiled, disable
 
@@ -54,10 +57,41 @@ def dt_pi(beta: np.ndarray, dt: float, ew: np.ndarray | None) -> np.ndarray:
     return out
 
 
+def _tie(w, tie_tol, eps, mask, size):
+    for r in range(w.shape[0]):
+        lam4 = w[r, 0]
+        a = abs(lam4)
+        thr = tie_tol * (a if (a >= eps or a != a) else eps)        # np.maximum(|lambda4|, eps)
+        count = 0
+        for j in range(w.shape[1]):
+            m = (w[r, j] - lam4) <= thr
+            mask[r, j] = m
+            count += m
+        size[r] = count
+
+
+def tie_cluster(w: np.ndarray, tie_tol: float, eps: float = 1e-12):
+    """(core.gramian.tie_mask(w, tie_tol, eps), its count per run) of w (R, K), in one compiled loop: the same
+    elementwise operations, so the same mask (tests/unit/test_engines_kernels.py)."""
+    kernel = compiled(_tie) if w.dtype == np.float64 and w.ndim == 2 else None
+    if kernel is None:
+        return tie_cluster_numpy(w, tie_tol, eps)
+    mask, size = np.empty(w.shape, dtype=np.bool_), np.empty(w.shape[0], dtype=np.int64)
+    kernel(w, float(tie_tol), float(eps), mask, size)
+    return mask, size
+
+
+def tie_cluster_numpy(w, tie_tol, eps: float = 1e-12):
+    """The plain form of tie_cluster."""
+    mask = GR.tie_mask(w, tie_tol, eps)
+    return mask, mask.sum(axis=-1)
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) before worker processes fork."""
     if available():
         try:
             dt_pi(np.ones((1, 1, 3)), 0.01, None)
+            tie_cluster(np.ones((1, 3)), 1e-3)
         except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
             disable(e)
