@@ -192,6 +192,7 @@ def test_kernel_that_fails_to_compile_falls_back_to_numpy(monkeypatch, capsys):
         return call
     monkeypatch.setattr(_numba, "_numba", lambda: object())          # "installed"
     monkeypatch.setattr(_numba, "_jit", broken)
+    monkeypatch.setattr(_numba, "_kernels", {})                      # a fresh process: nothing compiled yet
     monkeypatch.setattr(_numba, "_disabled", False)
     P = short(duration=0.2)
     r = simulate(make_graph("cycle", 7), P, [0], "as", record_every=5)

@@ -38,6 +38,10 @@ def disable(why: BaseException) -> None:
 _kernels = {}   # fn -> its compiled form (a dict look-up: the engines ask for each kernel every step)
 
 
+def _jit(fn):
+    return _numba().njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
 def compiled(fn):
     """fn compiled in nopython mode, cached on disk by numba (the first process compiles, ~5 s; later ones
     load the machine code); None without numba."""
@@ -47,5 +51,5 @@ def compiled(fn):
     if kernel is None:
         if _numba() is None:
             return None
-        kernel = _kernels[fn] = _numba().njit(cache=True, nogil=True, error_model="numpy")(fn)
+        kernel = _kernels[fn] = _jit(fn)
     return kernel
