@@ -72,8 +72,11 @@ Tolerance of the fast path (exact=False), tests/unit/test_engines_centralized.py
 within 1e-5 relative and the tie-cluster projector within 1e-3 of eigh; final metrics agree in
 distribution (docs/performance.md, "Centralized simulator": the AS law is discontinuous, so no path, not even the exact
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
-the tracker step, the first stage of the CBF filter, the Gramian input, the sensing weights and the lag's
-step and filter run compiled (kernels/); `compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
+the tracker step and its tie mask, the first stage of the CBF filter, the Gramian input, the per-edge
+quantities of step 1 and of the observer, the AS gradient's edge terms, direction and QP terms, the motion
+records, the sensing weights and the lag's step and filter run compiled (kernels/), every number that of the
+numpy forms bit for bit except the tracker's Ritz values (1e-10, tests/unit/test_engines_kernels.py);
+`compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
 
