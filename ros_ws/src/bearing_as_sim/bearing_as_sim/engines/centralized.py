@@ -74,8 +74,8 @@ distribution (docs/performance.md, "Centralized simulator": the AS law is discon
 one under round-off, is reproducible trajectory by trajectory over long horizons). With numba installed
 the tracker step and its tie mask, the first stage of the CBF filter, the Gramian input, the per-edge
 quantities of step 1 and of the observer, the AS gradient's edge terms, direction and QP terms, the motion
-records, the sensing weights and the lag's step and filter run compiled (kernels/), every number that of the
-numpy forms bit for bit except the tracker's Ritz values (1e-10, tests/unit/test_engines_kernels.py);
+records, the sensing weights and the lag's step and filter run compiled (kernels/; the step-1, observer, AS-law,
+tie-mask and motion-record kernels give the numpy forms' numbers bit for bit, tests/unit/test_engines_kernels.py);
 `compiled=False` or BEARING_AS_NUMBA=0 keeps the numpy forms.
 """
 from __future__ import annotations
