@@ -122,6 +122,7 @@ def main() -> int:
                      durability=DurabilityPolicy.VOLATILE)
     capture_qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=50)
     pubs, captured = {}, {}
+    mine: dict[bytes, None] = {}   # what this node sent lately (oldest first)
     started = False
     forged_step = None
     if "forged-step" in attacks:
@@ -137,7 +138,9 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=max(0.0, next_turn - time.monotonic()))
             if time.monotonic() < next_turn:
                 continue
-            next_turn += args.period   # a steady rate: one turn of attacks every period (no flooding)
+            # a steady rate, one turn of attacks every period, and no catching up after a stall of this
+            # process (a burst of turns would be a flood: the threat model leaves flooding out)
+            next_turn = max(next_turn + args.period, time.monotonic())
             if forged_step is not None:
                 pubs["/drone_1/state"].publish(forged_step)
                 sent["forged-step"] += 1
@@ -145,7 +148,9 @@ def main() -> int:
                 started = True
                 for name, leaf, _ in topics:
                     captured[name] = deque(maxlen=8)
-                    node.create_subscription(LEAVES[leaf], name, lambda b, name=name: captured[name].append(b),
+                    # a reader gets this node's own messages too: only the run's are captured
+                    node.create_subscription(LEAVES[leaf], name,
+                                             lambda b, name=name: b in mine or captured[name].append(b),
                                              capture_qos, raw=True)
                     pubs.setdefault(name, node.create_publisher(LEAVES[leaf], name, qos))
             kinds = [a for a in attacks if a != "forged-step"]
@@ -173,6 +178,9 @@ def main() -> int:
                             out.append(Signer(own_key, owner).sign(name, body, step_of(leaf, m, args.dt)))
                     for buf in out:
                         pubs[name].publish(buf)
+                        mine[buf] = None
+                        if len(mine) > 4096:
+                            del mine[next(iter(mine))]
                     sent[kind] += len(out)
             if time.monotonic() - last_report > 0.2:
                 last_report = time.monotonic()

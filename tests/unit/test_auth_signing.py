@@ -94,6 +94,45 @@ def test_a_replay_that_overtakes_the_real_messages_takes_nothing_from_them(store
     assert check(TOPIC, owner, bufs[0], window(REPLAY_WINDOW + 2))[0] == "replayed"   # too old
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_each_message_is_accepted_once_in_any_arrival_order(store, seed):
+    """A receiver gets every real message of a topic and copies of them (the replay of a captured message: of
+    an earlier step, round or the same one) in a random order, each copy before or after its original and
+    after or before the ones around it: each message is accepted exactly once, the first time it arrives, and
+    every other arrival is `replayed`."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    sim, rx = auth_of(store, "sim"), auth_of(store, "drone_1")
+    owner = rx.owner("sim")
+    bufs = [sim.signers["sim"].sign(TOPIC, bearings(k // 2), k // 2, k % 2) for k in range(40)]
+    copies = [int(k) for k in rng.integers(len(bufs), size=60)]
+    arrivals = [int(k) for k in rng.permutation(len(bufs) + len(copies))]   # k >= len(bufs): a copy
+    order = [k if k < len(bufs) else copies[k - len(bufs)] for k in arrivals]
+    assert any(order.index(k) < k and order.count(k) > 1 for k in range(len(bufs)))   # a copy overtakes
+    got = [rx.verifier.check(TOPIC, owner, bufs[k], window(19))[0] for k in order]
+    first = {}
+    for pos, k in enumerate(order):
+        first.setdefault(k, pos)
+    assert got == [None if first[k] == pos else "replayed" for pos, k in enumerate(order)]
+    assert rx.verifier.accepted == {TOPIC: len(bufs)}
+
+
+def test_a_copy_that_overtakes_63_messages_takes_nothing_from_them(store):
+    """The window is REPLAY_WINDOW messages wide: a copy of the newest that overtakes the 63 before it (no
+    receiver ever lags so far behind a topic it still needs in lockstep: a sender runs at most two rounds
+    ahead of its neighbours) leaves each of those to be accepted once; older than the window is `replayed`."""
+    sim, rx = auth_of(store, "sim"), auth_of(store, "drone_1")
+    owner = rx.owner("sim")
+    bufs = [sim.signers["sim"].sign(TOPIC, bearings(k), k) for k in range(REPLAY_WINDOW + 1)]
+    check = rx.verifier.check
+    assert check(TOPIC, owner, bufs[REPLAY_WINDOW - 1], window(99))[0] is None
+    assert [check(TOPIC, owner, b, window(99))[0] for b in bufs[:REPLAY_WINDOW - 1]] == [None] * (REPLAY_WINDOW - 1)
+    assert check(TOPIC, owner, bufs[REPLAY_WINDOW], window(99))[0] is None     # seq 65: seq 1 leaves the window
+    assert [check(TOPIC, owner, b, window(99))[0] for b in bufs] == ["replayed"] * (REPLAY_WINDOW + 1)
+    assert rx.verifier.accepted == {TOPIC: REPLAY_WINDOW + 1}
+
+
 def test_a_keystore_gives_a_process_its_own_key_only(store):
     keys = keystore.load(store, N, ["drone_1"])
     assert list(keys.own) == ["drone_1"] and sorted(keys.public) == sorted(keystore.identities(N))

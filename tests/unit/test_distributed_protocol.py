@@ -11,6 +11,7 @@ from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.config import DistParams
+from bearing_as_agent.distributed.messages import Inbox, NeighborMessage
 from bearing_as_agent.distributed.protocol import (INITIAL_TAG, Lockstep, Realtime, TagBuffer, consumed_tag,
                                                    round_index)
 from bearing_as_sim.engines import distributed as DB
@@ -86,6 +87,42 @@ def test_lockstep_runs_a_round_only_when_its_inputs_are_here():
     assert not ls.repeated_initial(msg(1, 0, 0), heard=True)
 
 
+def state(sender, step, rnd):
+    """A neighbour message that passes every check of drone 0's audit (cycle of 5: neighbours 1 and 4)."""
+    return NeighborMessage(sender=sender, step=step, round=rnd, p_hat=np.zeros(3), x=np.zeros(3),
+                           consensus=np.zeros(1 if sender > 0 else 3))
+
+
+def test_lockstep_takes_an_older_round_that_a_later_one_overtook():
+    """With --auth a verified copy of a neighbour's later round (replayed by anyone) can arrive before the
+    real message of the round before it: that one is still taken for its round, once; a repeat, or a message
+    of a round already run, is `not_newer`. The realtime audit keeps "newer than the latest"."""
+    ls, gate = Lockstep(0, [1, 4], rounds=2), Inbox(0, [1, 4], 1, 100)
+
+    def offer(m):      # what the agent node does with a message that verified
+        why = ls.admit(gate, m)
+        if why is None:
+            ls.receive(m)
+        return why
+
+    assert [offer(state(j, 0, 0)) for j in (1, 4)] == [None, None]
+    assert offer(state(1, 0, 1)) is None
+    assert [offer(m) for m in (state(1, 0, 0), state(4, 0, 0), state(1, 0, 1))] == ["not_newer"] * 3  # repeats
+    assert offer(state(4, 0, 2)) is None                                  # round 1's copy overtakes ...
+    assert offer(state(4, 0, 1)) is None                                  # ... round 0's real message
+    assert offer(state(4, 0, 1)) == "not_newer" and offer(state(4, 0, 2)) == "not_newer"
+    assert gate.latest[4].tag == (0, 2)
+    ls.sense(0, "bearings", "b0")
+    ls.sense(0, "proximity", "p0")
+    assert [(r.round, [m.tag for m in r.messages]) for r in (ls.step(), ls.step())] == [
+        (0, [(0, 0), (0, 0)]), (1, [(0, 1), (0, 1)])]
+    assert ls.step() is None and ls.needed_tag == (0, 2)
+    assert offer(state(1, 0, 2)) is None and ls.inbox.complete((0, 2))
+    assert offer(state(1, 0, 1)) == "not_newer"                           # older, and its round has run
+    rt_gate, rt = Inbox(0, [1, 4], 1, 100), Realtime()
+    assert rt.admit(rt_gate, state(4, 0, 2)) is None and rt.admit(rt_gate, state(4, 0, 1)) == "not_newer"
+
+
 def test_realtime_answers_each_step_once_with_the_messages_since():
     rt = Realtime()
     rt.sense(3, "bearings", "b3")
@@ -118,28 +155,35 @@ def test_network_delivers_for_the_consuming_round_late_by_delay_steps():
     assert net.delivered == 4 and net.dropped == 0
 
 
-def _run_over_lockstep(g, p, seed, R, rng):
+def _run_over_lockstep(g, p, seed, R, rng, copies=False):
     """A World and N agents that talk only through Lockstep objects; every message and measurement is
-    delivered in a random order. Returns (p(T), p_hat(T)) as the in-process backend reports them."""
+    delivered in a random order (with `copies`, every neighbour message twice, each through the agent node's
+    audit: messages.Inbox and Lockstep.admit). Returns (p(T), p_hat(T)) as the in-process backend reports
+    them."""
     n = g.n
     world = World(g, p, seed)
     agents = [make_agent(g, i, p, world.p_hat0[i], method="as", dist=DistParams(rounds=R), seed=seed)
               for i in range(n)]
     protos = [Lockstep(i, g.neighbors[i], R, kinds=("meas",)) for i in range(n)]
-    queue = [(j, None, a.initial_message()) for i, a in enumerate(agents) for j in g.neighbors[i]]
+    gates = [Inbox(i, g.neighbors[i], a.n_consensus, 100, a.layout.x_len) for i, a in enumerate(agents)]
+    sends = 2 if copies else 1
+    queue = [(j, None, a.initial_message()) for i, a in enumerate(agents) for j in g.neighbors[i]] * sends
     for step in range(p.steps + 1):
         p_hat_t = np.array([a.p_hat for a in agents])
         queue += [(i, step, world.measurements(i)) for i in range(n)]
         u = [None] * n
         while any(x is None for x in u):
+            assert queue, f"stalled at step {step}: a round waits for a message its drone rejected"
             j, sensed_step, item = queue.pop(int(rng.integers(len(queue))))
             if sensed_step is None:
-                protos[j].receive(item)
+                gates[j].at(protos[j].current_step())
+                if not copies or protos[j].admit(gates[j], item) is None:
+                    protos[j].receive(item)
             else:
                 protos[j].sense(sensed_step, "meas", item)
             while (rnd := protos[j].step()) is not None:
                 uj, out = agents[j].step(rnd.sensed["meas"] if rnd.round == 0 else None, rnd.messages)
-                queue += [(nb, None, out) for nb in g.neighbors[j]]
+                queue += [(nb, None, out) for nb in g.neighbors[j]] * sends
                 if uj is not None:
                     u[j] = uj
         if step == p.steps:
@@ -147,12 +191,14 @@ def _run_over_lockstep(g, p, seed, R, rng):
         world.step(np.array(u))
 
 
-@pytest.mark.parametrize("R", [1, 2])
-def test_lockstep_in_any_arrival_order_equals_the_in_process_network(R):
+@pytest.mark.parametrize("R, copies", [(1, False), (2, False), (2, True)])
+def test_lockstep_in_any_arrival_order_equals_the_in_process_network(R, copies):
+    """With copies: what a receiver sees when a rogue replays verified messages (signing.py lets the first
+    arrival of each through, whichever it is): each round still takes the one message it consumes."""
     g = make_graph("cycle", 5)
     p = Params(n=5, duration=0.3, seed=3)
     ref = DB.simulate(g, p, [3], "as", rounds=R)
-    p_final, p_hat_final = _run_over_lockstep(g, p, 3, R, np.random.default_rng(R))
+    p_final, p_hat_final = _run_over_lockstep(g, p, 3, R, np.random.default_rng(R), copies)
     np.testing.assert_array_equal(p_final, ref["p_final"][0])
     np.testing.assert_array_equal(p_hat_final, ref["p_hat_final"][0])
 

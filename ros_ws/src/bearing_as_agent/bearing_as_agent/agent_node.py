@@ -102,6 +102,7 @@ class AgentNode(Node):
             cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
+        self.warnings = rt.Warnings(self.get_logger())   # rejections: counted always, logged 1/s per kind
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
         raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
@@ -204,11 +205,11 @@ class AgentNode(Node):
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
-        self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("reject", f"rejected {what} (total {self.rejected})")
 
     def reject_signed(self, why: str) -> None:
         self.gate.rejected[why] += 1
-        self.get_logger().warn(f"rejected a signed message: {why} (total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("signed", f"rejected a signed message: {why} (total {self.rejected})")
 
     def in_window(self, step: int) -> bool:
         self.gate.at(self.protocol.current_step(time.monotonic()))
@@ -219,8 +220,8 @@ class AgentNode(Node):
         if self.in_window(step):
             return False
         self.gate.rejected["out_of_window"] += 1
-        self.get_logger().warn(f"rejected {what} of step {step}: out of window (drone at step {self.gate.step}; "
-                               f"total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("window", f"rejected {what} of step {step}: out of window (drone at step "
+                                     f"{self.gate.step}; total {self.rejected})")
         return True
 
     def ready(self) -> bool:
@@ -231,8 +232,7 @@ class AgentNode(Node):
         """A measurement before READY (a measurement node that does not wait for it): ignored, not counted."""
         if self.ready():
             return False
-        self.get_logger().warn(f"ignored {what} before READY (neighbours not heard yet)",
-                               throttle_duration_sec=1.0)
+        self.warnings.warn("early", f"ignored {what} before READY (neighbours not heard yet)")
         return True
 
     def on_bearings(self, msg) -> None:
@@ -274,14 +274,12 @@ class AgentNode(Node):
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
         self.gate.at(self.protocol.current_step(time.monotonic()))
-        why = "non_neighbor" if message.sender != j else self.gate.reason(message)
+        why = "non_neighbor" if message.sender != j else self.protocol.admit(self.gate, message)
         if why is not None:
             self.gate.rejected[why] += 1
-            self.get_logger().warn(f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
-                                   f"step {msg.step}, round {msg.round}; total {self.rejected})",
-                                   throttle_duration_sec=1.0)
+            self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
+                                        f"step {msg.step}, round {msg.round}; total {self.rejected})")
             return
-        self.gate.latest[j] = message
         self.protocol.receive(message)
         self.advance()
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import fields
 from struct import error as struct_error
 from typing import Any
@@ -276,6 +277,24 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
         callback(msg)
 
     return node.create_subscription(cls, topic_name, on_raw, qos, raw=True)
+
+
+class Warnings:
+    """`warn(site, text)`: the node's warning `text`, at most once per `period` s for each `site`. Every
+    rejected message is counted and warned of; rclpy's own throttle_duration_sec costs ~1 ms per call even
+    when it drops the line (it inspects the caller's frame), so a steady stream of junk that a receiver rejects
+    in microseconds would cost it a millisecond each: under load it then drains its reader queue slower than
+    the junk comes, and the keep-last queue evicts real messages."""
+
+    def __init__(self, logger, period: float = 1.0):
+        self.logger, self.period = logger, float(period)
+        self.last: dict[str, float] = {}
+
+    def warn(self, site: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self.last.get(site, -math.inf) >= self.period:
+            self.last[site] = now
+            self.logger.warn(text)
 
 
 # ------------------------------------------------------------------------------------ signed messages

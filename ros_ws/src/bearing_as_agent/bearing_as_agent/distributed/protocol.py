@@ -81,6 +81,14 @@ class RoundProtocol:
         """A repeat of a neighbour's initial message that is already here: neither used nor a stale message."""
         return self.repeats_initial and heard and message.tag == INITIAL_TAG
 
+    def admit(self, gate, message) -> str | None:
+        """Why the receiver's audit `gate` (messages.Inbox) rejects a neighbour `message`, or None: then it is
+        its sender's latest (`gate.latest`) and goes to `receive`."""
+        why = gate.reason(message)
+        if why is None:
+            gate.latest[int(message.sender)] = message
+        return why
+
 
 class Lockstep(RoundProtocol):
     """One drone in a lockstep run: step t, round r, and what arrived early (see module docstring). With
@@ -101,6 +109,22 @@ class Lockstep(RoundProtocol):
     @property
     def needed_tag(self) -> tuple:
         return consumed_tag(self.t * self.R + self.r, self.R)
+
+    def awaits(self, message) -> bool:
+        """A round still to run consumes `message`'s tag, and no message of its sender is held for it."""
+        tag = message.tag
+        if tag != INITIAL_TAG and not 1 <= tag[1] <= self.R:
+            return False
+        return (round_index(tag, self.R) >= self.t * self.R + self.r
+                and int(message.sender) not in self.inbox.due.get(tag, ()))
+
+    def admit(self, gate, message) -> str | None:
+        """The audit's answer, except that a message older than its sender's latest is taken while a round
+        still awaits it: the rounds' inputs must not depend on arrival order, and a sender's messages can
+        arrive out of order (with --auth, a verified copy of a later round, replayed by anyone, can overtake
+        the real message before it). Each tag is taken once from each sender: a repeat is `not_newer`."""
+        why = super().admit(gate, message)
+        return None if why == "not_newer" and self.awaits(message) else why
 
     def sense(self, step: int, kind: str, data) -> None:
         if step >= self.t:                   # data of a step already computed is of no use

@@ -100,6 +100,7 @@ class SimNode(Node):
         self.ticker = None
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)  # StepDone messages this node rejected, by reason
+        self.warnings = rt.Warnings(self.get_logger())   # rejections: counted always, logged 1/s
 
         qos = rt.qos_for(self.mode)
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
@@ -114,7 +115,7 @@ class SimNode(Node):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
             rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
                          rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
-                         lambda why, i=i: self.get_logger().warn(f"drone {i}: {why}", throttle_duration_sec=1.0),
+                         lambda why, i=i: self.warnings.warn("malformed", f"drone {i}: {why}"),
                          rt.verifier(auth, drone(i), self.schedule.in_window,
                                      lambda why, i=i: self.reject(i, why, "signature check")) if auth else None)
         self.msg_clock = Clock()
@@ -236,7 +237,7 @@ class SimNode(Node):
 
     def reject(self, i: int, why: str, what: str) -> None:
         self.rejected[why] += 1
-        self.get_logger().warn(f"rejected StepDone on drone {i}'s topic: {why} ({what})", throttle_duration_sec=1.0)
+        self.warnings.warn("reject", f"rejected StepDone on drone {i}'s topic: {why} ({what})")
 
     def on_step_done(self, i: int, msg) -> None:
         if self.finished:
