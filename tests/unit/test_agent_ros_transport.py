@@ -176,3 +176,16 @@ def test_stamp_step_inverts_the_stamps_of_every_step():
         for step in list(range(0, 3000, 7)) + [10**7 + 3]:
             m = odometry_msg(0, step * dt, np.zeros(3), np.zeros(3))
             assert rt.stamp_step(m.header, dt) == step, (dt, step)
+
+
+def test_warnings_log_each_kind_at_most_once_a_period(monkeypatch):
+    """Every rejected message is warned of: a line per kind per period reaches the logger, the rest cost a
+    clock read (rclpy's throttle_duration_sec would cost a frame inspection each)."""
+    lines, now = [], [100.0]
+    monkeypatch.setattr(rt.time, "monotonic", lambda: now[0])
+    w = rt.Warnings(type("Logger", (), {"warn": lambda self, text: lines.append(text)})(), period=1.0)
+    for k in range(5):
+        w.warn("signed", f"a{k}")
+        w.warn("state", f"b{k}")
+        now[0] += 0.3
+    assert lines == ["a0", "b0", "a4", "b4"]
