@@ -97,9 +97,7 @@ def test_forged_future_step_changes_nothing_without_keys(ros_env, spawn, tmp_pat
     assert equal_to_clean(a, sa, tmp_path) == []
 
 
-# slow, and a known open defect: with keys a replayed copy that reaches a neighbour before the sender's earlier
-# rounds can make those rounds look old, and the lockstep run then stalls (seen once in three make test runs,
-# "drone(s) 0, 1, 4 did not answer step 33"); until the replay rule is fixed this run would make make test flaky
+# slow: 50-80 s on a loaded 2-core machine (the rogue's own CPU, ~1000 messages/s, slows every process)
 @pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(250)

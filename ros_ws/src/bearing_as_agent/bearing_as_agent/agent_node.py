@@ -29,9 +29,11 @@ unusable (wrong frames, non-finite velocity) is rejected and counted, and its st
 the Agent counts the missing measurement (odometry_missing_steps) and never integrates an older velocity.
 
 Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, a step within the
-window of the drone's own current step, (step, round) newer than the last one accepted from that sender);
-measurements and odometry of a step outside the window are rejected too (`out_of_window`). Rejections are
-counted by reason, logged, reported to the simulator in each StepDone, and printed by reason at exit.
+window of the drone's own current step, (step, round) newer than the last one accepted from that sender --
+in lockstep, of a round still to run and not sent before: protocol.Lockstep.admit); measurements and odometry
+of a step outside the window are rejected too (`out_of_window`). Rejections are counted by reason, logged
+(once a second per kind: rt.Warnings), reported to the simulator in each StepDone, and printed by reason at
+exit.
 """
 from __future__ import annotations
 
