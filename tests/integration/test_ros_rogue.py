@@ -97,7 +97,7 @@ def test_forged_future_step_changes_nothing_without_keys(ros_env, spawn, tmp_pat
     assert equal_to_clean(a, sa, tmp_path) == []
 
 
-# slow: 50-80 s on a loaded 2-core machine (the rogue's own CPU, ~1000 messages/s, slows every process)
+# slow: 45-80 s on a loaded 2-core machine (the rogue's own CPU, ~1000 messages/s, slows every process)
 @pytest.mark.slow
 @pytest.mark.ros
 @pytest.mark.timeout(250)
