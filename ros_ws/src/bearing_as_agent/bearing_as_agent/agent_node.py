@@ -29,9 +29,11 @@ unusable (wrong frames, non-finite velocity) is rejected and counted, and its st
 the Agent counts the missing measurement (odometry_missing_steps) and never integrates an older velocity.
 
 Every neighbour message is checked before the Agent sees it (sender, sizes, finiteness, a step within the
-window of the drone's own current step, (step, round) newer than the last one accepted from that sender);
-measurements and odometry of a step outside the window are rejected too (`out_of_window`). Rejections are
-counted by reason, logged, reported to the simulator in each StepDone, and printed by reason at exit.
+window of the drone's own current step, (step, round) newer than the last one accepted from that sender --
+in lockstep, of a round still to run and not sent before: protocol.Lockstep.admit); measurements and odometry
+of a step outside the window are rejected too (`out_of_window`). Rejections are counted by reason, logged
+(once a second per kind: rt.Warnings), reported to the simulator in each StepDone, and printed by reason at
+exit.
 """
 from __future__ import annotations
 
@@ -102,6 +104,7 @@ class AgentNode(Node):
             cbf.warm_up()  # before READY: the LP solver's first call outlasts a lockstep step timeout
         self.monitor_every = monitor_every if monitor_every > 0 else max(1, int(round(0.1 / self.dt)))
 
+        self.warnings = rt.Warnings(self.get_logger())   # rejections: counted always, logged 1/s per kind
         qos = rt.qos_for(self.mode, depth=max(100, 4 * self.rounds))
         i = self.id
         raw = bool(rt.declare(self, "raw_decode", True))  # read received messages with ros_cdr (cheaper)
@@ -204,11 +207,11 @@ class AgentNode(Node):
     # ---------------------------------------------------------------------------------- reception
     def reject(self, what: str) -> None:
         self.gate.rejected["size"] += 1  # a measurement problem: counted with the malformed messages
-        self.get_logger().warn(f"rejected {what} (total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("reject", f"rejected {what} (total {self.rejected})")
 
     def reject_signed(self, why: str) -> None:
         self.gate.rejected[why] += 1
-        self.get_logger().warn(f"rejected a signed message: {why} (total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("signed", f"rejected a signed message: {why} (total {self.rejected})")
 
     def in_window(self, step: int) -> bool:
         self.gate.at(self.protocol.current_step(time.monotonic()))
@@ -219,8 +222,8 @@ class AgentNode(Node):
         if self.in_window(step):
             return False
         self.gate.rejected["out_of_window"] += 1
-        self.get_logger().warn(f"rejected {what} of step {step}: out of window (drone at step {self.gate.step}; "
-                               f"total {self.rejected})", throttle_duration_sec=1.0)
+        self.warnings.warn("window", f"rejected {what} of step {step}: out of window (drone at step "
+                                     f"{self.gate.step}; total {self.rejected})")
         return True
 
     def ready(self) -> bool:
@@ -231,8 +234,7 @@ class AgentNode(Node):
         """A measurement before READY (a measurement node that does not wait for it): ignored, not counted."""
         if self.ready():
             return False
-        self.get_logger().warn(f"ignored {what} before READY (neighbours not heard yet)",
-                               throttle_duration_sec=1.0)
+        self.warnings.warn("early", f"ignored {what} before READY (neighbours not heard yet)")
         return True
 
     def on_bearings(self, msg) -> None:
@@ -274,14 +276,12 @@ class AgentNode(Node):
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
         self.gate.at(self.protocol.current_step(time.monotonic()))
-        why = "non_neighbor" if message.sender != j else self.gate.reason(message)
+        why = "non_neighbor" if message.sender != j else self.protocol.admit(self.gate, message)
         if why is not None:
             self.gate.rejected[why] += 1
-            self.get_logger().warn(f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
-                                   f"step {msg.step}, round {msg.round}; total {self.rejected})",
-                                   throttle_duration_sec=1.0)
+            self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
+                                        f"step {msg.step}, round {msg.round}; total {self.rejected})")
             return
-        self.gate.latest[j] = message
         self.protocol.receive(message)
         self.advance()
 
