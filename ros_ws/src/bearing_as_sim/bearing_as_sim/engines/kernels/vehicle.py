@@ -6,9 +6,12 @@ twice, the barrier's rows of every pair, the small QP of each active drone), whi
 cost of a step. The loops below do the same formulas per (run, drone): the step, the flown deviation, the
 pair rows and the activity test with their tolerances, and the exact small QP of core.cbf.solve_halfspace_qp over
 the valid rows in the same order (active sets of size 1, then 2, then 3: the first feasible one of size 1 or
-2, the closest feasible triple). An infeasible instance is handed to the numpy filter, unchanged. The results
-agree with the numpy forms to round-off (tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy
-may round exp and the 3-term sums differently.
+2, the closest feasible triple), and for an infeasible instance core.cbf's least-violating input: its LP
+solved exactly by its vertices (_least_violating), then the same projection onto the relaxed rows. (Handing
+the infeasible instances to the numpy filter and scipy's LP cost 22 ms a step that had one, 80 % of the
+lag's extra cost in the bench's runs.) The results agree with the numpy forms to round-off
+(tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy may round exp and the 3-term sums
+differently, and the LP's optimum is found by another algorithm.
 """
 from __future__ import annotations
 
@@ -48,22 +51,24 @@ def _feasible(x, y, z, A, b, tol, K):
     return True
 
 
-def _project(u0, A, b, K, out):
+def _project(u0, A, b, K, out, aa, tol, res, viol):
     """core.cbf.solve_halfspace_qp for one instance over K valid rows: returns 0 (u0 feasible), 1 (projected,
-    into out) or 2 (infeasible: the caller uses the numpy least-violating solver)."""
+    into out) or 2 (infeasible: the caller takes the least-violating input, _least_violating). aa, tol, res,
+    viol: scratch of length >= K."""
     uu = u0[0] * u0[0] + u0[1] * u0[1] + u0[2] * u0[2]
-    aa = np.empty(K)
-    tol = np.empty(K)
-    res = np.empty(K)
-    viol = np.zeros(K, dtype=np.bool_)
-    anyv = False
     for k in range(K):
         aa[k] = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1] + A[k, 2] * A[k, 2]
         tol[k] = 1e-9 * (1.0 + abs(b[k]) + math.sqrt(aa[k] * uu))
+    return _project_tol(u0, A, b, K, out, aa, tol, res, viol)
+
+
+def _project_tol(u0, A, b, K, out, aa, tol, res, viol):
+    """_project with the squared row norms aa and the tolerances tol given (core.cbf._project)."""
+    anyv = False
+    for k in range(K):
         res[k] = A[k, 0] * u0[0] + A[k, 1] * u0[1] + A[k, 2] * u0[2] - b[k]
-        if aa[k] > 0 and res[k] > tol[k]:
-            viol[k] = True
-            anyv = True
+        viol[k] = aa[k] > 0 and res[k] > tol[k]
+        anyv = anyv or viol[k]
     if not anyv:
         return 0
     for k in range(K):                       # size 1, on violated rows: the first feasible one is optimal
@@ -118,17 +123,111 @@ def _project(u0, A, b, K, out):
     return 1 if best < np.inf else 2
 
 
+def _solve4(M, x):
+    """x = the solution of the 4 x 4 system M[:, :4] x = M[:, 4] (M overwritten) by Gaussian elimination with
+    partial pivoting; False when a pivot is below 1e-12 (the rows have norm sqrt 2: the subset spans no vertex)."""
+    for c in range(4):
+        piv = c
+        for r in range(c + 1, 4):
+            if abs(M[r, c]) > abs(M[piv, c]):
+                piv = r
+        if not abs(M[piv, c]) > 1e-12:
+            return False
+        if piv != c:
+            for q in range(5):
+                M[c, q], M[piv, q] = M[piv, q], M[c, q]
+        for r in range(c + 1, 4):
+            f = M[r, c] / M[c, c]
+            for q in range(c, 5):
+                M[r, q] -= f * M[c, q]
+    for c in range(3, -1, -1):
+        acc = M[c, 4]
+        for q in range(c + 1, 4):
+            acc -= M[c, q] * x[q]
+        x[c] = acc / M[c, c]
+    return True
+
+
+def _least_violating(u0, A, b, K, out, aa, tol, res, viol, An, bn, b_rel):
+    """core.cbf._least_violating for one infeasible instance over its K rows (the rows with aa > 0 enter):
+    the smallest uniform relaxation s of the normalized rows, min s s.t. Ahat_k^T u - s <= bhat_k, then the exact
+    projection onto the rows relaxed by s + 1e-9 (1 + |s|) (the LP's vertex u if that fails). Returns False
+    when no vertex is found (the caller hands the instance to the numpy filter).
+
+    The LP in (u, s) is solved by its vertices: its feasible set is a polyhedron whose lineality space is
+    {0} (the box rows +-e_c bound u for each s), so the optimum is attained at a vertex, the point where 4 rows
+    with independent (Ahat_k, -1) are active; every 4-subset is solved and the feasible vertex of least s kept.
+    Accuracy: the LP's dual multipliers are >= 0 and sum to 1 (the coefficient of s), so a point that violates
+    the rows by at most eps has s >= s* - eps: accepting vertices within eps_k = 1e-12 (1 + |bhat_k| + |x|_inf)
+    gives s in [s* - max eps_k, s*] as soon as one subset through the optimal vertex is solved to round-off.
+    scipy's HiGHS (the numpy form) returns the same s to 3e-16 on the instances of the bench's lag runs
+    (tests/unit/test_engines_vehicle.py checks the filters agree to 1e-12)."""
+    n = 0
+    for k in range(K):
+        if aa[k] > 0:
+            nrm = math.sqrt(aa[k])
+            An[n, 0], An[n, 1], An[n, 2] = A[k, 0] / nrm, A[k, 1] / nrm, A[k, 2] / nrm
+            bn[n] = b[k] / nrm
+            n += 1
+    M = np.empty((4, 5))
+    x = np.empty(4)
+    best = np.inf
+    bu0, bu1, bu2 = 0.0, 0.0, 0.0
+    for k1 in range(n):
+        for k2 in range(k1 + 1, n):
+            for k3 in range(k2 + 1, n):
+                for k4 in range(k3 + 1, n):
+                    M[0, 0], M[0, 1], M[0, 2], M[0, 3], M[0, 4] = An[k1, 0], An[k1, 1], An[k1, 2], -1.0, bn[k1]
+                    M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[1, 4] = An[k2, 0], An[k2, 1], An[k2, 2], -1.0, bn[k2]
+                    M[2, 0], M[2, 1], M[2, 2], M[2, 3], M[2, 4] = An[k3, 0], An[k3, 1], An[k3, 2], -1.0, bn[k3]
+                    M[3, 0], M[3, 1], M[3, 2], M[3, 3], M[3, 4] = An[k4, 0], An[k4, 1], An[k4, 2], -1.0, bn[k4]
+                    if not _solve4(M, x) or not x[3] < best:
+                        continue
+                    xs = max(abs(x[0]), abs(x[1]), abs(x[2]), abs(x[3]))
+                    ok = True
+                    for k in range(n):
+                        if An[k, 0] * x[0] + An[k, 1] * x[1] + An[k, 2] * x[2] - x[3] - bn[k] > \
+                                1e-12 * (1.0 + abs(bn[k]) + xs):
+                            ok = False
+                            break
+                    if ok:
+                        best = x[3]
+                        bu0, bu1, bu2 = x[0], x[1], x[2]
+    if not best < np.inf:
+        return False
+    s = best
+    uu = u0[0] * u0[0] + u0[1] * u0[1] + u0[2] * u0[2]
+    n = 0
+    for k in range(K):
+        b_rel[k] = b[k]
+        if aa[k] > 0:
+            nrm = math.sqrt(aa[k])
+            b_rel[k] = (bn[n] + s + 1e-9 * (1.0 + abs(s))) * nrm
+            n += 1
+        tol[k] = 1e-9 * (1.0 + abs(b_rel[k]) + math.sqrt(aa[k]) * math.sqrt(uu))
+    status = _project_tol(u0, A, b_rel, K, out, aa, tol, res, viol)
+    if status == 0:                          # u0 itself least violating (measure zero)
+        out[0], out[1], out[2] = u0[0], u0[1], u0[2]
+    elif status == 2:                        # the relaxed rows hold the vertex, so not reached but by round-off
+        out[0], out[1], out[2] = bu0, bu1, bu2
+    return True
+
+
 def _phi(x, a_b, k):
     """core.vehicle_cbf.phi for one number."""
     return min(math.sqrt(2.0 * a_b * max(x, 0.0)), k * x)
 
 
-def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw, u, active, rest):
-    """vehicle_cbf_filter per (run, drone); rest marks the infeasible instances left to numpy."""
+def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw, u, active, infeasible, rest):
+    """vehicle_cbf_filter per (run, drone); rest marks the instances left to numpy (an infeasible one whose
+    least-violating LP found no vertex: not met so far)."""
     R, n, _ = p.shape
     r2 = r_prox * r_prox
     A = np.empty((n + 5, 3))
     b = np.empty(n + 5)
+    aa, tol, res, b_rel, bn = np.empty(n + 5), np.empty(n + 5), np.empty(n + 5), np.empty(n + 5), np.empty(n + 5)
+    viol = np.empty(n + 5, dtype=np.bool_)
+    An = np.empty((n + 5, 3))
     one = np.empty((1, 3))
     one_v = np.empty((1, 3))
     one_p = np.empty((1, 3))
@@ -142,6 +241,7 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
             vi = v[r, i]
             u[r, i, 0], u[r, i, 1], u[r, i, 2] = u0[0], u0[1], u0[2]
             active[r, i] = False
+            infeasible[r, i] = False
             rest[r, i] = False
             one[0, 0], one[0, 1], one[0, 2] = u0[0], u0[1], u0[2]
             _lag_step(zero, v[r, i:i + 1], one, tau, am, dt, one_p, one_v)
@@ -188,16 +288,20 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
                 A[K + 3 + c3, 0], A[K + 3 + c3, 1], A[K + 3 + c3, 2] = 0.0, 0.0, 0.0
                 A[K + 3 + c3, c3] = -1.0
                 b[K + 3 + c3] = hw - vi[c3]
-            status = _project(u0, A, b, K + 6, out)
-            if status == 1:
+            status = _project(u0, A, b, K + 6, out, aa, tol, res, viol)
+            if status == 2:
+                infeasible[r, i] = True
+                if not _least_violating(u0, A, b, K + 6, out, aa, tol, res, viol, An, bn, b_rel):
+                    rest[r, i] = True
+                    continue
+            if status != 0:
                 u[r, i, 0], u[r, i, 1], u[r, i, 2] = out[0], out[1], out[2]
-            elif status == 2:
-                rest[r, i] = True
 
 
 # The helpers the kernels call must be compiled themselves: on first use the module's names are rebound to
 # their compiled forms (numba resolves a kernel's callees among its globals when it compiles it).
-_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project": _project, "_phi": _phi}
+_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project_tol": _project_tol, "_project": _project,
+            "_solve4": _solve4, "_least_violating": _least_violating, "_phi": _phi}
 
 
 def _kernel(fn):
@@ -236,12 +340,12 @@ def lag_filter(model, u_nom, p, v, d_safe: float, gamma_c: float, r_prox: float,
     vf = np.ascontiguousarray(v, dtype=float)
     u = np.empty_like(uf)
     active = np.empty(uf.shape[:2], dtype=np.bool_)
+    infeasible = np.empty(uf.shape[:2], dtype=np.bool_)
     rest = np.empty(uf.shape[:2], dtype=np.bool_)
     kernel(uf, pf, vf, float(d_safe), float(gamma_c), float(r_prox), model.tau, model.a_max, float(dt), a_b, a1, a2,
-           math.exp(-gamma_c * dt), VCBF.box_half_width(model), u, active, rest)
-    infeasible = np.zeros(uf.shape[:2], dtype=np.bool_)
-    rr, ii = np.nonzero(rest)
-    if rr.size:                              # infeasible: the numpy filter's least-violating input
+           math.exp(-gamma_c * dt), VCBF.box_half_width(model), u, active, infeasible, rest)
+    if rest.any():                           # no LP vertex found: the numpy filter's least-violating input
+        rr, ii = np.nonzero(rest)
         oth = other_drones(pf.shape[1])[ii]
         rel = pf[rr[:, None], oth] - pf[rr, ii][:, None, :]
         rel_v = vf[rr[:, None], oth] - vf[rr, ii][:, None, :]
