@@ -151,7 +151,31 @@ def test_compiled_lag_kernels_match_numpy():
         active, infeasible = active + a[1].sum(), infeasible + a[2].sum()
         for x, y in zip(KV.lag_step(lag, p, v, u, 0.01), lag.step(p, v, u, 0.01)):
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-14)
-    assert active > 50 and infeasible > 0       # both paths of the kernel were exercised
+    assert active > 50 and infeasible > 100     # both paths of the kernel were exercised
+
+
+@pytest.mark.skipif(not available(), reason="numba not installed")
+def test_compiled_lag_filter_solves_infeasible_instances_itself(monkeypatch):
+    """Crowded, closing drones: the kernel's least-violating input (its LP solved by the vertices) equals the
+    numpy filter's (scipy's LP) to 1e-12, without handing any instance to the numpy filter."""
+    rng = np.random.default_rng(3)
+    lag = Lag()
+    cases = []
+    for _ in range(6):
+        p = rng.uniform(0, 0.6, (8, 7, 3))
+        v = rng.normal(0, 1.0, (8, 7, 3))
+        u = rng.normal(0, 1.5, (8, 7, 3))
+        cases.append(((u, p, v), VCBF.vehicle_cbf_filter(lag, u, p, v, 0.3, 10.0, 2.0, 0.01)))
+    assert sum(a[2].sum() for _, a in cases) > 100
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("an instance was handed to the numpy filter")
+    monkeypatch.setattr(VCBF, "lag_filter_i", refuse)
+    for (u, p, v), a in cases:
+        b = KV.lag_filter(lag, u, p, v, 0.3, 10.0, 2.0, 0.01)
+        np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(b[1], a[1])
+        np.testing.assert_array_equal(b[2], a[2])
 
 
 def _drop_odometry(monkeypatch, drone, step):
