@@ -8,8 +8,8 @@ pair rows and the activity test with their tolerances, and the exact small QP of
 the valid rows in the same order (active sets of size 1, then 2, then 3: the first feasible one of size 1 or
 2, the closest feasible triple), and for an infeasible instance core.cbf's least-violating input: its LP
 solved exactly by its vertices (_least_violating), then the same projection onto the relaxed rows. (Handing
-the infeasible instances to the numpy filter and scipy's LP cost 22 ms a step that had one, 80 % of the
-lag's extra cost in the bench's runs.) The results agree with the numpy forms to round-off
+the infeasible instances to the numpy filter and scipy's LP cost 22 ms of CPU in each step that had one: in
+one worker's half of `bench cpu --vehicles`, 2.9 s, all of the lag's extra 2.7 s over the integrator.) The results agree with the numpy forms to round-off
 (tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy may round exp and the 3-term sums
 differently, and the LP's optimum is found by another algorithm.
 """
@@ -122,6 +122,11 @@ def _project_tol(u0, A, b, K, out, aa, tol, res, viol):
                         out[0], out[1], out[2] = x, y, z
     return 1 if best < np.inf else 2
 
+# The vertex enumeration of _least_violating solves C(K, 4) systems of 4: measured 80 us of CPU at 12 rows (6
+# neighbours and the box), 1.7 ms at 24, against ~6 ms for an instance through the numpy filter and scipy's LP;
+# a drone with more rows is handed to the numpy filter.
+LP_ROWS_MAX = 24
+
 
 def _solve4(M, x):
     """x = the solution of the 4 x 4 system M[:, :4] x = M[:, 4] (M overwritten) by Gaussian elimination with
@@ -169,9 +174,14 @@ def _least_violating(u0, A, b, K, out, aa, tol, res, viol, An, bn, b_rel):
             An[n, 0], An[n, 1], An[n, 2] = A[k, 0] / nrm, A[k, 1] / nrm, A[k, 2] / nrm
             bn[n] = b[k] / nrm
             n += 1
+    # s at u0 bounds s* above: a vertex above it is skipped before its rows are checked
+    s_ub = -np.inf
+    for k in range(n):
+        s_ub = max(s_ub, An[k, 0] * u0[0] + An[k, 1] * u0[1] + An[k, 2] * u0[2] - bn[k])
     M = np.empty((4, 5))
     x = np.empty(4)
     best = np.inf
+    bound = s_ub + 1e-9 * (1.0 + abs(s_ub))
     bu0, bu1, bu2 = 0.0, 0.0, 0.0
     for k1 in range(n):
         for k2 in range(k1 + 1, n):
@@ -181,7 +191,7 @@ def _least_violating(u0, A, b, K, out, aa, tol, res, viol, An, bn, b_rel):
                     M[1, 0], M[1, 1], M[1, 2], M[1, 3], M[1, 4] = An[k2, 0], An[k2, 1], An[k2, 2], -1.0, bn[k2]
                     M[2, 0], M[2, 1], M[2, 2], M[2, 3], M[2, 4] = An[k3, 0], An[k3, 1], An[k3, 2], -1.0, bn[k3]
                     M[3, 0], M[3, 1], M[3, 2], M[3, 3], M[3, 4] = An[k4, 0], An[k4, 1], An[k4, 2], -1.0, bn[k4]
-                    if not _solve4(M, x) or not x[3] < best:
+                    if not _solve4(M, x) or not (x[3] < best and x[3] <= bound):
                         continue
                     xs = max(abs(x[0]), abs(x[1]), abs(x[2]), abs(x[3]))
                     ok = True
@@ -219,8 +229,8 @@ def _phi(x, a_b, k):
 
 
 def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw, u, active, infeasible, rest):
-    """vehicle_cbf_filter per (run, drone); rest marks the instances left to numpy (an infeasible one whose
-    least-violating LP found no vertex: not met so far)."""
+    """vehicle_cbf_filter per (run, drone); rest marks the infeasible instances left to numpy (more than
+    LP_ROWS_MAX rows, or no LP vertex found: not met so far)."""
     R, n, _ = p.shape
     r2 = r_prox * r_prox
     A = np.empty((n + 5, 3))
@@ -291,7 +301,8 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
             status = _project(u0, A, b, K + 6, out, aa, tol, res, viol)
             if status == 2:
                 infeasible[r, i] = True
-                if not _least_violating(u0, A, b, K + 6, out, aa, tol, res, viol, An, bn, b_rel):
+                if K + 6 > LP_ROWS_MAX or not _least_violating(u0, A, b, K + 6, out, aa, tol, res, viol, An, bn,
+                                                              b_rel):
                     rest[r, i] = True
                     continue
             if status != 0:
