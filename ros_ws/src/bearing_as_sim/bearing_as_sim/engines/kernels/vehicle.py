@@ -9,9 +9,9 @@ the valid rows in the same order (active sets of size 1, then 2, then 3: the fir
 2, the closest feasible triple), and for an infeasible instance core.cbf's least-violating input: its LP
 solved exactly by its vertices (_least_violating), then the same projection onto the relaxed rows. (Handing
 the infeasible instances to the numpy filter and scipy's LP cost 22 ms of CPU in each step that had one: in
-one worker's half of `bench cpu --vehicles`, 2.9 s, all of the lag's extra 2.7 s over the integrator.) The results agree with the numpy forms to round-off
-(tests/unit/test_engines_vehicle.py), not bit for bit: numba and numpy may round exp and the 3-term sums
-differently, and the LP's optimum is found by another algorithm.
+one worker's half of `bench cpu --vehicles`, 2.9 s, all of the lag's extra 2.7 s over the integrator.) The
+results agree with the numpy forms to round-off (tests/unit/test_engines_vehicle.py), not bit for bit: numba
+and numpy may round exp and the 3-term sums differently, and the LP's optimum is found by another algorithm.
 """
 from __future__ import annotations
 
