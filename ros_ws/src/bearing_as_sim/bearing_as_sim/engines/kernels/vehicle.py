@@ -11,7 +11,10 @@ solved exactly by its vertices (_least_violating), then the same projection onto
 the infeasible instances to the numpy filter and scipy's LP cost 22 ms of CPU in each step that had one: in
 one worker's half of `bench cpu --vehicles`, 2.9 s, all of the lag's extra 2.7 s over the integrator.) The
 results agree with the numpy forms to round-off (tests/unit/test_engines_vehicle.py), not bit for bit: numba
-and numpy may round exp and the 3-term sums differently, and the LP's optimum is found by another algorithm.
+and numpy may round exp and the 3-term sums differently, and the LP's optimum is found by another algorithm
+(its s agrees with scipy's to 1e-14 on 3343 random infeasible instances; u to 4e-14 on the bench's, but to
+3e-11 on 4 of the random ones, where the relaxed projection is so ill-conditioned that one ulp of s moves
+the numpy form's own u by 2.7e-11).
 """
 from __future__ import annotations
 
@@ -228,9 +231,35 @@ def _phi(x, a_b, k):
     return min(math.sqrt(2.0 * a_b * max(x, 0.0)), k * x)
 
 
+def _deviation(v0, v1, v2, w0, w1, w2, tau, am, dt):
+    """_lag_step of one drone from p = 0 at velocity v under the command w: the flown (p, v) as 6 numbers, by
+    the same operations in the same order (so the filter's flown deviation is the one _lag_step gives)."""
+    e0, e1, e2 = w0 - v0, w1 - v1, w2 - v2
+    n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    s = n if n > 0 else 1.0
+    t1 = min(max((n - tau * am) / am, 0.0), dt)
+    t2 = dt - t1
+    decay = math.exp(-t2 / tau)
+    g = tau * (1.0 - decay)
+    ramp, half = am * t1, 0.5 * am * t1 * t1
+    ec0 = w0 - (v0 + ramp * (e0 / s))
+    ec1 = w1 - (v1 + ramp * (e1 / s))
+    ec2 = w2 - (v2 + ramp * (e2 / s))
+    return ((0.0 + v0 * t1 + half * (e0 / s)) + w0 * t2 - g * ec0,
+            (0.0 + v1 * t1 + half * (e1 / s)) + w1 * t2 - g * ec1,
+            (0.0 + v2 * t1 + half * (e2 / s)) + w2 * t2 - g * ec2,
+            w0 - decay * ec0, w1 - decay * ec1, w2 - decay * ec2)
+
+
 def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw, u, active, infeasible, rest):
     """vehicle_cbf_filter per (run, drone); rest marks the infeasible instances left to numpy (more than
-    LP_ROWS_MAX rows, or no LP vertex found: not met so far)."""
+    LP_ROWS_MAX rows, or no LP vertex found: not met so far).
+
+    Each pair's share is computed once, from the drone of lower index i (r = p_j - p_i, w = v_j - v_i), and
+    stored for j negated, G_ji = -G_ij, rhat0_ji = -rhat0_ij, beta_ji = beta_ij: the same numbers bit for bit as
+    j's own computation, because every operation on the way is exactly odd or even under r, w -> -r, -w in
+    IEEE arithmetic (a - b = -(b - a), (-a) b = -(a b), sums of negated terms are negated sums; the norms, h,
+    phi, s, E and beta see only products of two negated terms)."""
     R, n, _ = p.shape
     r2 = r_prox * r_prox
     A = np.empty((n + 5, 3))
@@ -238,35 +267,30 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
     aa, tol, res, b_rel, bn = np.empty(n + 5), np.empty(n + 5), np.empty(n + 5), np.empty(n + 5), np.empty(n + 5)
     viol = np.empty(n + 5, dtype=np.bool_)
     An = np.empty((n + 5, 3))
-    one = np.empty((1, 3))
-    one_v = np.empty((1, 3))
-    one_p = np.empty((1, 3))
-    zero = np.zeros((1, 3))
+    dev = np.empty((n, 6))                   # each drone's flown deviation (dp, dv) under its nominal command
+    pg = np.empty((n, n, 3))                 # pair (i, j): G, rhat0, beta of drone i's share; near: |r| < r_prox
+    ph = np.empty((n, n, 3))
+    pb = np.empty((n, n))
+    near = np.zeros((n, n), dtype=np.bool_)
+    u0 = np.empty(3)
     out = np.empty(3)
     rho_r, rho_w = am * dt * dt, 2.0 * am * dt
     c21 = a2 / a1
     for r in range(R):
         for i in range(n):
-            u0 = u_nom[r, i]
-            vi = v[r, i]
-            u[r, i, 0], u[r, i, 1], u[r, i, 2] = u0[0], u0[1], u0[2]
-            active[r, i] = False
-            infeasible[r, i] = False
-            rest[r, i] = False
-            one[0, 0], one[0, 1], one[0, 2] = u0[0], u0[1], u0[2]
-            _lag_step(zero, v[r, i:i + 1], one, tau, am, dt, one_p, one_v)
-            dp0, dp1, dp2 = one_p[0, 0] - dt * vi[0], one_p[0, 1] - dt * vi[1], one_p[0, 2] - dt * vi[2]
-            dv0, dv1, dv2 = one_v[0, 0] - vi[0], one_v[0, 1] - vi[1], one_v[0, 2] - vi[2]
-            K = 0
-            hit = False
-            for j in range(n):
-                if j == i:
-                    continue
+            vi0, vi1, vi2 = v[r, i, 0], v[r, i, 1], v[r, i, 2]
+            f0, f1, f2, f3, f4, f5 = _deviation(vi0, vi1, vi2, u_nom[r, i, 0], u_nom[r, i, 1], u_nom[r, i, 2],
+                                                tau, am, dt)
+            dev[i, 0], dev[i, 1], dev[i, 2] = f0 - dt * vi0, f1 - dt * vi1, f2 - dt * vi2
+            dev[i, 3], dev[i, 4], dev[i, 5] = f3 - vi0, f4 - vi1, f5 - vi2
+        for i in range(n):
+            for j in range(i + 1, n):
                 rx, ry, rz = p[r, j, 0] - p[r, i, 0], p[r, j, 1] - p[r, i, 1], p[r, j, 2] - p[r, i, 2]
                 dd = rx * rx + ry * ry + rz * rz
+                near[i, j] = near[j, i] = dd < r2
                 if not dd < r2:
                     continue
-                wx, wy, wz = v[r, j, 0] - vi[0], v[r, j, 1] - vi[1], v[r, j, 2] - vi[2]
+                wx, wy, wz = v[r, j, 0] - v[r, i, 0], v[r, j, 1] - v[r, i, 1], v[r, j, 2] - v[r, i, 2]
                 d = math.sqrt(dd)
                 ds = d if d > 0 else 1.0
                 h = _phi(d - d_safe, a_b, k) + (rx * wx + ry * wy + rz * wz) / ds
@@ -280,17 +304,38 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
                 gx, gy, gz = s * hx + (wx - hx * wr) / d0, s * hy + (wy - hy * wr) / d0, s * hz + (wz - hz * wr) / d0
                 nw = math.sqrt(wx * wx + wy * wy + wz * wz)
                 E = 0.5 * (2.0 * f0 - fp - fm) + 2.0 * rho_r * rho_w / d0 + 1.5 * nw * rho_r * rho_r / (d0 - rho_r) ** 2
-                beta = 0.5 * (f0 + wr - E - decay * h)
+                pb[i, j] = pb[j, i] = 0.5 * (f0 + wr - E - decay * h)
+                pg[i, j, 0], pg[i, j, 1], pg[i, j, 2] = gx, gy, gz
+                ph[i, j, 0], ph[i, j, 1], ph[i, j, 2] = hx, hy, hz
+                pg[j, i, 0], pg[j, i, 1], pg[j, i, 2] = -gx, -gy, -gz
+                ph[j, i, 0], ph[j, i, 1], ph[j, i, 2] = -hx, -hy, -hz
+        for i in range(n):
+            u0[0], u0[1], u0[2] = u_nom[r, i, 0], u_nom[r, i, 1], u_nom[r, i, 2]
+            vi0, vi1, vi2 = v[r, i, 0], v[r, i, 1], v[r, i, 2]
+            u[r, i, 0], u[r, i, 1], u[r, i, 2] = u0[0], u0[1], u0[2]
+            active[r, i] = False
+            infeasible[r, i] = False
+            rest[r, i] = False
+            dp0, dp1, dp2, dv0, dv1, dv2 = dev[i, 0], dev[i, 1], dev[i, 2], dev[i, 3], dev[i, 4], dev[i, 5]
+            K = 0
+            hit = False
+            for j in range(n):
+                if j == i or not near[i, j]:
+                    continue
+                gx, gy, gz = pg[i, j, 0], pg[i, j, 1], pg[i, j, 2]
+                hx, hy, hz = ph[i, j, 0], ph[i, j, 1], ph[i, j, 2]
+                beta = pb[i, j]
                 g = (gx * dp0 + hx * dv0) + (gy * dp1 + hy * dv1) + (gz * dp2 + hz * dv2) - beta
                 if g > 1e-12 * (1.0 + abs(beta)):
                     hit = True
                 ax, ay, az = hx + c21 * gx, hy + c21 * gy, hz + c21 * gz
                 A[K, 0], A[K, 1], A[K, 2] = ax, ay, az
-                b[K] = (ax * vi[0] + ay * vi[1] + az * vi[2]) + beta / a1
+                b[K] = (ax * vi0 + ay * vi1 + az * vi2) + beta / a1
                 K += 1
             if not hit:
                 continue
             active[r, i] = True
+            vi = v[r, i]
             for c3 in range(3):              # the box |u - v|_inf <= hw, after the pair rows
                 A[K + c3, 0], A[K + c3, 1], A[K + c3, 2] = 0.0, 0.0, 0.0
                 A[K + c3, c3] = 1.0
@@ -311,8 +356,8 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
 
 # The helpers the kernels call must be compiled themselves: on first use the module's names are rebound to
 # their compiled forms (numba resolves a kernel's callees among its globals when it compiles it).
-_HELPERS = {"_lag_step": _lag_step, "_feasible": _feasible, "_project_tol": _project_tol, "_project": _project,
-            "_solve4": _solve4, "_least_violating": _least_violating, "_phi": _phi}
+_HELPERS = {"_lag_step": _lag_step, "_deviation": _deviation, "_feasible": _feasible, "_project_tol": _project_tol,
+            "_project": _project, "_solve4": _solve4, "_least_violating": _least_violating, "_phi": _phi}
 
 
 def _kernel(fn):
