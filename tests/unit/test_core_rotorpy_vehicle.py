@@ -69,9 +69,9 @@ def test_demanded_acceleration_is_kept_upright_and_within_the_tilt_and_vertical_
 def test_set_point_lead_is_bounded_and_a_flip_cannot_run_away():
     from bearing_as_agent.core import rotorpy_vehicle as RV
     p = np.zeros((2, 3))
-    x = RV.limit_lead(np.array([[0.1, 0.0, 0.0], [3.0, 4.0, 0.0]]), p)
+    x = RV.limit_lead(np.array([[0.1, 0.0, 0.0], [3.0, -4.0, 0.0]]), p)
     np.testing.assert_array_equal(x[0], [0.1, 0.0, 0.0])
-    np.testing.assert_allclose(x[1], [0.5, 0.5, 0.0])
+    np.testing.assert_allclose(x[1], [RV.LEAD_MAX, -RV.LEAD_MAX, 0.0])
     # a command the Crazyflie cannot follow (8 m/s, reversing every 0.1 s): it stays upright and near its set-point
     fleet = RotorPyFleet(np.array([[0.0, 0.0, 1.0]]))
     for k in range(200):

@@ -21,8 +21,12 @@ command runs away from it, which the formation law then chases (a 7-drone AS run
   controller limits roll and pitch to 20 or 30 degrees by platform; 20 would bind on the recorded AS sequence
   the lag is fitted to) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
   feedforward x_ddot (F_des is affine in it), so the controller itself is RotorPy's, unchanged.
-- The position set-point leads the flown position by at most LEAD_MAX on each axis: a command the drone cannot follow
-  does not wind the set-point up.
+- The position set-point leads the flown position by at most LEAD_MAX (0.2 m) on each axis: a command the drone
+  cannot follow does not wind the set-point up, and SE3Control tracks the commanded velocity rather than a far
+  target. A velocity-mode autopilot does the same (PX4 flies a velocity set-point without a position one;
+  ArduPilot's position controller bounds the position error it feeds back). At 0.5 m the chattering AS command
+  kept the set-point at the bound, and the quadrotor accelerated toward it (k_p 0.5 m = 3.3 m/s^2 per axis)
+  while the lag the safety filter assumes predicted braking; at 0.2 m that pull is at most 1.3 m/s^2.
 Neither binds in the hover test nor on the recorded AS sequence at 1 m/s, so the lag's fit still holds
 (tests/unit/test_core_rotorpy_vehicle.py).
 
@@ -39,7 +43,7 @@ INSTALL_HINT = "pip install rotorpy==3.0.0"
 G = 9.81                      # RotorPy's gravity [m/s^2]
 TILT_MAX = np.radians(30.0)   # largest tilt the position loop may ask for [rad]
 A_Z_MAX = 0.5 * G             # largest vertical acceleration it may ask for, up or down [m/s^2]
-LEAD_MAX = 0.5                # largest lead of the position set-point over the flown position [m]
+LEAD_MAX = 0.2                # largest lead of the position set-point over the flown position, per axis [m]
 # The vehicle's filter under rotorpy (core.vehicle_cbf.filter_model, filter_distance): the fitted lag, kept at
 # D_s + FILTER_MARGIN. What the lag misses of the quadrotor: SE3Control also tracks the position set-point, and
 # under the unbounded AS law's chatter the set-point leads the drone by up to LEAD_MAX per axis, so the quadrotor

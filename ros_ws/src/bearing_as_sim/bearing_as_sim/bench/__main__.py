@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|vehicle-fit|stress|cluster`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|vehicle-fit|vehicle-separation|stress|cluster`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -20,6 +20,8 @@ SUITES = {
     "study": ("bearing_as_sim.bench.study", "wall time of the mode study (python -m bearing_as_sim.study)"),
     "animate": ("bearing_as_sim.bench.animate", "render time of a 60 s run's animation to GIF and MP4"),
     "vehicle-fit": ("bearing_as_sim.bench.vehicle_fit", "fit the lag vehicle model's tau, a_max to RotorPy's Crazyflie"),
+    "vehicle-separation": ("bearing_as_sim.bench.vehicle_separation", "closest pair per seed under a vehicle with "
+                                                                      "dynamics (7 drones, cycle, 20 s, in process)"),
     "stress": ("bearing_as_sim.bench.stress", "short bringups stopped at random moments: every process must "
                                               "exit in time, none left behind (stacks of a stuck one)"),
     "cluster": ("bearing_as_sim.bench.cluster", "--cluster local:W against --workers W: speed, start-up, "
