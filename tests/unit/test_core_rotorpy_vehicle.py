@@ -71,12 +71,14 @@ def test_set_point_lead_is_bounded_and_a_flip_cannot_run_away():
     p = np.zeros((2, 3))
     x = RV.limit_lead(np.array([[0.1, 0.0, 0.0], [3.0, -4.0, 0.0]]), p)
     np.testing.assert_array_equal(x[0], [0.1, 0.0, 0.0])
-    np.testing.assert_allclose(x[1], [RV.LEAD_MAX, -RV.LEAD_MAX, 0.0])
+    np.testing.assert_allclose(x[1], [RV.LEAD_MAX[0], -RV.LEAD_MAX[1], 0.0])
+    z = RV.limit_lead(np.array([[0.0, 0.0, -3.0]]), p[:1])
+    np.testing.assert_allclose(z[0], [0.0, 0.0, -RV.LEAD_MAX[2]])
     # a command the Crazyflie cannot follow (8 m/s, reversing every 0.1 s): it stays upright and near its set-point
     fleet = RotorPyFleet(np.array([[0.0, 0.0, 1.0]]))
     for k in range(200):
         fleet.step(np.array([[8.0 if (k // 10) % 2 == 0 else -8.0, 0.0, 0.0]]), None, 0.01)
         q = fleet.states[0]["q"]
         assert 1 - 2 * (q[0] ** 2 + q[1] ** 2) > np.cos(RV.TILT_MAX + np.radians(10))   # tilt within the limit + 10 deg
-        assert np.abs(fleet.x_sp[0] - fleet.p[0]).max() <= RV.LEAD_MAX + 1e-12
+        assert np.all(np.abs(fleet.x_sp[0] - fleet.p[0]) <= RV.LEAD_MAX + 1e-12)
     assert abs(fleet.p[0, 2] - 1.0) < 0.5

@@ -21,12 +21,13 @@ command runs away from it, which the formation law then chases (a 7-drone AS run
   controller limits roll and pitch to 20 or 30 degrees by platform; 20 would bind on the recorded AS sequence
   the lag is fitted to) and a vertical acceleration within A_Z_MAX of hover. It is applied through the flat output's
   feedforward x_ddot (F_des is affine in it), so the controller itself is RotorPy's, unchanged.
-- The position set-point leads the flown position by at most LEAD_MAX (0.2 m) on each axis: a command the drone
-  cannot follow does not wind the set-point up, and SE3Control tracks the commanded velocity rather than a far
-  target. A velocity-mode autopilot does the same (PX4 flies a velocity set-point without a position one;
-  ArduPilot's position controller bounds the position error it feeds back). At 0.5 m the chattering AS command
-  kept the set-point at the bound, and the quadrotor accelerated toward it (k_p 0.5 m = 3.3 m/s^2 per axis)
-  while the lag the safety filter assumes predicted braking; at 0.2 m that pull is at most 1.3 m/s^2.
+- The position set-point leads the flown position by at most LEAD_MAX on each axis (0.2 m horizontally, 0.5 m
+  vertically): a command the drone cannot follow does not wind the set-point up, and SE3Control tracks the
+  commanded velocity rather than a far target. A velocity-mode autopilot does the same (PX4 flies a velocity
+  set-point without a position one; ArduPilot's position controllers, horizontal and vertical apart, bound the
+  position error they feed back). At 0.5 m horizontally the chattering AS command kept the set-point at the
+  bound, and the quadrotor accelerated toward it (k_p 0.5 m = 3.3 m/s^2 per axis) while the lag the safety
+  filter assumes predicted braking; at 0.2 m that pull is at most 1.3 m/s^2.
 Neither binds in the hover test nor on the recorded AS sequence at 1 m/s, so the lag's fit still holds
 (tests/unit/test_core_rotorpy_vehicle.py).
 
@@ -43,14 +44,18 @@ INSTALL_HINT = "pip install rotorpy==3.0.0"
 G = 9.81                      # RotorPy's gravity [m/s^2]
 TILT_MAX = np.radians(30.0)   # largest tilt the position loop may ask for [rad]
 A_Z_MAX = 0.5 * G             # largest vertical acceleration it may ask for, up or down [m/s^2]
-LEAD_MAX = 0.2                # largest lead of the position set-point over the flown position, per axis [m]
+# largest lead of the position set-point over the flown position, per axis [m]: 0.2 m horizontally, 0.5 m
+# vertically (the altitude set-point is not dragged down while a drone sinks in a hard turn; the 8 m/s
+# reversals of tests/unit/test_core_rotorpy_vehicle.py sink it by 0.48 m, which 0.2 m would follow down)
+LEAD_MAX = np.array([0.2, 0.2, 0.5])
 # The vehicle's filter under rotorpy (core.vehicle_cbf.filter_model, filter_distance): the fitted lag, kept at
 # D_s + FILTER_MARGIN. What the lag misses of the quadrotor: SE3Control also tracks the position set-point, and
 # under the unbounded AS law's chatter the set-point leads the drone by up to LEAD_MAX per axis, so the quadrotor
-# keeps accelerating (k_p |x - p|, 3.6 m/s^2 at a 0.55 m lead) toward its set-point while the lag predicts
-# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s; docs/method.md,
-# "Collision avoidance for the lag"): at D_s pairs came to 0.210 m (seeds 0-4); at D_s + 0.2 m to 0.271 m (seeds 0-6, six of seven at or
-# above D_s - 0.02 m). A measured margin, not a guarantee.
+# keeps accelerating (k_p |x - p|, at most 1.3 m/s^2 per axis) toward its set-point while the lag predicts
+# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s, seeds 0-6;
+# `python -m bearing_as_sim.bench vehicle-separation`; docs/method.md, "Collision avoidance for the lag"): at
+# D_s + 0.2 m pairs came to 0.314 m at the least (with a 0.5 m lead limit: 0.271 m); at D_s to M0WORST m.
+# A measured margin, not a guarantee.
 FILTER_MARGIN = 0.2           # [m]
 
 
