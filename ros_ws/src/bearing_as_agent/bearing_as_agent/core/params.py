@@ -58,9 +58,10 @@ INITIAL_HEADINGS = ("centroid", "zero")
 VEHICLES = ("integrator", "lag", "rotorpy")
 # The lag's defaults, fitted to RotorPy 3.0.0's Crazyflie (crazyflie_params, SE3Control, velocity command with an
 # integrated position set-point): velocity steps of 0.25..1.5 m/s and a recorded AS command sequence
-# (python -m bearing_as_sim.bench vehicle-fit: tau = 0.163 s, a_max = 3.15 m/s^2, rounded here). A first-order
-# lag fits RotorPy only roughly (it cannot overshoot; RotorPy overshoots a 1 m/s step by 43 %): velocity RMS error
-# 0.17 m/s on the steps, 0.27 m/s on the AS sequence (docs/method.md, "Vehicle models").
+# (python -m bearing_as_sim.bench vehicle-fit: tau = 0.163 s, a_max = 3.15 m/s^2 with a 0.5 m set-point lead limit,
+# rounded here; with the fleet's 0.2 m horizontal limit the fit is tau = 0.159 s, a_max = 2.74 m/s^2 and these are
+# kept). A first-order lag fits RotorPy only roughly (it cannot overshoot; RotorPy overshoots a 1 m/s step by
+# 35 %): with these, velocity RMS error 0.26 m/s on the AS sequence (docs/method.md, "Vehicle models").
 TAU_DEFAULT = 0.16     # vehicle_tau [s]
 A_MAX_DEFAULT = 3.1    # a_max [m/s^2]
 

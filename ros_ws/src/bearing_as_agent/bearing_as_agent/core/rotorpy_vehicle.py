@@ -46,15 +46,16 @@ TILT_MAX = np.radians(30.0)   # largest tilt the position loop may ask for [rad]
 A_Z_MAX = 0.5 * G             # largest vertical acceleration it may ask for, up or down [m/s^2]
 # largest lead of the position set-point over the flown position, per axis [m]: 0.2 m horizontally, 0.5 m
 # vertically (the altitude set-point is not dragged down while a drone sinks in a hard turn; the 8 m/s
-# reversals of tests/unit/test_core_rotorpy_vehicle.py sink it by 0.48 m, which 0.2 m would follow down)
+# reversals of tests/unit/test_core_rotorpy_vehicle.py sink it by up to 0.48 m, by 0.75 m at 0.2 m)
 LEAD_MAX = np.array([0.2, 0.2, 0.5])
 # The vehicle's filter under rotorpy (core.vehicle_cbf.filter_model, filter_distance): the fitted lag, kept at
 # D_s + FILTER_MARGIN. What the lag misses of the quadrotor: SE3Control also tracks the position set-point, and
 # under the unbounded AS law's chatter the set-point leads the drone by up to LEAD_MAX per axis, so the quadrotor
-# keeps accelerating (k_p |x - p|, at most 1.3 m/s^2 per axis) toward its set-point while the lag predicts
-# braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s, seeds 0-6;
+# keeps accelerating (k_p |x - p|, at most 1.3 m/s^2 per horizontal axis) toward its set-point while the lag
+# predicts braking. Measured in process (World, 7 drones, cycle, the paper's parameters, 20 s, seeds 0-6;
 # `python -m bearing_as_sim.bench vehicle-separation`; docs/method.md, "Collision avoidance for the lag"): at
-# D_s + 0.2 m pairs came to 0.314 m at the least (with a 0.5 m lead limit: 0.271 m); at D_s to M0WORST m.
+# D_s + 0.2 m pairs came to 0.320 m at the least (with a 0.5 m horizontal lead limit: 0.271 m); at D_s, with
+# a 0.2 m limit on every axis, to 0.250 m.
 # A measured margin, not a guarantee.
 FILTER_MARGIN = 0.2           # [m]
 
