@@ -23,7 +23,8 @@ MISMATCH = 0.02        # what the lag model the filter assumes may miss of Rotor
 TOL = 1e-9
 # The formation stays bounded: without the fleet's tilt and set-point limits (core/rotorpy_vehicle.py) the
 # 7-drone run flipped a drone at 11 s and ended with 38 m/s commanded, 16 m/s and 22 m/s^2 flown, a formation
-# error of 21 m and a drone at z = -45 m; with them: 2.6 m/s and 9.2 m/s^2 flown, a formation error of 1.21 m.
+# error of 21 m and a drone at z = -45 m; with them and the vehicle's filter: 2.2 m/s and 8.7 m/s^2 flown, a
+# formation error of 1.18 m.
 FLOWN_SPEED_MAX = 4.0            # [m/s]
 ACCEL_MAX = 12.0                 # [m/s^2]: the limits allow a demand of |a| <= 9.8 m/s^2
 Z_RANGE = (-1.0, 5.0)            # altitude at T [m]: the drones start in [0, 4] m, the formation is at z = 0
