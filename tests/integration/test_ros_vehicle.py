@@ -23,7 +23,8 @@ MISMATCH = 0.02        # what the lag model the filter assumes may miss of Rotor
 TOL = 1e-9
 # The formation stays bounded: without the fleet's tilt and set-point limits (core/rotorpy_vehicle.py) the
 # 7-drone run flipped a drone at 11 s and ended with 38 m/s commanded, 16 m/s and 22 m/s^2 flown, a formation
-# error of 21 m and a drone at z = -45 m; with them: 2.6 m/s and 9.2 m/s^2 flown, a formation error of 1.21 m.
+# error of 21 m and a drone at z = -45 m; with them and the vehicle's filter: 2.2 m/s and 8.7 m/s^2 flown, a
+# formation error of 1.18 m.
 FLOWN_SPEED_MAX = 4.0            # [m/s]
 ACCEL_MAX = 12.0                 # [m/s^2]: the limits allow a demand of |a| <= 9.8 m/s^2
 Z_RANGE = (-1.0, 5.0)            # altitude at T [m]: the drones start in [0, 4] m, the formation is at z = 0
@@ -103,9 +104,9 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
     p = spawn(bringup_cmd(tmp_path / "run", "--n", 7, "--graph", "cycle", "--mode", "lockstep", "--duration", 20,
                           "--seed", 0, "--vehicle", "rotorpy", "--step-timeout", 10), env=ros_env, name="rotorpy7")
     assert p.wait(timeout=850) == 0, p.stderr_text()
-    # the filter keeps D_s + FILTER_MARGIN under rotorpy: this seed 0.2955 m over DDS, as in process (without the
-    # margin: 0.244 m); a measured margin, not a guarantee (docs/method.md, "Collision avoidance for the lag":
-    # in process, seed 6 came to 0.271 m)
+    # the filter keeps D_s + FILTER_MARGIN under rotorpy: this seed 0.4102 m in process (with a 0.5 m horizontal
+    # set-point lead limit: 0.2955 m); a measured margin, not a guarantee (docs/method.md, "Collision avoidance
+    # for the lag": in process, seeds 0-6 came to 0.320 m at the least)
     s = check_run(tmp_path / "run", 2000)
     assert s["formation_error_final"] <= FORMATION_ERROR_FINAL_MAX, s["formation_error_final"]
     print(f"rotorpy 7 drones 20 s: estimation error {s['estimation_error_final']:.4g} m, "
