@@ -105,8 +105,8 @@ def test_rotorpy_seven_drones_cycle_20s(ros_env, spawn, tmp_path):
                           "--seed", 0, "--vehicle", "rotorpy", "--step-timeout", 10), env=ros_env, name="rotorpy7")
     assert p.wait(timeout=850) == 0, p.stderr_text()
     # the filter keeps D_s + FILTER_MARGIN under rotorpy: this seed 0.4102 m in process (with a 0.5 m horizontal
-    # set-point lead limit: 0.2955 m); a measured margin, not a guarantee (docs/method.md, "Collision avoidance
-    # for the lag": in process, seeds 0-6 came to 0.320 m at the least)
+    # set-point lead limit: 0.2955 m); a measured margin, not a guarantee (docs/method.md,
+    # "Collision avoidance for the lag": in process, seeds 0-6 came to 0.320 m at the least)
     s = check_run(tmp_path / "run", 2000)
     assert s["formation_error_final"] <= FORMATION_ERROR_FINAL_MAX, s["formation_error_final"]
     print(f"rotorpy 7 drones 20 s: estimation error {s['estimation_error_final']:.4g} m, "
