@@ -75,7 +75,9 @@ def main(argv=None) -> int:
                           workers=args.workers, compiled=(form == "compiled"))
             wall = time.time() - t0
             cpu = (time.process_time() - c0) + (_cpu_children() - c_child0)
-            cpus[form, vehicle] = cpu
+            # a vehicle named twice (integrator,lag,integrator,lag) is timed twice: the ratios below are of the
+            # sums, since one run's CPU time moves by tens of percent on a shared machine
+            cpus[form, vehicle] = cpus.get((form, vehicle), 0.0) + cpu
             full = cpu * 200.0 / args.duration
             print(f"bench cpu [{form}, {vehicle}]: 3 graphs x {args.runs} runs x 2 methods, T = {args.duration:g} s, "
                   f"{args.workers} worker(s): CPU {cpu:.1f} s (wall at the current load {wall:.1f} s); "
@@ -87,7 +89,7 @@ def main(argv=None) -> int:
     for form in forms:
         if (form, "lag") in cpus and (form, "integrator") in cpus:
             print(f"bench cpu [{form}]: lag / integrator CPU = {cpus[form, 'lag'] / cpus[form, 'integrator']:.2f} "
-                  f"(target <= 1.10)")
+                  f"(summed over {vehicles.count('lag')} and {vehicles.count('integrator')} runs; target <= 1.10)")
     print(f"bench cpu: load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 
