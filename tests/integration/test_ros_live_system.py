@@ -108,6 +108,10 @@ def test_graph_inspect_rejections_and_sigterm(ros_env, rclpy_context, spawn, tmp
         seen = dict(obs.values)
     finally:
         obs.close()
+        # this process's participant (one per context) sent to the run's drones over shared memory, so it has
+        # their ports open: close it now, before the run's processes exit and remove their ports, so that the
+        # stale-memory check at the end sees what the run left, not what this test still held
+        rclpy_context.try_shutdown()
 
     # 3. inspect: list, echo, hz on the running system (honours --domain-id)
     dom = ros_env["ROS_DOMAIN_ID"]
