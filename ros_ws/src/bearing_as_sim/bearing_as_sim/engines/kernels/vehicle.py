@@ -28,16 +28,21 @@ from bearing_as_agent.core.cbf import other_drones
 from bearing_as_sim.engines.kernels.jit import available, compiled, disable
 
 
+def _lag_times(e0, e1, e2, tau, am, dt):
+    """The lag's step split for the velocity error e: (|e| or 1, the saturated time t1, t2 = dt - t1,
+    exp(-t2 / tau), tau (1 - exp(-t2 / tau))), one copy for _lag_step and _deviation."""
+    n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    s = n if n > 0 else 1.0
+    t1 = min(max((n - tau * am) / am, 0.0), dt)
+    t2 = dt - t1
+    decay = math.exp(-t2 / tau)
+    return s, t1, t2, decay, tau * (1.0 - decay)
+
+
 def _lag_step(p, v, u, tau, am, dt, p_out, v_out):
     """Lag.step for (B, 3) arrays, into p_out, v_out."""
     for q in range(p.shape[0]):
-        e0, e1, e2 = u[q, 0] - v[q, 0], u[q, 1] - v[q, 1], u[q, 2] - v[q, 2]
-        n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        s = n if n > 0 else 1.0
-        t1 = min(max((n - tau * am) / am, 0.0), dt)
-        t2 = dt - t1
-        decay = math.exp(-t2 / tau)
-        g = tau * (1.0 - decay)
+        s, t1, t2, decay, g = _lag_times(u[q, 0] - v[q, 0], u[q, 1] - v[q, 1], u[q, 2] - v[q, 2], tau, am, dt)
         for c in range(3):
             eh = (u[q, c] - v[q, c]) / s
             v1 = v[q, c] + (am * t1) * eh
@@ -235,12 +240,7 @@ def _deviation(v0, v1, v2, w0, w1, w2, tau, am, dt):
     """_lag_step of one drone from p = 0 at velocity v under the command w: the flown (p, v) as 6 numbers, by
     the same operations in the same order (so the filter's flown deviation is the one _lag_step gives)."""
     e0, e1, e2 = w0 - v0, w1 - v1, w2 - v2
-    n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    s = n if n > 0 else 1.0
-    t1 = min(max((n - tau * am) / am, 0.0), dt)
-    t2 = dt - t1
-    decay = math.exp(-t2 / tau)
-    g = tau * (1.0 - decay)
+    s, t1, t2, decay, g = _lag_times(e0, e1, e2, tau, am, dt)
     ramp, half = am * t1, 0.5 * am * t1 * t1
     ec0 = w0 - (v0 + ramp * (e0 / s))
     ec1 = w1 - (v1 + ramp * (e1 / s))
@@ -356,7 +356,7 @@ def _filter(u_nom, p, v, d_safe, k, r_prox, tau, am, dt, a_b, a1, a2, decay, hw,
 
 # The helpers the kernels call must be compiled themselves: on first use the module's names are rebound to
 # their compiled forms (numba resolves a kernel's callees among its globals when it compiles it).
-_HELPERS = {"_lag_step": _lag_step, "_deviation": _deviation, "_feasible": _feasible, "_project_tol": _project_tol,
+_HELPERS = {"_lag_times": _lag_times, "_lag_step": _lag_step, "_deviation": _deviation, "_feasible": _feasible, "_project_tol": _project_tol,
             "_project": _project, "_solve4": _solve4, "_least_violating": _least_violating, "_phi": _phi}
 
 
