@@ -50,16 +50,25 @@ FINALS += ("min_distance", "below_ds_steps")
 SLOW_OVER_DDS = ("rotating", "yaw-free", "smooth-sensing", "lag", "sensing")
 
 
+# Composed agents (--agents-per-process K > 1) hand their states to their co-hosted neighbours in memory
+# (bearing_as_agent/local_exchange.py) and to the others over DDS: the same numbers (K = 3 on 5 drones: both
+# kinds of link; K = 5: every link in memory), in make test-slow.
+COMPOSED = [pytest.param("oriented", 3, marks=pytest.mark.slow, id="oriented-k3"),
+            pytest.param("smooth", 5, marks=pytest.mark.slow, id="smooth-k5"),
+            pytest.param("sensing", 3, marks=pytest.mark.slow, id="sensing-k3")]
+
+
 @pytest.mark.ros
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("mode", [pytest.param(m, marks=pytest.mark.slow) if m in SLOW_OVER_DDS else m
-                                  for m in MODES])
-def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode):
+@pytest.mark.parametrize("mode,k", [pytest.param(m, 1, marks=pytest.mark.slow, id=m) if m in SLOW_OVER_DDS
+                                    else pytest.param(m, 1, id=m) for m in MODES] + COMPOSED)
+def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode, k):
     flags, fields = MODES[mode]
     args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "lockstep", "--duration", 1.5,
             "--seed", 3, "--rounds", 2, "--record-every", 5, *flags]
     shm_before = shm_snapshot()
-    dds = spawn(bringup_cmd(tmp_path / "dds", *args, figure=True), env=ros_env, name="dds")
+    dds = spawn(bringup_cmd(tmp_path / "dds", *args, "--agents-per-process", k, figure=True), env=ros_env,
+                name="dds")
     inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
     assert inproc.wait(timeout=60) == 0, inproc.stderr_text()
     assert dds.wait(timeout=120) == 0, dds.stderr_text()

@@ -2,7 +2,9 @@
 --ids 0,1,2 --ros-args --params-file params.yaml` (what the bringup starts with --agents-per-process K > 1).
 
 Each node is the usual `agent` node in namespace `/drone_<i>` with its own parameters (`/drone_<i>/agent` in
-the parameter file), so its topics, node name and `inspect list` are those of a process of its own.
+the parameter file), so its topics, node name and `inspect list` are those of a process of its own. The nodes
+hand their states to their co-hosted neighbours in memory (local_exchange.py) and publish every state on DDS
+as well; BEARING_AS_LOCAL_EXCHANGE=0 (a developer aid for A/B measurements) sends them all over DDS instead.
 """
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ if __name__ == "__main__":  # before the heavy imports below: a stop during star
 
     catch_stop_signals()
 
+import os
 import sys
 
 from bearing_as_agent.node_lifetime import run_nodes
@@ -34,8 +37,11 @@ def main(argv=None) -> int:
         return 2
     # imported once the arguments are checked: a usage error answers without loading rclpy (start-up time)
     from bearing_as_agent.agent_node import AgentNode
+    from bearing_as_agent.local_exchange import LocalExchange
 
-    return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}") for i in ids], ["agent_group", *argv[2:]])
+    local = None if os.environ.get("BEARING_AS_LOCAL_EXCHANGE") == "0" else LocalExchange(ids)
+    return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}", local=local) for i in ids],
+                     ["agent_group", *argv[2:]])
 
 
 if __name__ == "__main__":

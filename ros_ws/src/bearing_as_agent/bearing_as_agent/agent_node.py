@@ -1,7 +1,9 @@
 """ROS 2 node of one drone: wiring around `bearing_as_agent.distributed.agent.Agent` (no maths here).
 
 Node `agent` in namespace `/drone_<id>`: one OS process per drone, or several drones' nodes in one process
-(agent_group.py, the bringup's --agents-per-process). It subscribes only to its own
+(agent_group.py, the bringup's --agents-per-process), which hand their states to each other in memory
+(local_exchange.py: a co-hosted neighbour's /drone_<j>/state is not subscribed to; every state still goes out
+on DDS). It subscribes only to its own
 measurements (/drone_<id>/bearings, /drone_<id>/proximity), its odometry (/drone_<id>/odom, nav_msgs/Odometry:
 the measured velocity that the observer (8) integrates) and its graph neighbours' /drone_<j>/state;
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
@@ -66,7 +68,8 @@ from bearing_as_agent.node_lifetime import run_node
 
 
 class AgentNode(Node):
-    def __init__(self, namespace: str | None = None):
+    def __init__(self, namespace: str | None = None, local=None):
+        """`local`: the process's LocalExchange (agent_group.py), or None (every neighbour over DDS)."""
         super().__init__("agent", namespace=namespace)  # None: the process's `-r __ns:=` remap decides
         params, dist = rt.declare_method_parameters(self)
         self.id = int(rt.declare(self, "id", -1))
@@ -120,26 +123,29 @@ class AgentNode(Node):
         rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject,
                      checked(SIM))
         rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject, checked(SIM))
+        # co-hosted neighbours' states come in memory (local_exchange.py), the others' over DDS
+        self.local = local if local is not None and local.hosts(i) else None
+        self.local_nbrs = self.local.local(self.neighbors) if self.local else ()
+        if self.local:
+            self.local.join(i, self.on_message)
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
                                         lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
                                         checked(drone(j)))
-                           for j in self.neighbors]
+                           for j in self.neighbors if j not in self.local_nbrs]
         self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
                                               rt.qos_lockstep() if self.mode == "lockstep" else qos)
         self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
         self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
         self.StepDone = StepDone
-        # one message object per publisher, refilled at every step (ros_transport: why)
-        self.msg_state = NeighborState()
-        self.msg_done = StepDone()
-        self.msg_cmd = TwistStamped()
+        # the state, the answer and the command go out pre-serialized (ros_transport.state_bytes: why); the
+        # ~10 Hz estimate as one message object, refilled at every publication (ros_transport: why)
         self.msg_est = PointStamped()
-        for m in (self.msg_state, self.msg_done, self.msg_cmd, self.msg_est):
-            m.header.frame_id = rt.WORLD_FRAME
+        self.msg_est.header.frame_id = rt.WORLD_FRAME
 
         recorded = set(t for t in str(rt.declare(self, "record_topics", "")).split(",") if t)
-        base = {self.pub_state: len(self.neighbors), self.pub_done: 1, self.pub_cmd: 0, self.pub_est: 0}
+        base = {self.pub_state: len(self.neighbors) - len(self.local_nbrs), self.pub_done: 1, self.pub_cmd: 0,
+                self.pub_est: 0}
         # a recorder adds one reader on each recorded topic: wait for it, so that it stores every message
         self.readers_needed = {pub: k + (pub.topic_name in recorded) for pub, k in base.items()}
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
@@ -147,10 +153,12 @@ class AgentNode(Node):
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
                          if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
         self.initial_sent = False
+        self.advancing = False
         self.ready_sent = False
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
-        self.get_logger().info(f"drone {i}: neighbours {self.neighbors}, method {self.method}, mode "
+        self.get_logger().info(f"drone {i}: neighbours {self.neighbors} (in memory: {list(self.local_nbrs)}), "
+                               f"method {self.method}, mode "
                                f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}")
 
     @property
@@ -193,7 +201,7 @@ class AgentNode(Node):
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
             self.initial_sent = True
-            self.publish(self.pub_state, rt.state_msg(msg, 0.0, self.msg_state), msg.step, msg.round)
+            self.send_state(msg, 0.0)
         if self.ready():
             self.announce_ready()
 
@@ -271,55 +279,66 @@ class AgentNode(Node):
         self.protocol.sense(step, "odom", msg)
         self.advance()
 
+    def send_state(self, message, t: float) -> None:
+        """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
+        co-hosted ones."""
+        self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
+        if self.local_nbrs:
+            self.local.post(self.id, message, self.local_nbrs)
+
     def on_state(self, j: int, msg) -> None:
-        message = rt.message_from_state(msg)
+        self.on_message(j, rt.message_from_state(msg))
+
+    def on_message(self, j: int, message) -> None:
+        """Neighbour j's NeighborMessage, from DDS (on_state) or in memory from a co-hosted agent."""
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
         self.gate.at(self.protocol.current_step(time.monotonic()))
         why = "non_neighbor" if message.sender != j else self.protocol.admit(self.gate, message)
         if why is not None:
             self.gate.rejected[why] += 1
-            self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {msg.sender_id}, "
-                                        f"step {msg.step}, round {msg.round}; total {self.rejected})")
+            self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {message.sender}, "
+                                        f"step {message.step}, round {message.round}; total {self.rejected})")
             return
         self.protocol.receive(message)
         self.advance()
 
     # ------------------------------------------------------------------------------------- stepping
     def advance(self) -> None:
-        """Run every round whose inputs are complete (several may be, if messages came early)."""
+        """Run every round whose inputs are complete (several may be, if messages came early). Not re-entered:
+        a co-hosted neighbour's answer, delivered in memory while this loop sends our state, is taken by the
+        loop's next protocol.step()."""
+        if self.advancing:
+            return
+        self.advancing = True
+        try:
+            self._advance()
+        finally:
+            self.advancing = False
+
+    def _advance(self) -> None:
         while (rnd := self.protocol.step()) is not None:
             meas = (rt.measurements_from_msgs(rnd.sensed["bearings"], rnd.sensed["proximity"], rnd.sensed["odom"])
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages, self.protocol.current_step(time.monotonic()))
             t = rnd.step * self.dt
-            self.publish(self.pub_state, rt.state_msg(message, t, self.msg_state), message.step, message.round)
+            self.send_state(message, t)
             if u is not None:
                 self.publish_answer(rnd.step, t, u)
 
     def publish_answer(self, step: int, t: float, u) -> None:
         u = np.asarray(u, dtype=float)
         p_hat = self.agent.p_hat
-        done = self.msg_done
-        rt.set_stamp(done.header.stamp, t)
-        done.id, done.step, done.status = self.id, int(step), self.StepDone.DONE
-        done.velocity[:] = u
-        done.p_hat[:] = p_hat
-        done.lambda4_hat = float(self.agent.lambda4_hat)
-        done.rejected_messages = int(self.rejected)
-        done.omega = float(self.agent.omega)
-        done.odometry_missing = int(self.agent.odometry_missing_steps)
-        self.publish(self.pub_done, done, step, self.StepDone.DONE)
-        cmd = self.msg_cmd
-        cmd.header.stamp = done.header.stamp
-        lin = cmd.twist.linear
-        lin.x, lin.y, lin.z = float(u[0]), float(u[1]), float(u[2])
-        cmd.twist.angular.z = float(self.agent.omega)
-        self.publish(self.pub_cmd, cmd, step)
+        omega = float(self.agent.omega)
+        self.publish(self.pub_done, rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat,
+                                                       self.agent.lambda4_hat, self.rejected, omega,
+                                                       self.agent.odometry_missing_steps),
+                     step, self.StepDone.DONE)
+        self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
         if step % self.monitor_every:
             return
         est = self.msg_est
-        est.header.stamp = done.header.stamp
+        rt.set_stamp(est.header.stamp, t)
         est.point.x, est.point.y, est.point.z = float(p_hat[0]), float(p_hat[1]), float(p_hat[2])
         self.publish(self.pub_est, est)
 

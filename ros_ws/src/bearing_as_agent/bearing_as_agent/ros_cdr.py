@@ -285,6 +285,112 @@ def encode_odometry(sec: int, nanosec: int, frame: str, child: str, position, or
     return bytes(out)
 
 
+# --- fast encoders: one struct.pack per message, from a format built once per layout (the sequence lengths
+# and the frame id) and cached. The same bytes as the encoders above (which append field by field and stay as
+# the plain form beside these), tested byte for byte in tests/unit/test_agent_ros_cdr_encode.py. Why: the
+# simulator publishes 3N messages per step and an agent 3, and the plain form's dozen small appends, numpy
+# conversions and pads cost more than rclpy's publish of the bytes (measured in docs/performance.md).
+_ENCAP = b"\x00\x01\x00\x00"
+_PACKERS: dict = {}
+
+
+def _packer(key, items) -> struct.Struct:
+    """The Struct of a message whose fields `items` are (struct code, count, alignment) in order, positions
+    relative to the end of the encapsulation (CDR's origin); an empty float64 sequence's elements take no
+    alignment (what _encode_f8 writes and rclpy reads); code "x" is n zero bytes (a zero covariance).
+    Cached under `key`."""
+    s = _PACKERS.get(key)
+    if s is None:
+        fmt, pos = ["<"], 0
+        for code, n, size in items:
+            if n == 0:
+                continue
+            pad = (-pos) % size
+            if pad:
+                fmt.append(f"{pad}x")
+            fmt.append(f"{n}{code}")
+            pos += pad + (n if code in "sx" else n * size)
+        s = _PACKERS[key] = struct.Struct("".join(fmt))
+    return s
+
+
+def _head_items(frame_len: int) -> list:
+    return [("i", 1, 4), ("I", 1, 4), ("I", 1, 4), ("s", frame_len, 1)]
+
+
+def _frame(frame: str) -> bytes:
+    return frame.encode("utf-8") + b"\0"
+
+
+def _flat(v):
+    """A numpy array as a flat list of floats (unpacking a list into pack is ~3x cheaper); others as given."""
+    return v.ravel().tolist() if isinstance(v, np.ndarray) else v
+
+
+def pack_neighbor_state(sec: int, nanosec: int, frame: str, sender: int, step: int, rnd: int, p_hat, x,
+                        consensus, heading: float, seen_ids=(), seen_weights=(), seen_bearings=()) -> bytes:
+    """bearing_as_msgs/NeighborState, serialized (fields in the order of the .msg)."""
+    f = _frame(frame)
+    nx, nc, ns, nw, nb = len(x), len(consensus), len(seen_ids), len(seen_weights), len(seen_bearings)
+    s = _packer(("NeighborState", len(f), nx, nc, ns, nw, nb), _head_items(len(f)) + [
+        ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("d", 3, 8), ("I", 1, 4), ("d", nx, 8), ("I", 1, 4), ("d", nc, 8),
+        ("d", 1, 8), ("I", 1, 4), ("I", ns, 4), ("I", 1, 4), ("d", nw, 8), ("I", 1, 4), ("d", nb, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, sender, step, rnd, *_flat(p_hat), nx, *_flat(x), nc,
+                           *_flat(consensus), heading, ns, *_flat(seen_ids), nw, *_flat(seen_weights), nb,
+                           *_flat(seen_bearings))
+
+
+def pack_step_done(sec: int, nanosec: int, frame: str, i: int, step: int, status: int, velocity, p_hat,
+                   lambda4_hat: float, rejected: int, omega: float, odometry_missing: int) -> bytes:
+    """bearing_as_msgs/StepDone, serialized."""
+    f = _frame(frame)
+    s = _packer(("StepDone", len(f)), _head_items(len(f)) + [
+        ("I", 1, 4), ("Q", 1, 8), ("B", 1, 1), ("d", 3, 8), ("d", 3, 8), ("d", 1, 8), ("I", 1, 4), ("d", 1, 8),
+        ("I", 1, 4)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, status, *_flat(velocity), *_flat(p_hat), lambda4_hat,
+                           rejected, omega, odometry_missing)
+
+
+def pack_twist_stamped(sec: int, nanosec: int, frame: str, linear, angular) -> bytes:
+    """geometry_msgs/TwistStamped, serialized."""
+    f = _frame(frame)
+    s = _packer(("TwistStamped", len(f)), _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, *linear, *angular)
+
+
+def pack_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbor_ids, bearings, weights,
+                  heading: float) -> bytes:
+    """encode_bearings in one pack: `bearings` a flat sequence of 3K floats (or anything .ravel() flattens)."""
+    f = _frame(frame)
+    b, weights = _flat(bearings), _flat(weights)
+    k, nb, nw = len(neighbor_ids), len(b), len(weights)
+    s = _packer(("Bearings", len(f), k, nb, nw), _head_items(len(f)) + [
+        ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nb, 8), ("I", 1, 4), ("d", nw, 8),
+        ("d", 1, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *neighbor_ids, nb, *b, nw, *weights, heading)
+
+
+def pack_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, rel_positions,
+                   rel_velocities=()) -> bytes:
+    """encode_proximity in one pack (flat or (P, 3) arrays)."""
+    f = _frame(frame)
+    r, v = _flat(rel_positions), _flat(rel_velocities)
+    k, nr, nv = len(ids), len(r), len(v)
+    s = _packer(("Proximity", len(f), k, nr, nv), _head_items(len(f)) + [
+        ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nr, 8), ("I", 1, 4), ("d", nv, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *ids, nr, *r, nv, *v)
+
+
+def pack_odometry(sec: int, nanosec: int, frame: str, child: str, position, orientation, linear,
+                  angular) -> bytes:
+    """encode_odometry in one pack (zero covariances)."""
+    f, c = _frame(frame), _frame(child)
+    s = _packer(("Odometry", len(f), len(c)), _head_items(len(f)) + [
+        ("I", 1, 4), ("s", len(c), 1), ("d", 7, 8), ("x", 36 * 8, 8), ("d", 6, 8), ("x", 36 * 8, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, len(c), c, *_flat(position), *orientation, *_flat(linear),
+                           *_flat(angular))
+
+
 def neighbor_state(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)

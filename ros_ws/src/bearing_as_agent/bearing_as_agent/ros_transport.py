@@ -127,19 +127,19 @@ def _new(cls):
 def bearings_bytes(i: int, step: int, t: float, neighbor_ids, bearings, weights=None,
                    heading: float = 0.0) -> bytes:
     """The serialized Bearings message of drone i's sensed neighbours (weights None: 1 each) and heading (for
-    publisher.publish: ~2x cheaper than filling and converting a Python message)."""
+    publisher.publish: ~2x cheaper than filling and converting a Python message; ros_cdr.pack_bearings, the
+    one-pack form of encode_bearings)."""
     sec, nanosec = stamp_parts(t)
-    return ros_cdr.encode_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in neighbor_ids],
-                                   bearings, np.ones(len(neighbor_ids)) if weights is None else weights,
-                                   float(heading))
+    return ros_cdr.pack_bearings(sec, nanosec, WORLD_FRAME, int(i), int(step), neighbor_ids, bearings,
+                                 (1.0,) * len(neighbor_ids) if weights is None else weights, float(heading))
 
 
 def proximity_bytes(i: int, step: int, t: float, ids, rel_positions, rel_velocities=None) -> bytes:
     """The serialized Proximity message: the drones within r_prox, their positions relative to drone i and,
     with a vehicle with dynamics, their relative velocities (None: not measured, an empty sequence)."""
     sec, nanosec = stamp_parts(t)
-    return ros_cdr.encode_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), [int(j) for j in ids],
-                                    rel_positions, () if rel_velocities is None else rel_velocities)
+    return ros_cdr.pack_proximity(sec, nanosec, WORLD_FRAME, int(i), int(step), ids, rel_positions,
+                                  () if rel_velocities is None else rel_velocities)
 
 
 def odometry_bytes(i: int, t: float, position, velocity, heading: float, yaw_rate: float) -> bytes:
@@ -148,8 +148,33 @@ def odometry_bytes(i: int, t: float, position, velocity, heading: float, yaw_rat
     velocity in the world frame, twist.angular.z = the yaw rate; covariances zero (exact)."""
     sec, nanosec = stamp_parts(t)
     half = 0.5 * float(heading)
-    return ros_cdr.encode_odometry(sec, nanosec, WORLD_FRAME, body_frame(i), position,
-                                   (0.0, 0.0, math.sin(half), math.cos(half)), velocity, (0.0, 0.0, float(yaw_rate)))
+    return ros_cdr.pack_odometry(sec, nanosec, WORLD_FRAME, body_frame(i), position,
+                                 (0.0, 0.0, math.sin(half), math.cos(half)), velocity, (0.0, 0.0, float(yaw_rate)))
+
+
+def state_bytes(message, t: float) -> bytes:
+    """NeighborMessage (distributed.messages) -> the serialized NeighborState (what state_msg fills, as bytes:
+    publish() then skips rclpy's conversion of a Python message, ~3x cheaper)."""
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.pack_neighbor_state(sec, nanosec, WORLD_FRAME, int(message.sender), int(message.step),
+                                       int(message.round), message.p_hat, message.x, message.consensus,
+                                       float(message.heading), message.seen_ids, message.seen_weights,
+                                       message.seen_bearings)
+
+
+def step_done_bytes(i: int, step: int, t: float, status: int, velocity, p_hat, lambda4_hat: float,
+                    rejected: int, omega: float, odometry_missing: int) -> bytes:
+    """The serialized StepDone: drone i's answer to `step` (status DONE) or its READY."""
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.pack_step_done(sec, nanosec, WORLD_FRAME, int(i), int(step), int(status), velocity, p_hat,
+                                  float(lambda4_hat), int(rejected), float(omega), int(odometry_missing))
+
+
+def twist_bytes(t: float, linear, yaw_rate: float) -> bytes:
+    """The serialized geometry_msgs/TwistStamped of a command: frame world, twist.linear = u_i, angular.z =
+    the yaw rate omega_i."""
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.pack_twist_stamped(sec, nanosec, WORLD_FRAME, linear, (0.0, 0.0, float(yaw_rate)))
 
 
 def stamp_step(header, dt: float) -> int:
