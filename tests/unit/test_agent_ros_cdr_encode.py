@@ -48,7 +48,7 @@ def test_encoded_measurements_equal_rclpy_serialization(seed):
         assert isinstance(proximity_msg(i, step, t, prox_ids, rel), Proximity)
     # and the receiver's decoder reads them back
     got = ros_cdr.bearings(rt.bearings_bytes(3, 7, 0.07, [1, 2], np.ones((2, 3))))
-    assert (got.id, got.step, got.neighbor_ids, got.bearings.tolist(), got.header.frame_id) == \
+    assert (got.id, got.step, got.neighbor_ids, list(got.bearings), got.header.frame_id) == \
         (3, 7, [1, 2], [1.0] * 6, "world")
 
 

@@ -86,7 +86,7 @@ def test_agent_messages_as_bytes_equal_rclpy(seed):
         d = ros_cdr.DECODERS["StepDone"](raw)
         assert (d.id, d.step, d.status, d.rejected_messages, d.odometry_missing, d.omega) == (i, step, status, rej,
                                                                                               odo, om)
-        assert d.velocity.tolist() == u.tolist() and d.p_hat.tolist() == p.tolist()
+        assert list(d.velocity) == u.tolist() and list(d.p_hat) == p.tolist()
 
         w = float(rng.normal())
         raw = rt.twist_bytes(t, u, w)

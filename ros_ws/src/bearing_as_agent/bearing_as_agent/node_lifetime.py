@@ -7,6 +7,7 @@ import ctypes
 import os
 import signal
 import sys
+import time
 from typing import Any, Callable
 
 
@@ -134,11 +135,23 @@ def run_nodes(make_nodes: Callable[[], list], args=None) -> int:
         if prof_dir:
             import cProfile
 
-            prof = cProfile.Profile()
+            # BEARING_AS_PROFILE_CLOCK=cpu: the main thread's CPU time, not wall time (on a loaded machine a
+            # call's wall time is mostly the waits for a core, which a wall-clock profile charges to the call)
+            cpu = os.environ.get("BEARING_AS_PROFILE_CLOCK") == "cpu"
+            prof = cProfile.Profile(time.thread_time) if cpu else cProfile.Profile()
             prof.enable()
         try:
             parent = os.environ.get("BEARING_AS_PARENT_PID")
-            while not stop and rclpy.ok() and exit_code() is None and not orphaned(parent):
+            # the end conditions (a node's exit code, the context, the parent) are looked at every 20 ms, not
+            # after every callback: a composed process runs some ten callbacks per drone and step, and the
+            # checks cost microseconds each (measured: 4 % of a K = 7 process's main thread)
+            next_check = 0.0
+            while not stop:
+                now = time.monotonic()
+                if now >= next_check:
+                    if not rclpy.ok() or exit_code() is not None or orphaned(parent):
+                        break
+                    next_check = now + 0.02
                 executor.spin_once(timeout_sec=0.2)
             if not stop and orphaned(parent):
                 print("error: the process that started this node is gone; stopping", file=sys.stderr)

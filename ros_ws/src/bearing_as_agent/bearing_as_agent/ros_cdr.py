@@ -122,13 +122,16 @@ def _fast_header(buf: bytes):
 
 
 def _f8(buf: bytes, p: int, n: int) -> tuple:
-    """n float64 at the 8-aligned position >= p -> (array copy, position after)."""
-    if n:
-        p = _al(p, 8)
+    """n float64 at the 8-aligned position >= p -> (tuple of floats, position after). A tuple, not an array:
+    the receivers iterate and sum these few numbers in Python (messages.Inbox.reason: ~3x cheaper on a tuple
+    than on a numpy array's scalars), and the in-process network hands the Agent tuples too."""
+    if not n:
+        return (), p
+    p = _al(p, 8)
     q = p + 8 * n
     if q > len(buf):
         raise ValueError("message truncated")
-    return np.frombuffer(buf, dtype=_F8, count=n, offset=p).copy(), q
+    return struct.unpack_from(f"<{n}d", buf, p), q
 
 
 def _u32(buf: bytes, p: int) -> tuple:
@@ -159,17 +162,21 @@ def _u32_seq(buf: bytes, p: int) -> tuple:
     return list(struct.unpack_from(f"<{n}I", buf, p)), p + 4 * n
 
 
+def _f8_seq(buf: bytes, p: int) -> tuple:
+    """A sequence<float64> at p -> (tuple, position after)."""
+    n, p = _seq_len(buf, p, 8)
+    return _f8(buf, p, n)
+
+
 def bearings(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)
     i, step, p = _id_step(buf, p)
     ids, p = _u32_seq(buf, p)
-    m, p = _seq_len(buf, p, 8)
-    b, p = _f8(buf, p, m)
-    m, p = _seq_len(buf, p, 8)
-    w, p = _f8(buf, p, m)
+    b, p = _f8_seq(buf, p)
+    w, p = _f8_seq(buf, p)
     psi, p = _f8(buf, p, 1)
-    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, weights=w, heading=float(psi[0]))
+    return SimpleNamespace(header=h, id=i, step=step, neighbor_ids=ids, bearings=b, weights=w, heading=psi[0])
 
 
 def proximity(raw) -> SimpleNamespace:
@@ -177,10 +184,8 @@ def proximity(raw) -> SimpleNamespace:
     h, p = _fast_header(buf)
     i, step, p = _id_step(buf, p)
     ids, p = _u32_seq(buf, p)
-    m, p = _seq_len(buf, p, 8)
-    rel, p = _f8(buf, p, m)
-    m, p = _seq_len(buf, p, 8)
-    rel_v, p = _f8(buf, p, m)
+    rel, p = _f8_seq(buf, p)
+    rel_v, p = _f8_seq(buf, p)
     return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel, rel_velocities=rel_v)
 
 
@@ -391,43 +396,49 @@ def pack_odometry(sec: int, nanosec: int, frame: str, child: str, position, orie
                            *_flat(angular))
 
 
+# NeighborState from sender_id to the length of x: (uint32 sender, uint64 step, uint32 round, float64[3] p_hat,
+# uint32 len(x)), by where sender_id falls relative to the 8-byte grid
+_STATE_HEAD = {0: struct.Struct("<I4xQI4x3dI"), 4: struct.Struct("<IQI4x3dI")}
+
+
 def neighbor_state(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)
-    sender, step, p = _id_step(buf, p)
-    rnd, p = _u32(buf, p)
-    ph, p = _f8(buf, p, 3)
-    m, p = _seq_len(buf, p, 8)
-    x, p = _f8(buf, p, m)
-    m, p = _seq_len(buf, p, 8)
-    cons, p = _f8(buf, p, m)
+    p = _al(p, 4)
+    head = _STATE_HEAD[(p - _HDR) % 8]
+    if p + head.size > len(buf):
+        raise ValueError("message truncated")
+    sender, step, rnd, p0, p1, p2, nx = head.unpack_from(buf, p)
+    p += head.size
+    if nx > (len(buf) - p) // 8:
+        raise ValueError("sequence longer than the message")
+    x, p = _f8(buf, p, nx)
+    cons, p = _f8_seq(buf, p)
     psi, p = _f8(buf, p, 1)
     seen, p = _u32_seq(buf, p)
-    m, p = _seq_len(buf, p, 8)
-    sw, p = _f8(buf, p, m)
-    m, p = _seq_len(buf, p, 8)
-    sb, p = _f8(buf, p, m)
-    return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=ph, x=x,
-                           consensus=cons, heading=float(psi[0]), seen_ids=seen, seen_weights=sw, seen_bearings=sb)
+    sw, p = _f8_seq(buf, p)
+    sb, p = _f8_seq(buf, p)
+    return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=(p0, p1, p2), x=x,
+                           consensus=cons, heading=psi[0], seen_ids=seen, seen_weights=sw, seen_bearings=sb)
 
 
 READY, DONE = 0, 1
+# StepDone after its header: uint32 id, uint64 step, uint8 status, float64 velocity[3], p_hat[3], lambda4_hat,
+# uint32 rejected_messages, float64 omega, uint32 odometry_missing, by where id falls on the 8-byte grid
+_DONE_BODY = {0: struct.Struct("<I4xQB7x7dI4xdI"), 4: struct.Struct("<IQB7x7dI4xdI")}
 
 
 def step_done(raw) -> SimpleNamespace:
     buf = _bytes(raw)
     h, p = _fast_header(buf)
-    i, step, p = _id_step(buf, p)
-    if p + 1 > len(buf):
+    p = _al(p, 4)
+    body = _DONE_BODY[(p - _HDR) % 8]
+    if p + body.size > len(buf):
         raise ValueError("message truncated")
-    status = buf[p]
-    vals, p = _f8(buf, p + 1, 7)
-    rej, p = _u32(buf, p)
-    om, p = _f8(buf, p, 1)
-    odo, p = _u32(buf, p)
-    return SimpleNamespace(header=h, id=i, step=step, status=status, velocity=vals[:3], p_hat=vals[3:6],
-                           lambda4_hat=float(vals[6]), rejected_messages=rej, omega=float(om[0]),
-                           odometry_missing=odo, READY=READY, DONE=DONE)
+    i, step, status, v0, v1, v2, q0, q1, q2, lam, rej, om, odo = body.unpack_from(buf, p)
+    return SimpleNamespace(header=h, id=i, step=step, status=status, velocity=(v0, v1, v2), p_hat=(q0, q1, q2),
+                           lambda4_hat=lam, rejected_messages=rej, omega=om, odometry_missing=odo, READY=READY,
+                           DONE=DONE)
 
 
 def _general(kind):

@@ -239,14 +239,20 @@ def state_msg(message, t: float, msg=None):
 
 
 def message_from_state(msg):
-    """NeighborState -> NeighborMessage (copies: rclpy reuses the msg's arrays)."""
+    """NeighborState -> NeighborMessage, its numbers as tuples of floats (copies: rclpy reuses the msg's arrays;
+    tuples: what the Agent's own messages and the in-process network carry, and ~3x cheaper for the receiver's
+    audit to sum than numpy scalars; ros_cdr's decoders give tuples already)."""
     return NeighborMessage(sender=int(msg.sender_id), step=int(msg.step), round=int(msg.round),
-                           p_hat=np.array(msg.p_hat, dtype=np.float64),
-                           x=np.array(msg.x, dtype=np.float64),
-                           consensus=np.array(msg.consensus, dtype=np.float64), heading=float(msg.heading),
-                           seen_ids=tuple(int(j) for j in msg.seen_ids),
-                           seen_weights=np.array(msg.seen_weights, dtype=np.float64),
-                           seen_bearings=np.array(msg.seen_bearings, dtype=np.float64))
+                           p_hat=_floats(msg.p_hat), x=_floats(msg.x), consensus=_floats(msg.consensus),
+                           heading=float(msg.heading), seen_ids=tuple(int(j) for j in msg.seen_ids),
+                           seen_weights=_floats(msg.seen_weights), seen_bearings=_floats(msg.seen_bearings))
+
+
+def _floats(values) -> tuple:
+    """A tuple of Python floats (a tuple of floats, from ros_cdr, as it is)."""
+    if type(values) is tuple:
+        return values
+    return tuple(np.asarray(values, dtype=np.float64).tolist())
 
 
 def measurement_arrays(meas):
