@@ -16,7 +16,7 @@ COMMANDS = [
     ["bearing_as_sim.bringup"], ["bearing_as_sim.experiment"], ["bearing_as_sim.inspect"],
     ["bearing_as_sim.figures"], ["bearing_as_sim.study"], ["bearing_as_sim.bench"],
     ["bearing_as_sim.replay"], ["bearing_as_sim.animate"], ["bearing_as_sim.keys"],
-    *[["bearing_as_sim.bench", s] for s in ("experiment", "distributed", "ros", "scale", "cpu", "fidelity",
+    *[["bearing_as_sim.bench", s] for s in ("experiment", "distributed", "ros", "scale", "soak", "cpu", "fidelity",
                                                        "study", "animate", "stress", "vehicle-separation")],
 ]
 

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|cpu|fidelity|study|animate|vehicle-fit|vehicle-separation|stress|cluster`.
+"""Benchmarks: `python -m bearing_as_sim.bench experiment|distributed|ros|scale|soak|cpu|fidelity|study|animate|vehicle-fit|vehicle-separation|stress|cluster`.
 
 Each prints measured figures (ratios side by side in one run, since these machines are noisy) and ends with
 one JSON line. Targets are reported, never asserted.
@@ -24,6 +24,8 @@ SUITES = {
                                                                       "dynamics (7 drones, cycle, 20 s, in process)"),
     "stress": ("bearing_as_sim.bench.stress", "short bringups stopped at random moments: every process must "
                                               "exit in time, none left behind (stacks of a stuck one)"),
+    "soak": ("bearing_as_sim.bench.soak", "one long realtime run (default N = 40, 10 min): missed deadlines, "
+                                          "step latency, RSS at start and end, CPU per agent, one verdict"),
     "cluster": ("bearing_as_sim.bench.cluster", "--cluster local:W against --workers W: speed, start-up, "
                                                 "overhead per chunk"),
 }

@@ -43,9 +43,10 @@ def target_met(value, target: str) -> bool | None:
     return value >= float(bound) if op == ">=" else value <= float(bound)
 
 
-def bringup(out: str, domain: int, *args, timeout: float = 600, sampler=None) -> dict:
+def bringup(out: str, domain: int, *args, timeout: float = 600, sampler=None, on_line=None) -> dict:
     """Run one bringup to its end; with `sampler`, call it when the run starts (discovery done) and at each
-    progress line (once a second while it runs), and return the first and the last in s["_samples"]."""
+    progress line (once a second while it runs), and return the first and the last in s["_samples"];
+    `on_line(line)` sees every line the bringup prints (after the sampler)."""
     cmd = [sys.executable, "-m", "bearing_as_sim.bringup", "--out", out, "--domain-id", str(domain),
            *[str(a) for a in args]]
     if "--quiet" not in cmd and sampler is None:
@@ -56,6 +57,8 @@ def bringup(out: str, domain: int, *args, timeout: float = 600, sampler=None) ->
     for line in proc.stdout:  # progress lines arrive once per second: the loop is cheap
         if sampler is not None and (line.startswith("discovery done") or (samples and line.startswith("t="))):
             samples.append(sampler())
+        if on_line is not None:
+            on_line(line)
         if time.monotonic() > end:
             proc.kill()
             break
