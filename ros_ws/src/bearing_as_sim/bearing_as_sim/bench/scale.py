@@ -10,6 +10,12 @@ For each N of --ns (default 7, 14, 28, 56, 112):
    --realtime-ns holding 50 Hz with under 1% missed deadlines, with K = 1 and with best_k (the simulator's
    CPU share beside it: what bounds N), and the resident memory per agent.
 
+`--table`: only the realtime table the quiet-machine figures are taken with: for each N of --realtime-ns and
+each K of --table-ks (default 1,auto; and with --auth-too without and with signed messages) one 50 Hz run of
+--realtime-duration s -> CPU per agent, of which maths (the in-process estimate: the distributed backend's CPU
+per drone-step x 50 Hz; the rest is messages), the simulator's CPU, the missed-deadline rate, whether it held,
+and the load average at the run's start; a markdown table and one JSON line.
+
 Runs stop being started once the wall-time budget (--budget-s) is spent; what was skipped is null in the
 JSON. Writes scale.png in --out and ends with one JSON line: n, inproc_agent_steps_per_s,
 centralized_run_steps_per_s, lockstep_steps_per_s_dds, agent_cpu_fraction_50hz {k1, best, best_k},
@@ -78,6 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--domain-id", dest="domain_id", type=int,
                     default=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0) or 57)
     ap.add_argument("--out", default=None, help="keep the runs and scale.png here (default: a temp dir)")
+    ap.add_argument("--table", action="store_true",
+                    help="only the realtime table: each N of --realtime-ns x each K of --table-ks -> CPU per agent "
+                         "(of which maths), simulator CPU, missed deadlines, load")
+    ap.add_argument("--table-ks", dest="table_ks", type=table_ks, default=[1, "auto"],
+                    help="K of the table, integers or auto (default 1,auto)")
+    ap.add_argument("--auth-too", dest="auth_too", action="store_true",
+                    help="the table's runs also with --auth (signed messages), side by side")
     return ap
 
 
@@ -127,6 +140,96 @@ def rss_per_agent(s: dict):
     return sum(rss.values()) / len(drones) if drones and rss else None
 
 
+def realtime_run(root: str, dom: int, n: int, k: int, duration: float, auth: bool = False) -> dict:
+    """One 50 Hz realtime bringup on --graph rigid with K agents per process: CPU per agent (a composed
+    process's CPU over its K drones), the simulator's CPU, the missed-deadline rate, whether it holds (< 1 %
+    missed, completed), RSS per agent, and the load average when it started."""
+    load = load_average()
+    out = os.path.join(root, f"realtime_n{n}_k{k}{'_auth' if auth else ''}")
+    s = bringup(out, dom, "--n", n, "--graph", "rigid", "--mode", "realtime", "--duration", duration,
+                "--agents-per-process", k, "--discovery-timeout", 120, *(["--auth"] if auth else []),
+                sampler=proc_sampler(out))
+    rate = s["missed_deadline_rate"]
+    return {"n": n, "k": k, "auth": auth, "cpu": mean_agent_cpu(s), "sim_cpu": sim_cpu_fraction(s),
+            "missed": rate, "holds": bool(s["_exit"] == 0 and rate is not None and rate < 0.01),
+            "rss": rss_per_agent(s), "load": load, "latency_ms": s.get("latency_ms")}
+
+
+def maths_per_agent(n: int, rate: float = 50.0, seconds: float = 1.0) -> float:
+    """The maths' share of an agent at `rate` Hz, estimated in process: the CPU of the distributed backend's
+    lockstep run (N Agents, World, in-process network: no ROS) per drone-step, times the rate."""
+    from bearing_as_agent.core.graphs import make_graph
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.engines import distributed as distributed_backend
+
+    params = Params(n=n, duration=seconds, dt=1.0 / rate)
+    graph = make_graph("rigid", n)
+    distributed_backend.simulate(graph, params.replace(duration=5 / rate), [0], "as")   # imports, first calls
+    c0 = time.process_time()
+    distributed_backend.simulate(graph, params, [0], "as")
+    return (time.process_time() - c0) / (params.steps * n) * rate
+
+
+def table_ks(text: str) -> list:
+    """`--table-ks`: comma-separated K (integers >= 1) or `auto`."""
+    out = []
+    for part in [p.strip() for p in text.split(",") if p.strip()]:
+        if part == "auto":
+            out.append(part)
+            continue
+        try:
+            k = int(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--table-ks takes integers or 'auto', got {part!r}") from None
+        if k < 1:
+            raise argparse.ArgumentTypeError(f"--table-ks takes K >= 1, got {k}")
+        out.append(k)
+    if not out:
+        raise argparse.ArgumentTypeError("--table-ks is empty")
+    return out
+
+
+def format_table(rows: list) -> list[str]:
+    """The realtime table: N x K (x auth) -> CPU per agent (of which maths, the in-process estimate), simulator
+    CPU, missed deadlines, load average at the run's start."""
+    def f(v, fmt):
+        return "n/a" if v is None else format(v, fmt)
+
+    lines = ["| N | K | auth | CPU per agent | of which maths | simulator CPU | missed | holds | load |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['n']} | {r['k']} | {'on' if r['auth'] else 'off'} | {f(r['cpu'], '.4f')} | "
+                     f"{f(r.get('maths'), '.4f')} | {f(r['sim_cpu'], '.3f')} | "
+                     f"{f(None if r['missed'] is None else 100 * r['missed'], '.2f')} % | "
+                     f"{'yes' if r['holds'] else 'no'} | {f(r['load'], '.2f')} |")
+    return lines
+
+
+def realtime_table(args, root: str, dom: int) -> int:
+    """`--table`: for each N of --realtime-ns and each K of --table-ks (and with --auth-too, without and with
+    signed messages), one realtime run; prints the table and one JSON line."""
+    from bearing_as_agent.process_layout import available_cores, auto_k
+
+    cores = available_cores()
+    rows, maths = [], {}
+    for n in args.realtime_ns:
+        maths[n] = maths_per_agent(n)
+        for k in args.table_ks:
+            kk = auto_k(n, cores) if k == "auto" else min(int(k), n)
+            for auth in ((False, True) if args.auth_too else (False,)):
+                r = realtime_run(root, dom, n, kk, args.realtime_duration, auth)
+                r["maths"], r["k_asked"] = maths[n], k
+                rows.append(r)
+                print(format_table([r])[-1], flush=True)
+    print("\n".join(format_table(rows)))
+    print("CPU per agent: its process's utime + stime over the running phase / K, fraction of one core; maths: "
+          "the in-process estimate (bench.scale.maths_per_agent), the rest is messages; load: 1-minute load "
+          f"average at each run's start (figures are judged only at <= 2); {cores} cores")
+    print(json.dumps({"realtime_table": [{k: r[k] for k in ("n", "k", "k_asked", "auth", "cpu", "maths", "sim_cpu",
+                                                             "missed", "holds", "rss", "load")} for r in rows]}))
+    return 0
+
+
 def main(argv=None) -> int:
     from bearing_as_agent.core.graphs import make_graph
     from bearing_as_agent.core.params import Params
@@ -148,6 +251,8 @@ def main(argv=None) -> int:
     load_start = load_average()
     print(f"bench scale: runs in {root}, ROS_DOMAIN_ID {dom}, {os.cpu_count()} cores, load average "
           f"{load_start:.2f}, budget {args.budget_s:g} s", flush=True)
+    if args.table:
+        return realtime_table(args, root, dom)
     ns = args.ns
     res = {"n": ns, "inproc_agent_steps_per_s": [], "centralized_run_steps_per_s": [],
            "lockstep_steps_per_s_dds": [], "sim_cpu_ms_per_step_lockstep": [], "figure_s": []}
@@ -175,16 +280,12 @@ def main(argv=None) -> int:
     def realtime(n: int, k: int, duration: float) -> dict | None:
         if not budget_left():
             return None
-        out = os.path.join(root, f"realtime_n{n}_k{k}")
-        s = bringup(out, dom, "--n", n, "--graph", "rigid", "--mode", "realtime", "--duration", duration,
-                    "--agents-per-process", k, "--discovery-timeout", 120, sampler=proc_sampler(out))
-        rate, cpu = s["missed_deadline_rate"], mean_agent_cpu(s)
-        holds = bool(s["_exit"] == 0 and rate is not None and rate < 0.01)
-        print(f"realtime N={n:<3d} K={k:<3d} 50 Hz: missed {100 * (rate or 0):.2f}%, agent CPU "
-              f"{(cpu if cpu is not None else float('nan')):.4f}, simulator CPU "
-              f"{(sim_cpu_fraction(s) or float('nan')):.3f} of a core -> {'holds' if holds else 'does not hold'}",
-              flush=True)
-        return {"cpu": cpu, "holds": holds, "rss": rss_per_agent(s), "sim_cpu": sim_cpu_fraction(s)}
+        r = realtime_run(root, dom, n, k, duration)
+        print(f"realtime N={n:<3d} K={k:<3d} 50 Hz: missed {100 * (r['missed'] or 0):.2f}%, agent CPU "
+              f"{(r['cpu'] if r['cpu'] is not None else float('nan')):.4f}, simulator CPU "
+              f"{(r['sim_cpu'] or float('nan')):.3f} of a core, load {r['load']:.2f} -> "
+              f"{'holds' if r['holds'] else 'does not hold'}", flush=True)
+        return r
 
     r1 = realtime(7, 1, args.realtime_duration)
     by_k = {}
