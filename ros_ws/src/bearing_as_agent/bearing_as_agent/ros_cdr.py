@@ -214,14 +214,25 @@ def _odometry(h, child: str, f: np.ndarray) -> SimpleNamespace:
                            twist=SimpleNamespace(twist=twist))
 
 
+# the 13 numbers read: position, orientation, (the pose's covariance skipped), linear, angular
+_ODOM_READ = struct.Struct("<7d288x6d")
+
+
 def odometry(raw) -> SimpleNamespace:
     """nav_msgs/Odometry: header, child_frame_id, pose.pose (position, orientation) and twist.twist (linear,
     angular)."""
     buf = _bytes(raw)
     h, p = _fast_header(buf)
     child, p = _string(buf, p)
-    f, p = _f8(buf, p, _ODOM_F8)
-    return _odometry(h, child, f)
+    p = _al(p, 8)
+    if p + 8 * _ODOM_F8 > len(buf):
+        raise ValueError("message truncated")
+    px, py, pz, qx, qy, qz, qw, lx, ly, lz, ax, ay, az = _ODOM_READ.unpack_from(buf, p)
+    pose = SimpleNamespace(position=SimpleNamespace(x=px, y=py, z=pz),
+                           orientation=SimpleNamespace(x=qx, y=qy, z=qz, w=qw))
+    twist = SimpleNamespace(linear=SimpleNamespace(x=lx, y=ly, z=lz), angular=SimpleNamespace(x=ax, y=ay, z=az))
+    return SimpleNamespace(header=h, child_frame_id=child, pose=SimpleNamespace(pose=pose),
+                           twist=SimpleNamespace(twist=twist))
 
 
 # --- encoders (the simulator publishes its measurements pre-serialized: rclpy's conversion of a Python
