@@ -37,3 +37,38 @@ def test_lockstep_is_bit_identical_for_every_k(ros_env, spawn, tmp_path):
         for key in a.files:
             assert np.array_equal(a[key], b[key], equal_nan=True), (k, key)
     assert s[1]["estimation_error_final"] < np.load(tmp_path / "k1" / "series.npz")["estimation_error"][0]
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.timeout(150)
+def test_realtime_composed_agents_exchange_in_memory_and_still_publish(ros_env, rclpy_context, spawn, tmp_path):
+    """K = N in realtime: every link is in memory (no agent subscribes to another's state), yet a tool sees
+    every drone's /drone_<i>/state at the control rate, and the run flies towards the formation."""
+    from bearing_as_msgs.msg import NeighborState
+
+    from bearing_as_agent.ros_transport import qos_realtime
+    from ros_bringup_helpers import Observer, wait_for_text
+
+    out = tmp_path / "rt"
+    p = spawn(bringup_cmd(out, "--n", N, "--graph", "cycle", "--method", "clf", "--mode", "realtime", "--duration",
+                          8, "--seed", 0, "--agents-per-process", N), env=ros_env, name="rt")
+    assert wait_for_text(p, "discovery done", 60), p.stderr_text()
+    obs = Observer(rclpy_context)
+    try:
+        steps = {i: set() for i in range(N)}
+        for i in range(N):
+            obs.node.create_subscription(NeighborState, f"/drone_{i}/state",
+                                         lambda m, i=i: steps[i].add(int(m.step)), qos_realtime())
+        for i in range(N):   # the agents' own subscriptions: their measurements, no state topic
+            subs = {t for t, _ in obs.node.get_subscriber_names_and_types_by_node("agent", f"/drone_{i}")}
+            assert not any(t.endswith("/state") for t in subs), (i, subs)
+        assert obs.until(lambda _v: all(len(s) >= 50 for s in steps.values()), 40), {i: len(s) for i, s in steps.items()}
+    finally:
+        obs.close()
+    assert p.wait(timeout=60) == 0, p.stderr_text()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps"] == 400 and s["rejected_messages"] == 0
+    assert s["formation_error_final"] < np.load(out / "series.npz")["formation_error"][0]
+    log = (out / "logs" / f"drones_0-{N - 1}.log").read_text()
+    assert f"drone 0: neighbours [1, {N - 1}] (in memory: [1, {N - 1}])" in log
