@@ -150,9 +150,15 @@ def realtime_run(root: str, dom: int, n: int, k: int, duration: float, auth: boo
                 "--agents-per-process", k, "--discovery-timeout", 120, *(["--auth"] if auth else []),
                 sampler=proc_sampler(out))
     rate = s["missed_deadline_rate"]
-    return {"n": n, "k": k, "auth": auth, "cpu": mean_agent_cpu(s), "sim_cpu": sim_cpu_fraction(s),
-            "missed": rate, "holds": bool(s["_exit"] == 0 and rate is not None and rate < 0.01),
-            "rss": rss_per_agent(s), "load": load, "latency_ms": s.get("latency_ms")}
+    cpu, sim = mean_agent_cpu(s), sim_cpu_fraction(s)
+    wall, steps = s.get("wall_time_s") or 0.0, s.get("steps") or 0
+    answers = (s.get("latency_ms") or {}).get("count") or 0
+    # per answer and per step: what a loaded machine's CPU shares hide (an agent that misses skips steps)
+    return {"n": n, "k": k, "auth": auth, "cpu": cpu, "sim_cpu": sim, "missed": rate,
+            "holds": bool(s["_exit"] == 0 and rate is not None and rate < 0.01), "rss": rss_per_agent(s),
+            "load": load, "latency_ms": s.get("latency_ms"),
+            "agent_ms_per_answer": 1e3 * cpu * wall * n / answers if cpu is not None and answers else None,
+            "sim_ms_per_step": 1e3 * sim * wall / steps if sim is not None and steps else None}
 
 
 def maths_per_agent(n: int, rate: float = 50.0, seconds: float = 1.0) -> float:
@@ -195,11 +201,12 @@ def format_table(rows: list) -> list[str]:
     def f(v, fmt):
         return "n/a" if v is None else format(v, fmt)
 
-    lines = ["| N | K | auth | CPU per agent | of which maths | simulator CPU | missed | holds | load |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| N | K | auth | CPU per agent | of which maths | agent ms per answer | simulator CPU | simulator ms "
+             "per step | missed | holds | load |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['n']} | {r['k']} | {'on' if r['auth'] else 'off'} | {f(r['cpu'], '.4f')} | "
-                     f"{f(r.get('maths'), '.4f')} | {f(r['sim_cpu'], '.3f')} | "
+                     f"{f(r.get('maths'), '.4f')} | {f(r.get('agent_ms_per_answer'), '.2f')} | "
+                     f"{f(r['sim_cpu'], '.3f')} | {f(r.get('sim_ms_per_step'), '.2f')} | "
                      f"{f(None if r['missed'] is None else 100 * r['missed'], '.2f')} % | "
                      f"{'yes' if r['holds'] else 'no'} | {f(r['load'], '.2f')} |")
     return lines
@@ -223,9 +230,11 @@ def realtime_table(args, root: str, dom: int) -> int:
                 print(format_table([r])[-1], flush=True)
     print("\n".join(format_table(rows)))
     print("CPU per agent: its process's utime + stime over the running phase / K, fraction of one core; maths: "
-          "the in-process estimate (bench.scale.maths_per_agent), the rest is messages; load: 1-minute load "
-          f"average at each run's start (figures are judged only at <= 2); {cores} cores")
-    print(json.dumps({"realtime_table": [{k: r[k] for k in ("n", "k", "k_asked", "auth", "cpu", "maths", "sim_cpu",
+          "the in-process estimate (bench.scale.maths_per_agent), the rest is messages; ms per answer / per step: "
+          "the same CPU over the answers the simulator received / the steps it ran (comparable across loads); load: "
+          f"1-minute load average at each run's start (figures are judged only at <= 2); {cores} cores")
+    print(json.dumps({"realtime_table": [{k: r[k] for k in ("n", "k", "k_asked", "auth", "cpu", "maths",
+                                                             "agent_ms_per_answer", "sim_cpu", "sim_ms_per_step",
                                                              "missed", "holds", "rss", "load")} for r in rows]}))
     return 0
 
