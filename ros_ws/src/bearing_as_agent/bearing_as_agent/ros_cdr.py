@@ -334,13 +334,25 @@ def _head_items(frame_len: int) -> list:
     return [("i", 1, 4), ("I", 1, 4), ("I", 1, 4), ("s", frame_len, 1)]
 
 
+_FRAMES: dict = {}
+
+
 def _frame(frame: str) -> bytes:
-    return frame.encode("utf-8") + b"\0"
+    """A frame id as CDR string bytes (NUL-terminated), cached: a run has a few dozen."""
+    f = _FRAMES.get(frame)
+    if f is None:
+        f = _FRAMES[frame] = frame.encode("utf-8") + b"\0"
+    return f
 
 
 def _flat(v):
-    """A numpy array as a flat list of floats (unpacking a list into pack is ~3x cheaper); others as given."""
-    return v.ravel().tolist() if isinstance(v, np.ndarray) else v
+    """A numpy array, or a list of rows (K lists of 3), as a flat list of floats (unpacking a list into pack is
+    ~3x cheaper than an array's scalars); a flat sequence as given."""
+    if isinstance(v, np.ndarray):
+        return v.ravel().tolist()
+    if v and isinstance(v[0], (list, tuple)):
+        return [c for row in v for c in row]
+    return v
 
 
 def pack_neighbor_state(sec: int, nanosec: int, frame: str, sender: int, step: int, rnd: int, p_hat, x,
@@ -372,6 +384,18 @@ def pack_twist_stamped(sec: int, nanosec: int, frame: str, linear, angular) -> b
     f = _frame(frame)
     s = _packer(("TwistStamped", len(f)), _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, *linear, *angular)
+
+
+def pack_pose_array(sec: int, nanosec: int, frame: str, points, quaternions) -> bytes:
+    """geometry_msgs/PoseArray: N poses, `points` (N, 3) and `quaternions` (N, 4) (x, y, z, w), serialized."""
+    f = _frame(frame)
+    pts, qs = _flat(points), _flat(quaternions)
+    n = len(pts) // 3
+    if len(qs) != 4 * n:
+        raise ValueError(f"{n} points and {len(qs) // 4} orientations")
+    flat = [v for k in range(n) for v in (*pts[3 * k:3 * k + 3], *qs[4 * k:4 * k + 4])]
+    s = _packer(("PoseArray", len(f), n), _head_items(len(f)) + [("I", 1, 4), ("d", 7 * n, 8)])
+    return _ENCAP + s.pack(sec, nanosec, len(f), f, n, *flat)
 
 
 def pack_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbor_ids, bearings, weights,

@@ -19,6 +19,7 @@ and receivers take only what verifies (`declare_auth`, `subscribe(..., verify=..
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -92,6 +93,7 @@ def set_stamp(stamp, t: float) -> None:
     stamp.sec, stamp.nanosec = stamp_parts(t)
 
 
+@functools.lru_cache(maxsize=8)   # the simulator stamps its 3N messages of a step with the same t
 def stamp_parts(t: float) -> tuple[int, int]:
     """t [s] -> (sec, nanosec) of a builtin_interfaces/Time."""
     sec = math.floor(t)

@@ -145,6 +145,16 @@ class World:
                             weights=None if w_i is None else np.array(w_i),
                             heading=float(self.psi[i]))
 
+    def measurement_lists(self, i: int) -> tuple:
+        """Drone i's measurements as measurement_arrays(measurements(i)) gives them, in the lists they are kept
+        in (what the simulator node serializes, without building the arrays): (neighbour ids, bearings (K
+        lists of 3), proximity ids, relative positions (P lists of 3), relative velocities (P, 3) or None,
+        weights or None (1 each), heading). The same numbers (tests/unit/test_sim_ros_measurement_bytes.py)."""
+        self._measure()
+        b_i, ids, rel_i, seen, w_i = self._per_drone[i]
+        rel_v = None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i]
+        return seen, b_i, ids, rel_i, rel_v, w_i, float(self.psi[i])
+
     # ------------------------------------------------------------------------------------------- step
     def step(self, commands, omega=None) -> None:
         """Apply the velocities (N, 3) and heading rates omega (N,) (None: 0) for one dt: p += dt u,

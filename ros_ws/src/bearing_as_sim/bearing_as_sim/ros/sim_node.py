@@ -148,7 +148,8 @@ class SimNode(Node):
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
         for i in range(self.n):
-            ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = rt.measurement_arrays(self.world.measurements(i))
+            # the World's lists as they are (measurement_lists: the numbers of measurements(i), no arrays)
+            ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = self.world.measurement_lists(i)
             p_i, v_i, psi_i, yaw_rate_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
@@ -179,8 +180,8 @@ class SimNode(Node):
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
             p_hat = self.schedule.p_hat
-            self.publish(self.pub_truth, ros_visuals.pose_array(self.world.p, t, self.world.psi))
-            self.publish(self.pub_est, ros_visuals.pose_array(p_hat, t))
+            self.publish(self.pub_truth, ros_visuals.pose_array_bytes(self.world.p, t, self.world.psi))
+            self.publish(self.pub_est, ros_visuals.pose_array_bytes(p_hat, t))
             cam = self.world.camera if self.world.sensing else None
             self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
                                                                psi=self.world.psi, camera=cam))

@@ -36,6 +36,17 @@ def pose_array(points: np.ndarray, t: float, psi=None):
     return msg
 
 
+def pose_array_bytes(points: np.ndarray, t: float, psi=None) -> bytes:
+    """pose_array(points, t, psi), serialized (ros_cdr.pack_pose_array: the simulator publishes two of these
+    at up to 10 Hz, and building N Pose objects costs milliseconds at N = 40); tested equal to pose_array."""
+    from bearing_as_agent import ros_cdr
+
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    q = [(0.0, 0.0, 0.0, 1.0)] * len(pts) if psi is None else [yaw_quaternion(float(a)) for a in psi]
+    sec, nanosec = rt.stamp_parts(t)
+    return ros_cdr.pack_pose_array(sec, nanosec, rt.WORLD_FRAME, pts, q)
+
+
 def fov_segments(p: np.ndarray, psi: np.ndarray, fov: float, length: float) -> np.ndarray:
     """LINE_LIST points (2 per segment) of each drone's horizontal FoV wedge: two edges from the drone at
     psi +- F/2 and an arc of radius `length` between them. (S, 3)."""
