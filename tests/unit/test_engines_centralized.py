@@ -222,3 +222,28 @@ def test_errors_of_chunked_records_are_those_of_single_records():
         assert np.array_equal(res["estimation_error"][:, c], MET.estimation_error(p_hat, p))
         assert np.array_equal(res["formation_error"][:, c], MET.formation_error(p, sim.p_des))
         assert np.array_equal(res["formation_error_yawfree"][:, c], MET.formation_error_yawfree(p, sim.p_des))
+
+
+@pytest.mark.parametrize("compiled", [None, False])
+def test_gradient_of_a_subset_of_runs_is_the_full_batch_rows(compiled):
+    """nominal_input runs a cluster size's gradient pass on its own runs only: every number is the one a pass
+    over the whole batch gives those runs, bit for bit, for any subset (one run, a few, out of order), on a
+    batch of mixed graphs (edge mask) and cluster sizes 1-3."""
+    from bearing_as_agent.core.params import Params
+    from bearing_as_sim.engines import centralized as C
+    P = Params(duration=0.6, dt=0.01)
+    graphs = [make_graph(name, 7) for name in ("line", "cycle", "rbr") for _ in range(3)]
+    sim = C.BatchSim(graphs, ["as"] * len(graphs), list(range(len(graphs))), P, 10, compiled=compiled)
+    checked = 0
+    for k in range(sim.steps):
+        sim.step()
+        if k % 20 != 5:
+            continue
+        d_hat = np.sqrt(np.einsum("rkx,rkx->rk", sim.z_hat, sim.z_hat))
+        for kc in (1, 2, 3):
+            g, scale, _ = sim.gradient(kc, d_hat)
+            for rows in (np.array([4]), np.array([0, 8]), np.array([7, 2, 5]), np.arange(0, 9, 2)):
+                g_r, scale_r, _ = sim.gradient(kc, d_hat, rows)
+                assert np.array_equal(g_r, g[rows]) and np.array_equal(scale_r, scale[rows])
+                checked += 1
+    assert checked >= 24

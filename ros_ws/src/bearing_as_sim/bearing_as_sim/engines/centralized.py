@@ -395,20 +395,26 @@ class BatchSim:
             # zero-weight vectors to the batch's largest would change the order of its sums (numpy's SIMD
             # accumulators), so its numbers would depend on its batch. One pass per cluster size present.
             sizes = self.sizes
-            # one pass when every run has the same cluster size (most steps; np.unique costs more than this);
+            # one pass when every run has the same cluster size (np.unique costs more than this);
             # the smooth law: one pass over its K lowest pairs
             kcs = (np.array([P.as_modes]) if self.smooth else
                    sizes[:1] if (sizes == sizes[0]).all() else np.unique(sizes))
             for kc in kcs.tolist():
-                g_k, scale_k, h_k = self.gradient(int(kc), d_hat)
-                if len(kcs) == 1:
+                # a pass of several takes only its own runs (without the sensing model: its per-run terms
+                # give a run the same numbers in any subset of the batch, tests/unit/test_engines_centralized.py);
+                # on the line graph most steps have a few tied runs, and a pass over all runs would double the cost
+                rows = None if len(kcs) == 1 else np.nonzero(sizes == kc)[0]
+                g_k, scale_k, h_k = self.gradient(int(kc), d_hat, None if self.sensing else rows)
+                if rows is None:
                     g, scale, h = g_k, scale_k, h_k
                     break
                 if kc == kcs[0]:
-                    g, scale = np.empty_like(g_k), np.empty_like(scale_k)
+                    g = np.empty((Ra,) + g_k.shape[1:])
+                    scale = np.empty((Ra,) + scale_k.shape[1:])
                     h = None if h_k is None else np.empty_like(h_k)
-                rows = self.sizes == kc
-                g[rows], scale[rows] = g_k[rows], scale_k[rows]
+                if self.sensing:
+                    g_k, scale_k = g_k[rows], scale_k[rows]
+                g[rows], scale[rows] = g_k, scale_k
                 if h is not None:
                     h[rows] = h_k[rows]
             if self.sensing:
@@ -430,22 +436,26 @@ class BatchSim:
         if self.u_ff is not None:   # rotating reference: the QP/CLF law acts on v = u - u_ff (V' = sum a_i^T v_i)
             self.u += self.u_ff
 
-    def gradient(self, kc: int, d_hat: np.ndarray):
+    def gradient(self, kc: int, d_hat: np.ndarray, rows: np.ndarray | None = None):
         """(g, scale, h) of every AS run over the first kc vectors of its cluster (h: the heading part, None
-        without the sensing model); nominal_input keeps the rows whose cluster has kc vectors."""
+        without the sensing model); nominal_input keeps the rows whose cluster has kc vectors. rows (indices
+        into the AS runs; not with the sensing model): only those runs, in that order."""
         P, ia, n = self.P, self.ia, self.n
-        Vc = np.matmul(self.Q, self.V[..., :kc]).reshape(self.Ra, n, 3, kc)
+        V, beta, ew = self.V, self.beta_m[ia], self.ew_as
         weights = self.pi if self.smooth else self.weights[:, :kc]
+        if rows is not None:
+            V, beta, weights, d_hat = V[rows], beta[rows], weights[rows], d_hat[rows]
+            ew = None if ew is None else ew[rows]
+        Vc = np.matmul(self.Q, V[..., :kc]).reshape(len(V), n, 3, kc)
         if self.sensing:
             # the model's weights at the estimated distances; the heading part h turns the camera
-            g, h, scale = SEN.gradient(Vc, self.beta_m[ia], d_hat, self.psi[ia], self.edges, self.camera_as,
-                                       P.d_min, weights=weights, edge_mask=self.ew_as, E=self.E,
+            g, h, scale = SEN.gradient(Vc, beta, d_hat, self.psi[ia], self.edges, self.camera_as,
+                                       P.d_min, weights=weights, edge_mask=ew, E=self.E,
                                        weight_grads=self.weight_grads)
             return g, scale, h
         # AS.gradient_cluster, its per-edge terms in one compiled loop (kernels/qp.py)
-        beta = self.beta_m[ia]
         Sb, trS, _ = AS.cluster_products(Vc, weights, beta, self.edges)
-        g, scale = AS.gradient_from_edge_terms(*self.edge_terms(Sb, trS, beta, d_hat, P.d_min, self.ew_as), self.E)
+        g, scale = AS.gradient_from_edge_terms(*self.edge_terms(Sb, trS, beta, d_hat, P.d_min, ew), self.E)
         return g, scale, None
 
     # 5.
