@@ -286,6 +286,25 @@ def test_compiled_gradient_edge_terms_are_core_bit_for_bit(R, masked):
     assert all(np.array_equal(a, b) for a, b in zip(AS.gradient_from_edge_terms(*fast, E), ref))
 
 
+@pytest.mark.parametrize("R, K", [(1, 1), (75, 1), (3, 2), (75, 2), (4, 3)])
+def test_compiled_cluster_products_are_core_bit_for_bit(R, K):
+    """kernels/qp.py cluster_products against core.active_sensing.cluster_products, sign of zero included (an
+    edge whose drones have the same vector entries gives w_k^a = 0), with the engine's inputs: V lifted by the
+    translation complement, weights a column slice of the tie weights; K = 3 takes the numpy form."""
+    from bearing_as_agent.core import active_sensing as AS
+    from bearing_as_sim.engines.kernels import qp as QK
+    g = make_graph("rbr", 7)
+    rng = np.random.default_rng(10 * R + K)
+    Vd = rng.standard_normal((R, 18, 5))
+    V = np.matmul(GR.translation_complement(7), Vd[..., :K]).reshape(R, 7, 3, K)
+    V[:, g.edges[0, 1]] = V[:, g.edges[0, 0]]
+    weights = np.full((R, 5), 1.0 / K)[:, :K]
+    beta, _ = B.bearings(rng.standard_normal((R, 7, 3)), g.edges)
+    fast, plain = QK.cluster_products(V, weights, beta, g.edges), AS.cluster_products(V, weights, beta, g.edges)
+    for a, b in zip(fast, plain):
+        assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
 def test_compiled_tie_cluster_is_core_tie_mask():
     """kernels/gramian.py tie_cluster against core.gramian.tie_mask and its count, with exact ties, ties
     within tie_tol, lambda4 = 0 (the eps floor) and a negative lambda4."""

@@ -250,6 +250,7 @@ class BatchSim:
         self.project = EK.project if fast else EK.project_numpy
         self.as_input = QK.as_input if fast else QK.as_input_numpy
         self.edge_terms = QK.edge_terms if fast else AS.edge_terms
+        self.cluster_products = QK.cluster_products if fast else AS.cluster_products
         self.count_cbf = CK.count_steps if fast else CK.count_steps_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
@@ -453,8 +454,8 @@ class BatchSim:
                                        P.d_min, weights=weights, edge_mask=ew, E=self.E,
                                        weight_grads=self.weight_grads)
             return g, scale, h
-        # AS.gradient_cluster, its per-edge terms in one compiled loop (kernels/qp.py)
-        Sb, trS, _ = AS.cluster_products(Vc, weights, beta, self.edges)
+        # AS.gradient_cluster, its cluster products and per-edge terms in compiled loops (kernels/qp.py)
+        Sb, trS, _ = self.cluster_products(Vc, weights, beta, self.edges)
         g, scale = AS.gradient_from_edge_terms(*self.edge_terms(Sb, trS, beta, d_hat, P.d_min, ew), self.E)
         return g, scale, None
 

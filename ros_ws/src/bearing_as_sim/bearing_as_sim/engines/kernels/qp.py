@@ -1,5 +1,6 @@
-"""Compiled terms of the AS law (28) in the batched engine: the gradient's per-edge terms q_k, (2/d) tr S_k
-(core.active_sensing.edge_terms; the cluster products and the sums over the edges stay core's), and per drone
+"""Compiled terms of the AS law (28) in the batched engine: the tied cluster's products S_k beta_k, tr S_k
+(core.active_sensing.cluster_products, for clusters of one or two vectors), the gradient's per-edge terms q_k,
+(2/d) tr S_k (core.active_sensing.edge_terms; the sums over the edges stay core's), and per drone
 the direction c_i of the gradient (core.active_sensing.direction) and the QP's pieces H^-1 a_i, num_i, den_i
 (core.qp_clf.as_terms), in one loop over the drones; the sums over the drones, the multiplier and the input stay
 core.qp_clf's (as_input_from_terms).
@@ -9,7 +10,10 @@ H^-1), whose fixed cost per call is what a single run's step pays.
 
 Exact: every number is the numpy form's, bit for bit (tests/unit/test_engines_kernels.py): elementwise operations
 in the same order, the sum over x, y, z of np.sum as ((x + y) + z), and numpy's einsum over x, y, z as
-(x x' + z z') + y y' (kernels/edges.py). Without numba the numpy forms run.
+(x x' + z z') + y y' (kernels/edges.py). The cluster products follow their three einsums: w_k^a . beta_k is
+(x x' + z z') + y y' for one vector and x x' + y y' + z z' in order for two (numpy picks another inner loop),
+S_k beta_k sums over the vectors in order, and tr S_k over x, then the vectors, of (w w) weight. Without numba
+the numpy forms run.
 """
 from __future__ import annotations
 
@@ -56,6 +60,51 @@ def _edge_terms(Sb, trS, beta, d_hat, d_min, ew, weighted, q, t):
             t[r, k] = trS[r, k] * inv
 
 
+def _products(V, weights, beta, edges, Sb, trS, proj):
+    R, M, K = proj.shape
+    for r in range(R):
+        for k in range(M):
+            i, j = edges[k, 0], edges[k, 1]
+            b0, b1, b2 = beta[r, k, 0], beta[r, k, 1], beta[r, k, 2]
+            s0 = s1 = s2 = t = 0.0
+            for a in range(K):
+                w0 = V[r, j, 0, a] - V[r, i, 0, a]                          # w_k^a = V_j^a - V_i^a
+                w1 = V[r, j, 1, a] - V[r, i, 1, a]
+                w2 = V[r, j, 2, a] - V[r, i, 2, a]
+                if K == 1:                                                  # the einsums' orders (module doc)
+                    pr = 0.0 + ((w0 * b0 + w2 * b2) + w1 * b1)
+                else:
+                    pr = ((0.0 + w0 * b0) + w1 * b1) + w2 * b2
+                proj[r, k, a] = pr
+                pw = pr * weights[r, a]
+                s0 += w0 * pw
+                s1 += w1 * pw
+                s2 += w2 * pw
+            for a in range(K):                                              # tr S_k: x outer, a inner
+                t += (V[r, j, 0, a] - V[r, i, 0, a]) * (V[r, j, 0, a] - V[r, i, 0, a]) * weights[r, a]
+            for a in range(K):
+                t += (V[r, j, 1, a] - V[r, i, 1, a]) * (V[r, j, 1, a] - V[r, i, 1, a]) * weights[r, a]
+            for a in range(K):
+                t += (V[r, j, 2, a] - V[r, i, 2, a]) * (V[r, j, 2, a] - V[r, i, 2, a]) * weights[r, a]
+            Sb[r, k, 0], Sb[r, k, 1], Sb[r, k, 2] = s0, s1, s2
+            trS[r, k] = t
+
+
+def cluster_products(V: np.ndarray, weights: np.ndarray, beta: np.ndarray, edges: np.ndarray):
+    """core.active_sensing.cluster_products for a batch V (R, N, 3, K), weights (R, K), beta (R, M, 3), in one
+    compiled loop for clusters of K = 1 or 2 vectors (the sizes of nearly every step); larger clusters, whose
+    einsum orders differ again, take the numpy form."""
+    kernel = compiled(_products) if available() else None
+    if (kernel is None or V.ndim != 4 or V.shape[-1] > 2
+            or any(x.dtype != np.float64 for x in (V, weights, beta))):
+        return AS.cluster_products(V, weights, beta, edges)
+    R, K, M = V.shape[0], V.shape[-1], len(edges)
+    Sb, trS, proj = np.empty((R, M, 3)), np.empty((R, M)), np.empty((R, M, K))
+    kernel(np.ascontiguousarray(V), np.ascontiguousarray(weights), np.ascontiguousarray(beta),
+           np.ascontiguousarray(edges, dtype=np.int64), Sb, trS, proj)
+    return Sb, trS, proj
+
+
 def edge_terms(Sb: np.ndarray, trS: np.ndarray, beta: np.ndarray, d_hat: np.ndarray, d_min: float,
                edge_weight: np.ndarray | None):
     """core.active_sensing.edge_terms for a batch (R, M, 3): (q (R, M, 3), t (R, M))."""
@@ -94,5 +143,6 @@ def warm_up() -> None:
             as_input(x, np.ones((1, 2)), x, np.ones((1, 2)), 1e-3, 1.0, 0.5)
             edge_terms(x, np.ones((1, 2)), x, np.ones((1, 2)), 0.1, None)
             edge_terms(x, np.ones((1, 2)), x, np.ones((1, 2)), 0.1, np.ones((1, 2)))
+            cluster_products(np.ones((1, 2, 3, 1)), np.ones((1, 1)), x[:, :1], np.array([[0, 1]]))
         except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
             disable(e)
