@@ -305,6 +305,19 @@ def test_compiled_cluster_products_are_core_bit_for_bit(R, K):
         assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
 
 
+@pytest.mark.parametrize("lead", [(1,), (75,), (2, 3)])
+def test_compiled_deflated_gramian_is_core_bit_for_bit(lead):
+    """kernels/gramian.py assemble_deflated against core.gramian.assemble_deflated, on the batch's union of edges
+    with masked (zero) blocks."""
+    from bearing_as_sim.engines.centralized import union_edges
+    edges, ew = union_edges([make_graph(name, 7) for name in ("line", "cycle", "rbr")])
+    rng = np.random.default_rng(len(lead))
+    W = rng.standard_normal(lead + (len(edges), 3, 3))
+    W = (W + np.swapaxes(W, -1, -2)) * ew[0][:, None, None]
+    fast, plain = gramian_kernel.assemble_deflated(W, edges, 7), GR.assemble_deflated(W, edges, 7)
+    assert fast.shape == lead + (18, 18) and np.array_equal(fast, plain)
+
+
 def test_compiled_tie_cluster_is_core_tie_mask():
     """kernels/gramian.py tie_cluster against core.gramian.tie_mask and its count, with exact ties, ties
     within tie_tol, lambda4 = 0 (the eps floor) and a negative lambda4."""

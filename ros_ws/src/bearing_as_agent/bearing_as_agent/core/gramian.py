@@ -71,13 +71,21 @@ def assemble_deflated(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
     """Q^T G Q (..., 3n-3, 3n-3) straight from the (symmetric) per-edge blocks, Q = translation_complement(n):
     sum_k S_k (x) W_k with S_k = Qn^T d_k d_k^T Qn. Cheaper than assembling G and projecting it, and what
     every eigen-solve needs (the translations are never formed, so they cannot mix with lambda4)."""
+    Kx = deflated_products(W, edges, n)
+    k = n - 1
+    return np.moveaxis(Kx, (-4, -3), (-3, -1)).reshape(Kx.shape[:-4] + (3 * k, 3 * k))
+
+
+def deflated_products(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
+    """The numbers of assemble_deflated before its axes are interleaved: sum_k W_k[x, y] S_k[a, b] as
+    (..., 3, 3, n-1, n-1) (axes x, y, a, b) = [Q^T G Q][3a + x, 3b + y], for a caller that interleaves them
+    itself."""
     edges = np.ascontiguousarray(np.asarray(edges, dtype=np.int64).reshape(-1, 2))
     W = np.asarray(W, dtype=float)
     batch, m, k = W.shape[:-3], edges.shape[0], n - 1
     S = _deflated_plan(n, edges.tobytes())
     Kx = np.matmul(np.swapaxes(W.reshape(batch + (m, 9)), -1, -2), S)   # (..., 9 = (x, y), k*k = (a, b))
-    Kx = Kx.reshape(batch + (3, 3, k, k))
-    return np.moveaxis(Kx, (-4, -3), (-3, -1)).reshape(batch + (3 * k, 3 * k))
+    return Kx.reshape(batch + (3, 3, k, k))
 
 
 def spectrum_deflated(Gd: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -254,6 +254,7 @@ class BatchSim:
         self.count_cbf = CK.count_steps if fast else CK.count_steps_numpy
         self.weight_grads = SK.directed_weight_grads if fast else SEN.directed_weight_grads
         self.gramian_input = GK.dt_pi if fast else GK.dt_pi_numpy
+        self.assemble = GK.assemble_deflated if fast else GR.assemble_deflated
         # and the per-step motion metrics (kernels/metrics.py, core.metrics' numbers)
         self.track_motion = MK.track_motion if fast else MK.track_motion_numpy
         self.accumulate_chatter = MK.accumulate_chatter if fast else MK.accumulate_chatter_numpy
@@ -365,7 +366,7 @@ class BatchSim:
         P, ia, ic, tie_tol = self.P, self.ia, self.ic, self.P.tie_tol
         self.lam45 = np.zeros((self.R, 2))
         if self.Ra:
-            G_as = GR.assemble_deflated(self.W[ia], self.edges, self.n)
+            G_as = self.assemble(self.W[ia], self.edges, self.n)
             w, self.V, mask, size = self.tracker.eigenpairs(G_as, self.k, tie_tol)
             if self.smooth:   # the surrogate's weights pi_k on the K lowest pairs (core.spectral_surrogate)
                 self.pi = SS.surrogate_weights(w[:, :P.as_modes], P.as_power)[1]
@@ -375,7 +376,7 @@ class BatchSim:
             self.tie_steps[ia] += size > 1
             self.spec_steps[ia] += 1
         if self.Ra < self.R and self.recording:
-            wc = np.linalg.eigvalsh(GR.assemble_deflated(self.W[ic], self.edges, self.n))
+            wc = np.linalg.eigvalsh(self.assemble(self.W[ic], self.edges, self.n))
             self.lam45[ic] = wc[:, :2]
             sz = GR.tie_mask(wc, tie_tol).sum(axis=-1)
             self.tie_steps[ic] += sz > 1

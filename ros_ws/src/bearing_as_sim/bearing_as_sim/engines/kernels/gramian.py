@@ -5,8 +5,9 @@ Why: the numpy form is four passes over an (R, M, 3, 3) array (outer product, tw
 identity), each a temporary of a few hundred kB for the paper's batch; one compiled loop writes each number
 once. Every number is the numpy form's, bit for bit: the same operations in the same order,
 ((beta_a beta_b) (-dt)) ew + dt (delta_ab ew), and (beta_a beta_b) (-dt) + dt delta_ab without a mask
-(tests/unit/test_engines_kernels.py). And the tie mask of the tracked eigenvalues with its count
-(tie_cluster: core.gramian.tie_mask's five numpy calls and a sum, every AS step).
+(tests/unit/test_engines_kernels.py). And the tie mask of the tracked eigenvalues with its count (tie_cluster:
+core.gramian.tie_mask's five numpy calls and a sum, every AS step), and the deflated Gramian's axes interleaved
+(assemble_deflated: numbers moved, not computed, so they are core's).
 """
 from __future__ import annotations
 
@@ -57,6 +58,31 @@ def dt_pi(beta: np.ndarray, dt: float, ew: np.ndarray | None) -> np.ndarray:
     return out
 
 
+def _interleave(Kx, out):
+    # Kx (B, 3, 3, k, k) axes (x, y, a, b); out (B, 3k, 3k)
+    k = Kx.shape[-1]
+    for q in range(Kx.shape[0]):
+        for a in range(k):
+            for x in range(3):
+                for b in range(k):
+                    for y in range(3):
+                        out[q, 3 * a + x, 3 * b + y] = Kx[q, x, y, a, b]
+
+
+def assemble_deflated(W: np.ndarray, edges: np.ndarray, n: int) -> np.ndarray:
+    """core.gramian.assemble_deflated: its products (core.gramian.deflated_products), their axes interleaved in
+    one compiled loop (numpy's copy of the moved axes, whose inner runs are 3 numbers long, cost more than the
+    products); only numbers are moved, so they are core's."""
+    Kx = GR.deflated_products(W, edges, n)
+    kernel = compiled(_interleave) if Kx.dtype == np.float64 else None
+    if kernel is None:
+        return GR.assemble_deflated(W, edges, n)
+    lead, k = Kx.shape[:-4], n - 1
+    out = np.empty(lead + (3 * k, 3 * k))
+    kernel(np.ascontiguousarray(Kx).reshape((-1, 3, 3, k, k)), out.reshape((-1, 3 * k, 3 * k)))
+    return out
+
+
 def _tie(w, tie_tol, eps, mask, size):
     for r in range(w.shape[0]):
         lam4 = w[r, 0]
@@ -93,5 +119,6 @@ def warm_up() -> None:
         try:
             dt_pi(np.ones((1, 1, 3)), 0.01, None)
             tie_cluster(np.ones((1, 3)), 1e-3)
+            assemble_deflated(np.ones((1, 1, 3, 3)), np.array([[0, 1]]), 2)
         except Exception as e:  # noqa: BLE001 - a numba that cannot compile: numpy forms instead
             disable(e)
