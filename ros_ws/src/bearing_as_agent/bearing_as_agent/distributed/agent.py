@@ -87,7 +87,7 @@ from . import orthogonal_iteration as oi
 from . import power_iteration as pi
 from .config import DistParams
 from .consensus import EdgeFlowConsensus, metropolis_weights
-from .messages import Inbox, Measurements, NeighborMessage, StateLayout
+from .messages import Inbox, Measurements, NeighborMessage, StateLayout, all_finite
 from .sensing_links import SensingLinks, blocks_step_weighted_i_fast, observer_rate_weighted_i_fast
 
 CONSENSUS_LAYOUT = StateLayout(1, yaw_free=True).names()
@@ -193,6 +193,7 @@ class Agent:
         self._beta = None
         self._p_hat_nbrs = None
         self._prox = np.zeros((0, 3))
+        self._prox_l = []
         self.cbf_active_steps = 0
         self.cbf_active_last = False
         self.cbf_infeasible_steps = 0
@@ -355,27 +356,36 @@ class Agent:
     def _begin(self, m: Measurements) -> None:
         if m is None:
             raise ValueError(f"drone {self.i}: measurements are required on the first round of step {self.t}")
-        ids = tuple(int(j) for j in m.neighbor_ids)
+        nid = m.neighbor_ids
+        # the sorted neighbour tuple itself (what the World and the ROS node give) needs no conversion
+        ids = self.nbrs if type(nid) is tuple and nid == self.nbrs else tuple(int(j) for j in nid)
         if ids != self.nbrs and not (self.sensing and _sorted_subset(ids, self.nbrs)):
             raise ValueError(f"drone {self.i}: bearings for neighbours {list(m.neighbor_ids)}, "
                              f"expected {list(self.nbrs)}{' or a sorted subset' if self.sensing else ''}")
-        beta = np.asarray(m.bearings, dtype=float).reshape(len(ids), 3).tolist()
+        beta = float_rows(m.bearings, len(ids))
         odometry = m.applied_velocity is not None
         if odometry:
-            u_applied = np.asarray(m.applied_velocity, dtype=float).reshape(3).tolist()
+            u_applied = float_vector(m.applied_velocity)
         else:      # missing: counted; the drone assumes it flew its command (module docstring)
             self.odometry_missing_steps += 1
             u_applied = list(self.u_cmd)
-        prox = np.asarray(m.prox_rel, dtype=float).reshape(-1, 3)
-        if not (math.isfinite(sum(u_applied)) and math.isfinite(sum(map(sum, beta)))
-                and np.all(np.isfinite(prox))):   # sums: a NaN/inf anywhere makes them non-finite
+        prox = m.prox_rel
+        if not (type(prox) is np.ndarray and prox.dtype is _F64 and prox.ndim == 2 and prox.shape[1] == 3):
+            prox = np.asarray(prox, dtype=float).reshape(-1, 3)
+        prox_l = prox.tolist()
+        # one sum of every number (a NaN/inf anywhere makes it non-finite); only if it is not, each one, so that
+        # finite numbers whose sum overflows are not taken for non-finite ones
+        if not math.isfinite(sum(u_applied) + sum(map(sum, beta)) + sum(map(sum, prox_l))) and not (
+                all_finite(u_applied) and all(map(all_finite, beta)) and all(map(all_finite, prox_l))):
             raise ValueError(f"drone {self.i}: non-finite measurement at step {self.t}")
         if self.lag is not None:
             self._prox_rel_v = self._relative_velocities(m, len(prox))
         # The observer step of t-1 used the command; correct it to the velocity the drone measured.
         if self.t > 0 and odometry:
             dt = self.params.dt
-            self.p_hat = [self.p_hat[c] + dt * (u_applied[c] - self.u_cmd[c]) for c in range(3)]
+            ph, uc = self.p_hat, self.u_cmd
+            self.p_hat = [ph[0] + dt * (u_applied[0] - uc[0]), ph[1] + dt * (u_applied[1] - uc[1]),
+                          ph[2] + dt * (u_applied[2] - uc[2])]
         self.v_meas = u_applied
         if self.sensing:
             w = np.ones(len(ids)) if m.weights is None else np.asarray(m.weights, dtype=float).reshape(len(ids))
@@ -386,6 +396,7 @@ class Agent:
             self.psi = psi
         self._beta = beta
         self._prox = prox
+        self._prox_l = prox_l
         self.p_hat_used = list(self.p_hat)     # p_hat_i(t): the estimate of this step (for metrics at t)
 
     def _relative_velocities(self, m: Measurements, count: int) -> np.ndarray:
@@ -555,7 +566,7 @@ class Agent:
                 u = [v * (p.u_max / s) for v in u]
                 self.speed_limited_steps += 1
         self.cbf_active_last = False
-        if p.cbf and len(self._prox) and self.lag is not None:
+        if p.cbf and self._prox_l and self.lag is not None:
             uf, active, infeasible = vehicle_cbf.lag_filter_i(self.lag, np.array(u)[None], np.array(self.v_meas)[None],
                                                               self._prox[None], self._prox_rel_v[None], self.d_filter,
                                                               p.gamma_c, p.dt)
@@ -563,7 +574,7 @@ class Agent:
             self.cbf_active_last = bool(active[0])
             self.cbf_active_steps += int(self.cbf_active_last)
             self.cbf_infeasible_steps += int(infeasible[0])
-        elif p.cbf and len(self._prox) and cbf.violated_i_fast(u, self._prox.tolist(), p.d_safe, p.gamma_c):
+        elif p.cbf and self._prox_l and cbf.violated_i_fast(u, self._prox_l, p.d_safe, p.gamma_c):
             uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox, p.d_safe, p.gamma_c)
             u = np.asarray(uf, dtype=float).reshape(3).tolist()
             self.cbf_active_last = bool(np.any(active))
@@ -585,6 +596,24 @@ class Agent:
         self.p_hat = [self.p_hat[c] + dt * rate[c] for c in range(3)]
         self.w_bar = pi.w_bar_next(self.w_bar, p.rho, dt)
         self.u_cmd = u
+
+
+_F64 = np.dtype(np.float64)
+
+
+def float_rows(a, k: int) -> list:
+    """np.asarray(a, dtype=float).reshape(k, 3).tolist(), the (k, 3) float64 array that the World and the ROS
+    node deliver taken as it is (the same lists, number for number; test_distributed_agent_fastpath.py)."""
+    if type(a) is np.ndarray and a.dtype is _F64 and a.shape == (k, 3):
+        return a.tolist()
+    return np.asarray(a, dtype=float).reshape(k, 3).tolist()
+
+
+def float_vector(a) -> list:
+    """np.asarray(a, dtype=float).reshape(3).tolist(), a (3,) float64 array taken as it is."""
+    if type(a) is np.ndarray and a.dtype is _F64 and a.shape == (3,):
+        return a.tolist()
+    return np.asarray(a, dtype=float).reshape(3).tolist()
 
 
 def _sorted_subset(ids: tuple, nbrs: tuple) -> bool:

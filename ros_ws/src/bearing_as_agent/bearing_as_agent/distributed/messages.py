@@ -129,7 +129,7 @@ REJECT_REASONS = ("non_neighbor", "size", "non_finite", "not_newer", "out_of_win
 WINDOW_STEPS = 2
 
 
-def _all_finite(values) -> bool:
+def all_finite(values) -> bool:
     # A NaN or inf anywhere makes the sum non-finite; a finite sum therefore proves all are finite (one C
     # loop instead of a Python loop: this check runs on every message). A non-finite sum may also be an
     # overflow of finite numbers, so only then is every value checked.
@@ -176,44 +176,67 @@ class Inbox:
 
     def reason(self, msg) -> str | None:
         """Why `msg` must be rejected, or None if it is acceptable."""
+        return self._check(msg)[0]
+
+    def _check(self, msg) -> tuple:
+        """(reason or None, sender, step): `reason`, with the sender and step it read, for `accept`. The checks
+        and their order are the plain ones (int() of each id, the lengths, then the numbers); the ints that the
+        Agent and the ROS decoder give skip the int() call."""
         try:
-            sender = int(msg.sender)
+            sender = msg.sender
+            if type(sender) is not int:
+                sender = int(sender)
         except (AttributeError, TypeError, ValueError):
-            return "non_neighbor"
+            return "non_neighbor", None, None
         if sender not in self._nbr_set:
-            return "non_neighbor"
+            return "non_neighbor", None, None
         try:
-            if len(msg.p_hat) != 3 or len(msg.x) != self.x_len or not self._consensus_shape_ok(sender, msg.consensus):
-                return "size"
+            p_hat = msg.p_hat
+            if len(p_hat) != 3:
+                return "size", None, None
+            x = msg.x
+            if len(x) != self.x_len:
+                return "size", None, None
+            cons = msg.consensus
+            if not self._consensus_shape_ok(sender, cons):
+                return "size", None, None
             k = len(msg.seen_ids)
-            if len(msg.seen_weights) != k or len(msg.seen_bearings) != 3 * k:
-                return "size"
-            tag = (int(msg.step), int(msg.round))
-            # one sum of every number first (finite proves all are finite: _all_finite), each field only if not
-            if not math.isfinite(sum(msg.p_hat) + sum(msg.x) + sum(msg.consensus) + msg.heading
-                                 + sum(msg.seen_weights) + sum(msg.seen_bearings)) and not (
-                    _all_finite(msg.p_hat) and _all_finite(msg.x) and _all_finite(msg.consensus)
-                    and math.isfinite(msg.heading) and _all_finite(msg.seen_weights)
-                    and _all_finite(msg.seen_bearings)):
-                return "non_finite"
+            sw, sb = msg.seen_weights, msg.seen_bearings
+            if len(sw) != k or len(sb) != 3 * k:
+                return "size", None, None
+            step, rnd = msg.step, msg.round
+            if type(step) is not int:
+                step = int(step)
+            if type(rnd) is not int:
+                rnd = int(rnd)
+            heading = msg.heading
+            # one sum of every number first (finite proves all are finite: all_finite), each field only if not;
+            # without seen measurements (k = 0) their sums are 0
+            total = sum(p_hat) + sum(x) + sum(cons) + heading
+            if k:
+                total += sum(sw) + sum(sb)
+            if not math.isfinite(total) and not (
+                    all_finite(p_hat) and all_finite(x) and all_finite(cons) and math.isfinite(heading)
+                    and all_finite(sw) and all_finite(sb)):
+                return "non_finite", None, None
         except (TypeError, ValueError, OverflowError):
-            return "size"
-        if not self.in_window(tag[0]):
-            return "out_of_window"
+            return "size", None, None
+        if not self.in_window(step):
+            return "out_of_window", None, None
         last = self.latest.get(sender)
-        if last is not None and not tag > (last.step, last.round):
-            return "not_newer"
-        return None
+        if last is not None and not (step, rnd) > (last.step, last.round):
+            return "not_newer", None, None
+        return None, sender, step
 
     def _consensus_shape_ok(self, sender: int, cons) -> bool:
         """K estimates, then blocks [j, F (K)] for the sender's higher-id neighbours (consensus.py); a lower-id
         sender must carry a block for this drone."""
         K = self.n_consensus
         extra = len(cons) - K
-        if extra < 0 or extra % (K + 1):
-            return False
         if extra == 0:
             return sender > self.own_id
+        if extra < 0 or extra % (K + 1):
+            return False
         ids = list(cons[K::K + 1])
         for v in ids:
             if not (v > sender and float(v).is_integer()):
@@ -222,15 +245,16 @@ class Inbox:
 
     def accept(self, messages) -> None:
         """Validate and store a batch of messages (any order; the newest valid one per sender wins)."""
+        check, rejected, latest, heard = self._check, self.rejected, self.latest, self.last_step_heard
         for msg in messages:
             self.received += 1
-            why = self.reason(msg)
+            why, sender, step = check(msg)
             if why is not None:
-                self.rejected[why] += 1
+                rejected[why] += 1
                 continue
-            self.senders_seen.add(int(msg.sender))
-            self.latest[int(msg.sender)] = msg
-            self.last_step_heard[int(msg.sender)] = int(msg.step)
+            self.senders_seen.add(sender)
+            latest[sender] = msg
+            heard[sender] = step
 
     def silent(self, step: int) -> list[int]:
         """Neighbours unheard for more than `silent_steps` control steps at control step `step`."""
