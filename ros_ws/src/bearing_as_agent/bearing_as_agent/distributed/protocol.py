@@ -48,7 +48,15 @@ class TagBuffer:
         self.due: dict[tuple, dict] = {}          # tag -> {sender: message}
 
     def put(self, tag: tuple, message) -> None:
-        self.due.setdefault(tag, {})[int(message.sender)] = message
+        self.put_all(tag, (message,))
+
+    def put_all(self, tag: tuple, messages) -> None:
+        """put(tag, m) for each m of `messages`, in order (one call for a round's messages)."""
+        got = self.due.get(tag)
+        if got is None:
+            got = self.due[tag] = {}
+        for message in messages:
+            got[int(message.sender)] = message
 
     def complete(self, tag: tuple) -> bool:
         """Every neighbour's message for `tag` is here."""

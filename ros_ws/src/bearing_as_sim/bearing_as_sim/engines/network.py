@@ -25,6 +25,7 @@ class Network:
             raise ParamError(f"drop must be a probability in [0, 1), got {drop!r}")
         self.graph, self.R, self.delay, self.drop = graph, int(rounds), int(delay), float(drop)
         self.links = [(i, j) for i in range(graph.n) for j in graph.neighbors[i]]   # sender i -> receiver j
+        self.senders = [[i for i, r in self.links if r == j] for j in range(graph.n)]  # ascending, as in links
         self.rng = np.random.default_rng([int(seed), 0xD15]) if drop > 0 else None
         self.boxes = [TagBuffer(j, graph.neighbors[j]) for j in range(graph.n)]   # one per receiver
         self.dropped = 0
@@ -38,8 +39,20 @@ class Network:
 
     def send(self, messages) -> None:
         """The messages of one round (one per agent, in id order)."""
-        due = [consumed_tag(round_index(m.tag, self.R) + self.delay * self.R, self.R) for m in messages]
-        keep = None if self.rng is None else self.rng.random(len(self.links)) >= self.drop
+        due, by_tag = [], {}         # a round's messages share one tag: its due tag is computed once
+        for m in messages:
+            tag = m.tag
+            d = by_tag.get(tag)
+            if d is None:
+                d = by_tag[tag] = consumed_tag(round_index(tag, self.R) + self.delay * self.R, self.R)
+            due.append(d)
+        if self.rng is None and len(by_tag) == 1:      # every link delivers, all for one round
+            (d,) = by_tag.values()
+            for box, senders in zip(self.boxes, self.senders):
+                box.put_all(d, [messages[i] for i in senders])
+            self.delivered += len(self.links)
+            return
+        keep = None if self.rng is None else (self.rng.random(len(self.links)) >= self.drop).tolist()
         for q, (i, j) in enumerate(self.links):
             if keep is not None and not keep[q]:
                 self.dropped += 1

@@ -166,10 +166,13 @@ class World:
             self.psi = SE.heading_step(self.psi, omega, dt)
         v_before = self.v
         self._fly(u, omega, dt)
-        self.yaw_rate = SE.wrap_angle(self.psi - psi_before) / dt
+        if self.psi is not psi_before:       # else the heading held: wrap(psi - psi) / dt is 0 for every drone
+            self.yaw_rate = SE.wrap_angle(self.psi - psi_before) / dt
+        elif self.yaw_rate.any():
+            self.yaw_rate = np.zeros(self.n)
         accel = MET.flown_acceleration(self.v, v_before, dt)
         self.accel_peak = max(self.accel_peak, float(accel.max()))
-        self.accel_sum += float(accel.mean())
+        self.accel_sum += float(accel.sum()) / len(accel)     # accel.mean(), the same division without its overhead
         self.speed_peak = max(self.speed_peak, float(MET.peak_speed(self.v)))
         self.steps_done += 1
         self._track_separation()
