@@ -122,23 +122,26 @@ class EdgeFlowConsensus:
         at different times, and the delayed loop diverges for w = 1/3 as soon as messages are one round late
         (measured: errors 1e31 on the 7-line); 1/(1 + delay) keeps it stable (measured up to 10 rounds late,
         test_distributed_consensus.py). The owner may choose any flow: the other end applies exactly it."""
-        # channel by channel in zip order (the payload's first K numbers are its estimates): the same
-        # operations in the same order as the indexed loops of consensus_round, without the indexing
+        K = self.K
         z = self.z
-        y = [zc + (rn - ro) for zc, rn, ro in zip(z, r_new, self.r)]
-        F_all = self.F
+        y = [z[c] + (r_new[c] - self.r[c]) for c in range(K)]
         for j, w in zip(self.up, self.w_up):
+            zj = payloads[j]
             if ages:
                 w = w / (1.0 + ages.get(j, 0))
-            f = [w * (zjc - zc) for zjc, zc in zip(payloads[j], z)]
-            F_all[j] = [Fc + fc for Fc, fc in zip(F_all[j], f)]
-            y = [yc + fc for yc, fc in zip(y, f)]
+            F = self.F[j]
+            for c in range(K):
+                f = w * (zj[c] - z[c])
+                F[c] += f
+                y[c] += f
         for j in self.down:
             Fj = self.flow_from(payloads[j], j)
-            y = [yc - (fc - ac) for yc, fc, ac in zip(y, Fj, self.applied[j])]
-            self.applied[j] = list(Fj)
+            A = self.applied[j]
+            for c in range(K):
+                y[c] -= Fj[c] - A[c]
+                A[c] = Fj[c]
         if leak:
-            y = [(1.0 - leak) * yc + leak * rn for yc, rn in zip(y, r_new)]
+            y = [(1.0 - leak) * y[c] + leak * r_new[c] for c in range(K)]
         self.z = y
         self.r = list(r_new)
         return y
