@@ -1,5 +1,5 @@
 """Distributed orthogonal iteration (distributed/orthogonal_iteration.py) on fixed Gramians, checked against eigh;
-K = 1 is power_iteration.py float for float."""
+K = 1 is power_iteration.py float for float where the adaptive gains do not bind."""
 import numpy as np
 import pytest
 from scipy.linalg import subspace_angles
@@ -41,11 +41,15 @@ def _errors(states, cons, w, V, K):
 
 @pytest.mark.parametrize("name", ["line", "rbr"])
 def test_one_vector_is_power_iteration_bit_for_bit(name):
+    # where neither adaptive gain binds (h rho_1 <= RATE_MAX, 2 h rho_1 <= k1; rho_1 <= lambda_max <= 1 / h
+    # with the a-priori step, and the consensus transient's quotient stays below it here), K = 1 is the power
+    # iteration float for float
     g = graphs.make_graph(name, N)
     W = _moving_gramian(g, 2)
     x0 = np.random.default_rng(4).normal(size=(N, 3))
-    s1, c1 = pi.run_fixed(W, g.edges, N, x0, 300, _h(g), D.pi_k1, D.pi_k3)
-    s2, c2 = oi.run_fixed(W, g.edges, N, x0, 1, 300, _h(g), D.pi_k1, D.pi_k3)
+    h, k1 = 0.01 * _h(g), 0.2
+    s1, c1 = pi.run_fixed(W, g.edges, N, x0, 300, h, k1, D.pi_k3)
+    s2, c2 = oi.run_fixed(W, g.edges, N, x0, 1, 300, h, k1, D.pi_k3)
     assert all(a.x == b.X[0] and a.x_used == b.X_used[0] for a, b in zip(s1, s2))
     assert all(a.z == b.z for a, b in zip(c1, c2))
     assert oi.n_channels(1) == pi.N_CHANNELS
@@ -73,19 +77,38 @@ def test_lowest_eigenpairs_match_eigh(name, K, rounds):
     assert np.allclose(Vh.T @ Vh, np.eye(K), atol=1e-3)
 
 
-def test_column_one_is_the_power_iteration_for_any_k():
+def test_column_one_does_not_depend_on_k():
     # complete graph, K = 3: lambda5..lambda7 are a near cluster at h lambda ~ 0.2-0.25 that the higher columns
-    # do not resolve in 1000 rounds; column 1 is still today's iterate bit for bit and its pair is exact.
+    # do not resolve in 1000 rounds; column 1 is still the K = 1 iterate bit for bit and its pair is exact.
     g = graphs.make_graph("complete", N)
     W = _moving_gramian(g, 1)
     w, V = gramian.spectrum(gramian.assemble(W, g.edges, N))
     X0 = np.random.default_rng(5).normal(size=(N, 9))
     s3, c3 = oi.run_fixed(W, g.edges, N, X0, 3, 1000, _h(g), D.pi_k1, D.pi_k3)
-    s1, c1 = pi.run_fixed(W, g.edges, N, X0[:, :3], 1000, _h(g), D.pi_k1, D.pi_k3)
-    assert all(a.x == b.X[0] for a, b in zip(s1, s3))
-    assert abs(pi.rayleigh(c1[0].z) - w[0]) < 1e-6 * w[0]
+    s1, c1 = oi.run_fixed(W, g.edges, N, X0[:, :3], 1, 1000, _h(g), D.pi_k1, D.pi_k3)
+    assert all(a.X[0] == b.X[0] for a, b in zip(s1, s3))
+    assert abs(oi.ritz(c1[0].z, 1)[0][0] - w[0]) < 1e-6 * w[0]
     theta, _ = oi.ritz(c3[0].z, 3)
     assert abs(theta[0] - w[0]) < 1e-3 * w[0]
+
+
+def test_column_one_keeps_v4_where_h_lambda4_passes_k1():
+    # A well-conditioned Gramian (wide spread of configurations, as (9) integrates late in a run): with the
+    # a-priori step h lambda4 = 0.12 > k1 = 0.1, so the power iteration's translation mode outgrows v4 and its
+    # pair is wrong; the adaptive step and deflation keep column 1 on v4 (against eigh).
+    g = graphs.make_graph("rbr", N)
+    W = _moving_gramian(g, 1, spread=1.0, snaps=30)
+    w, V = gramian.spectrum(gramian.assemble(W, g.edges, N))
+    h = _h(g)
+    assert h * w[0] > D.pi_k1 and h * w[-1] < 1.0
+    x0 = np.random.default_rng(4).normal(size=(N, 3))
+    s1, c1 = pi.run_fixed(W, g.edges, N, x0, 1000, h, D.pi_k1, D.pi_k3)
+    assert not abs(pi.rayleigh(c1[0].z) - w[0]) < 0.1 * w[0]
+    s2, c2 = oi.run_fixed(W, g.edges, N, x0, 1, 1000, h, D.pi_k1, D.pi_k3)
+    theta, Z = oi.ritz(c2[0].z, 1)
+    assert abs(theta[0] - w[0]) < 1e-6 * w[0]
+    v = np.concatenate([s.eigvecs(c2[0].z, Z, N) for s in s2], axis=0)[:, 0]
+    assert abs(v @ V[:, 0]) > 1 - 1e-6
 
 
 def test_too_few_rounds_is_detected():

@@ -8,20 +8,28 @@ column (b = 1..K; C_hat_ab = Q_hat_ab - m_hat^a . m_hat^b, the centred inner pro
     y_i^b = x_i^b - h_b (G x^b)_i - k1_b m_hat^b - g sum_(a<b) (C_hat_ab / C_hat_aa) x_i^a
     x_i^b <- y_i^b  C_hat_bb^(-k3)
 
-- Column 1 is power_iteration.py exactly (h_1 = h, k1_1 = k1, nothing subtracted): float for float today's
-  v4 iterate, whatever K (tests/unit/test_distributed_orthogonal_iteration.py). No column depends on the ones
-  above it, so a higher column still in its transient cannot disturb a lower one.
+- Column 1 is power_iteration.py (nothing subtracted) with the step and deflation below, which leave it float
+  for float the power iteration while h rho_1 <= RATE_MAX and 2 h rho_1 <= k1 (early in a run, where G is
+  small); it does not depend on K (tests/unit/test_distributed_orthogonal_iteration.py). No column depends on
+  the ones above it, so a higher column still in its transient cannot disturb a lower one.
 - Gram-Schmidt as a gain g = GS_GAIN < 1, not a full projection: each drone projects with its own lagging
   estimates, and a full projection with a lagging estimate is a delayed dead-beat loop (measured unstable, as is
   the hard renormalisation k3 = 1/2 of power_iteration.py). A component of x^b along x^a grows relative to x^b by
   (1 - h_b lambda_a) / (1 - h_b lambda_b) per round and loses the fraction g; hence
-- h_b = min(h, RATE_MAX / rho_b) for b > 1, rho_b = B_hat_bb / C_hat_bb the column's Rayleigh quotient: the
+- h_b = min(h, RATE_MAX / rho_b), rho_b = B_hat_bb / C_hat_bb the column's Rayleigh quotient: the
   growth stays <= 1 / (1 - RATE_MAX) per round whatever the spectrum (on the complete graph h lambda6 ~ 0.25), and
   the geometric normalisation's equilibrium C_bb = (1 - h_b rho_b)^(1/k3) stays >= 0.12 instead of collapsing to
   ~1e-3, where the consensus error of the centred moments swamps it (measured). The price: the higher columns
   converge at h_b / h of the rate.
 - k1_b = max(k1, 2 h_b rho_b) (<= K1_MAX): the translations, which k1 deflates (eigenvalue 1 - k1 of the
-  iteration), must shrink faster than column b's mode (1 - h_b lambda_b); K1_MAX while rho_b is unknown.
+  iteration), must shrink faster than column b's mode (1 - h_b lambda_b); K1_MAX while rho_b is unknown (column
+  1: k1). Column 1 needs both as much as the others: the a-priori h tracks w_bar lap_bound, not lambda4, and
+  once the Gramian is well conditioned h lambda4 passes the fixed k1 = 0.1 (rbr: 0.13 at T, complete: 0.2 --
+  the smooth law's lambda4 grows to 23 and 70 against w_bar lap_bound = 175 and 300). Then the translation
+  mode of the iteration outgrows v4 by (1 - k1) / (1 - h lambda4) per round, the centred moments become the
+  difference of two large consensus estimates, and the iterate is lost: measured on rbr with the lag vehicle,
+  from t = 29 s every Ritz pair dropped out and c_i flipped at every step (results.md, "The smooth law: the
+  distributed gap").
 - |C_hat_ab| is clipped to sqrt(C_hat_aa C_hat_bb) (true of the exact moments), which bounds what a projection
   with a bad estimate can inject.
 Each column converges to the dominant eigenvector of I - h_b G on the complement of the translations and of the
@@ -117,13 +125,12 @@ def block_update(X, GX, z: Sequence[float], h: float, k1: float, k3: float, g: f
         mb = z[3 * b:3 * b + 3]
         cbb = _centred(z, K, b, b)
         hb, k1b = h, k1
-        if b > 0:
-            rq = z[3 * K + P + _pair_index(K, b, b)] / cbb if cbb > 0.0 else math.nan
-            if rq > 0.0:
-                hb = min(h, RATE_MAX / rq)
-                k1b = min(max(k1, DEFLATION_MARGIN * hb * rq), K1_MAX)
-            else:
-                k1b = K1_MAX
+        rq = z[3 * K + P + _pair_index(K, b, b)] / cbb if cbb > 0.0 else math.nan
+        if rq > 0.0:
+            hb = min(h, RATE_MAX / rq)
+            k1b = min(max(k1, DEFLATION_MARGIN * hb * rq), K1_MAX)
+        elif b > 0:
+            k1b = K1_MAX
         y = [X[b][c] - hb * GX[b][c] - k1b * mb[c] for c in range(3)]
         for a in range(b):
             caa = _centred(z, K, a, a)
