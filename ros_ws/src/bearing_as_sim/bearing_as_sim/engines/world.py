@@ -35,6 +35,8 @@ speed's peak (speed_peak).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bearing_as_agent.core import bearings as B
@@ -99,6 +101,8 @@ class World:
         else:
             self.vehicle = make_vehicle(params.vehicle, params.vehicle_tau, params.a_max)
         self._pairs = MET.pair_index(self.n)
+        self._pairs_list = list(zip(self._pairs[0].tolist(), self._pairs[1].tolist()))
+        self._yaw_rate_zero = True
         self.min_distance = np.inf
         self.below_ds_steps = 0
         self.accel_peak, self.accel_sum = 0.0, 0.0   # flown acceleration |v(t + dt) - v(t)| / dt, max and sum
@@ -178,12 +182,17 @@ class World:
         self._fly(u, omega, dt)
         if self.psi is not psi_before:       # else the heading held: wrap(psi - psi) / dt is 0 for every drone
             self.yaw_rate = SE.wrap_angle(self.psi - psi_before) / dt
-        elif self.yaw_rate.any():
+            self._yaw_rate_zero = False
+        elif not self._yaw_rate_zero:
             self.yaw_rate = np.zeros(self.n)
-        accel = MET.flown_acceleration(self.v, v_before, dt)
-        self.accel_peak = max(self.accel_peak, float(accel.max()))
-        self.accel_sum += float(accel.sum()) / len(accel)     # accel.mean(), the same division without its overhead
-        self.speed_peak = max(self.speed_peak, float(MET.peak_speed(self.v)))
+            self._yaw_rate_zero = True
+        if self.n < _LISTS_MAX_N:
+            a_peak, a_sum, s_peak = motion_lists(self.v.tolist(), v_before.tolist(), dt)
+        else:
+            a_peak, a_sum, s_peak = motion_numpy(self.v, v_before, dt)
+        self.accel_peak = max(self.accel_peak, a_peak)
+        self.accel_sum += a_sum / self.n     # accel.mean(), the same division without its overhead
+        self.speed_peak = max(self.speed_peak, s_peak)
         self.steps_done += 1
         self._track_separation()
 
@@ -213,7 +222,10 @@ class World:
         return self.p[i].copy(), self.v[i].copy(), float(self.psi[i]), float(self.yaw_rate[i])
 
     def _track_separation(self) -> None:
-        dmin = float(MET.min_pair_distance(self.p, self._pairs))
+        if self.n < _LISTS_MAX_N:
+            dmin = min_pair_distance_lists(self.p.tolist(), self._pairs_list)
+        else:
+            dmin = float(MET.min_pair_distance(self.p, self._pairs))
         self.min_distance = min(self.min_distance, dmin)
         self.below_ds_steps += dmin < self.params.d_safe
         self._dmin_now = dmin
@@ -249,6 +261,56 @@ class World:
         self._measure()
         rigid, count = SE.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
         return {"sensing_edges": int(count), "sensing_rigid": bool(rigid)}
+
+
+# ------------------------------------------------------------------------------ per-step motion figures
+# Below this many drones the flown acceleration, peak speed and smallest pair distance of a step are taken in
+# plain Python over lists: at N = 7 the fixed cost of the numpy forms' twenty small calls, not the arithmetic,
+# is what a step pays. The same operations in the same order give the same numbers bit for bit: a squared norm
+# summed x, y, z (core.metrics.squared_norm), the square root after the min or max (monotonic), and the sum
+# over the drones in order from 0, which is numpy's for fewer than 8 numbers (it sums 8 or more pairwise; the
+# builtin sum() compensates, so it is not used). Finite inputs only: step() refuses non-finite commands, and
+# a non-finite figure falls back to the numpy forms (their NaN rule).
+_LISTS_MAX_N = 8
+
+
+def motion_numpy(v_after: np.ndarray, v_before: np.ndarray, dt: float) -> tuple[float, float, float]:
+    """(max_i, sum_i of the flown acceleration |v_i(t + dt) - v_i(t)| / dt, max_i |v_i(t + dt)|), the plain
+    numpy forms (core.metrics)."""
+    accel = MET.flown_acceleration(v_after, v_before, dt)
+    return float(accel.max()), float(accel.sum()), float(MET.peak_speed(v_after))
+
+
+def motion_lists(v_after: list, v_before: list, dt: float) -> tuple[float, float, float]:
+    """motion_numpy over lists of [x, y, z] (fewer than 8 drones: numpy's sum is then sequential)."""
+    a_peak, a_sum, s2 = -math.inf, 0.0, -math.inf
+    for (x, y, z), (x0, y0, z0) in zip(v_after, v_before):
+        dx, dy, dz = x - x0, y - y0, z - z0
+        a = math.sqrt(dx * dx + dy * dy + dz * dz) / dt
+        if a > a_peak:
+            a_peak = a
+        a_sum += a
+        q = x * x + y * y + z * z
+        if q > s2:
+            s2 = q
+    s_peak = math.sqrt(s2)
+    if not (math.isfinite(a_sum) and math.isfinite(s_peak)):
+        return motion_numpy(np.array(v_after), np.array(v_before), dt)
+    return a_peak, a_sum, s_peak
+
+
+def min_pair_distance_lists(p: list, pairs: list) -> float:
+    """core.metrics.min_pair_distance of positions p (lists of [x, y, z]) over pairs [(i, j)], i < j."""
+    m = math.inf
+    for i, j in pairs:
+        a, b = p[j], p[i]
+        dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+        q = dx * dx + dy * dy + dz * dz
+        if q < m:
+            m = q
+    if not math.isfinite(m):
+        return float(MET.min_pair_distance(np.array(p), MET.pair_index(len(p))))
+    return math.sqrt(m)
 
 
 # ------------------------------------------------------------------------------------------ proximity
