@@ -35,6 +35,7 @@ speed's peak (speed_peak).
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -143,8 +144,8 @@ class World:
         self._measure()
         b_i, ids, rel_i, seen, w_i = self._per_drone[i]
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
-                            bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.v[i].copy(),
-                            prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3),
+                            bearings=_rows(b_i), applied_velocity=self.v[i].copy(),
+                            prox_ids=ids, prox_rel=_rows(rel_i),
                             prox_rel_v=None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i],
                             weights=None if w_i is None else np.array(w_i),
                             heading=float(self.psi[i]))
@@ -263,6 +264,11 @@ class World:
         return {"sensing_edges": int(count), "sensing_rigid": bool(rigid)}
 
 
+def _rows(x: list) -> np.ndarray:
+    """np.array(x).reshape(-1, 3) of a list of [x, y, z] lists (a non-empty one is (K, 3) already)."""
+    return np.array(x) if x else np.empty((0, 3))
+
+
 # ------------------------------------------------------------------------------ per-step motion figures
 # Below this many drones the flown acceleration, peak speed and smallest pair distance of a step are taken in
 # plain Python over lists: at N = 7 the fixed cost of the numpy forms' twenty small calls, not the arithmetic,
@@ -351,9 +357,14 @@ def proximity_all_pairs(p: np.ndarray, r_prox: float) -> list:
     rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
     d2 = np.einsum("ijx,ijx->ij", rel, rel)
     near = d2 < r_prox ** 2
-    np.fill_diagonal(near, False)
+    near &= _off_diagonal(len(p))                  # no drone is its own neighbour
     a, b = np.nonzero(near)                        # by drone, then neighbour id
     return _per_drone(len(p), a, b, rel[a, b])
+
+
+@functools.lru_cache(maxsize=8)
+def _off_diagonal(n: int) -> np.ndarray:
+    return ~np.eye(n, dtype=bool)
 
 
 def _per_drone(n: int, a: np.ndarray, b: np.ndarray, rel: np.ndarray) -> list:
