@@ -4,13 +4,13 @@ import math
 import numpy as np
 
 from bearing_as_agent.core import metrics as MET
-from bearing_as_sim.engines.world import _LISTS_MAX_N, min_pair_distance_lists, motion_lists, motion_numpy
+from bearing_as_sim.engines.world import LISTS_MAX_N, min_pair_distance_lists, motion_lists, motion_numpy
 
 
 def test_motion_lists_equal_the_numpy_forms_bit_for_bit():
     rng = np.random.default_rng(3)
     for trial in range(400):
-        n = int(rng.integers(2, _LISTS_MAX_N))
+        n = int(rng.integers(2, LISTS_MAX_N))
         scale = 10.0 ** rng.integers(-6, 4, size=(n, 1))   # mixed magnitudes, where summation order shows
         v1, v0, p = (rng.standard_normal((n, 3)) * scale for _ in range(3))
         if trial % 7 == 0:

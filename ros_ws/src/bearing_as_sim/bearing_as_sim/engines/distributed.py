@@ -56,7 +56,7 @@ from bearing_as_agent.distributed.config import DistParams
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every, sensing_means
 from bearing_as_sim.engines.network import Network
-from bearing_as_sim.engines.world import World
+from bearing_as_sim.engines.world import LISTS_MAX_N, World, motion_lists
 
 __all__ = ["Network", "simulate"]
 
@@ -138,7 +138,8 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     u = np.zeros((n, 3))
     scale_max = np.zeros(2)
     for step in range(steps + 1):
-        p_hat_t = np.array([a.p_hat for a in agents])
+        if step in rec_set or step == steps:     # the estimates are used at recorded steps and at the end
+            p_hat_t = np.array([a.p_hat for a in agents])
         meas = [world.measurements(i) for i in range(n)]
         for r in range(R):
             boxes = net.inboxes(k)
@@ -151,15 +152,22 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             for i in range(n):
                 omega[i] = agents[i].omega
         cbf_active += any(a.cbf_active_last for a in agents)
-        speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
+        if n < LISTS_MAX_N:     # max_i |u_i - u_last_i| and max_i |u_i| in plain Python, the same numbers
+            u_l = u.tolist()
+            change, _, speed = motion_lists(u_l, u_l if u_last is None else u_last, 1.0)
+            u_last = u_l
+        else:
+            speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
+            change = (float(np.sqrt(np.max(np.sum((u - u_last) ** 2, axis=1))))
+                      if 2 * step >= steps and u_last is not None else 0.0)
+            u_last = u.copy()
         peak = max(peak, speed)
         if params.u_max > 0:
             over_steps += speed - params.u_max > 1e-9 * params.u_max
             over_peak = max(over_peak, speed - params.u_max)
-        if 2 * step >= steps and u_last is not None:
-            chatter += float(np.sqrt(np.max(np.sum((u - u_last) ** 2, axis=1))))
+        if 2 * step >= steps and step > 0:
+            chatter += change
             chatter_steps += 1
-        u_last = u.copy()
         if any(a.silent_neighbors() for a in agents):
             silent_reports += 1
         if step in rec_set:

@@ -187,7 +187,7 @@ class World:
         elif not self._yaw_rate_zero:
             self.yaw_rate = np.zeros(self.n)
             self._yaw_rate_zero = True
-        if self.n < _LISTS_MAX_N:
+        if self.n < LISTS_MAX_N:
             a_peak, a_sum, s_peak = motion_lists(self.v.tolist(), v_before.tolist(), dt)
         else:
             a_peak, a_sum, s_peak = motion_numpy(self.v, v_before, dt)
@@ -223,7 +223,7 @@ class World:
         return self.p[i].copy(), self.v[i].copy(), float(self.psi[i]), float(self.yaw_rate[i])
 
     def _track_separation(self) -> None:
-        if self.n < _LISTS_MAX_N:
+        if self.n < LISTS_MAX_N:
             dmin = min_pair_distance_lists(self.p.tolist(), self._pairs_list)
         else:
             dmin = float(MET.min_pair_distance(self.p, self._pairs))
@@ -277,7 +277,7 @@ def _rows(x: list) -> np.ndarray:
 # over the drones in order from 0, which is numpy's for fewer than 8 numbers (it sums 8 or more pairwise; the
 # builtin sum() compensates, so it is not used). Finite inputs only: step() refuses non-finite commands, and
 # a non-finite figure falls back to the numpy forms (their NaN rule).
-_LISTS_MAX_N = 8
+LISTS_MAX_N = 8
 
 
 def motion_numpy(v_after: np.ndarray, v_before: np.ndarray, dt: float) -> tuple[float, float, float]:
