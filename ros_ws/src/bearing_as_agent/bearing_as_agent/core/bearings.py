@@ -34,9 +34,13 @@ def bearings(p: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rel / d[..., None], d
 
 
+_I3 = np.eye(3)
+_I3.flags.writeable = False    # one shared identity (projectors runs every step of every engine)
+
+
 def projectors(beta: np.ndarray) -> np.ndarray:
     """Orthogonal projectors Pi = I3 - beta beta^T, (..., 3, 3) per bearing (..., 3)."""
-    return np.eye(3) - beta[..., :, None] * beta[..., None, :]
+    return _I3 - beta[..., :, None] * beta[..., None, :]
 
 
 @lru_cache(maxsize=64)

@@ -166,11 +166,11 @@ class World:
         psi <- wrap(psi + dt omega), W += dt (-rho W + B) with B = Pi_measured, or the weighted blocks of the
         sensing model."""
         u = np.asarray(commands, dtype=float).reshape(self.n, 3)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise ValueError(f"non-finite velocity command at step {self.steps_done}")
         if omega is not None:
             omega = np.asarray(omega, dtype=float).reshape(self.n)
-            if not np.all(np.isfinite(omega)):
+            if not np.isfinite(omega).all():
                 raise ValueError(f"non-finite heading rate at step {self.steps_done}")
         beta = self._measure()
         dt = self.params.dt
