@@ -15,9 +15,12 @@ def test_motion_lists_equal_the_numpy_forms_bit_for_bit():
         v1, v0, p = (rng.standard_normal((n, 3)) * scale for _ in range(3))
         if trial % 7 == 0:
             v0 = v1.copy()                                   # no acceleration at all
-        fast = motion_lists(v1.tolist(), v0.tolist(), 0.01)
-        plain = motion_numpy(v1, v0, 0.01)
-        assert [x.hex() for x in fast] == [x.hex() for x in plain]
+        for dt in (0.01, 1.0):    # the flown acceleration; the command's change (distributed run, dt = 1)
+            fast = motion_lists(v1.tolist(), v0.tolist(), dt)
+            plain = motion_numpy(v1, v0, dt)
+            assert [x.hex() for x in fast] == [x.hex() for x in plain]
+        change = float(np.sqrt(np.max(np.sum((v1 - v0) ** 2, axis=1))))     # the distributed run's plain form
+        assert motion_lists(v1.tolist(), v0.tolist(), 1.0)[0].hex() == change.hex()
         pairs = MET.pair_index(n)
         d = min_pair_distance_lists(p.tolist(), list(zip(pairs[0].tolist(), pairs[1].tolist())))
         assert d.hex() == float(MET.min_pair_distance(p, pairs)).hex()
