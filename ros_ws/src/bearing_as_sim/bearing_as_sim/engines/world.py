@@ -35,6 +35,9 @@ speed's peak (speed_peak).
 """
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 from bearing_as_agent.core import bearings as B
@@ -99,6 +102,8 @@ class World:
         else:
             self.vehicle = make_vehicle(params.vehicle, params.vehicle_tau, params.a_max)
         self._pairs = MET.pair_index(self.n)
+        self._pairs_list = list(zip(self._pairs[0].tolist(), self._pairs[1].tolist()))
+        self._yaw_rate_zero = True
         self.min_distance = np.inf
         self.below_ds_steps = 0
         self.accel_peak, self.accel_sum = 0.0, 0.0   # flown acceleration |v(t + dt) - v(t)| / dt, max and sum
@@ -139,8 +144,8 @@ class World:
         self._measure()
         b_i, ids, rel_i, seen, w_i = self._per_drone[i]
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
-                            bearings=np.array(b_i).reshape(-1, 3), applied_velocity=self.v[i].copy(),
-                            prox_ids=ids, prox_rel=np.array(rel_i).reshape(-1, 3),
+                            bearings=_rows(b_i), applied_velocity=self.v[i].copy(),
+                            prox_ids=ids, prox_rel=_rows(rel_i),
                             prox_rel_v=None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i],
                             weights=None if w_i is None else np.array(w_i),
                             heading=float(self.psi[i]))
@@ -161,11 +166,11 @@ class World:
         psi <- wrap(psi + dt omega), W += dt (-rho W + B) with B = Pi_measured, or the weighted blocks of the
         sensing model."""
         u = np.asarray(commands, dtype=float).reshape(self.n, 3)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             raise ValueError(f"non-finite velocity command at step {self.steps_done}")
         if omega is not None:
             omega = np.asarray(omega, dtype=float).reshape(self.n)
-            if not np.all(np.isfinite(omega)):
+            if not np.isfinite(omega).all():
                 raise ValueError(f"non-finite heading rate at step {self.steps_done}")
         beta = self._measure()
         dt = self.params.dt
@@ -178,12 +183,17 @@ class World:
         self._fly(u, omega, dt)
         if self.psi is not psi_before:       # else the heading held: wrap(psi - psi) / dt is 0 for every drone
             self.yaw_rate = SE.wrap_angle(self.psi - psi_before) / dt
-        elif self.yaw_rate.any():
+            self._yaw_rate_zero = False
+        elif not self._yaw_rate_zero:
             self.yaw_rate = np.zeros(self.n)
-        accel = MET.flown_acceleration(self.v, v_before, dt)
-        self.accel_peak = max(self.accel_peak, float(accel.max()))
-        self.accel_sum += float(accel.sum()) / len(accel)     # accel.mean(), the same division without its overhead
-        self.speed_peak = max(self.speed_peak, float(MET.peak_speed(self.v)))
+            self._yaw_rate_zero = True
+        if self.n < LISTS_MAX_N:
+            a_peak, a_sum, s_peak = motion_lists(self.v.tolist(), v_before.tolist(), dt)
+        else:
+            a_peak, a_sum, s_peak = motion_numpy(self.v, v_before, dt)
+        self.accel_peak = max(self.accel_peak, a_peak)
+        self.accel_sum += a_sum / self.n     # accel.mean(), the same division without its overhead
+        self.speed_peak = max(self.speed_peak, s_peak)
         self.steps_done += 1
         self._track_separation()
 
@@ -213,7 +223,10 @@ class World:
         return self.p[i].copy(), self.v[i].copy(), float(self.psi[i]), float(self.yaw_rate[i])
 
     def _track_separation(self) -> None:
-        dmin = float(MET.min_pair_distance(self.p, self._pairs))
+        if self.n < LISTS_MAX_N:
+            dmin = min_pair_distance_lists(self.p.tolist(), self._pairs_list)
+        else:
+            dmin = float(MET.min_pair_distance(self.p, self._pairs))
         self.min_distance = min(self.min_distance, dmin)
         self.below_ds_steps += dmin < self.params.d_safe
         self._dmin_now = dmin
@@ -249,6 +262,61 @@ class World:
         self._measure()
         rigid, count = SE.sensing_rigidity(self.p, self.edges, self.w_ij, self.w_ji)
         return {"sensing_edges": int(count), "sensing_rigid": bool(rigid)}
+
+
+def _rows(x: list) -> np.ndarray:
+    """np.array(x).reshape(-1, 3) of a list of [x, y, z] lists (a non-empty one is (K, 3) already)."""
+    return np.array(x) if x else np.empty((0, 3))
+
+
+# ------------------------------------------------------------------------------ per-step motion figures
+# Below this many drones the flown acceleration, peak speed and smallest pair distance of a step are taken in
+# plain Python over lists: at N = 7 the fixed cost of the numpy forms' twenty small calls, not the arithmetic,
+# is what a step pays. The same operations in the same order give the same numbers bit for bit: a squared norm
+# summed x, y, z (core.metrics.squared_norm), the square root after the min or max (monotonic), and the sum
+# over the drones in order from 0, which is numpy's for fewer than 8 numbers (it sums 8 or more pairwise; the
+# builtin sum() compensates, so it is not used). Finite inputs only: step() refuses non-finite commands, and
+# a non-finite figure falls back to the numpy forms (their NaN rule).
+LISTS_MAX_N = 8
+
+
+def motion_numpy(v_after: np.ndarray, v_before: np.ndarray, dt: float) -> tuple[float, float, float]:
+    """(max_i, sum_i of the flown acceleration |v_i(t + dt) - v_i(t)| / dt, max_i |v_i(t + dt)|), the plain
+    numpy forms (core.metrics)."""
+    accel = MET.flown_acceleration(v_after, v_before, dt)
+    return float(accel.max()), float(accel.sum()), float(MET.peak_speed(v_after))
+
+
+def motion_lists(v_after: list, v_before: list, dt: float) -> tuple[float, float, float]:
+    """motion_numpy over lists of [x, y, z] (fewer than 8 drones: numpy's sum is then sequential)."""
+    a_peak, a_sum, s2 = -math.inf, 0.0, -math.inf
+    for (x, y, z), (x0, y0, z0) in zip(v_after, v_before):
+        dx, dy, dz = x - x0, y - y0, z - z0
+        a = math.sqrt(dx * dx + dy * dy + dz * dz) / dt
+        if a > a_peak:
+            a_peak = a
+        a_sum += a
+        q = x * x + y * y + z * z
+        if q > s2:
+            s2 = q
+    s_peak = math.sqrt(s2)
+    if not (math.isfinite(a_sum) and math.isfinite(s_peak)):
+        return motion_numpy(np.array(v_after), np.array(v_before), dt)
+    return a_peak, a_sum, s_peak
+
+
+def min_pair_distance_lists(p: list, pairs: list) -> float:
+    """core.metrics.min_pair_distance of positions p (lists of [x, y, z]) over pairs [(i, j)], i < j."""
+    m = math.inf
+    for i, j in pairs:
+        a, b = p[j], p[i]
+        dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+        q = dx * dx + dy * dy + dz * dz
+        if q < m:
+            m = q
+    if not math.isfinite(m):
+        return float(MET.min_pair_distance(np.array(p), MET.pair_index(len(p))))
+    return math.sqrt(m)
 
 
 # ------------------------------------------------------------------------------------------ proximity
@@ -289,9 +357,14 @@ def proximity_all_pairs(p: np.ndarray, r_prox: float) -> list:
     rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
     d2 = np.einsum("ijx,ijx->ij", rel, rel)
     near = d2 < r_prox ** 2
-    np.fill_diagonal(near, False)
+    near &= _off_diagonal(len(p))                  # no drone is its own neighbour
     a, b = np.nonzero(near)                        # by drone, then neighbour id
     return _per_drone(len(p), a, b, rel[a, b])
+
+
+@functools.lru_cache(maxsize=8)
+def _off_diagonal(n: int) -> np.ndarray:
+    return ~np.eye(n, dtype=bool)
 
 
 def _per_drone(n: int, a: np.ndarray, b: np.ndarray, rel: np.ndarray) -> list:
