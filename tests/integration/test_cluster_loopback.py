@@ -152,6 +152,8 @@ STUDY = ("--graphs", "cycle,rbr", "--runs", "3", "--duration", "0.3", "--dts", "
          "--profiles", "realistic", "--no-progress", "--no-figures")
 
 
+# in make test-slow (34 s): the experiment's equality below checks the same path in make test
+@pytest.mark.slow
 def test_study_on_the_cluster_equals_the_local_study(cluster, tmp_path):
     local("study", *STUDY, "--workers", "1", "--out", tmp_path / "local")
     remote = cli("bearing_as_sim.study", *STUDY, "--cluster", cluster.address, "--out", tmp_path / "remote")
