@@ -46,6 +46,7 @@ def test_realtime_composed_agents_exchange_in_memory_and_still_publish(ros_env, 
     """K = N in realtime: every link is in memory (no agent subscribes to another's state), yet a tool sees
     every drone's /drone_<i>/state at the control rate, and the run flies towards the formation."""
     from bearing_as_msgs.msg import NeighborState
+    from rclpy.node import NodeNameNonExistentError
 
     from bearing_as_agent.ros_transport import qos_realtime
     from ros_bringup_helpers import Observer, wait_for_text
@@ -60,8 +61,18 @@ def test_realtime_composed_agents_exchange_in_memory_and_still_publish(ros_env, 
         for i in range(N):
             obs.node.create_subscription(NeighborState, f"/drone_{i}/state",
                                          lambda m, i=i: steps[i].add(int(m.step)), qos_realtime())
+        # a fresh participant learns the agents' nodes and their readers from discovery: wait until each
+        # node's own measurement reader is known, then no state reader may be among them
+        def subs_of(i):
+            try:
+                return {t for t, _ in obs.node.get_subscriber_names_and_types_by_node("agent", f"/drone_{i}")}
+            except NodeNameNonExistentError:
+                return set()
+
+        assert obs.until(lambda _v: all(f"/drone_{i}/bearings" in subs_of(i) for i in range(N)), 30), \
+            {i: subs_of(i) for i in range(N)}
         for i in range(N):   # the agents' own subscriptions: their measurements, no state topic
-            subs = {t for t, _ in obs.node.get_subscriber_names_and_types_by_node("agent", f"/drone_{i}")}
+            subs = subs_of(i)
             assert not any(t.endswith("/state") for t in subs), (i, subs)
         assert obs.until(lambda _v: all(len(s) >= 50 for s in steps.values()), 40), {i: len(s) for i, s in steps.items()}
     finally:
