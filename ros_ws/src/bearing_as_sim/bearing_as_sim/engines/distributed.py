@@ -56,7 +56,7 @@ from bearing_as_agent.distributed.config import DistParams
 
 from bearing_as_sim.engines.contract import check_job, record_steps, resolve_record_every, sensing_means
 from bearing_as_sim.engines.network import Network
-from bearing_as_sim.engines.world import LISTS_MAX_N, World, motion_lists
+from bearing_as_sim.engines.world import LISTS_MAX_N, World, motion_lists, motion_numpy
 
 __all__ = ["Network", "simulate"]
 
@@ -152,15 +152,12 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
             for i in range(n):
                 omega[i] = agents[i].omega
         cbf_active += any(a.cbf_active_last for a in agents)
-        if n < LISTS_MAX_N:     # max_i |u_i - u_last_i| and max_i |u_i| in plain Python, the same numbers
-            u_l = u.tolist()
-            change, _, speed = motion_lists(u_l, u_l if u_last is None else u_last, 1.0)
-            u_last = u_l
-        else:
-            speed = float(np.sqrt(np.max(np.sum(u * u, axis=1))))
-            change = (float(np.sqrt(np.max(np.sum((u - u_last) ** 2, axis=1))))
-                      if 2 * step >= steps and u_last is not None else 0.0)
-            u_last = u.copy()
+        # max_i |u_i - u_last_i| and max_i |u_i|: the World's motion figures with dt = 1 (plain Python below
+        # LISTS_MAX_N drones, the same numbers)
+        u_now = u.tolist() if n < LISTS_MAX_N else u.copy()
+        motion = motion_lists if n < LISTS_MAX_N else motion_numpy
+        change, _, speed = motion(u_now, u_now if u_last is None else u_last, 1.0)
+        u_last = u_now
         peak = max(peak, speed)
         if params.u_max > 0:
             over_steps += speed - params.u_max > 1e-9 * params.u_max

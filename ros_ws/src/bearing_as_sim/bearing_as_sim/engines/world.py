@@ -141,18 +141,15 @@ class World:
         return self._beta_m
 
     def measurements(self, i: int) -> Measurements:
-        self._measure()
-        b_i, ids, rel_i, seen, w_i = self._per_drone[i]
+        seen, b_i, ids, rel_i, rel_v, w_i, heading = self.measurement_lists(i)
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
                             bearings=_rows(b_i), applied_velocity=self.v[i].copy(),
-                            prox_ids=ids, prox_rel=_rows(rel_i),
-                            prox_rel_v=None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i],
-                            weights=None if w_i is None else np.array(w_i),
-                            heading=float(self.psi[i]))
+                            prox_ids=ids, prox_rel=_rows(rel_i), prox_rel_v=rel_v,
+                            weights=None if w_i is None else np.array(w_i), heading=heading)
 
     def measurement_lists(self, i: int) -> tuple:
-        """Drone i's measurements as measurement_arrays(measurements(i)) gives them, in the lists they are kept
-        in (what the simulator node serializes, without building the arrays): (neighbour ids, bearings (K
+        """Drone i's measurements in the lists they are kept in (what the simulator node serializes, without
+        building the arrays; measurements(i) makes its arrays from them): (neighbour ids, bearings (K
         lists of 3), proximity ids, relative positions (P lists of 3), relative velocities (P, 3) or None,
         weights or None (1 each), heading). The same numbers (tests/unit/test_sim_ros_measurement_bytes.py)."""
         self._measure()
