@@ -53,7 +53,10 @@ SLOW_OVER_DDS = ("rotating", "yaw-free", "smooth-sensing", "lag", "sensing")
 # Composed agents (--agents-per-process K > 1) hand their states to their co-hosted neighbours in memory
 # (bearing_as_agent/local_exchange.py) and to the others over DDS: the same numbers (K = 3 on 5 drones: both
 # kinds of link; K = 5: every link in memory), in make test-slow.
+# "auth": the same run signed (--auth, DDS only): the in-memory copies between co-hosted agents are not signed,
+# the DDS copies are, and the numbers are the unsigned run's.
 COMPOSED = [pytest.param("oriented", 3, marks=pytest.mark.slow, id="oriented-k3"),
+            pytest.param("auth", 3, marks=pytest.mark.slow, id="auth-k3"),
             pytest.param("smooth", 5, marks=pytest.mark.slow, id="smooth-k5"),
             pytest.param("sensing", 3, marks=pytest.mark.slow, id="sensing-k3")]
 
@@ -63,12 +66,13 @@ COMPOSED = [pytest.param("oriented", 3, marks=pytest.mark.slow, id="oriented-k3"
 @pytest.mark.parametrize("mode,k", [pytest.param(m, 1, marks=pytest.mark.slow, id=m) if m in SLOW_OVER_DDS
                                     else pytest.param(m, 1, id=m) for m in MODES] + COMPOSED)
 def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode, k):
-    flags, fields = MODES[mode]
+    signed = mode == "auth"
+    flags, fields = MODES["oriented" if signed else mode]
     args = ["--n", 5, "--graph", "cycle", "--method", "as", "--mode", "lockstep", "--duration", 1.5,
             "--seed", 3, "--rounds", 2, "--record-every", 5, *flags]
     shm_before = shm_snapshot()
-    dds = spawn(bringup_cmd(tmp_path / "dds", *args, "--agents-per-process", k, figure=True), env=ros_env,
-                name="dds")
+    dds = spawn(bringup_cmd(tmp_path / "dds", *args, "--agents-per-process", k, *(["--auth"] if signed else []),
+                            figure=True), env=ros_env, name="dds")
     inproc = spawn(bringup_cmd(tmp_path / "inproc", *args, "--transport", "inproc"), env=ros_env, name="inproc")
     assert inproc.wait(timeout=60) == 0, inproc.stderr_text()
     assert dds.wait(timeout=120) == 0, dds.stderr_text()
@@ -93,6 +97,16 @@ def test_lockstep_dds_equals_inproc(ros_env, spawn, tmp_path, mode, k):
     # the run is not trivial: the drones moved and the estimate improved
     assert a["estimation_error_final"] < sa["estimation_error"][0]
     assert a["rejected_messages"] == 0
+    if signed:   # every receiver took signed messages, and each agent's neighbour states over DDS only from
+        # drones in other processes (the co-hosted ones come in memory, unsigned)
+        auth = a["auth"]
+        assert auth["signed"] is True and auth["accepted"]["sim"], auth
+        hosts = {ag["id"]: ag["pid"] for ag in a["agents"]}
+        for ag in a["agents"]:
+            states = {t for t in auth["accepted"][f"drone_{ag['id']}"] if t.endswith("/state")}
+            remote = {f"/drone_{j}/state" for j in ((ag["id"] - 1) % 5, (ag["id"] + 1) % 5)
+                      if hosts[j] != ag["pid"]}
+            assert states == remote, (ag["id"], states, remote)
     # the agents' steps without odometry, reported in StepDone and summed (none here: lockstep waits for it)
     assert a["odometry_missing"] == b["odometry_missing"] == 0
     assert [ag["odometry_missing"] for ag in a["agents"]] == [0] * 5
