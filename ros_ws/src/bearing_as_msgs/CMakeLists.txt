@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SimStep.msg"
   "msg/StepDone.msg"
   "msg/Metrics.msg"
+  "msg/StepBatch.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -5,6 +5,8 @@ Each node is the usual `agent` node in namespace `/drone_<i>` with its own param
 the parameter file), so its topics, node name and `inspect list` are those of a process of its own. The nodes
 hand their states to their co-hosted neighbours in memory (local_exchange.py) and publish every state on DDS
 as well; BEARING_AS_LOCAL_EXCHANGE=0 (a developer aid for A/B measurements) sends them all over DDS instead.
+In realtime the process takes its drones' measurements in one StepBatch per step and answers in one
+(batching.py, batch_link.py; BEARING_AS_BATCH=0: each drone on its own topics).
 """
 from __future__ import annotations
 
@@ -39,9 +41,21 @@ def main(argv=None) -> int:
     from bearing_as_agent.agent_node import AgentNode
     from bearing_as_agent.local_exchange import LocalExchange
 
+    from bearing_as_agent.batch_link import BatchLink
+    from bearing_as_agent.batching import BatchPort
+
     local = None if os.environ.get("BEARING_AS_LOCAL_EXCHANGE") == "0" else LocalExchange(ids)
-    return run_nodes(lambda: [AgentNode(namespace=f"/drone_{i}", local=local) for i in ids],
-                     ["agent_group", *argv[2:]])
+    port = BatchPort(ids)   # the nodes join it in realtime (batching.batches), and then it gets its link
+
+    def make_nodes():
+        nodes = []
+        for i in ids:
+            nodes.append(AgentNode(namespace=f"/drone_{i}", local=local, batch=port))
+            yield nodes[-1]
+        if port.members:
+            BatchLink(nodes[0], port, ids)
+
+    return run_nodes(make_nodes, ["agent_group", *argv[2:]])
 
 
 if __name__ == "__main__":

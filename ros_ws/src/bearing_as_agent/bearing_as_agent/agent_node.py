@@ -9,7 +9,11 @@ the measured velocity that the observer (8) integrates) and its graph neighbours
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
 velocity command a vehicle's flight stack takes; angular.z is the yaw rate omega_i of the sensing model, 0
-with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped, ~10 Hz).
+with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped, ~10 Hz). In realtime, state,
+cmd_vel and estimate go out only while someone reads them (demand.py), and in a composed process the
+measurements and answers travel in one StepBatch per step and process (batching.py): the drone's own
+measurement topics are then not subscribed to, and its step_done carries only READY (and the answers while a
+tool reads it).
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
@@ -55,11 +59,13 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from bearing_as_agent import batching
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
 from bearing_as_agent.core.sensing import initial_headings
+from bearing_as_agent.demand import Demand
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.messages import Inbox
 from bearing_as_agent.distributed.protocol import Lockstep, Realtime
@@ -68,8 +74,10 @@ from bearing_as_agent.node_lifetime import run_node
 
 
 class AgentNode(Node):
-    def __init__(self, namespace: str | None = None, local=None):
-        """`local`: the process's LocalExchange (agent_group.py), or None (every neighbour over DDS)."""
+    def __init__(self, namespace: str | None = None, local=None, batch=None):
+        """`local`: the process's LocalExchange (agent_group.py), or None (every neighbour over DDS); `batch`:
+        the process's batching.BatchPort (its measurements and answers travel in one StepBatch per step and
+        process, realtime only), or None (the drone's own topics)."""
         super().__init__("agent", namespace=namespace)  # None: the process's `-r __ns:=` remap decides
         params, dist = rt.declare_method_parameters(self)
         self.id = int(rt.declare(self, "id", -1))
@@ -119,10 +127,16 @@ class AgentNode(Node):
         def checked(owner):
             return rt.verifier(auth, owner, self.in_window, self.reject_signed) if auth else None
 
-        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject, checked(SIM))
-        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject,
-                     checked(SIM))
-        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject, checked(SIM))
+        inputs = ((Bearings, "bearings", self.on_bearings, batching.BEARINGS),
+                  (Proximity, "proximity", self.on_proximity, batching.PROXIMITY),
+                  (Odometry, "odom", self.on_odometry, batching.ODOMETRY))
+        self.batch = batch if batch is not None and batching.batches(batch.ids, self.mode) else None
+        if self.batch is not None:   # each part read and audited as its own topic's message would be
+            self.batch.join(i, {kind: rt.raw_handler(cls.__name__, rt.topic(i, leaf), on, self.reject, checked(SIM))
+                                for cls, leaf, on, kind in inputs})
+        else:
+            for cls, leaf, on, _ in inputs:
+                rt.subscribe(self, cls, rt.topic(i, leaf), on, qos, raw, self.reject, checked(SIM))
         # co-hosted neighbours' states come in memory (local_exchange.py), the others' over DDS
         self.local = local if local is not None and local.hosts(i) else None
         self.local_nbrs = self.local.local(self.neighbors) if self.local else ()
@@ -149,6 +163,14 @@ class AgentNode(Node):
         # a recorder adds one reader on each recorded topic: wait for it, so that it stores every message
         self.readers_needed = {pub: k + (pub.topic_name in recorded) for pub, k in base.items()}
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
+        # realtime: what only tools (or a remote neighbour) read goes out only while someone reads it
+        # (demand.py); a batched answer's own topic has the simulator's reader, which takes the batch instead
+        self.demand = Demand()
+        if self.mode == "realtime":
+            for pub in (self.pub_state, self.pub_cmd, self.pub_est):
+                self.demand.watch(pub, pub.get_subscription_count)
+            if self.batch is not None:
+                self.demand.watch(self.pub_done, self.pub_done.get_subscription_count, 1)
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
                          if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
@@ -159,7 +181,8 @@ class AgentNode(Node):
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
         self.get_logger().info(f"drone {i}: neighbours {self.neighbors} (in memory: {list(self.local_nbrs)}), "
                                f"method {self.method}, mode "
-                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}")
+                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}, "
+                               f"batched {'on' if self.batch is not None else 'off'}")
 
     @property
     def rejected(self) -> int:
@@ -168,14 +191,28 @@ class AgentNode(Node):
     # ----------------------------------------------------------------------------------- discovery
     def links_matched(self) -> bool:
         return (all(pub.get_subscription_count() >= k for pub, k in self.readers_needed.items())
-                and all(s.get_publisher_count() >= 1 for s in self.state_subs))
+                and all(s.get_publisher_count() >= 1 for s in self.state_subs)
+                and (self.batch is None or self.batch.matched()))
 
     def publish(self, pub, msg, step: int | None = None, rnd: int = 0) -> None:
-        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed."""
+        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed. (Whether a topic is
+        read at all, self.demand, the callers ask.)"""
         if self.signer is not None and step is not None:
             msg = rt.signed(self.signer, pub.topic_name, msg, step, rnd)
         pub.publish(msg)
         self.published[pub] += 1
+
+    def answer(self, msg, step: int) -> None:
+        """The StepDone of `step`: in the process's batch (and on the drone's topic only if a tool reads it),
+        or on the drone's topic."""
+        if self.batch is None:
+            return self.publish(self.pub_done, msg, step, self.StepDone.DONE)
+        if self.signer is not None:
+            msg = rt.signed(self.signer, self.pub_done.topic_name, msg, step, self.StepDone.DONE)
+        self.batch.answer(self.id, msg)
+        if self.demand.wanted(self.pub_done):
+            self.pub_done.publish(msg)
+            self.published[self.pub_done] += 1
 
     def finish(self) -> None:
         """One line in the log with the messages published per topic (the bringup's record counts), one with
@@ -197,6 +234,7 @@ class AgentNode(Node):
             return
         if not self.links_matched():
             return
+        self.demand.refresh(time.monotonic(), force=True)
         if not self.initial_sent or self.protocol.repeats_initial:
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
@@ -282,7 +320,8 @@ class AgentNode(Node):
     def send_state(self, message, t: float) -> None:
         """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
         co-hosted ones."""
-        self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
+        if self.demand.wanted(self.pub_state):
+            self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
         if self.local_nbrs:
             self.local.post(self.id, message, self.local_nbrs)
 
@@ -330,12 +369,12 @@ class AgentNode(Node):
         u = np.asarray(u, dtype=float)
         p_hat = self.agent.p_hat
         omega = float(self.agent.omega)
-        self.publish(self.pub_done, rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat,
-                                                       self.agent.lambda4_hat, self.rejected, omega,
-                                                       self.agent.odometry_missing_steps),
-                     step, self.StepDone.DONE)
-        self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
-        if step % self.monitor_every:
+        self.demand.refresh(time.monotonic())
+        self.answer(rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat, self.agent.lambda4_hat,
+                                       self.rejected, omega, self.agent.odometry_missing_steps), step)
+        if self.demand.wanted(self.pub_cmd):
+            self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
+        if step % self.monitor_every or not self.demand.wanted(self.pub_est):
             return
         est = self.msg_est
         rt.set_stamp(est.header.stamp, t)

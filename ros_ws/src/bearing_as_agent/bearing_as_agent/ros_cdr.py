@@ -1,5 +1,5 @@
-"""Hand decoders of the serialized (CDR) form of the five hot-path messages: Bearings, Proximity,
-NeighborState, StepDone and nav_msgs/Odometry.
+"""Hand decoders of the serialized (CDR) form of the hot-path messages: Bearings, Proximity,
+NeighborState, StepDone, nav_msgs/Odometry and StepBatch (several drones' messages of a step in one).
 
 Why: turning a received message into a rosidl Python object costs 60-80 us in rclpy (measured:
 `deserialize_message` of a Bearings 78 us, of a NeighborState 59 us), and an agent receives 4 messages per step,
@@ -88,6 +88,14 @@ class _Reader:
         p = self.pos
         self.pos = p + 4 * n
         return list(struct.unpack_from(("<" if self.le else ">") + f"{n}I", self.buf, p))
+
+    def u8_seq(self) -> bytes:
+        n = self.u32()
+        p = self.pos
+        self.pos = p + n
+        if self.pos > len(self.buf):
+            raise ValueError("sequence longer than the message")
+        return bytes(self.buf[p:p + n])
 
     def header(self) -> SimpleNamespace:
         sec, nanosec = self.i32(), self.u32()
@@ -457,6 +465,41 @@ def neighbor_state(raw) -> SimpleNamespace:
                            consensus=cons, heading=psi[0], seen_ids=seen, seen_weights=sw, seen_bearings=sb)
 
 
+def pack_step_batch(sec: int, nanosec: int, frame: str, step: int, ids, kinds, parts) -> bytes:
+    """bearing_as_msgs/StepBatch, serialized: part k (bytes: a complete serialized message) of drone ids[k]
+    and kind kinds[k]; the sizes are the parts' lengths."""
+    f = _frame(frame)
+    n = len(parts)
+    if len(ids) != n or len(kinds) != n:
+        raise ValueError(f"{len(ids)} ids and {len(kinds)} kinds for {n} parts")
+    sizes = [len(b) for b in parts]
+    s = _packer(("StepBatch", len(f), n), _head_items(len(f)) + [
+        ("Q", 1, 8), ("I", 1, 4), ("I", n, 4), ("I", 1, 4), ("B", n, 1), ("I", 1, 4), ("I", n, 4), ("I", 1, 4)])
+    return b"".join((_ENCAP, s.pack(sec, nanosec, len(f), f, step, n, *ids, n, *kinds, n, *sizes, sum(sizes)),
+                     *parts))
+
+
+def _u8_seq(buf: bytes, p: int) -> tuple:
+    n, p = _seq_len(buf, p, 1)
+    return buf[p:p + n], p + n
+
+
+def step_batch(raw) -> SimpleNamespace:
+    """StepBatch: header, step, ids, kinds, sizes (lists) and data (the parts' bytes concatenated); the
+    parts are cut and checked by bearing_as_agent.batching.parts."""
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    p = _al(p, 8)
+    if p + 8 > len(buf):
+        raise ValueError("message truncated")
+    step = _Q.unpack_from(buf, p)[0]
+    ids, p = _u32_seq(buf, p + 8)
+    kinds, p = _u8_seq(buf, p)
+    sizes, p = _u32_seq(buf, p)
+    data, p = _u8_seq(buf, p)
+    return SimpleNamespace(header=h, step=step, ids=ids, kinds=list(kinds), sizes=sizes, data=data)
+
+
 READY, DONE = 0, 1
 # StepDone after its header: uint32 id, uint64 step, uint8 status, float64 velocity[3], p_hat[3], lambda4_hat,
 # uint32 rejected_messages, float64 omega, uint32 odometry_missing, by where id falls on the 8-byte grid
@@ -490,6 +533,11 @@ def _general(kind):
         if kind == "Odometry":
             child = r.string()
             return _odometry(h, child, r.f64_array(_ODOM_F8))
+        if kind == "StepBatch":
+            step, ids = r.u64(), r.u32_seq()
+            kinds = list(r.u8_seq())
+            sizes = r.u32_seq()
+            return SimpleNamespace(header=h, step=step, ids=ids, kinds=kinds, sizes=sizes, data=r.u8_seq())
         if kind == "NeighborState":
             return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
                                    x=r.f64_seq(), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
@@ -501,7 +549,7 @@ def _general(kind):
 
 
 FAST = {"Bearings": bearings, "Proximity": proximity, "NeighborState": neighbor_state, "StepDone": step_done,
-        "Odometry": odometry}
+        "Odometry": odometry, "StepBatch": step_batch}
 GENERAL = {k: _general(k) for k in FAST}
 
 

@@ -13,6 +13,8 @@ Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the
   /drone_<i>/cmd_vel    TwistStamped    agent i -> anyone (the command at every step, frame world, ENU)
   /drone_<i>/estimate   PointStamped    agent i -> anyone (p_hat_i, standard type)
   /sim/metrics, /sim/ground_truth, /sim/estimates, /sim/markers, /clock    sim -> anyone
+  /agents/drones_<a>_to_<b>/measurements  StepBatch  sim -> a composed agent process (realtime: batching.py)
+  /agents/drones_<a>_to_<b>/answers       StepBatch  a composed agent process -> sim
 
 With the ROS parameter `auth` (bringup --auth) the messages on the first six carry a signature (signing.py)
 and receivers take only what verifies (`declare_auth`, `subscribe(..., verify=...)`, `signed`).
@@ -44,6 +46,13 @@ WORLD_FRAME = "world"
 def topic(i: int, leaf: str) -> str:
     """Name of drone i's topic `leaf` (bearings, proximity, odom, state, step_done, cmd_vel, estimate)."""
     return f"/drone_{int(i)}/{leaf}"
+
+
+def group_topic(ids, leaf: str) -> str:
+    """The batch topic `leaf` (measurements, answers) of the agent process of drones `ids` (batching.py):
+    /agents/drones_<first>_to_<last>/<leaf> (a topic name takes no '-')."""
+    ids = [int(i) for i in ids]
+    return f"/agents/drones_{ids[0]}_to_{ids[-1]}/{leaf}"
 
 
 def body_frame(i: int) -> str:
@@ -294,7 +303,15 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
     `verifier`) returns the body to decode, or None for a rejected message; it needs the raw path."""
     if verify is None and (not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0"):  # env: A/B developer aid
         return node.create_subscription(cls, topic_name, callback, qos)
-    decode = ros_cdr.DECODERS[cls.__name__]
+    return node.create_subscription(cls, topic_name, raw_handler(cls.__name__, topic_name, callback, on_malformed,
+                                                                 verify), qos, raw=True)
+
+
+def raw_handler(kind: str, topic_name: str, callback, on_malformed=None, verify=None):
+    """What a raw subscription to `topic_name` does with a serialized message of type `kind` (ros_cdr): verify
+    (signed messages), decode, then `callback(msg)`; also the handler of a batch's part of that topic
+    (batching.py), so that a part is read and audited exactly as the topic's own message."""
+    decode = ros_cdr.DECODERS[kind]
 
     def on_raw(buf):
         if verify is not None:
@@ -305,11 +322,17 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
             msg = decode(buf)
         except (ValueError, struct_error) as exc:
             if on_malformed is not None:
-                on_malformed(f"undecodable {cls.__name__}: {exc}")
+                on_malformed(f"undecodable {kind}: {exc}")
             return
         callback(msg)
 
-    return node.create_subscription(cls, topic_name, on_raw, qos, raw=True)
+    return on_raw
+
+
+def step_batch_bytes(step: int, t: float, ids, kinds, parts) -> bytes:
+    """The serialized StepBatch of `parts` (batching.py)."""
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.pack_step_batch(sec, nanosec, WORLD_FRAME, int(step), ids, kinds, parts)
 
 
 class Warnings:

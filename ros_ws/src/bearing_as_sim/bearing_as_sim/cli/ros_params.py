@@ -24,5 +24,6 @@ def ros_params_yaml(params, graph, dist, opts) -> str:
                                        "liveness_timeout": float(opts["step_timeout"]),
                                        "discovery_timeout": float(opts["discovery_timeout"]),
                                        "record_every": int(opts["record_every"]),
+                                       "agents_per_process": int(opts.get("agents_per_process", 1)),
                                        "progress_period": 1e9 if opts["quiet"] else 1.0}}
     return yaml.safe_dump(doc, sort_keys=False)

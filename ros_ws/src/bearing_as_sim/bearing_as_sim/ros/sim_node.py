@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import sys
 import time
+from struct import error as struct_error
 
-from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepDone
+from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepBatch, StepDone
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -38,11 +39,14 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int64
 from visualization_msgs.msg import MarkerArray
 
+from bearing_as_agent import batching, ros_cdr
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core.params import METHODS
+from bearing_as_agent.demand import Demand
 from bearing_as_agent.distributed.messages import REJECT_REASONS
 from bearing_as_agent.keystore import SIM, drone
 from bearing_as_agent.node_lifetime import run_node
+from bearing_as_agent.process_layout import groups
 from bearing_as_sim.engines.record import Recorder
 from bearing_as_sim.engines.world import World
 from bearing_as_sim.ros import visuals as ros_visuals
@@ -72,6 +76,8 @@ class SimNode(Node):
         liveness_timeout = float(rt.declare(self, "liveness_timeout", 1.5))
         discovery_timeout = float(rt.declare(self, "discovery_timeout", 60.0))
         record_every = int(rt.declare(self, "record_every", 1))
+        # the agent processes' layout (the bringup's --agents-per-process): which of them take batches
+        agents_per_process = int(rt.declare(self, "agents_per_process", 1))
         self.viz_period = float(rt.declare(self, "viz_period", 0.1))  # wall seconds between RViz updates
         self.progress_period = float(rt.declare(self, "progress_period", 1.0))
         # the progress line shows the task's own formation error (yaw-free: after the best turn about z)
@@ -106,18 +112,37 @@ class SimNode(Node):
         self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
         self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
         self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
+        # batched processes (batching.py): one StepBatch per step each way; their drones' own topics carry
+        # READY, and the measurements only while a tool reads them
+        self.batched = [g for g in groups(self.n, agents_per_process) if batching.batches(g, self.mode)]
+        self.batch_of = {i: b for b, g in enumerate(self.batched) for i in g}
+        self.pub_batch = [self.create_publisher(StepBatch, rt.group_topic(g, "measurements"), qos)
+                          for g in self.batched]
         raw = bool(rt.declare(self, "raw_decode", True))
         # --auth: the simulator's signing key and everyone's public keys (signing.py); answers must verify
         auth = rt.declare_auth(self, self.n, [SIM])
         self.signer = auth.signers[SIM] if auth else None
         self.verified = auth.verifier.accepted if auth else None
+        self.answer_of = []   # drone -> what its step_done's raw message goes through (verify, decode, use)
         for i in range(self.n):
             # default argument binds i: one closure per drone, so the callback knows the topic's drone
-            rt.subscribe(self, StepDone, rt.topic(i, "step_done"), lambda msg, i=i: self.on_step_done(i, msg),
-                         rt.qos_lockstep() if self.mode == "lockstep" else qos, raw,
-                         lambda why, i=i: self.warnings.warn("malformed", f"drone {i}: {why}"),
-                         rt.verifier(auth, drone(i), self.schedule.in_window,
-                                     lambda why, i=i: self.reject(i, why, "signature check")) if auth else None)
+            name = rt.topic(i, "step_done")
+            malformed = lambda why, i=i: self.warnings.warn("malformed", f"drone {i}: {why}")  # noqa: E731 - as below
+            verify = rt.verifier(auth, drone(i), self.schedule.in_window,
+                                 lambda why, i=i: self.reject(i, why, "signature check")) if auth else None
+            done_qos = rt.qos_lockstep() if self.mode == "lockstep" else qos
+            if i in self.batch_of:
+                self.answer_of.append(rt.raw_handler("StepDone", name, lambda msg, i=i: self.on_step_done(i, msg),
+                                                     malformed, verify))
+                self.create_subscription(StepDone, name, lambda buf, i=i: self.on_own_topic_done(i, buf), done_qos,
+                                         raw=True)
+            else:
+                self.answer_of.append(None)
+                rt.subscribe(self, StepDone, name, lambda msg, i=i: self.on_step_done(i, msg), done_qos, raw,
+                             malformed, verify)
+        self.sub_batch = [self.create_subscription(StepBatch, rt.group_topic(g, "answers"),
+                                                   lambda buf, b=b: self.on_answers(b, buf), qos, raw=True)
+                          for b, g in enumerate(self.batched)]
         self.msg_clock = Clock()
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
@@ -129,6 +154,14 @@ class SimNode(Node):
         self.recorder_wait = None  # (step to begin, wall time the wait started) while waiting for it
         if self.recorded:
             self.create_subscription(Int64, "/recorder/progress", self.on_recorder_progress, rt.qos_visual())
+        # realtime: a topic only tools read goes out (and is encoded) only while someone reads it (demand.py)
+        self.demand = Demand()
+        if self.mode == "realtime":
+            for i in self.batch_of:
+                for pub in (self.pub_odom[i], self.pub_bearings[i], self.pub_prox[i]):
+                    self.demand.watch(pub, pub.get_subscription_count)
+            for pub in (self.pub_clock, self.pub_metrics, self.pub_truth, self.pub_est, self.pub_markers):
+                self.demand.watch(pub, pub.get_subscription_count)
 
         # run state
         self.exit_code = None
@@ -147,18 +180,36 @@ class SimNode(Node):
     # --------------------------------------------------------------------------------- publishing
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
+        wanted = self.demand.wanted
+        self.demand.refresh(time.monotonic())
+        outboxes = [batching.Outbox() for _ in self.batched]
         for i in range(self.n):
             # the World's lists as they are (measurement_lists: the numbers of measurements(i), no arrays)
             ids, bearings, prox_ids, prox_rel, prox_rel_v, w, psi = self.world.measurement_lists(i)
             p_i, v_i, psi_i, yaw_rate_i = self.world.odometry(i)
             # pre-serialized: 3N messages per step, each ~2x cheaper as bytes than as a Python message; the
             # odometry first: a realtime agent answers on its bearings, with the odometry if it is already here
-            self.publish(self.pub_odom[i], rt.odometry_bytes(i, t, p_i, v_i, psi_i, yaw_rate_i), step)
-            self.publish(self.pub_bearings[i], rt.bearings_bytes(i, step, t, ids, bearings, w, psi), step)
-            self.publish(self.pub_prox[i], rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v), step)
+            msgs = ((self.pub_odom[i], batching.ODOMETRY, rt.odometry_bytes(i, t, p_i, v_i, psi_i, yaw_rate_i)),
+                    (self.pub_bearings[i], batching.BEARINGS, rt.bearings_bytes(i, step, t, ids, bearings, w, psi)),
+                    (self.pub_prox[i], batching.PROXIMITY,
+                     rt.proximity_bytes(i, step, t, prox_ids, prox_rel, prox_rel_v)))
+            b = self.batch_of.get(i)
+            for pub, kind, raw in msgs:
+                if b is None:
+                    self.publish(pub, raw, step)
+                    continue
+                if self.signer is not None:   # signed for the drone's own topic: the part is that message
+                    raw = rt.signed(self.signer, pub.topic_name, raw, step)
+                outboxes[b].add(i, kind, raw)
+                if wanted(pub):
+                    pub.publish(raw)
+                    self.published[pub] = self.published.get(pub, 0) + 1
+        for pub, out in zip(self.pub_batch, outboxes):
+            self.publish(pub, rt.step_batch_bytes(step, t, *out.take()))
         self.latency.sent(step, time.monotonic())
-        rt.set_stamp(self.msg_clock.clock, t)
-        self.publish(self.pub_clock, self.msg_clock)
+        if wanted(self.pub_clock):
+            rt.set_stamp(self.msg_clock.clock, t)
+            self.publish(self.pub_clock, self.msg_clock)
 
     def publish(self, pub, msg, step: int | None = None) -> None:
         """Publish `msg`; with --auth, a drone's input of `step` goes out signed."""
@@ -170,21 +221,26 @@ class SimNode(Node):
     def publish_visuals(self, step: int, m: dict) -> None:
         t = step * self.dt
         rejected, missed = int(self.schedule.rejected.sum()), int(self.schedule.missed.sum())
-        msg = Metrics(header=rt.header(t), step=int(step), lambda4=float(m["lambda4"]),
-                      lambda5=float(m["lambda5"]), estimation_error=float(m["estimation_error"]),
-                      formation_error=float(m["formation_error"]),
-                      peak_speed=float(self.results.record.peak_speed), rejected_messages=rejected,
-                      missed_steps=missed)
-        self.publish(self.pub_metrics, msg)
+        wanted = self.demand.wanted
+        if wanted(self.pub_metrics):
+            msg = Metrics(header=rt.header(t), step=int(step), lambda4=float(m["lambda4"]),
+                          lambda5=float(m["lambda5"]), estimation_error=float(m["estimation_error"]),
+                          formation_error=float(m["formation_error"]),
+                          peak_speed=float(self.results.record.peak_speed), rejected_messages=rejected,
+                          missed_steps=missed)
+            self.publish(self.pub_metrics, msg)
         now = time.monotonic()
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
             p_hat = self.schedule.p_hat
-            self.publish(self.pub_truth, ros_visuals.pose_array_bytes(self.world.p, t, self.world.psi))
-            self.publish(self.pub_est, ros_visuals.pose_array_bytes(p_hat, t))
-            cam = self.world.camera if self.world.sensing else None
-            self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
-                                                               psi=self.world.psi, camera=cam))
+            if wanted(self.pub_truth):
+                self.publish(self.pub_truth, ros_visuals.pose_array_bytes(self.world.p, t, self.world.psi))
+            if wanted(self.pub_est):
+                self.publish(self.pub_est, ros_visuals.pose_array_bytes(p_hat, t))
+            if wanted(self.pub_markers):
+                cam = self.world.camera if self.world.sensing else None
+                self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
+                                                                   psi=self.world.psi, camera=cam))
         if now - self.t_last_progress >= self.progress_period:
             self.t_last_progress = now
             print(f"progress t={t:.2f}/{self.steps_total * self.dt:.2f} s lambda4={m['lambda4']:.4g} "
@@ -194,6 +250,7 @@ class SimNode(Node):
     # ---------------------------------------------------------------------------------- stepping
     def start(self) -> None:
         self.status = "running"
+        self.demand.refresh(time.monotonic(), force=True)   # a recorder's readers are matched by now
         self.t_run_wall = time.monotonic()
         self.get_logger().info("all agents ready: starting")
         print("all agents ready: starting", flush=True)
@@ -240,6 +297,34 @@ class SimNode(Node):
         self.rejected[why] += 1
         self.warnings.warn("reject", f"rejected StepDone on drone {i}'s topic: {why} ({what})")
 
+    def on_own_topic_done(self, i: int, buf) -> None:
+        """A batched drone's own step_done: its READY counts; its answers come in the batch (a copy here is a
+        tool's; it is not verified, so that the batch's copy is not taken for a replay of it)."""
+        try:
+            status = ros_cdr.DECODERS["StepDone"](buf).status
+        except (ValueError, struct_error):
+            status = None   # malformed: the verifying handler counts it
+        if status in (None, StepDone.READY):
+            self.answer_of[i](buf)
+
+    def on_answers(self, b: int, buf) -> None:
+        """A batched process's answers: each part goes through its drone's step_done handler (verify, decode,
+        on_step_done), as it would on the drone's own topic."""
+        if self.finished:
+            return
+        try:
+            received = batching.parts(ros_cdr.DECODERS["StepBatch"](buf))
+        except (ValueError, struct_error) as exc:
+            self.warnings.warn("malformed", f"process {self.batched[b][0]}-{self.batched[b][-1]}: undecodable "
+                                            f"answers: {exc}")
+            return
+        for i, kind, part in received:
+            if kind != batching.STEP_DONE or self.batch_of.get(i) != b:
+                self.reject(i if 0 <= i < self.n else 0, "non_neighbor",
+                            f"a part of kind {kind} in the answers of drones {self.batched[b]}")
+                continue
+            self.answer_of[i](part)
+
     def on_step_done(self, i: int, msg) -> None:
         if self.finished:
             return
@@ -280,12 +365,15 @@ class SimNode(Node):
         """Every agent's measurement topics matched; with a recorder, also its reader on each recorded topic
         we publish, and its progress heard (it has subscribed to every recorded topic)."""
         measured = self.pub_bearings + self.pub_prox + self.pub_odom
-        if not all(pub.get_subscription_count() >= 1 for pub in measured):
+        own = [p for k, p in enumerate(measured) if k % self.n not in self.batch_of]   # the agents read these
+        if not all(pub.get_subscription_count() >= 1 for pub in own + self.pub_batch):
+            return False
+        if not all(sub.get_publisher_count() >= 1 for sub in self.sub_batch):
             return False
         if not self.recorded:
             return True
         pubs = measured + [self.pub_clock, self.pub_metrics, self.pub_truth, self.pub_est, self.pub_markers]
-        agent_side = {p.topic_name for p in measured}
+        agent_side = {p.topic_name for p in own}
         return self.recorder_step is not None and all(
             p.get_subscription_count() >= (p.topic_name in agent_side) + 1 for p in pubs if p.topic_name in self.recorded)
 

@@ -1,0 +1,43 @@
+"""The ROS end of a composed agent process's batches (batching.py; wiring only): one raw subscription to
+/agents/drones_<a>_to_<b>/measurements and one publisher of /agents/drones_<a>_to_<b>/answers, made on one of the process's
+nodes (no node of its own: the process's nodes and topics stay those of docs/ros.md)."""
+from __future__ import annotations
+
+from struct import error as struct_error
+
+from bearing_as_agent import batching, ros_cdr
+from bearing_as_agent import ros_transport as rt
+
+
+class BatchLink:
+    """Carries `port`'s batches on `node`: each received StepBatch is cut into its parts and dispatched to the
+    drones' handlers, and the answers they queued meanwhile go back in one StepBatch of the same step."""
+
+    def __init__(self, node, port: batching.BatchPort, ids):
+        from bearing_as_msgs.msg import StepBatch
+
+        qos = rt.qos_realtime()
+        self.port = port
+        self.decode = ros_cdr.DECODERS["StepBatch"]
+        self.warnings = rt.Warnings(node.get_logger())
+        self.pub = node.create_publisher(StepBatch, rt.group_topic(ids, "answers"), qos)
+        self.sub = node.create_subscription(StepBatch, rt.group_topic(ids, "measurements"), self.on_batch, qos,
+                                            raw=True)
+        port.matched = lambda: self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
+        self.malformed = 0
+
+    def on_batch(self, buf) -> None:
+        try:
+            msg = self.decode(buf)
+            received = batching.parts(msg)
+        except (ValueError, struct_error) as exc:
+            self.malformed += 1
+            self.warnings.warn("batch", f"rejected a measurement batch: {exc} (total {self.malformed})")
+            return
+        if self.port.dispatch(received):
+            self.warnings.warn("part", f"refused parts of a measurement batch (total {self.port.rejected})")
+        ids, kinds, parts = self.port.take_answers()
+        if parts:
+            stamp = msg.header.stamp
+            self.pub.publish(ros_cdr.pack_step_batch(stamp.sec, stamp.nanosec, rt.WORLD_FRAME, msg.step, ids,
+                                                     kinds, parts))
