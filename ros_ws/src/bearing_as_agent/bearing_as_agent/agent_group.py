@@ -47,15 +47,20 @@ def main(argv=None) -> int:
     local = None if os.environ.get("BEARING_AS_LOCAL_EXCHANGE") == "0" else LocalExchange(ids)
     port = BatchPort(ids)   # the nodes join it in realtime (batching.batches), and then it gets its link
 
+    links = []
+
     def make_nodes():
         nodes = []
         for i in ids:
             nodes.append(AgentNode(namespace=f"/drone_{i}", local=local, batch=port))
             yield nodes[-1]
         if port.members:
-            BatchLink(nodes[0], port, ids)
+            links.append(BatchLink(nodes[0], port, ids))
 
-    return run_nodes(make_nodes, ["agent_group", *argv[2:]])
+    code = run_nodes(make_nodes, ["agent_group", *argv[2:]])
+    for link in links:
+        print(link.summary(), flush=True)
+    return code
 
 
 if __name__ == "__main__":

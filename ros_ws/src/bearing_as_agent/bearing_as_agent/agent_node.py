@@ -146,11 +146,25 @@ class AgentNode(Node):
                                         lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
                                         checked(drone(j)))
                            for j in self.neighbors if j not in self.local_nbrs]
-        self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
+        # realtime: what only tools (or a remote neighbour) read goes out only while someone reads it
+        # (demand.py); a batched answer's own topic has the simulator's reader, which takes the batch instead
+        self.demand = Demand()
+        ev = (lambda leaf: rt.matched_events(self.demand, leaf)) if self.mode == "realtime" else (lambda leaf: None)
+        self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos, event_callbacks=ev("state"))
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
-                                              rt.qos_lockstep() if self.mode == "lockstep" else qos)
-        self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
-        self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
+                                              rt.qos_lockstep() if self.mode == "lockstep" else qos,
+                                              event_callbacks=ev("step_done"))
+        self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime(),
+                                             event_callbacks=ev("cmd_vel"))
+        self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime(),
+                                             event_callbacks=ev("estimate"))
+        self.watched = {}   # demand key -> publisher
+        if self.mode == "realtime":
+            self.watched = {"state": self.pub_state, "cmd_vel": self.pub_cmd, "estimate": self.pub_est}
+            if self.batch is not None:
+                self.watched["step_done"] = self.pub_done
+            for key in self.watched:
+                self.demand.watch(key, 1 if key == "step_done" else 0)
         self.StepDone = StepDone
         # the state, the answer and the command go out pre-serialized (ros_transport.state_bytes: why); the
         # ~10 Hz estimate as one message object, refilled at every publication (ros_transport: why)
@@ -163,14 +177,6 @@ class AgentNode(Node):
         # a recorder adds one reader on each recorded topic: wait for it, so that it stores every message
         self.readers_needed = {pub: k + (pub.topic_name in recorded) for pub, k in base.items()}
         self.published = dict.fromkeys(base, 0)  # messages per publisher, for summary.json's "record"
-        # realtime: what only tools (or a remote neighbour) read goes out only while someone reads it
-        # (demand.py); a batched answer's own topic has the simulator's reader, which takes the batch instead
-        self.demand = Demand()
-        if self.mode == "realtime":
-            for pub in (self.pub_state, self.pub_cmd, self.pub_est):
-                self.demand.watch(pub, pub.get_subscription_count)
-            if self.batch is not None:
-                self.demand.watch(self.pub_done, self.pub_done.get_subscription_count, 1)
         self.exit_code = None
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
                          if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
@@ -210,7 +216,7 @@ class AgentNode(Node):
         if self.signer is not None:
             msg = rt.signed(self.signer, self.pub_done.topic_name, msg, step, self.StepDone.DONE)
         self.batch.answer(self.id, msg)
-        if self.demand.wanted(self.pub_done):
+        if self.demand.wanted("step_done"):
             self.pub_done.publish(msg)
             self.published[self.pub_done] += 1
 
@@ -234,7 +240,8 @@ class AgentNode(Node):
             return
         if not self.links_matched():
             return
-        self.demand.refresh(time.monotonic(), force=True)
+        for key, pub in self.watched.items():   # the readers matched so far (demand.py: why also here)
+            self.demand.matched(key, pub.get_subscription_count())
         if not self.initial_sent or self.protocol.repeats_initial:
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
@@ -320,7 +327,7 @@ class AgentNode(Node):
     def send_state(self, message, t: float) -> None:
         """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
         co-hosted ones."""
-        if self.demand.wanted(self.pub_state):
+        if self.demand.wanted("state"):
             self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
         if self.local_nbrs:
             self.local.post(self.id, message, self.local_nbrs)
@@ -369,12 +376,11 @@ class AgentNode(Node):
         u = np.asarray(u, dtype=float)
         p_hat = self.agent.p_hat
         omega = float(self.agent.omega)
-        self.demand.refresh(time.monotonic())
         self.answer(rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat, self.agent.lambda4_hat,
                                        self.rejected, omega, self.agent.odometry_missing_steps), step)
-        if self.demand.wanted(self.pub_cmd):
+        if self.demand.wanted("cmd_vel"):
             self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
-        if step % self.monitor_every or not self.demand.wanted(self.pub_est):
+        if step % self.monitor_every or not self.demand.wanted("estimate"):
             return
         est = self.msg_est
         rt.set_stamp(est.header.stamp, t)

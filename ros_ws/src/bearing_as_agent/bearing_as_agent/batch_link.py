@@ -3,6 +3,7 @@
 nodes (no node of its own: the process's nodes and topics stay those of docs/ros.md)."""
 from __future__ import annotations
 
+import time
 from struct import error as struct_error
 
 from bearing_as_agent import batching, ros_cdr
@@ -25,8 +26,11 @@ class BatchLink:
                                             raw=True)
         port.matched = lambda: self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
         self.malformed = 0
+        self.batches = 0          # measurement batches dispatched, and the main thread's CPU in them
+        self.cpu_s = 0.0
 
     def on_batch(self, buf) -> None:
+        c0 = time.thread_time()
         try:
             msg = self.decode(buf)
             received = batching.parts(msg)
@@ -41,3 +45,11 @@ class BatchLink:
             stamp = msg.header.stamp
             self.pub.publish(ros_cdr.pack_step_batch(stamp.sec, stamp.nanosec, rt.WORLD_FRAME, msg.step, ids,
                                                      kinds, parts))
+        self.batches += 1
+        self.cpu_s += time.thread_time() - c0
+
+    def summary(self) -> str:
+        """One line for the log: the batches taken and the CPU per batch (what a step costs the process)."""
+        per = 1e3 * self.cpu_s / self.batches if self.batches else 0.0
+        return (f"batches {self.batches}, {per:.2f} ms of CPU per batch, malformed {self.malformed}, refused parts "
+                f"{self.port.rejected}")

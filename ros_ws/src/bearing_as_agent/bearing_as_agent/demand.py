@@ -1,42 +1,39 @@
-"""Which of a node's publishers someone reads, looked at periodically, ROS-free.
+"""Which of a node's publishers someone reads, ROS-free.
 
 Why: in realtime a drone's cmd_vel, estimate and (with every graph neighbour co-hosted) state, and the
 simulator's per-drone measurement topics of a batched process, have no reader unless a tool (ros2 topic echo,
 `inspect echo`, the recorder, RViz) or a remote neighbour subscribes. Each publish costs rclpy tens of
 microseconds even with no reader, and its encoding more; so such a topic is published only while its
-publisher has more matched readers than the ones that get the same data another way (`base`). The count is
-asked every `period` s (0.5 s), not per message: get_subscription_count itself costs microseconds, and a
-subscriber that appears is served within the period.
+publisher has more matched readers than the ones that get the same data another way (`base`).
+
+The count comes from the publisher's matched events (rclpy PublisherEventCallbacks(matched=...): Fast DDS
+reports every reader that comes or goes, with the current count), not from polling get_subscription_count:
+measured in a composed process of 20 drones at N = 40, one get_subscription_count cost 0.8 ms of CPU (the
+middleware's lock, shared with its receive threads), so polling 80 publishers every 0.5 s took a tenth of a
+core. The node also seeds the counts by asking once at the moments it checks its links anyway (READY, the
+start), so a reader matched before the publisher's events were wired is not missed.
 """
 from __future__ import annotations
 
-import math
-from typing import Callable, Hashable
-
-PERIOD_S = 0.5
+from typing import Hashable
 
 
 class Demand:
-    """`watch(key, count, base)`: the publisher `key` is wanted while `count()` (its matched readers) exceeds
-    `base`; `refresh(now)` asks every count once `period` s have passed since the last time (`force`: now);
-    `wanted(key)` is the answer of the last refresh (True before the first one)."""
+    """`watch(key, base)`: the publisher `key` is wanted while its matched readers exceed `base`;
+    `matched(key, count)`: a matched event's current count (or a count asked for); `wanted(key)`: True for a
+    key not watched (lockstep: everything goes out)."""
 
-    def __init__(self, period: float = PERIOD_S):
-        self.period = float(period)
-        self.next = -math.inf
-        self.counts: dict[Hashable, tuple[Callable[[], int], int]] = {}
+    def __init__(self):
+        self.base: dict[Hashable, int] = {}
         self.state: dict[Hashable, bool] = {}
 
-    def watch(self, key: Hashable, count: Callable[[], int], base: int = 0) -> None:
-        self.counts[key] = (count, int(base))
-        self.state[key] = True
+    def watch(self, key: Hashable, base: int = 0, count: int = 0) -> None:
+        self.base[key] = int(base)
+        self.matched(key, count)
 
-    def refresh(self, now: float, force: bool = False) -> None:
-        if not force and now < self.next:
-            return
-        self.next = now + self.period
-        for key, (count, base) in self.counts.items():
-            self.state[key] = count() > base
+    def matched(self, key: Hashable, count: int) -> None:
+        if key in self.base:
+            self.state[key] = int(count) > self.base[key]
 
     def wanted(self, key: Hashable) -> bool:
         return self.state.get(key, True)

@@ -329,6 +329,13 @@ def raw_handler(kind: str, topic_name: str, callback, on_malformed=None, verify=
     return on_raw
 
 
+def matched_events(demand, key):
+    """The event callbacks of a publisher whose matched readers `demand` (demand.Demand) tracks under `key`."""
+    from rclpy.event_handler import PublisherEventCallbacks
+
+    return PublisherEventCallbacks(matched=lambda info: demand.matched(key, info.current_count))
+
+
 def step_batch_bytes(step: int, t: float, ids, kinds, parts) -> bytes:
     """The serialized StepBatch of `parts` (batching.py)."""
     sec, nanosec = stamp_parts(t)

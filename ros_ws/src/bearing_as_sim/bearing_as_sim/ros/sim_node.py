@@ -109,13 +109,26 @@ class SimNode(Node):
         self.warnings = rt.Warnings(self.get_logger())   # rejections: counted always, logged 1/s
 
         qos = rt.qos_for(self.mode)
-        self.pub_bearings = [self.create_publisher(Bearings, rt.topic(i, "bearings"), qos) for i in range(self.n)]
-        self.pub_prox = [self.create_publisher(Proximity, rt.topic(i, "proximity"), qos) for i in range(self.n)]
-        self.pub_odom = [self.create_publisher(Odometry, rt.topic(i, "odom"), qos) for i in range(self.n)]
         # batched processes (batching.py): one StepBatch per step each way; their drones' own topics carry
         # READY, and the measurements only while a tool reads them
         self.batched = [g for g in groups(self.n, agents_per_process) if batching.batches(g, self.mode)]
         self.batch_of = {i: b for b, g in enumerate(self.batched) for i in g}
+        # realtime: a topic only tools read goes out (and is encoded) only while someone reads it (demand.py)
+        self.demand = Demand()
+        self.watched: dict = {}   # topic -> publisher
+
+        def publisher(cls, name, q, watched):
+            ev = rt.matched_events(self.demand, name) if watched and self.mode == "realtime" else None
+            pub = self.create_publisher(cls, name, q, event_callbacks=ev)
+            if ev is not None:
+                self.watched[name] = pub
+                self.demand.watch(name)
+            return pub
+
+        self.pub_bearings = [publisher(Bearings, rt.topic(i, "bearings"), qos, i in self.batch_of)
+                             for i in range(self.n)]
+        self.pub_prox = [publisher(Proximity, rt.topic(i, "proximity"), qos, i in self.batch_of) for i in range(self.n)]
+        self.pub_odom = [publisher(Odometry, rt.topic(i, "odom"), qos, i in self.batch_of) for i in range(self.n)]
         self.pub_batch = [self.create_publisher(StepBatch, rt.group_topic(g, "measurements"), qos)
                           for g in self.batched]
         raw = bool(rt.declare(self, "raw_decode", True))
@@ -144,24 +157,16 @@ class SimNode(Node):
                                                    lambda buf, b=b: self.on_answers(b, buf), qos, raw=True)
                           for b, g in enumerate(self.batched)]
         self.msg_clock = Clock()
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.pub_metrics = self.create_publisher(Metrics, "/sim/metrics", rt.qos_visual())
-        self.pub_truth = self.create_publisher(PoseArray, "/sim/ground_truth", rt.qos_visual())
-        self.pub_est = self.create_publisher(PoseArray, "/sim/estimates", rt.qos_visual())
-        self.pub_markers = self.create_publisher(MarkerArray, "/sim/markers", rt.qos_visual())
+        self.pub_clock = publisher(Clock, "/clock", 10, True)
+        self.pub_metrics = publisher(Metrics, "/sim/metrics", rt.qos_visual(), True)
+        self.pub_truth = publisher(PoseArray, "/sim/ground_truth", rt.qos_visual(), True)
+        self.pub_est = publisher(PoseArray, "/sim/estimates", rt.qos_visual(), True)
+        self.pub_markers = publisher(MarkerArray, "/sim/markers", rt.qos_visual(), True)
         self.published: dict = {}  # messages per publisher, for summary.json's "record"
         self.recorder_step = None  # last step the recorder has stored completely (-1: ready, none yet)
         self.recorder_wait = None  # (step to begin, wall time the wait started) while waiting for it
         if self.recorded:
             self.create_subscription(Int64, "/recorder/progress", self.on_recorder_progress, rt.qos_visual())
-        # realtime: a topic only tools read goes out (and is encoded) only while someone reads it (demand.py)
-        self.demand = Demand()
-        if self.mode == "realtime":
-            for i in self.batch_of:
-                for pub in (self.pub_odom[i], self.pub_bearings[i], self.pub_prox[i]):
-                    self.demand.watch(pub, pub.get_subscription_count)
-            for pub in (self.pub_clock, self.pub_metrics, self.pub_truth, self.pub_est, self.pub_markers):
-                self.demand.watch(pub, pub.get_subscription_count)
 
         # run state
         self.exit_code = None
@@ -181,7 +186,6 @@ class SimNode(Node):
     def publish_measurements(self, step: int) -> None:
         t = step * self.dt
         wanted = self.demand.wanted
-        self.demand.refresh(time.monotonic())
         outboxes = [batching.Outbox() for _ in self.batched]
         for i in range(self.n):
             # the World's lists as they are (measurement_lists: the numbers of measurements(i), no arrays)
@@ -201,13 +205,13 @@ class SimNode(Node):
                 if self.signer is not None:   # signed for the drone's own topic: the part is that message
                     raw = rt.signed(self.signer, pub.topic_name, raw, step)
                 outboxes[b].add(i, kind, raw)
-                if wanted(pub):
+                if wanted(pub.topic_name):
                     pub.publish(raw)
                     self.published[pub] = self.published.get(pub, 0) + 1
         for pub, out in zip(self.pub_batch, outboxes):
             self.publish(pub, rt.step_batch_bytes(step, t, *out.take()))
         self.latency.sent(step, time.monotonic())
-        if wanted(self.pub_clock):
+        if wanted("/clock"):
             rt.set_stamp(self.msg_clock.clock, t)
             self.publish(self.pub_clock, self.msg_clock)
 
@@ -222,7 +226,7 @@ class SimNode(Node):
         t = step * self.dt
         rejected, missed = int(self.schedule.rejected.sum()), int(self.schedule.missed.sum())
         wanted = self.demand.wanted
-        if wanted(self.pub_metrics):
+        if wanted("/sim/metrics"):
             msg = Metrics(header=rt.header(t), step=int(step), lambda4=float(m["lambda4"]),
                           lambda5=float(m["lambda5"]), estimation_error=float(m["estimation_error"]),
                           formation_error=float(m["formation_error"]),
@@ -233,11 +237,11 @@ class SimNode(Node):
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
             p_hat = self.schedule.p_hat
-            if wanted(self.pub_truth):
+            if wanted("/sim/ground_truth"):
                 self.publish(self.pub_truth, ros_visuals.pose_array_bytes(self.world.p, t, self.world.psi))
-            if wanted(self.pub_est):
+            if wanted("/sim/estimates"):
                 self.publish(self.pub_est, ros_visuals.pose_array_bytes(p_hat, t))
-            if wanted(self.pub_markers):
+            if wanted("/sim/markers"):
                 cam = self.world.camera if self.world.sensing else None
                 self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
                                                                    psi=self.world.psi, camera=cam))
@@ -250,7 +254,8 @@ class SimNode(Node):
     # ---------------------------------------------------------------------------------- stepping
     def start(self) -> None:
         self.status = "running"
-        self.demand.refresh(time.monotonic(), force=True)   # a recorder's readers are matched by now
+        for name, pub in self.watched.items():   # the readers matched so far (demand.py: why also here)
+            self.demand.matched(name, pub.get_subscription_count())
         self.t_run_wall = time.monotonic()
         self.get_logger().info("all agents ready: starting")
         print("all agents ready: starting", flush=True)
