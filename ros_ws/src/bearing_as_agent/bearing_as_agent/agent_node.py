@@ -96,6 +96,7 @@ class AgentNode(Node):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         self.neighbors = list(graph.neighbors[self.id])
+        self.neighbor_set = frozenset(self.neighbors)
         if nb is not None and sorted(int(j) for j in nb) != self.neighbors:
             raise ValueError(f"parameter neighbors {list(nb)} of drone {self.id} disagrees with graph "
                              f"{graph.name} (neighbours {self.neighbors})")
@@ -141,7 +142,7 @@ class AgentNode(Node):
         self.local = local if local is not None and local.hosts(i) else None
         self.local_nbrs = self.local.local(self.neighbors) if self.local else ()
         if self.local:
-            self.local.join(i, self.on_message)
+            self.local.join(i, self.on_local_message)
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
                                         lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
                                         checked(drone(j)))
@@ -181,6 +182,7 @@ class AgentNode(Node):
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
                          if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
         self.initial_sent = False
+        self.is_ready = False
         self.advancing = False
         self.ready_sent = False
         self.started = False
@@ -280,8 +282,11 @@ class AgentNode(Node):
         return True
 
     def ready(self) -> bool:
-        """Our initial message is out and every neighbour's is here: the Agent can take a step."""
-        return self.initial_sent and all(j in self.gate.latest for j in self.neighbors)
+        """Our initial message is out and every neighbour's is here: the Agent can take a step (once true,
+        true for good: the gate forgets no sender)."""
+        if not self.is_ready:
+            self.is_ready = self.initial_sent and all(j in self.gate.latest for j in self.neighbors)
+        return self.is_ready
 
     def too_early(self, what: str) -> bool:
         """A measurement before READY (a measurement node that does not wait for it): ignored, not counted."""
@@ -291,7 +296,7 @@ class AgentNode(Node):
         return True
 
     def on_bearings(self, msg) -> None:
-        why = rt.check_measurement(msg, self.id, self.neighbors)
+        why = rt.check_measurement(msg, self.id, self.neighbor_set)
         if why:
             return self.reject(f"bearings: {why}")
         if self.outside_window(int(msg.step), "bearings") or self.too_early("bearings"):
@@ -303,7 +308,7 @@ class AgentNode(Node):
         self.advance()
 
     def on_proximity(self, msg) -> None:
-        why = rt.check_measurement(msg, self.id, self.neighbors)
+        why = rt.check_measurement(msg, self.id, self.neighbor_set)
         if why:
             return self.reject(f"proximity: {why}")
         if self.outside_window(int(msg.step), "proximity") or self.too_early("proximity"):
@@ -335,19 +340,33 @@ class AgentNode(Node):
     def on_state(self, j: int, msg) -> None:
         self.on_message(j, rt.message_from_state(msg))
 
-    def on_message(self, j: int, message) -> None:
-        """Neighbour j's NeighborMessage, from DDS (on_state) or in memory from a co-hosted agent."""
+    def on_message(self, j: int, message, local: bool = False) -> None:
+        """Neighbour j's NeighborMessage, from DDS (on_state) or in memory from a co-hosted agent (`local`)."""
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
         self.gate.at(self.protocol.current_step(time.monotonic()))
-        why = "non_neighbor" if message.sender != j else self.protocol.admit(self.gate, message)
+        if message.sender != j:
+            why = "non_neighbor"
+        elif local and not self.protocol.messages_start_rounds:
+            # realtime, in memory: the message is a co-hosted Agent's own, and the Agent audits every message
+            # of its round in full (its Inbox: sizes, finite numbers), so the gate keeps only the order rules
+            # (window, newer than the sender's last) that decide what goes to the round
+            why = self.gate.order_reason(message)
+            if why is None:
+                self.gate.latest[j] = message
+        else:
+            why = self.protocol.admit(self.gate, message)
         if why is not None:
             self.gate.rejected[why] += 1
             self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {message.sender}, "
                                         f"step {message.step}, round {message.round}; total {self.rejected})")
             return
         self.protocol.receive(message)
-        self.advance()
+        if self.protocol.messages_start_rounds:   # realtime: only a step's measurements start its round
+            self.advance()
+
+    def on_local_message(self, j: int, message) -> None:
+        self.on_message(j, message, local=True)
 
     # ------------------------------------------------------------------------------------- stepping
     def advance(self) -> None:

@@ -35,7 +35,7 @@ from bearing_as_agent import ros_cdr
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage, all_finite
 
 # rclpy and the message packages are imported where they are used: the conversions and checks here are
 # tested, and used by ROS-free tools, without them
@@ -195,25 +195,27 @@ def stamp_step(header, dt: float) -> int:
 
 def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
     """Why a Bearings/Proximity message for drone `own_id` is unusable, or None. The simulator is trusted
-    less than it seems: a wrong id, wrong size or NaN must never reach the observer."""
+    less than it seems: a wrong id, wrong size or NaN must never reach the observer. `neighbor_ids`: the
+    graph neighbours (a frozenset, which a receiver keeps, spares building one per message)."""
     if int(msg.id) != int(own_id):
         return f"measurement for drone {msg.id} on drone {own_id}'s topic"
     if hasattr(msg, "bearings"):
         ids = [int(j) for j in msg.neighbor_ids]
+        nbrs = neighbor_ids if isinstance(neighbor_ids, frozenset) else frozenset(int(j) for j in neighbor_ids)
         # the sensing model delivers only the neighbours seen (w_ij > 0): a sorted subset of the graph's
-        if ids != sorted(set(ids)) or not set(ids) <= set(int(j) for j in neighbor_ids):
-            return f"bearings for neighbours {ids}, expected a sorted subset of {list(neighbor_ids)}"
+        if any(a >= b for a, b in zip(ids, ids[1:])) or not nbrs.issuperset(ids):
+            return f"bearings for neighbours {ids}, expected a sorted subset of {sorted(nbrs)}"
         if len(msg.bearings) != 3 * len(ids) or len(msg.weights) != len(ids):
             return (f"{len(msg.bearings)} bearing numbers and {len(msg.weights)} weights for {len(ids)} "
                     f"neighbours")
-        if not (finite(msg.bearings) and finite(msg.weights) and finite([msg.heading])):
+        if not (all_finite(msg.bearings) and all_finite(msg.weights) and math.isfinite(msg.heading)):
             return "non-finite bearing, weight or heading"
     else:
         if len(msg.rel_positions) != 3 * len(msg.ids):
             return f"{len(msg.rel_positions)} proximity numbers for {len(msg.ids)} drones"
         if len(msg.rel_velocities) not in (0, len(msg.rel_positions)):
             return f"{len(msg.rel_velocities)} relative velocity numbers for {len(msg.ids)} drones"
-        if not (finite(msg.rel_positions) and finite(msg.rel_velocities)):
+        if not (all_finite(msg.rel_positions) and all_finite(msg.rel_velocities)):
             return "non-finite proximity"
     return None
 

@@ -221,12 +221,27 @@ class Inbox:
                 return "non_finite", None, None
         except (TypeError, ValueError, OverflowError):
             return "size", None, None
+        why = self._order(sender, step, rnd)
+        if why is not None:
+            return why, None, None
+        return None, sender, step
+
+    def _order(self, sender: int, step: int, rnd: int) -> str | None:
+        """The order rules: a step within the window, a (step, round) newer than the sender's last accepted."""
         if not self.in_window(step):
-            return "out_of_window", None, None
+            return "out_of_window"
         last = self.latest.get(sender)
         if last is not None and not (step, rnd) > (last.step, last.round):
-            return "not_newer", None, None
-        return None, sender, step
+            return "not_newer"
+        return None
+
+    def order_reason(self, msg) -> str | None:
+        """Only the order rules of `reason` (window, newer), for a message whose fields the receiver's Agent
+        audits in full anyway; the sender must be a neighbour."""
+        sender = int(msg.sender)
+        if sender not in self._nbr_set:
+            return "non_neighbor"
+        return self._order(sender, int(msg.step), int(msg.round))
 
     def _consensus_shape_ok(self, sender: int, cons) -> bool:
         """K estimates, then blocks [j, F (K)] for the sender's higher-id neighbours (consensus.py); a lower-id

@@ -81,6 +81,7 @@ class RoundProtocol:
     of the next round if it can run (and moves on past it), else None."""
 
     repeats_initial = False     # whether the initial message is sent repeatedly until the run starts
+    messages_start_rounds = True   # whether a neighbour's message can make a round runnable (else: sensing only)
 
     def start_clock(self, now: float) -> None:
         """This drone announced READY at wall time `now` (the realtime clock's origin; lockstep has none)."""
@@ -163,6 +164,7 @@ class Realtime(RoundProtocol):
     initial message is repeated until the run starts."""
 
     repeats_initial = True
+    messages_start_rounds = False   # step() waits for a new step's sensor data; messages only join it
 
     def __init__(self, kinds=("bearings", "proximity"), optional=(), dt: float = 0.0):
         self.dt = float(dt)
