@@ -94,3 +94,35 @@ def test_agent_messages_as_bytes_equal_rclpy(seed):
         ref.twist.linear.x, ref.twist.linear.y, ref.twist.linear.z = (float(v) for v in u)
         ref.twist.angular.z = w
         assert deserialize_message(raw, TwistStamped) == ref
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_step_batch_equals_rclpy(seed):
+    """StepBatch (the per-process batches of a realtime step): pack_step_batch gives rclpy's own bytes, and
+    the decoder (fast and general) reads rclpy's bytes back, on random part counts, sizes and frame ids."""
+    from bearing_as_msgs.msg import StepBatch
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        k = int(rng.integers(0, 9))
+        sec, nsec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
+        step = int(rng.integers(0, 2**63))
+        frame = "world" if rng.random() < 0.5 else "f" * int(rng.integers(1, 9))
+        ids = [int(j) for j in rng.integers(0, 2**32, k)]
+        kinds = [int(j) for j in rng.integers(0, 4, k)]
+        chunks = [bytes(rng.integers(0, 256, int(rng.integers(0, 40))).astype(np.uint8)) for _ in range(k)]
+        raw = ros_cdr.pack_step_batch(sec, nsec, frame, step, ids, kinds, chunks)
+        m = StepBatch()
+        m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = sec, nsec, frame
+        m.step, m.ids, m.kinds = step, ids, kinds
+        m.sizes = [len(c) for c in chunks]
+        m.data = b"".join(chunks)
+        assert raw == serialize_message(m)
+        back = deserialize_message(raw, StepBatch)
+        assert list(back.ids) == ids and list(back.kinds) == kinds and bytes(back.data) == b"".join(chunks)
+        for decode in (ros_cdr.DECODERS["StepBatch"], ros_cdr.GENERAL["StepBatch"]):
+            d = decode(raw)
+            assert (d.header.stamp.sec, d.header.stamp.nanosec, d.header.frame_id) == (sec, nsec, frame)
+            assert (d.step, list(d.ids), list(d.kinds), list(d.sizes)) == (step, ids, kinds, [len(c) for c in chunks])
+            assert bytes(d.data) == b"".join(chunks)

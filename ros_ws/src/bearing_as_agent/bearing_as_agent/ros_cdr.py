@@ -149,14 +149,6 @@ def _u32(buf: bytes, p: int) -> tuple:
     return _U32.unpack_from(buf, p)[0], p + 4
 
 
-def _id_step(buf: bytes, p: int) -> tuple:
-    i, p = _u32(buf, p)
-    p = _al(p, 8)
-    if p + 8 > len(buf):
-        raise ValueError("message truncated")
-    return i, _Q.unpack_from(buf, p)[0], p + 8
-
-
 def _seq_len(buf: bytes, p: int, elem: int) -> tuple:
     n, p = _u32(buf, p)
     if n > (len(buf) - p) // elem:
@@ -176,11 +168,29 @@ def _f8_seq(buf: bytes, p: int) -> tuple:
     return _f8(buf, p, n)
 
 
+# uint32 id, uint64 step and the length of the uint32 sequence after them (what Bearings and Proximity begin
+# with after the header), by where id falls on the 8-byte grid: one unpack instead of three
+_ID_STEP_LEN = {0: struct.Struct("<I4xQI"), 4: struct.Struct("<IQI")}
+
+
+def _head_ids(buf: bytes) -> tuple:
+    """Header, id, step and the uint32 sequence of a Bearings or Proximity -> (header, id, step, ids, position
+    after the sequence)."""
+    h, p = _fast_header(buf)
+    p = _al(p, 4)
+    s = _ID_STEP_LEN[(p - _HDR) % 8]
+    if p + s.size > len(buf):
+        raise ValueError("message truncated")
+    i, step, k = s.unpack_from(buf, p)
+    p += s.size
+    if k > (len(buf) - p) // 4:
+        raise ValueError("sequence longer than the message")
+    return h, i, step, list(struct.unpack_from(f"<{k}I", buf, p)), p + 4 * k
+
+
 def bearings(raw) -> SimpleNamespace:
     buf = _bytes(raw)
-    h, p = _fast_header(buf)
-    i, step, p = _id_step(buf, p)
-    ids, p = _u32_seq(buf, p)
+    h, i, step, ids, p = _head_ids(buf)
     b, p = _f8_seq(buf, p)
     w, p = _f8_seq(buf, p)
     psi, p = _f8(buf, p, 1)
@@ -189,9 +199,7 @@ def bearings(raw) -> SimpleNamespace:
 
 def proximity(raw) -> SimpleNamespace:
     buf = _bytes(raw)
-    h, p = _fast_header(buf)
-    i, step, p = _id_step(buf, p)
-    ids, p = _u32_seq(buf, p)
+    h, i, step, ids, p = _head_ids(buf)
     rel, p = _f8_seq(buf, p)
     rel_v, p = _f8_seq(buf, p)
     return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel, rel_velocities=rel_v)

@@ -208,8 +208,8 @@ class SimNode(Node):
                 if wanted(pub.topic_name):
                     pub.publish(raw)
                     self.published[pub] = self.published.get(pub, 0) + 1
-        for pub, out in zip(self.pub_batch, outboxes):
-            self.publish(pub, rt.step_batch_bytes(step, t, *out.take()))
+            if b is not None and i == self.batched[b][-1]:   # its process can start while we encode the next
+                self.publish(self.pub_batch[b], rt.step_batch_bytes(step, t, *outboxes[b].take()))
         self.latency.sent(step, time.monotonic())
         if wanted("/clock"):
             rt.set_stamp(self.msg_clock.clock, t)
