@@ -98,8 +98,9 @@ def test_agent_messages_as_bytes_equal_rclpy(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_step_batch_equals_rclpy(seed):
-    """StepBatch (the per-process batches of a realtime step): pack_step_batch gives rclpy's own bytes, and
-    the decoder (fast and general) reads rclpy's bytes back, on random part counts, sizes and frame ids."""
+    """StepBatch (the per-process batches of a realtime step): pack_step_batch's bytes read back in rclpy as
+    the same message (and are as long as rclpy's), and the decoder (fast and general) reads rclpy's own bytes,
+    on random part counts, sizes and frame ids."""
     from bearing_as_msgs.msg import StepBatch
     from rclpy.serialization import deserialize_message, serialize_message
 
@@ -118,11 +119,14 @@ def test_step_batch_equals_rclpy(seed):
         m.step, m.ids, m.kinds = step, ids, kinds
         m.sizes = [len(c) for c in chunks]
         m.data = b"".join(chunks)
-        assert raw == serialize_message(m)
+        ours = serialize_message(m)   # rclpy leaves its alignment padding unset: compared field by field
+        assert len(raw) == len(ours)
         back = deserialize_message(raw, StepBatch)
-        assert list(back.ids) == ids and list(back.kinds) == kinds and bytes(back.data) == b"".join(chunks)
+        assert (back.header.stamp.sec, back.header.stamp.nanosec, back.header.frame_id) == (sec, nsec, frame)
+        assert back.step == step and list(back.ids) == ids and list(back.kinds) == kinds
+        assert list(back.sizes) == m.sizes and bytes(back.data) == b"".join(chunks)
         for decode in (ros_cdr.DECODERS["StepBatch"], ros_cdr.GENERAL["StepBatch"]):
-            d = decode(raw)
+            d = decode(ours)
             assert (d.header.stamp.sec, d.header.stamp.nanosec, d.header.frame_id) == (sec, nsec, frame)
             assert (d.step, list(d.ids), list(d.kinds), list(d.sizes)) == (step, ids, kinds, [len(c) for c in chunks])
             assert bytes(d.data) == b"".join(chunks)
