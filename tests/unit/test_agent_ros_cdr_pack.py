@@ -124,7 +124,7 @@ def test_step_batch_equals_rclpy(seed):
         back = deserialize_message(raw, StepBatch)
         assert (back.header.stamp.sec, back.header.stamp.nanosec, back.header.frame_id) == (sec, nsec, frame)
         assert back.step == step and list(back.ids) == ids and list(back.kinds) == kinds
-        assert list(back.sizes) == m.sizes and bytes(back.data) == b"".join(chunks)
+        assert list(back.sizes) == [len(c) for c in chunks] and bytes(back.data) == b"".join(chunks)
         for decode in (ros_cdr.DECODERS["StepBatch"], ros_cdr.GENERAL["StepBatch"]):
             d = decode(ours)
             assert (d.header.stamp.sec, d.header.stamp.nanosec, d.header.frame_id) == (sec, nsec, frame)
