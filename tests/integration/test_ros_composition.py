@@ -61,17 +61,21 @@ def test_realtime_composed_agents_exchange_in_memory_and_still_publish(ros_env, 
         for i in range(N):
             obs.node.create_subscription(NeighborState, f"/drone_{i}/state",
                                          lambda m, i=i: steps[i].add(int(m.step)), qos_realtime())
-        # a fresh participant learns the agents' nodes and their readers from discovery: wait until each
-        # node's own measurement reader is known, then no state reader may be among them
+        # a fresh participant learns the agents' nodes and their readers from discovery: wait until every node
+        # and the readers of the first are known (the process's batch of measurements, realtime: batching.py;
+        # the others read nothing here), then no state reader may be among them
         def subs_of(i):
             try:
                 return {t for t, _ in obs.node.get_subscriber_names_and_types_by_node("agent", f"/drone_{i}")}
             except NodeNameNonExistentError:
                 return set()
 
-        assert obs.until(lambda _v: all(f"/drone_{i}/bearings" in subs_of(i) for i in range(N)), 30), \
+        def known():
+            return set(obs.node.get_node_names_and_namespaces()) >= {("agent", f"/drone_{i}") for i in range(N)}
+
+        assert obs.until(lambda _v: known() and f"/agents/drones_0_to_{N - 1}/measurements" in subs_of(0), 30), \
             {i: subs_of(i) for i in range(N)}
-        for i in range(N):   # the agents' own subscriptions: their measurements, no state topic
+        for i in range(N):   # the agents' own subscriptions: no state topic
             subs = subs_of(i)
             assert not any(t.endswith("/state") for t in subs), (i, subs)
         assert obs.until(lambda _v: all(len(s) >= 50 for s in steps.values()), 40), {i: len(s) for i, s in steps.items()}
