@@ -112,3 +112,15 @@ def test_order_reason_is_the_order_part_of_the_audit():
     assert box.order_reason(_msg(1, 2, 1)) is None
     bad = _msg(1, 2, 1, p_hat=(float("nan"), 0.0, 0.0))
     assert box.order_reason(bad) is None and box.reason(bad) == "non_finite"   # the full audit's, not this
+
+
+def test_port_sends_answers_in_chunks():
+    port = BatchPort(range(12))
+    sent = []
+    for i in range(2 * batching.ANSWER_CHUNK + 1):
+        port.answer(i, bytes([i]))
+        if i == 0:
+            assert sent == []        # no carrier yet: the answers wait in the outbox
+            port.send = lambda ids, kinds, parts: sent.append(list(ids))
+    assert sent == [list(range(batching.ANSWER_CHUNK)), list(range(batching.ANSWER_CHUNK, 2 * batching.ANSWER_CHUNK))]
+    assert port.take_answers()[0] == [2 * batching.ANSWER_CHUNK]    # the rest: the carrier's, after the dispatch

@@ -12,7 +12,8 @@ from bearing_as_agent import ros_transport as rt
 
 class BatchLink:
     """Carries `port`'s batches on `node`: each received StepBatch is cut into its parts and dispatched to the
-    drones' handlers, and the answers they queued meanwhile go back in one StepBatch of the same step."""
+    drones' handlers, and the answers go back in StepBatches of the same step (batching.ANSWER_CHUNK: why
+    several)."""
 
     def __init__(self, node, port: batching.BatchPort, ids):
         from bearing_as_msgs.msg import StepBatch
@@ -25,6 +26,8 @@ class BatchLink:
         self.sub = node.create_subscription(StepBatch, rt.group_topic(ids, "measurements"), self.on_batch, qos,
                                             raw=True)
         port.matched = lambda: self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
+        port.send = self.send
+        self.stamp = (0, 0, 0)   # (sec, nanosec, step) of the batch being dispatched: its answers' stamp
         self.malformed = 0
         self.batches = 0          # measurement batches dispatched, and the main thread's CPU in them
         self.cpu_s = 0.0
@@ -38,15 +41,19 @@ class BatchLink:
             self.malformed += 1
             self.warnings.warn("batch", f"rejected a measurement batch: {exc} (total {self.malformed})")
             return
+        self.stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.step)
         if self.port.dispatch(received):
             self.warnings.warn("part", f"refused parts of a measurement batch (total {self.port.rejected})")
         ids, kinds, parts = self.port.take_answers()
         if parts:
-            stamp = msg.header.stamp
-            self.pub.publish(ros_cdr.pack_step_batch(stamp.sec, stamp.nanosec, rt.WORLD_FRAME, msg.step, ids,
-                                                     kinds, parts))
+            self.send(ids, kinds, parts)
         self.batches += 1
         self.cpu_s += time.thread_time() - c0
+
+    def send(self, ids, kinds, parts) -> None:
+        """The answers queued so far, in one StepBatch stamped with the measurements' step."""
+        sec, nanosec, step = self.stamp
+        self.pub.publish(ros_cdr.pack_step_batch(sec, nanosec, rt.WORLD_FRAME, step, ids, kinds, parts))
 
     def summary(self) -> str:
         """One line for the log: the batches taken and the CPU per batch (what a step costs the process)."""

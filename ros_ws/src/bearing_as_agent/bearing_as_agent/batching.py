@@ -20,6 +20,12 @@ from typing import Callable, Iterable
 # the kinds of parts: the constants of bearing_as_msgs/StepBatch (tested equal)
 BEARINGS, PROXIMITY, ODOMETRY, STEP_DONE = 0, 1, 2, 3
 MEASUREMENT_KINDS = (BEARINGS, PROXIMITY, ODOMETRY)
+# A process's answers go out in batches of at most this many, as its drones answer, not in one at the end:
+# each deadline is a drone's own, and the process serves its drones one after the other, so one batch of all
+# K would make every answer as late as the last (measured at N = 40, K = 20 on a loaded machine: 81 % of
+# deadlines missed with one answer batch, against 55 % with one message per drone). A few messages per step
+# keep most of the saving.
+ANSWER_CHUNK = 5
 
 
 def batches(ids, mode: str) -> bool:
@@ -72,8 +78,9 @@ class BatchPort:
     kind of measurement (`join(i, {kind: handler(part)})`: each handler decodes and audits the part as its
     own topic's subscription would); `dispatch(parts)` hands every part of a received batch to its drone's
     handler; the drones' answers queue up (`answer(i, part)`) and `take_answers()` empties the queue for the
-    one StepBatch the process sends back. `matched` (set by the node that carries the batches) says whether
-    both batch topics are matched; until it is set, False."""
+    StepBatch the process sends back, which `send(ids, kinds, parts)` (set by the node that carries the
+    batches) does as soon as ANSWER_CHUNK answers are queued, and the carrier at the end of each dispatch.
+    `matched` (set by that node too) says whether both batch topics are matched; until it is set, False."""
 
     def __init__(self, ids: Iterable[int]):
         self.ids = frozenset(int(i) for i in ids)
@@ -81,6 +88,7 @@ class BatchPort:
         self.outbox = Outbox()
         self.rejected = 0           # parts for a drone or of a kind this process does not take
         self.matched: Callable[[], bool] = lambda: False
+        self.send: Callable | None = None
 
     def join(self, i: int, handlers: dict) -> None:
         if int(i) not in self.ids:
@@ -106,6 +114,8 @@ class BatchPort:
 
     def answer(self, i: int, part: bytes) -> None:
         self.outbox.add(i, STEP_DONE, part)
+        if self.send is not None and len(self.outbox) >= ANSWER_CHUNK:
+            self.send(*self.outbox.take())
 
     def take_answers(self) -> tuple[list, list, list]:
         return self.outbox.take()
