@@ -14,6 +14,12 @@ Modes (parameter `mode`):
   answer that has not arrived by the next tick is a missed deadline (the previous command is held). An
   agent silent for `liveness_timeout` s is named and the run stops (exit code 3).
 
+Realtime with composed agent processes (parameter `agents_per_process` K > 1, the bringup's): each process
+gets its drones' measurements in one StepBatch per step on /agents/drones_<a>_to_<b>/measurements and answers
+on .../answers (bearing_as_agent/batching.py); those drones' own topics carry their READY, and their
+measurements only while a tool reads them. In realtime /clock, /sim/* and such per-drone copies go out only
+while someone reads them (bearing_as_agent/demand.py).
+
 Sensing model (fov < 360 or a sensing range): each drone's Bearings hold only the neighbours it sees (w > 0)
 with their weights, and its heading; the headings advance with the omega of the StepDone answers (held like
 the command when an answer is missed) and appear as the orientations of /sim/ground_truth; /sim/markers add
