@@ -18,13 +18,12 @@ class BatchLink:
     def __init__(self, node, port: batching.BatchPort, ids):
         from bearing_as_msgs.msg import StepBatch
 
-        qos = rt.qos_realtime()
         self.port = port
         self.decode = ros_cdr.DECODERS["StepBatch"]
         self.warnings = rt.Warnings(node.get_logger())
-        self.pub = node.create_publisher(StepBatch, rt.group_topic(ids, "answers"), qos)
-        self.sub = node.create_subscription(StepBatch, rt.group_topic(ids, "measurements"), self.on_batch, qos,
-                                            raw=True)
+        self.pub = node.create_publisher(StepBatch, rt.group_topic(ids, "answers"), rt.qos_answers(len(ids)))
+        self.sub = node.create_subscription(StepBatch, rt.group_topic(ids, "measurements"), self.on_batch,
+                                            rt.qos_realtime(), raw=True)
         port.matched = lambda: self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
         port.send = self.send
         self.stamp = (0, 0, 0)   # (sec, nanosec, step) of the batch being dispatched: its answers' stamp

@@ -70,12 +70,21 @@ def qos_lockstep(depth: int = 100):
                       depth=int(depth), durability=DurabilityPolicy.VOLATILE)
 
 
-def qos_realtime():
-    """Best effort, depth 1: in realtime only the latest value matters and a late one is worthless."""
+def qos_realtime(depth: int = 1):
+    """Best effort, depth 1: in realtime only the latest value matters and a late one is worthless. (A topic
+    that carries several messages of one step, a process's answer batches, keeps `depth` of them.)"""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
-                      depth=1, durability=DurabilityPolicy.VOLATILE)
+                      depth=int(depth), durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_answers(k: int):
+    """The answers topic of a process of k drones (batching.py): best effort, keeping two steps of its answer
+    batches, since a step brings ceil(k / ANSWER_CHUNK) of them and the newest alone would drop the others."""
+    from bearing_as_agent.batching import ANSWER_CHUNK
+
+    return qos_realtime(2 * -(-int(k) // ANSWER_CHUNK))
 
 
 def qos_for(mode: str, depth: int = 100):

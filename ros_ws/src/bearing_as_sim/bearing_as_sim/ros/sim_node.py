@@ -160,7 +160,8 @@ class SimNode(Node):
                 rt.subscribe(self, StepDone, name, lambda msg, i=i: self.on_step_done(i, msg), done_qos, raw,
                              malformed, verify)
         self.sub_batch = [self.create_subscription(StepBatch, rt.group_topic(g, "answers"),
-                                                   lambda buf, b=b: self.on_answers(b, buf), qos, raw=True)
+                                                   lambda buf, b=b: self.on_answers(b, buf), rt.qos_answers(len(g)),
+                                                   raw=True)
                           for b, g in enumerate(self.batched)]
         self.msg_clock = Clock()
         self.pub_clock = publisher(Clock, "/clock", 10, True)
