@@ -327,14 +327,15 @@ _PACKERS: dict = {}
 
 
 def _packer(key, items) -> struct.Struct:
-    """The Struct of a message whose fields `items` are (struct code, count, alignment) in order, positions
+    """The Struct of a message whose fields `items()` are (struct code, count, alignment) in order, positions
     relative to the end of the encapsulation (CDR's origin); an empty float64 sequence's elements take no
     alignment (what _encode_f8 writes and rclpy reads); code "x" is n zero bytes (a zero covariance).
-    Cached under `key`."""
+    Cached under `key`; `items` is called only when the key is new (building the list at every message cost
+    more than the rest of the lookup)."""
     s = _PACKERS.get(key)
     if s is None:
         fmt, pos = ["<"], 0
-        for code, n, size in items:
+        for code, n, size in items():
             if n == 0:
                 continue
             pad = (-pos) % size
@@ -376,7 +377,7 @@ def pack_neighbor_state(sec: int, nanosec: int, frame: str, sender: int, step: i
     """bearing_as_msgs/NeighborState, serialized (fields in the order of the .msg)."""
     f = _frame(frame)
     nx, nc, ns, nw, nb = len(x), len(consensus), len(seen_ids), len(seen_weights), len(seen_bearings)
-    s = _packer(("NeighborState", len(f), nx, nc, ns, nw, nb), _head_items(len(f)) + [
+    s = _packer(("NeighborState", len(f), nx, nc, ns, nw, nb), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("d", 3, 8), ("I", 1, 4), ("d", nx, 8), ("I", 1, 4), ("d", nc, 8),
         ("d", 1, 8), ("I", 1, 4), ("I", ns, 4), ("I", 1, 4), ("d", nw, 8), ("I", 1, 4), ("d", nb, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, sender, step, rnd, *_flat(p_hat), nx, *_flat(x), nc,
@@ -388,7 +389,7 @@ def pack_step_done(sec: int, nanosec: int, frame: str, i: int, step: int, status
                    lambda4_hat: float, rejected: int, omega: float, odometry_missing: int) -> bytes:
     """bearing_as_msgs/StepDone, serialized."""
     f = _frame(frame)
-    s = _packer(("StepDone", len(f)), _head_items(len(f)) + [
+    s = _packer(("StepDone", len(f)), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("B", 1, 1), ("d", 3, 8), ("d", 3, 8), ("d", 1, 8), ("I", 1, 4), ("d", 1, 8),
         ("I", 1, 4)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, status, *_flat(velocity), *_flat(p_hat), lambda4_hat,
@@ -398,7 +399,7 @@ def pack_step_done(sec: int, nanosec: int, frame: str, i: int, step: int, status
 def pack_twist_stamped(sec: int, nanosec: int, frame: str, linear, angular) -> bytes:
     """geometry_msgs/TwistStamped, serialized."""
     f = _frame(frame)
-    s = _packer(("TwistStamped", len(f)), _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
+    s = _packer(("TwistStamped", len(f)), lambda: _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, *linear, *angular)
 
 
@@ -410,7 +411,7 @@ def pack_pose_array(sec: int, nanosec: int, frame: str, points, quaternions) -> 
     if len(qs) != 4 * n:
         raise ValueError(f"{n} points and {len(qs) // 4} orientations")
     flat = [v for k in range(n) for v in (*pts[3 * k:3 * k + 3], *qs[4 * k:4 * k + 4])]
-    s = _packer(("PoseArray", len(f), n), _head_items(len(f)) + [("I", 1, 4), ("d", 7 * n, 8)])
+    s = _packer(("PoseArray", len(f), n), lambda: _head_items(len(f)) + [("I", 1, 4), ("d", 7 * n, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, n, *flat)
 
 
@@ -420,7 +421,7 @@ def pack_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbo
     f = _frame(frame)
     b, weights = _flat(bearings), _flat(weights)
     k, nb, nw = len(neighbor_ids), len(b), len(weights)
-    s = _packer(("Bearings", len(f), k, nb, nw), _head_items(len(f)) + [
+    s = _packer(("Bearings", len(f), k, nb, nw), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nb, 8), ("I", 1, 4), ("d", nw, 8),
         ("d", 1, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *neighbor_ids, nb, *b, nw, *weights, heading)
@@ -432,7 +433,7 @@ def pack_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, r
     f = _frame(frame)
     r, v = _flat(rel_positions), _flat(rel_velocities)
     k, nr, nv = len(ids), len(r), len(v)
-    s = _packer(("Proximity", len(f), k, nr, nv), _head_items(len(f)) + [
+    s = _packer(("Proximity", len(f), k, nr, nv), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nr, 8), ("I", 1, 4), ("d", nv, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *ids, nr, *r, nv, *v)
 
@@ -441,7 +442,7 @@ def pack_odometry(sec: int, nanosec: int, frame: str, child: str, position, orie
                   angular) -> bytes:
     """encode_odometry in one pack (zero covariances)."""
     f, c = _frame(frame), _frame(child)
-    s = _packer(("Odometry", len(f), len(c)), _head_items(len(f)) + [
+    s = _packer(("Odometry", len(f), len(c)), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("s", len(c), 1), ("d", 7, 8), ("x", 36 * 8, 8), ("d", 6, 8), ("x", 36 * 8, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, len(c), c, *_flat(position), *orientation, *_flat(linear),
                            *_flat(angular))
@@ -481,7 +482,7 @@ def pack_step_batch(sec: int, nanosec: int, frame: str, step: int, ids, kinds, p
     if len(ids) != n or len(kinds) != n:
         raise ValueError(f"{len(ids)} ids and {len(kinds)} kinds for {n} parts")
     sizes = [len(b) for b in parts]
-    s = _packer(("StepBatch", len(f), n), _head_items(len(f)) + [
+    s = _packer(("StepBatch", len(f), n), lambda: _head_items(len(f)) + [
         ("Q", 1, 8), ("I", 1, 4), ("I", n, 4), ("I", 1, 4), ("B", n, 1), ("I", 1, 4), ("I", n, 4), ("I", 1, 4)])
     return b"".join((_ENCAP, s.pack(sec, nanosec, len(f), f, step, n, *ids, n, *kinds, n, *sizes, sum(sizes)),
                      *parts))

@@ -135,6 +135,8 @@ class SimNode(Node):
                              for i in range(self.n)]
         self.pub_prox = [publisher(Proximity, rt.topic(i, "proximity"), qos, i in self.batch_of) for i in range(self.n)]
         self.pub_odom = [publisher(Odometry, rt.topic(i, "odom"), qos, i in self.batch_of) for i in range(self.n)]
+        # the names, kept: rclpy's topic_name asks the C library each time
+        self.topic_of = {p: p.topic_name for p in self.pub_bearings + self.pub_prox + self.pub_odom}
         self.pub_batch = [self.create_publisher(StepBatch, rt.group_topic(g, "measurements"), qos)
                           for g in self.batched]
         raw = bool(rt.declare(self, "raw_decode", True))
@@ -210,9 +212,9 @@ class SimNode(Node):
                     self.publish(pub, raw, step)
                     continue
                 if self.signer is not None:   # signed for the drone's own topic: the part is that message
-                    raw = rt.signed(self.signer, pub.topic_name, raw, step)
+                    raw = rt.signed(self.signer, self.topic_of[pub], raw, step)
                 outboxes[b].add(i, kind, raw)
-                if wanted(pub.topic_name):
+                if wanted(self.topic_of[pub]):
                     pub.publish(raw)
                     self.published[pub] = self.published.get(pub, 0) + 1
             if b is not None and i == self.batched[b][-1]:   # its process can start while we encode the next
