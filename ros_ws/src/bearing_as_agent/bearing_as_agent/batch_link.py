@@ -1,6 +1,6 @@
 """The ROS end of a composed agent process's batches (batching.py; wiring only): one raw subscription to
-/agents/drones_<a>_to_<b>/measurements and one publisher of /agents/drones_<a>_to_<b>/answers, made on one of the process's
-nodes (no node of its own: the process's nodes and topics stay those of docs/ros.md)."""
+/agents/drones_<a>_to_<b>/measurements and one publisher of /agents/drones_<a>_to_<b>/answers, made on one
+of the process's nodes (no node of its own: the process's nodes stay those of docs/ros.md)."""
 from __future__ import annotations
 
 import time

@@ -5,7 +5,8 @@ Why: rclpy's and Fast DDS's cost is per message (a publish, a take, an executor 
 microseconds each), not per byte. Per drone and step the simulator sends three measurement messages
 (odometry, bearings, proximity) and the agent answers one StepDone: 4K messages per step for a process of K
 drones. Batched, the simulator sends that process one StepBatch per step with its drones' measurements and
-the process answers with one StepBatch of its drones' StepDone, each part the complete serialized message
+the process answers with a few StepBatches of its drones' StepDone (ANSWER_CHUNK), each part the complete
+serialized message
 that would otherwise go out on the drone's own topic (with its signature under --auth), so the receiver
 decodes and audits each part exactly as if it came on that topic. Lockstep runs never batch (their
 messages, order and QoS stay those that make them equal the in-process backend); a process of one drone
