@@ -9,7 +9,11 @@ the measured velocity that the observer (8) integrates) and its graph neighbours
 it publishes /drone_<id>/state (for the neighbours), /drone_<id>/step_done (command + estimate, for the
 simulator), /drone_<id>/cmd_vel (geometry_msgs/TwistStamped, frame `world` (ENU), at every control step: the
 velocity command a vehicle's flight stack takes; angular.z is the yaw rate omega_i of the sensing model, 0
-with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped, ~10 Hz).
+with the paper's omnidirectional sensor) and /drone_<id>/estimate (PointStamped, ~10 Hz). In realtime, state,
+cmd_vel and estimate go out only while someone reads them (demand.py), and in a composed process the
+measurements and answers travel in one StepBatch per step and process (batching.py): the drone's own
+measurement topics are then not subscribed to, and its step_done carries only READY (and the answers while a
+tool reads it).
 
 Parameters (ROS parameters, loadable from a ROS-format YAML, `/**: ros__parameters:`): `id`, `graph` /
 `edges` (the graph fixes the neighbours, their degrees and the Laplacian bound the Agent needs), `neighbors`
@@ -55,11 +59,13 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from bearing_as_agent import batching
 from bearing_as_agent import ros_transport as rt
 from bearing_as_agent.core import cbf
 from bearing_as_agent.core.params import METHODS
 from bearing_as_agent.core.scenario import initial_conditions
 from bearing_as_agent.core.sensing import initial_headings
+from bearing_as_agent.demand import Demand
 from bearing_as_agent.distributed.agent import make_agent
 from bearing_as_agent.distributed.messages import Inbox
 from bearing_as_agent.distributed.protocol import Lockstep, Realtime
@@ -68,8 +74,10 @@ from bearing_as_agent.node_lifetime import run_node
 
 
 class AgentNode(Node):
-    def __init__(self, namespace: str | None = None, local=None):
-        """`local`: the process's LocalExchange (agent_group.py), or None (every neighbour over DDS)."""
+    def __init__(self, namespace: str | None = None, local=None, batch=None):
+        """`local`: the process's LocalExchange (agent_group.py), or None (every neighbour over DDS); `batch`:
+        the process's batching.BatchPort (its measurements and answers travel in one StepBatch per step and
+        process, realtime only), or None (the drone's own topics)."""
         super().__init__("agent", namespace=namespace)  # None: the process's `-r __ns:=` remap decides
         params, dist = rt.declare_method_parameters(self)
         self.id = int(rt.declare(self, "id", -1))
@@ -88,6 +96,7 @@ class AgentNode(Node):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         self.neighbors = list(graph.neighbors[self.id])
+        self.neighbor_set = frozenset(self.neighbors)
         if nb is not None and sorted(int(j) for j in nb) != self.neighbors:
             raise ValueError(f"parameter neighbors {list(nb)} of drone {self.id} disagrees with graph "
                              f"{graph.name} (neighbours {self.neighbors})")
@@ -119,24 +128,44 @@ class AgentNode(Node):
         def checked(owner):
             return rt.verifier(auth, owner, self.in_window, self.reject_signed) if auth else None
 
-        rt.subscribe(self, Bearings, rt.topic(i, "bearings"), self.on_bearings, qos, raw, self.reject, checked(SIM))
-        rt.subscribe(self, Proximity, rt.topic(i, "proximity"), self.on_proximity, qos, raw, self.reject,
-                     checked(SIM))
-        rt.subscribe(self, Odometry, rt.topic(i, "odom"), self.on_odometry, qos, raw, self.reject, checked(SIM))
+        inputs = ((Bearings, "bearings", self.on_bearings, batching.BEARINGS),
+                  (Proximity, "proximity", self.on_proximity, batching.PROXIMITY),
+                  (Odometry, "odom", self.on_odometry, batching.ODOMETRY))
+        self.batch = batch if batch is not None and batching.batches(batch.ids, self.mode) else None
+        if self.batch is not None:   # each part read and audited as its own topic's message would be
+            self.batch.join(i, {kind: rt.raw_handler(cls.__name__, rt.topic(i, leaf), on, self.reject, checked(SIM))
+                                for cls, leaf, on, kind in inputs})
+        else:
+            for cls, leaf, on, _ in inputs:
+                rt.subscribe(self, cls, rt.topic(i, leaf), on, qos, raw, self.reject, checked(SIM))
         # co-hosted neighbours' states come in memory (local_exchange.py), the others' over DDS
         self.local = local if local is not None and local.hosts(i) else None
         self.local_nbrs = self.local.local(self.neighbors) if self.local else ()
         if self.local:
-            self.local.join(i, self.on_message)
+            self.local.join(i, self.on_local_message)
         self.state_subs = [rt.subscribe(self, NeighborState, rt.topic(j, "state"),
                                         lambda msg, j=j: self.on_state(j, msg), qos, raw, self.reject,
                                         checked(drone(j)))
                            for j in self.neighbors if j not in self.local_nbrs]
-        self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos)
+        # realtime: what only tools (or a remote neighbour) read goes out only while someone reads it
+        # (demand.py); a batched answer's own topic has the simulator's reader, which takes the batch instead
+        self.demand = Demand()
+        ev = (lambda leaf: rt.matched_events(self.demand, leaf)) if self.mode == "realtime" else (lambda leaf: None)
+        self.pub_state = self.create_publisher(NeighborState, rt.topic(i, "state"), qos, event_callbacks=ev("state"))
         self.pub_done = self.create_publisher(StepDone, rt.topic(i, "step_done"),
-                                              rt.qos_lockstep() if self.mode == "lockstep" else qos)
-        self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime())
-        self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime())
+                                              rt.qos_lockstep() if self.mode == "lockstep" else qos,
+                                              event_callbacks=ev("step_done"))
+        self.pub_cmd = self.create_publisher(TwistStamped, rt.topic(i, "cmd_vel"), rt.qos_realtime(),
+                                             event_callbacks=ev("cmd_vel"))
+        self.pub_est = self.create_publisher(PointStamped, rt.topic(i, "estimate"), rt.qos_realtime(),
+                                             event_callbacks=ev("estimate"))
+        self.watched = {}   # demand key -> publisher
+        if self.mode == "realtime":
+            self.watched = {"state": self.pub_state, "cmd_vel": self.pub_cmd, "estimate": self.pub_est}
+            if self.batch is not None:
+                self.watched["step_done"] = self.pub_done
+            for key in self.watched:
+                self.demand.watch(key, 1 if key == "step_done" else 0)
         self.StepDone = StepDone
         # the state, the answer and the command go out pre-serialized (ros_transport.state_bytes: why); the
         # ~10 Hz estimate as one message object, refilled at every publication (ros_transport: why)
@@ -153,13 +182,15 @@ class AgentNode(Node):
         self.protocol = (Lockstep(i, self.neighbors, self.rounds, kinds=("bearings", "proximity", "odom"))
                          if self.mode == "lockstep" else Realtime(optional=("odom",), dt=self.dt))
         self.initial_sent = False
+        self.is_ready = False
         self.advancing = False
         self.ready_sent = False
         self.started = False
         self.ready_timer = self.create_timer(0.2, self.on_ready_timer)
         self.get_logger().info(f"drone {i}: neighbours {self.neighbors} (in memory: {list(self.local_nbrs)}), "
                                f"method {self.method}, mode "
-                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}")
+                               f"{self.mode}, rounds {self.rounds}, signed messages {'on' if auth else 'off'}, "
+                               f"batched {'on' if self.batch is not None else 'off'}")
 
     @property
     def rejected(self) -> int:
@@ -168,14 +199,28 @@ class AgentNode(Node):
     # ----------------------------------------------------------------------------------- discovery
     def links_matched(self) -> bool:
         return (all(pub.get_subscription_count() >= k for pub, k in self.readers_needed.items())
-                and all(s.get_publisher_count() >= 1 for s in self.state_subs))
+                and all(s.get_publisher_count() >= 1 for s in self.state_subs)
+                and (self.batch is None or self.batch.matched()))
 
     def publish(self, pub, msg, step: int | None = None, rnd: int = 0) -> None:
-        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed."""
+        """Publish `msg`; with --auth, a message of `step` / round `rnd` goes out signed. (Whether a topic is
+        read at all, self.demand, the callers ask.)"""
         if self.signer is not None and step is not None:
             msg = rt.signed(self.signer, pub.topic_name, msg, step, rnd)
         pub.publish(msg)
         self.published[pub] += 1
+
+    def answer(self, msg, step: int) -> None:
+        """The StepDone of `step`: in the process's batch (and on the drone's topic only if a tool reads it),
+        or on the drone's topic."""
+        if self.batch is None:
+            return self.publish(self.pub_done, msg, step, self.StepDone.DONE)
+        if self.signer is not None:
+            msg = rt.signed(self.signer, self.pub_done.topic_name, msg, step, self.StepDone.DONE)
+        self.batch.answer(self.id, msg)
+        if self.demand.wanted("step_done"):
+            self.pub_done.publish(msg)
+            self.published[self.pub_done] += 1
 
     def finish(self) -> None:
         """One line in the log with the messages published per topic (the bringup's record counts), one with
@@ -197,6 +242,8 @@ class AgentNode(Node):
             return
         if not self.links_matched():
             return
+        for key, pub in self.watched.items():   # the readers matched so far (demand.py: why also here)
+            self.demand.matched(key, pub.get_subscription_count())
         if not self.initial_sent or self.protocol.repeats_initial:
             msg = self.agent.initial_message() if not self.initial_sent else self.initial
             self.initial = msg
@@ -235,8 +282,11 @@ class AgentNode(Node):
         return True
 
     def ready(self) -> bool:
-        """Our initial message is out and every neighbour's is here: the Agent can take a step."""
-        return self.initial_sent and all(j in self.gate.latest for j in self.neighbors)
+        """Our initial message is out and every neighbour's is here: the Agent can take a step (once true,
+        true for good: the gate forgets no sender)."""
+        if not self.is_ready:
+            self.is_ready = self.initial_sent and all(j in self.gate.latest for j in self.neighbors)
+        return self.is_ready
 
     def too_early(self, what: str) -> bool:
         """A measurement before READY (a measurement node that does not wait for it): ignored, not counted."""
@@ -246,7 +296,7 @@ class AgentNode(Node):
         return True
 
     def on_bearings(self, msg) -> None:
-        why = rt.check_measurement(msg, self.id, self.neighbors)
+        why = rt.check_measurement(msg, self.id, self.neighbor_set)
         if why:
             return self.reject(f"bearings: {why}")
         if self.outside_window(int(msg.step), "bearings") or self.too_early("bearings"):
@@ -258,7 +308,7 @@ class AgentNode(Node):
         self.advance()
 
     def on_proximity(self, msg) -> None:
-        why = rt.check_measurement(msg, self.id, self.neighbors)
+        why = rt.check_measurement(msg, self.id, self.neighbor_set)
         if why:
             return self.reject(f"proximity: {why}")
         if self.outside_window(int(msg.step), "proximity") or self.too_early("proximity"):
@@ -282,26 +332,41 @@ class AgentNode(Node):
     def send_state(self, message, t: float) -> None:
         """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
         co-hosted ones."""
-        self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
+        if self.demand.wanted("state"):
+            self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
         if self.local_nbrs:
             self.local.post(self.id, message, self.local_nbrs)
 
     def on_state(self, j: int, msg) -> None:
         self.on_message(j, rt.message_from_state(msg))
 
-    def on_message(self, j: int, message) -> None:
-        """Neighbour j's NeighborMessage, from DDS (on_state) or in memory from a co-hosted agent."""
+    def on_message(self, j: int, message, local: bool = False) -> None:
+        """Neighbour j's NeighborMessage, from DDS (on_state) or in memory from a co-hosted agent (`local`)."""
         if self.protocol.repeated_initial(message, j in self.gate.latest):
             return
         self.gate.at(self.protocol.current_step(time.monotonic()))
-        why = "non_neighbor" if message.sender != j else self.protocol.admit(self.gate, message)
+        if message.sender != j:
+            why = "non_neighbor"
+        elif local and not self.protocol.messages_start_rounds:
+            # realtime, in memory: the message is a co-hosted Agent's own, and the Agent audits every message
+            # of its round in full (its Inbox: sizes, finite numbers), so the gate keeps only the order rules
+            # (window, newer than the sender's last) that decide what goes to the round
+            why = self.gate.order_reason(message)
+            if why is None:
+                self.gate.latest[j] = message
+        else:
+            why = self.protocol.admit(self.gate, message)
         if why is not None:
             self.gate.rejected[why] += 1
             self.warnings.warn("state", f"rejected message on /drone_{j}/state: {why} (sender {message.sender}, "
                                         f"step {message.step}, round {message.round}; total {self.rejected})")
             return
         self.protocol.receive(message)
-        self.advance()
+        if self.protocol.messages_start_rounds:   # realtime: only a step's measurements start its round
+            self.advance()
+
+    def on_local_message(self, j: int, message) -> None:
+        self.on_message(j, message, local=True)
 
     # ------------------------------------------------------------------------------------- stepping
     def advance(self) -> None:
@@ -330,12 +395,11 @@ class AgentNode(Node):
         u = np.asarray(u, dtype=float)
         p_hat = self.agent.p_hat
         omega = float(self.agent.omega)
-        self.publish(self.pub_done, rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat,
-                                                       self.agent.lambda4_hat, self.rejected, omega,
-                                                       self.agent.odometry_missing_steps),
-                     step, self.StepDone.DONE)
-        self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
-        if step % self.monitor_every:
+        self.answer(rt.step_done_bytes(self.id, step, t, self.StepDone.DONE, u, p_hat, self.agent.lambda4_hat,
+                                       self.rejected, omega, self.agent.odometry_missing_steps), step)
+        if self.demand.wanted("cmd_vel"):
+            self.publish(self.pub_cmd, rt.twist_bytes(t, u, omega), step)
+        if step % self.monitor_every or not self.demand.wanted("estimate"):
             return
         est = self.msg_est
         rt.set_stamp(est.header.stamp, t)

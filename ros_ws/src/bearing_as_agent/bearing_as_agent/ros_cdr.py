@@ -1,5 +1,5 @@
-"""Hand decoders of the serialized (CDR) form of the five hot-path messages: Bearings, Proximity,
-NeighborState, StepDone and nav_msgs/Odometry.
+"""Hand decoders of the serialized (CDR) form of the hot-path messages: Bearings, Proximity,
+NeighborState, StepDone, nav_msgs/Odometry and StepBatch (several drones' messages of a step in one).
 
 Why: turning a received message into a rosidl Python object costs 60-80 us in rclpy (measured:
 `deserialize_message` of a Bearings 78 us, of a NeighborState 59 us), and an agent receives 4 messages per step,
@@ -89,6 +89,14 @@ class _Reader:
         self.pos = p + 4 * n
         return list(struct.unpack_from(("<" if self.le else ">") + f"{n}I", self.buf, p))
 
+    def u8_seq(self) -> bytes:
+        n = self.u32()
+        p = self.pos
+        self.pos = p + n
+        if self.pos > len(self.buf):
+            raise ValueError("sequence longer than the message")
+        return bytes(self.buf[p:p + n])
+
     def header(self) -> SimpleNamespace:
         sec, nanosec = self.i32(), self.u32()
         return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=self.string())
@@ -141,14 +149,6 @@ def _u32(buf: bytes, p: int) -> tuple:
     return _U32.unpack_from(buf, p)[0], p + 4
 
 
-def _id_step(buf: bytes, p: int) -> tuple:
-    i, p = _u32(buf, p)
-    p = _al(p, 8)
-    if p + 8 > len(buf):
-        raise ValueError("message truncated")
-    return i, _Q.unpack_from(buf, p)[0], p + 8
-
-
 def _seq_len(buf: bytes, p: int, elem: int) -> tuple:
     n, p = _u32(buf, p)
     if n > (len(buf) - p) // elem:
@@ -168,11 +168,29 @@ def _f8_seq(buf: bytes, p: int) -> tuple:
     return _f8(buf, p, n)
 
 
+# uint32 id, uint64 step and the length of the uint32 sequence after them (what Bearings and Proximity begin
+# with after the header), by where id falls on the 8-byte grid: one unpack instead of three
+_ID_STEP_LEN = {0: struct.Struct("<I4xQI"), 4: struct.Struct("<IQI")}
+
+
+def _head_ids(buf: bytes) -> tuple:
+    """Header, id, step and the uint32 sequence of a Bearings or Proximity -> (header, id, step, ids, position
+    after the sequence)."""
+    h, p = _fast_header(buf)
+    p = _al(p, 4)
+    s = _ID_STEP_LEN[(p - _HDR) % 8]
+    if p + s.size > len(buf):
+        raise ValueError("message truncated")
+    i, step, k = s.unpack_from(buf, p)
+    p += s.size
+    if k > (len(buf) - p) // 4:
+        raise ValueError("sequence longer than the message")
+    return h, i, step, list(struct.unpack_from(f"<{k}I", buf, p)), p + 4 * k
+
+
 def bearings(raw) -> SimpleNamespace:
     buf = _bytes(raw)
-    h, p = _fast_header(buf)
-    i, step, p = _id_step(buf, p)
-    ids, p = _u32_seq(buf, p)
+    h, i, step, ids, p = _head_ids(buf)
     b, p = _f8_seq(buf, p)
     w, p = _f8_seq(buf, p)
     psi, p = _f8(buf, p, 1)
@@ -181,9 +199,7 @@ def bearings(raw) -> SimpleNamespace:
 
 def proximity(raw) -> SimpleNamespace:
     buf = _bytes(raw)
-    h, p = _fast_header(buf)
-    i, step, p = _id_step(buf, p)
-    ids, p = _u32_seq(buf, p)
+    h, i, step, ids, p = _head_ids(buf)
     rel, p = _f8_seq(buf, p)
     rel_v, p = _f8_seq(buf, p)
     return SimpleNamespace(header=h, id=i, step=step, ids=ids, rel_positions=rel, rel_velocities=rel_v)
@@ -311,14 +327,15 @@ _PACKERS: dict = {}
 
 
 def _packer(key, items) -> struct.Struct:
-    """The Struct of a message whose fields `items` are (struct code, count, alignment) in order, positions
+    """The Struct of a message whose fields `items()` are (struct code, count, alignment) in order, positions
     relative to the end of the encapsulation (CDR's origin); an empty float64 sequence's elements take no
     alignment (what _encode_f8 writes and rclpy reads); code "x" is n zero bytes (a zero covariance).
-    Cached under `key`."""
+    Cached under `key`; `items` is called only when the key is new (building the list at every message cost
+    more than the rest of the lookup)."""
     s = _PACKERS.get(key)
     if s is None:
         fmt, pos = ["<"], 0
-        for code, n, size in items:
+        for code, n, size in items():
             if n == 0:
                 continue
             pad = (-pos) % size
@@ -360,7 +377,7 @@ def pack_neighbor_state(sec: int, nanosec: int, frame: str, sender: int, step: i
     """bearing_as_msgs/NeighborState, serialized (fields in the order of the .msg)."""
     f = _frame(frame)
     nx, nc, ns, nw, nb = len(x), len(consensus), len(seen_ids), len(seen_weights), len(seen_bearings)
-    s = _packer(("NeighborState", len(f), nx, nc, ns, nw, nb), _head_items(len(f)) + [
+    s = _packer(("NeighborState", len(f), nx, nc, ns, nw, nb), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("d", 3, 8), ("I", 1, 4), ("d", nx, 8), ("I", 1, 4), ("d", nc, 8),
         ("d", 1, 8), ("I", 1, 4), ("I", ns, 4), ("I", 1, 4), ("d", nw, 8), ("I", 1, 4), ("d", nb, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, sender, step, rnd, *_flat(p_hat), nx, *_flat(x), nc,
@@ -372,7 +389,7 @@ def pack_step_done(sec: int, nanosec: int, frame: str, i: int, step: int, status
                    lambda4_hat: float, rejected: int, omega: float, odometry_missing: int) -> bytes:
     """bearing_as_msgs/StepDone, serialized."""
     f = _frame(frame)
-    s = _packer(("StepDone", len(f)), _head_items(len(f)) + [
+    s = _packer(("StepDone", len(f)), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("B", 1, 1), ("d", 3, 8), ("d", 3, 8), ("d", 1, 8), ("I", 1, 4), ("d", 1, 8),
         ("I", 1, 4)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, status, *_flat(velocity), *_flat(p_hat), lambda4_hat,
@@ -382,7 +399,7 @@ def pack_step_done(sec: int, nanosec: int, frame: str, i: int, step: int, status
 def pack_twist_stamped(sec: int, nanosec: int, frame: str, linear, angular) -> bytes:
     """geometry_msgs/TwistStamped, serialized."""
     f = _frame(frame)
-    s = _packer(("TwistStamped", len(f)), _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
+    s = _packer(("TwistStamped", len(f)), lambda: _head_items(len(f)) + [("d", 3, 8), ("d", 3, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, *linear, *angular)
 
 
@@ -394,7 +411,7 @@ def pack_pose_array(sec: int, nanosec: int, frame: str, points, quaternions) -> 
     if len(qs) != 4 * n:
         raise ValueError(f"{n} points and {len(qs) // 4} orientations")
     flat = [v for k in range(n) for v in (*pts[3 * k:3 * k + 3], *qs[4 * k:4 * k + 4])]
-    s = _packer(("PoseArray", len(f), n), _head_items(len(f)) + [("I", 1, 4), ("d", 7 * n, 8)])
+    s = _packer(("PoseArray", len(f), n), lambda: _head_items(len(f)) + [("I", 1, 4), ("d", 7 * n, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, n, *flat)
 
 
@@ -404,7 +421,7 @@ def pack_bearings(sec: int, nanosec: int, frame: str, i: int, step: int, neighbo
     f = _frame(frame)
     b, weights = _flat(bearings), _flat(weights)
     k, nb, nw = len(neighbor_ids), len(b), len(weights)
-    s = _packer(("Bearings", len(f), k, nb, nw), _head_items(len(f)) + [
+    s = _packer(("Bearings", len(f), k, nb, nw), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nb, 8), ("I", 1, 4), ("d", nw, 8),
         ("d", 1, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *neighbor_ids, nb, *b, nw, *weights, heading)
@@ -416,7 +433,7 @@ def pack_proximity(sec: int, nanosec: int, frame: str, i: int, step: int, ids, r
     f = _frame(frame)
     r, v = _flat(rel_positions), _flat(rel_velocities)
     k, nr, nv = len(ids), len(r), len(v)
-    s = _packer(("Proximity", len(f), k, nr, nv), _head_items(len(f)) + [
+    s = _packer(("Proximity", len(f), k, nr, nv), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("Q", 1, 8), ("I", 1, 4), ("I", k, 4), ("I", 1, 4), ("d", nr, 8), ("I", 1, 4), ("d", nv, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, i, step, k, *ids, nr, *r, nv, *v)
 
@@ -425,7 +442,7 @@ def pack_odometry(sec: int, nanosec: int, frame: str, child: str, position, orie
                   angular) -> bytes:
     """encode_odometry in one pack (zero covariances)."""
     f, c = _frame(frame), _frame(child)
-    s = _packer(("Odometry", len(f), len(c)), _head_items(len(f)) + [
+    s = _packer(("Odometry", len(f), len(c)), lambda: _head_items(len(f)) + [
         ("I", 1, 4), ("s", len(c), 1), ("d", 7, 8), ("x", 36 * 8, 8), ("d", 6, 8), ("x", 36 * 8, 8)])
     return _ENCAP + s.pack(sec, nanosec, len(f), f, len(c), c, *_flat(position), *orientation, *_flat(linear),
                            *_flat(angular))
@@ -455,6 +472,41 @@ def neighbor_state(raw) -> SimpleNamespace:
     sb, p = _f8_seq(buf, p)
     return SimpleNamespace(header=h, sender_id=sender, step=step, round=rnd, p_hat=(p0, p1, p2), x=x,
                            consensus=cons, heading=psi[0], seen_ids=seen, seen_weights=sw, seen_bearings=sb)
+
+
+def pack_step_batch(sec: int, nanosec: int, frame: str, step: int, ids, kinds, parts) -> bytes:
+    """bearing_as_msgs/StepBatch, serialized: part k (bytes: a complete serialized message) of drone ids[k]
+    and kind kinds[k]; the sizes are the parts' lengths."""
+    f = _frame(frame)
+    n = len(parts)
+    if len(ids) != n or len(kinds) != n:
+        raise ValueError(f"{len(ids)} ids and {len(kinds)} kinds for {n} parts")
+    sizes = [len(b) for b in parts]
+    s = _packer(("StepBatch", len(f), n), lambda: _head_items(len(f)) + [
+        ("Q", 1, 8), ("I", 1, 4), ("I", n, 4), ("I", 1, 4), ("B", n, 1), ("I", 1, 4), ("I", n, 4), ("I", 1, 4)])
+    return b"".join((_ENCAP, s.pack(sec, nanosec, len(f), f, step, n, *ids, n, *kinds, n, *sizes, sum(sizes)),
+                     *parts))
+
+
+def _u8_seq(buf: bytes, p: int) -> tuple:
+    n, p = _seq_len(buf, p, 1)
+    return buf[p:p + n], p + n
+
+
+def step_batch(raw) -> SimpleNamespace:
+    """StepBatch: header, step, ids, kinds, sizes (lists) and data (the parts' bytes concatenated); the
+    parts are cut and checked by bearing_as_agent.batching.parts."""
+    buf = _bytes(raw)
+    h, p = _fast_header(buf)
+    p = _al(p, 8)
+    if p + 8 > len(buf):
+        raise ValueError("message truncated")
+    step = _Q.unpack_from(buf, p)[0]
+    ids, p = _u32_seq(buf, p + 8)
+    kinds, p = _u8_seq(buf, p)
+    sizes, p = _u32_seq(buf, p)
+    data, p = _u8_seq(buf, p)
+    return SimpleNamespace(header=h, step=step, ids=ids, kinds=list(kinds), sizes=sizes, data=data)
 
 
 READY, DONE = 0, 1
@@ -490,6 +542,11 @@ def _general(kind):
         if kind == "Odometry":
             child = r.string()
             return _odometry(h, child, r.f64_array(_ODOM_F8))
+        if kind == "StepBatch":
+            step, ids = r.u64(), r.u32_seq()
+            kinds = list(r.u8_seq())
+            sizes = r.u32_seq()
+            return SimpleNamespace(header=h, step=step, ids=ids, kinds=kinds, sizes=sizes, data=r.u8_seq())
         if kind == "NeighborState":
             return SimpleNamespace(header=h, sender_id=r.u32(), step=r.u64(), round=r.u32(), p_hat=r.f64_array(3),
                                    x=r.f64_seq(), consensus=r.f64_seq(), heading=r.f64(), seen_ids=r.u32_seq(),
@@ -501,7 +558,7 @@ def _general(kind):
 
 
 FAST = {"Bearings": bearings, "Proximity": proximity, "NeighborState": neighbor_state, "StepDone": step_done,
-        "Odometry": odometry}
+        "Odometry": odometry, "StepBatch": step_batch}
 GENERAL = {k: _general(k) for k in FAST}
 
 

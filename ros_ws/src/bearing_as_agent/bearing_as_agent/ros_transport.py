@@ -13,6 +13,8 @@ Topics (all drone topics under `/drone_<i>/`; see docs/ros.md, "Topics", for the
   /drone_<i>/cmd_vel    TwistStamped    agent i -> anyone (the command at every step, frame world, ENU)
   /drone_<i>/estimate   PointStamped    agent i -> anyone (p_hat_i, standard type)
   /sim/metrics, /sim/ground_truth, /sim/estimates, /sim/markers, /clock    sim -> anyone
+  /agents/drones_<a>_to_<b>/measurements  StepBatch  sim -> a composed agent process (realtime: batching.py)
+  /agents/drones_<a>_to_<b>/answers       StepBatch  a composed agent process -> sim
 
 With the ROS parameter `auth` (bringup --auth) the messages on the first six carry a signature (signing.py)
 and receivers take only what verifies (`declare_auth`, `subscribe(..., verify=...)`, `signed`).
@@ -33,7 +35,7 @@ from bearing_as_agent import ros_cdr
 from bearing_as_agent.core.graphs import make_graph
 from bearing_as_agent.core.params import Params
 from bearing_as_agent.distributed.config import DistParams
-from bearing_as_agent.distributed.messages import Measurements, NeighborMessage
+from bearing_as_agent.distributed.messages import Measurements, NeighborMessage, all_finite
 
 # rclpy and the message packages are imported where they are used: the conversions and checks here are
 # tested, and used by ROS-free tools, without them
@@ -44,6 +46,13 @@ WORLD_FRAME = "world"
 def topic(i: int, leaf: str) -> str:
     """Name of drone i's topic `leaf` (bearings, proximity, odom, state, step_done, cmd_vel, estimate)."""
     return f"/drone_{int(i)}/{leaf}"
+
+
+def group_topic(ids, leaf: str) -> str:
+    """The batch topic `leaf` (measurements, answers) of the agent process of drones `ids` (batching.py):
+    /agents/drones_<first>_to_<last>/<leaf> (a topic name takes no '-')."""
+    ids = [int(i) for i in ids]
+    return f"/agents/drones_{ids[0]}_to_{ids[-1]}/{leaf}"
 
 
 def body_frame(i: int) -> str:
@@ -61,12 +70,21 @@ def qos_lockstep(depth: int = 100):
                       depth=int(depth), durability=DurabilityPolicy.VOLATILE)
 
 
-def qos_realtime():
-    """Best effort, depth 1: in realtime only the latest value matters and a late one is worthless."""
+def qos_realtime(depth: int = 1):
+    """Best effort, depth 1: in realtime only the latest value matters and a late one is worthless. (A topic
+    that carries several messages of one step, a process's answer batches, keeps `depth` of them.)"""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST,
-                      depth=1, durability=DurabilityPolicy.VOLATILE)
+                      depth=int(depth), durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_answers(k: int):
+    """The answers topic of a process of k drones (batching.py): best effort, keeping two steps of its answer
+    batches, since a step brings ceil(k / ANSWER_CHUNK) of them and the newest alone would drop the others."""
+    from bearing_as_agent.batching import ANSWER_CHUNK
+
+    return qos_realtime(2 * -(-int(k) // ANSWER_CHUNK))
 
 
 def qos_for(mode: str, depth: int = 100):
@@ -186,25 +204,27 @@ def stamp_step(header, dt: float) -> int:
 
 def check_measurement(msg, own_id: int, neighbor_ids) -> str | None:
     """Why a Bearings/Proximity message for drone `own_id` is unusable, or None. The simulator is trusted
-    less than it seems: a wrong id, wrong size or NaN must never reach the observer."""
+    less than it seems: a wrong id, wrong size or NaN must never reach the observer. `neighbor_ids`: the
+    graph neighbours (a frozenset, which a receiver keeps, spares building one per message)."""
     if int(msg.id) != int(own_id):
         return f"measurement for drone {msg.id} on drone {own_id}'s topic"
     if hasattr(msg, "bearings"):
         ids = [int(j) for j in msg.neighbor_ids]
+        nbrs = neighbor_ids if isinstance(neighbor_ids, frozenset) else frozenset(int(j) for j in neighbor_ids)
         # the sensing model delivers only the neighbours seen (w_ij > 0): a sorted subset of the graph's
-        if ids != sorted(set(ids)) or not set(ids) <= set(int(j) for j in neighbor_ids):
-            return f"bearings for neighbours {ids}, expected a sorted subset of {list(neighbor_ids)}"
+        if any(a >= b for a, b in zip(ids, ids[1:])) or not nbrs.issuperset(ids):
+            return f"bearings for neighbours {ids}, expected a sorted subset of {sorted(nbrs)}"
         if len(msg.bearings) != 3 * len(ids) or len(msg.weights) != len(ids):
             return (f"{len(msg.bearings)} bearing numbers and {len(msg.weights)} weights for {len(ids)} "
                     f"neighbours")
-        if not (finite(msg.bearings) and finite(msg.weights) and finite([msg.heading])):
+        if not (all_finite(msg.bearings) and all_finite(msg.weights) and math.isfinite(msg.heading)):
             return "non-finite bearing, weight or heading"
     else:
         if len(msg.rel_positions) != 3 * len(msg.ids):
             return f"{len(msg.rel_positions)} proximity numbers for {len(msg.ids)} drones"
         if len(msg.rel_velocities) not in (0, len(msg.rel_positions)):
             return f"{len(msg.rel_velocities)} relative velocity numbers for {len(msg.ids)} drones"
-        if not (finite(msg.rel_positions) and finite(msg.rel_velocities)):
+        if not (all_finite(msg.rel_positions) and all_finite(msg.rel_velocities)):
             return "non-finite proximity"
     return None
 
@@ -294,7 +314,15 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
     `verifier`) returns the body to decode, or None for a rejected message; it needs the raw path."""
     if verify is None and (not raw or os.environ.get("BEARING_AS_RAW_DECODE") == "0"):  # env: A/B developer aid
         return node.create_subscription(cls, topic_name, callback, qos)
-    decode = ros_cdr.DECODERS[cls.__name__]
+    return node.create_subscription(cls, topic_name, raw_handler(cls.__name__, topic_name, callback, on_malformed,
+                                                                 verify), qos, raw=True)
+
+
+def raw_handler(kind: str, topic_name: str, callback, on_malformed=None, verify=None):
+    """What a raw subscription to `topic_name` does with a serialized message of type `kind` (ros_cdr): verify
+    (signed messages), decode, then `callback(msg)`; also the handler of a batch's part of that topic
+    (batching.py), so that a part is read and audited exactly as the topic's own message."""
+    decode = ros_cdr.DECODERS[kind]
 
     def on_raw(buf):
         if verify is not None:
@@ -305,11 +333,24 @@ def subscribe(node, cls, topic_name: str, callback, qos, raw: bool = True, on_ma
             msg = decode(buf)
         except (ValueError, struct_error) as exc:
             if on_malformed is not None:
-                on_malformed(f"undecodable {cls.__name__}: {exc}")
+                on_malformed(f"undecodable {kind}: {exc}")
             return
         callback(msg)
 
-    return node.create_subscription(cls, topic_name, on_raw, qos, raw=True)
+    return on_raw
+
+
+def matched_events(demand, key):
+    """The event callbacks of a publisher whose matched readers `demand` (demand.Demand) tracks under `key`."""
+    from rclpy.event_handler import PublisherEventCallbacks
+
+    return PublisherEventCallbacks(matched=lambda info: demand.matched(key, info.current_count))
+
+
+def step_batch_bytes(step: int, t: float, ids, kinds, parts) -> bytes:
+    """The serialized StepBatch of `parts` (batching.py)."""
+    sec, nanosec = stamp_parts(t)
+    return ros_cdr.pack_step_batch(sec, nanosec, WORLD_FRAME, int(step), ids, kinds, parts)
 
 
 class Warnings:
