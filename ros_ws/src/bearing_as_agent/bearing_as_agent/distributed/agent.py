@@ -370,16 +370,19 @@ class Agent:
             self.odometry_missing_steps += 1
             u_applied = list(self.u_cmd)
         prox = m.prox_rel
-        if not (type(prox) is np.ndarray and prox.dtype is _F64 and prox.ndim == 2 and prox.shape[1] == 3):
-            prox = np.asarray(prox, dtype=float).reshape(-1, 3)
-        prox_l = prox.tolist()
+        if _float_lists(prox):       # the in-process World's lists: the array only if a filter needs it
+            prox_l, prox = prox, None
+        else:
+            if not (type(prox) is np.ndarray and prox.dtype is _F64 and prox.ndim == 2 and prox.shape[1] == 3):
+                prox = np.asarray(prox, dtype=float).reshape(-1, 3)
+            prox_l = prox.tolist()
         # one sum of every number (a NaN/inf anywhere makes it non-finite); only if it is not, each one, so that
         # finite numbers whose sum overflows are not taken for non-finite ones
         if not math.isfinite(sum(u_applied) + sum(map(sum, beta)) + sum(map(sum, prox_l))) and not (
                 all_finite(u_applied) and all(map(all_finite, beta)) and all(map(all_finite, prox_l))):
             raise ValueError(f"drone {self.i}: non-finite measurement at step {self.t}")
         if self.lag is not None:
-            self._prox_rel_v = self._relative_velocities(m, len(prox))
+            self._prox_rel_v = self._relative_velocities(m, len(prox_l))
         # The observer step of t-1 used the command; correct it to the velocity the drone measured.
         if self.t > 0 and odometry:
             dt = self.params.dt
@@ -568,19 +571,25 @@ class Agent:
         self.cbf_active_last = False
         if p.cbf and self._prox_l and self.lag is not None:
             uf, active, infeasible = vehicle_cbf.lag_filter_i(self.lag, np.array(u)[None], np.array(self.v_meas)[None],
-                                                              self._prox[None], self._prox_rel_v[None], self.d_filter,
-                                                              p.gamma_c, p.dt)
+                                                              self._prox_array()[None], self._prox_rel_v[None],
+                                                              self.d_filter, p.gamma_c, p.dt)
             u = uf[0].tolist()
             self.cbf_active_last = bool(active[0])
             self.cbf_active_steps += int(self.cbf_active_last)
             self.cbf_infeasible_steps += int(infeasible[0])
         elif p.cbf and self._prox_l and cbf.violated_i_fast(u, self._prox_l, p.d_safe, p.gamma_c):
-            uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox, p.d_safe, p.gamma_c)
+            uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox_array(), p.d_safe, p.gamma_c)
             u = np.asarray(uf, dtype=float).reshape(3).tolist()
             self.cbf_active_last = bool(np.any(active))
             self.cbf_active_steps += int(self.cbf_active_last)
             self.cbf_infeasible_steps += int(np.any(infeasible))
         return u
+
+    def _prox_array(self) -> np.ndarray:
+        """The relative positions in proximity (P, 3) (made from the lists when they came as lists)."""
+        if self._prox is None:
+            self._prox = np.array(self._prox_l).reshape(-1, 3)
+        return self._prox
 
     def _integrate(self, u) -> None:
         """Observer (8) and Gramian (9) Euler steps for t -> t+1 with the measured bearings of step t."""
@@ -603,17 +612,35 @@ _F64 = np.dtype(np.float64)
 
 def float_rows(a, k: int) -> list:
     """np.asarray(a, dtype=float).reshape(k, 3).tolist(), the (k, 3) float64 array that the World and the ROS
-    node deliver taken as it is (the same lists, number for number; test_distributed_agent_fastpath.py)."""
+    node deliver, or k lists of 3 floats (the in-process World's), taken as they are (the same lists, number
+    for number; test_distributed_agent_fastpath.py)."""
     if type(a) is np.ndarray and a.dtype is _F64 and a.shape == (k, 3):
         return a.tolist()
+    if type(a) is list and len(a) == k and _float_lists(a):
+        return a
     return np.asarray(a, dtype=float).reshape(k, 3).tolist()
 
 
 def float_vector(a) -> list:
-    """np.asarray(a, dtype=float).reshape(3).tolist(), a (3,) float64 array taken as it is."""
+    """np.asarray(a, dtype=float).reshape(3).tolist(), a (3,) float64 array or a list of 3 floats taken as
+    it is."""
     if type(a) is np.ndarray and a.dtype is _F64 and a.shape == (3,):
         return a.tolist()
+    if type(a) is list and len(a) == 3 and type(a[0]) is float and type(a[1]) is float and type(a[2]) is float:
+        return a
     return np.asarray(a, dtype=float).reshape(3).tolist()
+
+
+def _float_lists(a) -> bool:
+    """a is a list of lists of 3 Python floats (what np.asarray(a, dtype=float).reshape(-1, 3).tolist() would
+    give back unchanged)."""
+    if type(a) is not list:
+        return False
+    for r in a:
+        if not (type(r) is list and len(r) == 3 and type(r[0]) is float and type(r[1]) is float
+                and type(r[2]) is float):
+            return False
+    return True
 
 
 def _sorted_subset(ids: tuple, nbrs: tuple) -> bool:

@@ -140,7 +140,7 @@ def _run(graph, params, seed, method, record_every, dist, delay, drop, progress,
     for step in range(steps + 1):
         if step in rec_set or step == steps:     # the estimates are used at recorded steps and at the end
             p_hat_t = np.array([a.p_hat for a in agents])
-        meas = [world.measurements(i) for i in range(n)]
+        meas = [world.measurements(i, arrays=False) for i in range(n)]
         for r in range(R):
             boxes = net.inboxes(k)
             outs = [agents[i].step(meas[i] if r == 0 else None, boxes[i]) for i in range(n)]

@@ -69,7 +69,9 @@ class World:
         self.p_des = desired_formation(params) if p_des is None else np.asarray(p_des)
         check_formation_task(params, self.p_des)
         self.edges = graph.edges
-        self.W = GR.initial_blocks(graph.m, params.g0)
+        self._edges_list = [(int(i), int(j)) for i, j in self.edges]
+        self._W = GR.initial_blocks(graph.m, params.g0)
+        self._Wl = None                    # the Gramian's blocks as lists of 9 floats (plain-Python step)
         self.v = np.zeros((self.n, 3))     # flown velocities (odometry); at rest at t = 0
         self.yaw_rate = np.zeros(self.n)   # heading rates flown over the last step (odometry); 0 at t = 0
         self.steps_done = 0
@@ -90,6 +92,10 @@ class World:
             raise ParamError(f"the sensing model cannot be turned off with fov {params.fov:g} and sensing_range "
                              f"{params.sensing_range:g}")
         self.sensing = params.sensing_limited if sensing is None else bool(sensing)
+        # the paper's sensor without noise, few drones: measurements and Gramian step in plain Python (below)
+        self._lists = self.n < LISTS_MAX_N and self._noise is None and not self.sensing
+        if self._lists:
+            self._Wl = self._W.reshape(-1, 9).tolist()
         self.camera = SE.Camera(params.fov, params.sensing_range)
         self.psi = SE.initial_headings(params.initial_heading, self.p_hat0, self.edges)
         self.w_ij = np.ones(graph.m)   # weights of the current step's measurements (edge k: i -> j, j -> i)
@@ -112,16 +118,22 @@ class World:
 
     # ------------------------------------------------------------------------------------ measurements
     def _measure(self):
-        """Measured edge bearings and every drone's measurement lists at the current step (computed once per
-        step for all drones, as plain lists: this runs every step of every distributed run)."""
+        """Measured edge bearings (an (M, 3) array, or M lists of 3 on the plain-Python path) and every drone's
+        measurement lists at the current step (computed once per step for all drones, as plain lists: this runs
+        every step of every distributed run)."""
         if self._cache_step != self.steps_done:
-            beta_true, d = B.bearings(self.p, self.edges)
-            beta = beta_true if self._noise is None else self._noise.apply(beta_true[None], self.steps_done)[0]
-            self._beta_m = beta
-            if self.sensing:   # what the cameras see: the true geometry and headings of step t
-                self.w_ij, self.w_ji = SE.directed_weights(beta_true, d, self.psi, self.edges, self.camera)
-            prox = proximity(self.p, self.params.r_prox)
-            bl = beta.tolist()
+            if self._lists:
+                bl, prox = bearings_proximity_lists(self.p, self._edges_list, self.params.r_prox)
+                self._beta_m = bl
+            else:
+                beta_true, d = B.bearings(self.p, self.edges)
+                beta = beta_true if self._noise is None else self._noise.apply(beta_true[None], self.steps_done)[0]
+                self._beta_m = beta
+                if self.sensing:   # what the cameras see: the true geometry and headings of step t
+                    self.w_ij, self.w_ji = SE.directed_weights(beta_true, d, self.psi, self.edges, self.camera)
+                prox = proximity(self.p, self.params.r_prox)
+                bl = beta.tolist()
+            self._v_l = self.v.tolist()
             self._per_drone = []
             wl = (self.w_ij.tolist(), self.w_ji.tolist()) if self.sensing else None
             for i in range(self.n):
@@ -140,8 +152,15 @@ class World:
             self._cache_step = self.steps_done
         return self._beta_m
 
-    def measurements(self, i: int) -> Measurements:
+    def measurements(self, i: int, arrays: bool = True) -> Measurements:
+        """Drone i's Measurements at the current step. arrays=False: the bearings, relative positions and
+        velocity as the lists of measurement_lists (the same numbers; the Agent takes them as they are, without
+        a round trip through arrays: the in-process network's form)."""
         seen, b_i, ids, rel_i, rel_v, w_i, heading = self.measurement_lists(i)
+        if not arrays:
+            return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen, bearings=b_i,
+                                applied_velocity=self._v_l[i], prox_ids=ids, prox_rel=rel_i, prox_rel_v=rel_v,
+                                weights=None if w_i is None else np.array(w_i), heading=heading)
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
                             bearings=_rows(b_i), applied_velocity=self.v[i].copy(),
                             prox_ids=ids, prox_rel=_rows(rel_i), prox_rel_v=rel_v,
@@ -171,8 +190,12 @@ class World:
                 raise ValueError(f"non-finite heading rate at step {self.steps_done}")
         beta = self._measure()
         dt = self.params.dt
-        blocks = SE.weighted_blocks(beta, self.w_ij, self.w_ji) if self.sensing else B.projectors(beta)
-        self.W = self.W + dt * GR.blocks_rate(self.W, blocks, self.params.rho)
+        if self._Wl is not None:
+            self._Wl = gramian_step_lists(self._Wl, beta, self.params.rho, dt)
+            self._W = None
+        else:
+            blocks = SE.weighted_blocks(beta, self.w_ij, self.w_ji) if self.sensing else B.projectors(beta)
+            self._W = self._W + dt * GR.blocks_rate(self._W, blocks, self.params.rho)
         psi_before = self.psi
         if omega is not None:
             self.psi = SE.heading_step(self.psi, omega, dt)
@@ -205,6 +228,13 @@ class World:
             self.v = u.copy()
         else:
             self.p, self.v = self.vehicle.step(self.p, self.v, u, dt)
+
+    @property
+    def W(self) -> np.ndarray:
+        """The exact Gramian's edge blocks (M, 3, 3) (made from the lists on the plain-Python path)."""
+        if self._W is None:
+            self._W = np.array(self._Wl).reshape(-1, 3, 3)
+        return self._W
 
     @property
     def vehicle_is_integrator(self) -> bool:
@@ -314,6 +344,44 @@ def min_pair_distance_lists(p: list, pairs: list) -> float:
     if not math.isfinite(m):
         return float(MET.min_pair_distance(np.array(p), MET.pair_index(len(p))))
     return math.sqrt(m)
+
+
+def bearings_proximity_lists(p: np.ndarray, edges: list, r_prox: float) -> tuple[list, list]:
+    """(core.bearings.bearings(p, edges)[0].tolist(), proximity_all_pairs(p, r_prox)) from one all-pairs
+    difference: the edge (i, j) is the pair's p_j - p_i, and its length the square root of the pair's d2 (the
+    same einsum over the same numbers, so every number is that of the two numpy forms; the division and square
+    root are IEEE's in both)."""
+    rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
+    d2 = np.einsum("ijx,ijx->ij", rel, rel).tolist()
+    rl = rel.tolist()
+    beta = []
+    for i, j in edges:
+        x, y, z = rl[i][j]
+        d = math.sqrt(d2[i][j])
+        beta.append([x / d, y / d, z / d])
+    r2 = r_prox ** 2
+    out = []
+    for i, (row, d2i) in enumerate(zip(rl, d2)):
+        ids = [j for j, q in enumerate(d2i) if q < r2 and j != i]
+        out.append((tuple(ids), [row[j] for j in ids]) if ids else ((), []))
+    return beta, out
+
+
+def gramian_step_lists(W: list, beta: list, rho: float, dt: float) -> list:
+    """W + dt * core.gramian.blocks_rate(W, core.bearings.projectors(beta), rho) over lists: W M lists of 9
+    floats (row-major 3 x 3 blocks), beta M lists of 3; per entry w + dt (-rho w + (I3 - b b^T)), numpy's
+    operations in its order. The lower triangle is the upper one: W(0) = g0 I3 and every increment is
+    symmetric bit for bit (b_x b_y = b_y b_x), so W stays exactly symmetric."""
+    nr = -rho
+    out = []
+    for w, (bx, by, bz) in zip(W, beta):
+        xy = w[1] + dt * (nr * w[1] + (0.0 - bx * by))
+        xz = w[2] + dt * (nr * w[2] + (0.0 - bx * bz))
+        yz = w[5] + dt * (nr * w[5] + (0.0 - by * bz))
+        out.append([w[0] + dt * (nr * w[0] + (1.0 - bx * bx)), xy, xz,
+                    xy, w[4] + dt * (nr * w[4] + (1.0 - by * by)), yz,
+                    xz, yz, w[8] + dt * (nr * w[8] + (1.0 - bz * bz))])
+    return out
 
 
 # ------------------------------------------------------------------------------------------ proximity
