@@ -185,6 +185,32 @@ def test_violated_i_fast_matches_cbf_filter_i(seed):
     _, active, _ = cbf.cbf_filter_i(u, rel, 0.3, 10.0)
     assert cbf.violated_i_fast(u.tolist(), rel.tolist(), 0.3, 10.0) == bool(np.any(active))
 
+def test_cbf_filter_i_fast_equals_cbf_filter_i_bit_for_bit():
+    """The plain-float first stage against the numpy solver: the same input, active and infeasible flags when
+    it answers, None exactly when the solver needs its later stages; mixed magnitudes, drones near the safety
+    distance and boxed-in cases (several rows violated)."""
+    assert cbf._einsum_order_holds()          # this machine's numpy adds an einsum over 3 as (x + z) + y
+    rng = np.random.default_rng(11)
+    answered = fallback = 0
+    for trial in range(1500):
+        P = int(rng.integers(1, 7))
+        rel = rng.normal(size=(P, 3)) * 10.0 ** rng.uniform(-1.5, 0.5, size=(P, 1))
+        u = rng.normal(size=3) * 10.0 ** rng.uniform(-2, 1.5)
+        if trial % 5 == 0:
+            rel[0] = rel[0] / np.linalg.norm(rel[0]) * 0.3 * (1 + 1e-9 * rng.normal())   # on the boundary
+        d_safe, gamma_c = (0.3, 10.0) if trial % 3 else (rng.uniform(0.1, 0.5), rng.uniform(1.0, 20.0))
+        ref_u, ref_active, ref_infeasible = cbf.cbf_filter_i(u, rel, d_safe, gamma_c)
+        fast = cbf.cbf_filter_i_fast(u.tolist(), rel.tolist(), d_safe, gamma_c)
+        if fast is None:
+            fallback += 1
+            continue
+        answered += 1
+        fu, factive, finfeasible = fast
+        assert [x.hex() for x in fu] == [float(x).hex() for x in ref_u]
+        assert factive == bool(np.any(ref_active)) and finfeasible == bool(np.any(ref_infeasible)) is False
+    assert answered > 500 and fallback > 50      # both branches were exercised
+
+
 def test_two_drones_head_on_never_closer_than_safety_distance():
     d_safe, gamma_c, dt = 0.3, 10.0, 0.01
     p = np.array([[-2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])

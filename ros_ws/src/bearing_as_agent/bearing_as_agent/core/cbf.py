@@ -214,6 +214,69 @@ def violated_i_fast(u, rel, d_safe, gamma_c) -> bool:
     return False
 
 
+def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
+    """cbf_filter_i(np.array(u), np.array(rel), d_safe, gamma_c) in plain floats when its answer comes from the
+    solver's first stage: no constraint violated, or a violated one whose projection satisfies all of them
+    (the first such in row order, as _project takes it). Returns (u as 3 floats, active, infeasible), or None
+    when the answer needs the later stages (the caller then runs cbf_filter_i).
+    Why: with drones in range the agent filters at most control steps, and the numpy solver's ~60 small
+    calls cost many times the arithmetic. The same operations in numpy's order: np.sum over 3 adds x, y, z in
+    turn; einsum over 3 adds (x + z) + y (its two-lane loop), which _einsum_order_holds() checks on this
+    machine before the fast form is used; tests/unit/test_core_qp_cbf.py compares the two bit for bit."""
+    if not _einsum_order_holds():
+        return None
+    u0, u1, u2 = u
+    uu = (u0 * u0 + u2 * u2) + u1 * u1                   # einsum("bx,bx->b", u0, u0)
+    ds2 = d_safe ** 2
+    half = 0.5 * gamma_c
+    rows = []
+    violated = []
+    for r0, r1, r2 in rel:
+        h = (r0 * r0 + r1 * r1) + r2 * r2 - ds2              # constraints(): np.sum(rel * rel, -1) - D_s^2
+        a0, a1, a2 = 2.0 * r0, 2.0 * r1, 2.0 * r2
+        b = half * h
+        aa = (a0 * a0 + a2 * a2) + a1 * a1                   # einsum("bkx,bkx->bk", A, A)
+        valid = aa > 0
+        tol = 1e-9 * ((1.0 + abs(b)) + math.sqrt(aa * uu))
+        Au = (a0 * u0 + a2 * u2) + a1 * u1                   # einsum("bkx,bx->bk", A, u0)
+        rows.append((a0, a1, a2, b, valid, tol, Au))
+        violated.append(valid and Au > b + tol)
+    if not any(violated):
+        return [float(u0), float(u1), float(u2)], False, False
+    # _project, size 1: the projection on each violated row, the first feasible one wins
+    for (a0, a1, a2, b, valid, tol, Au), v in zip(rows, violated):
+        if not v:
+            continue
+        aa = (a0 * a0 + a1 * a1) + a2 * a2                   # np.sum(A * A, -1)
+        coef = (Au - b) / (aa if aa > 0 else 1.0)
+        x0, x1, x2 = u0 - coef * a0, u1 - coef * a1, u2 - coef * a2
+        for c0, c1, c2, cb, cvalid, ctol, _ in rows:
+            if cvalid and not ((x0 * c0 + x2 * c2) + x1 * c1 - cb <= ctol):   # _feasible's einsum
+                break
+        else:
+            return [x0, x1, x2], True, False
+    return None
+
+
+_EINSUM_ORDER = None
+
+
+def _einsum_order_holds() -> bool:
+    """Whether numpy's einsum over an axis of 3, in the signatures of solve_halfspace_qp, adds (x + z) + y
+    here (checked once, on random products of mixed magnitudes, where the orders differ)."""
+    global _EINSUM_ORDER
+    if _EINSUM_ORDER is None:
+        rng = np.random.default_rng(0)
+        A = rng.standard_normal((1, 64, 3)) * 10.0 ** rng.integers(-4, 5, size=(1, 64, 3))
+        U = A[:, :1, :] * rng.standard_normal((1, 1, 3))
+        t = (A * A)[0].tolist(), (A * U[:, 0][:, None, :])[0].tolist(), (U * A)[0].tolist()
+        got = (np.einsum("bkx,bkx->bk", A, A)[0].tolist(), np.einsum("bkx,bx->bk", A, U[:, 0])[0].tolist(),
+               np.einsum("bpx,bkx->bpk", U, A)[0, 0].tolist(), np.einsum("bx,bx->b", A[0], A[0]).tolist())
+        want = [[(q[0] + q[2]) + q[1] for q in x] for x in (t[0], t[1], t[2], t[0])]
+        _EINSUM_ORDER = [list(g) for g in got] == want
+    return _EINSUM_ORDER
+
+
 @lru_cache(maxsize=16)
 def other_drones(n: int) -> np.ndarray:
     return np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)

@@ -578,11 +578,13 @@ class Agent:
             self.cbf_active_steps += int(self.cbf_active_last)
             self.cbf_infeasible_steps += int(infeasible[0])
         elif p.cbf and self._prox_l and cbf.violated_i_fast(u, self._prox_l, p.d_safe, p.gamma_c):
-            uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox_array(), p.d_safe, p.gamma_c)
-            u = np.asarray(uf, dtype=float).reshape(3).tolist()
-            self.cbf_active_last = bool(np.any(active))
+            fast = cbf.cbf_filter_i_fast(u, self._prox_l, p.d_safe, p.gamma_c)   # its common case, or None
+            if fast is None:
+                uf, active, infeasible = cbf.cbf_filter_i(np.array(u), self._prox_array(), p.d_safe, p.gamma_c)
+                fast = np.asarray(uf, dtype=float).reshape(3).tolist(), bool(np.any(active)), bool(np.any(infeasible))
+            u, self.cbf_active_last, infeasible = fast
             self.cbf_active_steps += int(self.cbf_active_last)
-            self.cbf_infeasible_steps += int(np.any(infeasible))
+            self.cbf_infeasible_steps += int(infeasible)
         return u
 
     def _prox_array(self) -> np.ndarray:
