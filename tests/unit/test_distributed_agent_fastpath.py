@@ -26,7 +26,10 @@ def _plain_rows(a, k):
     lambda r: r,                                   # the World's (k, 3) float64 array: the shortcut
     lambda r: r.astype(np.float32),
     lambda r: r.reshape(-1),                       # flat, as a decoded message may carry it
-    lambda r: r.tolist(),
+    lambda r: r.tolist(),                          # lists of floats (the in-process World's): the shortcut
+    lambda r: [[np.float64(x) for x in row] for row in r.tolist()],   # numpy scalars: converted
+    lambda r: [[int(10 * x) for x in row] for row in r.tolist()],     # ints: converted
+    lambda r: [tuple(row) for row in r.tolist()],
     lambda r: np.asfortranarray(r),
     lambda r: r[:, ::-1][:, ::-1],                 # a non-contiguous view
     lambda r: r.astype(">f8"),                     # non-native byte order

@@ -1,10 +1,17 @@
-"""The World's plain-Python motion figures (a few drones) against the numpy forms of core.metrics, bit for bit."""
+"""The World's plain-Python forms (a few drones: motion figures, bearings and proximity, the Gramian step)
+against the numpy forms of core, bit for bit."""
 import math
 
 import numpy as np
+import pytest
 
+from bearing_as_agent.core import bearings as B
+from bearing_as_agent.core import gramian as GR
 from bearing_as_agent.core import metrics as MET
-from bearing_as_sim.engines.world import LISTS_MAX_N, min_pair_distance_lists, motion_lists, motion_numpy
+from bearing_as_agent.core.graphs import make_graph
+from bearing_as_agent.core.params import Params
+from bearing_as_sim.engines.world import (LISTS_MAX_N, World, bearings_proximity_lists, gramian_step_lists,
+                                          min_pair_distance_lists, motion_lists, motion_numpy, proximity_all_pairs)
 
 
 def test_motion_lists_equal_the_numpy_forms_bit_for_bit():
@@ -34,3 +41,70 @@ def test_non_finite_motion_falls_back_to_numpy():
     assert math.isnan(fast[0]) and math.isnan(fast[2])
     p = [[0.0, 0.0, 0.0], [math.inf, 0.0, 0.0], [1.0, 0.0, 0.0]]
     assert min_pair_distance_lists(p, [(0, 1), (0, 2), (1, 2)]) == 1.0
+
+
+def _hex(rows):
+    return [[float(x).hex() for x in r] for r in rows]
+
+
+def test_bearings_and_proximity_lists_equal_the_numpy_forms_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for trial in range(300):
+        n = int(rng.integers(2, LISTS_MAX_N))
+        p = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-3, 2, size=(n, 1)) + rng.normal(size=3) * 50
+        r_prox = float(rng.uniform(0.1, 3.0))
+        if trial % 4 == 0 and n > 2:     # pairs on the radius and just inside it
+            p[1] = p[0] + np.array([r_prox, 0.0, 0.0])
+            p[2] = p[0] + np.array([0.0, np.nextafter(r_prox, 0.0), 0.0])
+        edges = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.6] or [(0, 1)])
+        beta, prox = bearings_proximity_lists(p, [(int(i), int(j)) for i, j in edges], r_prox)
+        assert _hex(beta) == _hex(B.bearings(p, edges)[0].tolist())
+        ref = proximity_all_pairs(p, r_prox)
+        assert [ids for ids, _ in prox] == [ids for ids, _ in ref]
+        assert [_hex(rel) for _, rel in prox] == [_hex(rel) for _, rel in ref]
+
+
+def test_gramian_step_lists_equals_the_numpy_step_bit_for_bit():
+    rng = np.random.default_rng(5)
+    for trial in range(100):
+        m = int(rng.integers(1, 8))
+        W = GR.initial_blocks(m, float(rng.uniform(0.01, 2.0)))
+        Wl = W.reshape(-1, 9).tolist()
+        rho, dt = float(rng.uniform(0.0, 2.0)), float(rng.choice([0.01, 0.02, 0.1]))
+        for _ in range(20):
+            beta = rng.standard_normal((m, 3)) * 10.0 ** rng.integers(-3, 1, size=(m, 1))
+            beta /= np.linalg.norm(beta, axis=1, keepdims=True)
+            if trial % 5 == 0:
+                beta[0] = [0.0, 0.0, 1.0]                  # exact zeros: the sign of 0 - 0
+            W = W + dt * GR.blocks_rate(W, B.projectors(beta), rho)
+            Wl = gramian_step_lists(Wl, beta.tolist(), rho, dt)
+            assert np.array(Wl).reshape(-1, 3, 3).tobytes() == W.tobytes()
+
+
+@pytest.mark.parametrize("vehicle", ["integrator", "lag"])
+def test_world_lists_path_equals_its_numpy_path(vehicle):
+    """A World on the plain-Python path and one forced onto the numpy path, under the same commands: the same
+    measurements (arrays or lists), Gramian and metrics, number for number."""
+    P = Params(duration=1.0, vehicle=vehicle)
+    g = make_graph("cycle", P.n)
+    fast, plain = World(g, P, 3), World(g, P, 3)
+    assert fast._lists
+    plain._lists, plain._Wl = False, None
+    rng = np.random.default_rng(6)
+    for step in range(40):
+        for i in range(P.n):
+            a, b = fast.measurements(i), plain.measurements(i)
+            lists = fast.measurements(i, arrays=False)
+            assert a.neighbor_ids == b.neighbor_ids == lists.neighbor_ids and a.prox_ids == b.prox_ids
+            for f in ("bearings", "prox_rel", "applied_velocity"):
+                assert getattr(a, f).tobytes() == getattr(b, f).tobytes()
+                assert np.array(getattr(lists, f)).reshape(getattr(a, f).shape).tobytes() == getattr(a, f).tobytes()
+            if vehicle == "lag":
+                assert a.prox_rel_v.tobytes() == b.prox_rel_v.tobytes()
+        if step % 10 == 0:
+            p_hat = fast.p + 0.1
+            assert fast.metrics(p_hat) == plain.metrics(p_hat)
+        u = rng.normal(size=(P.n, 3)) * 2.0
+        fast.step(u)
+        plain.step(u)
+        assert fast.W.tobytes() == plain.W.tobytes() and fast.p.tobytes() == plain.p.tobytes()
