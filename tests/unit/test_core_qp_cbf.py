@@ -189,7 +189,7 @@ def test_cbf_filter_i_fast_equals_cbf_filter_i_bit_for_bit():
     """The plain-float first stage against the numpy solver: the same input, active and infeasible flags when
     it answers, None exactly when the solver needs its later stages; mixed magnitudes, drones near the safety
     distance and boxed-in cases (several rows violated)."""
-    assert cbf._einsum_order_holds()          # this machine's numpy adds an einsum over 3 as (x + z) + y
+    assert cbf.einsum3_order_holds()          # this machine's numpy adds an einsum over 3 as (x + z) + y
     rng = np.random.default_rng(11)
     answered = fallback = 0
     for trial in range(1500):

@@ -47,13 +47,19 @@ def _hex(rows):
     return [[float(x).hex() for x in r] for r in rows]
 
 
-def test_bearings_and_proximity_lists_equal_the_numpy_forms_bit_for_bit():
+@pytest.mark.parametrize("einsum_order", [True, False])
+def test_bearings_and_proximity_lists_equal_the_numpy_forms_bit_for_bit(einsum_order, monkeypatch):
+    """Both forms: plain floats in einsum's order, and numpy's einsum where that order does not hold."""
+    if einsum_order:
+        assert B.einsum3_order_holds()
+    else:
+        monkeypatch.setattr(B, "_EINSUM3_ORDER", False)
     rng = np.random.default_rng(4)
     for trial in range(300):
         n = int(rng.integers(2, LISTS_MAX_N))
         p = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-3, 2, size=(n, 1)) + rng.normal(size=3) * 50
         r_prox = float(rng.uniform(0.1, 3.0))
-        if trial % 4 == 0 and n > 2:     # pairs on the radius and just inside it
+        if trial % 4 == 0 and n > 2:     # pairs on the radius and just inside it; equal coordinates (exact 0)
             p[1] = p[0] + np.array([r_prox, 0.0, 0.0])
             p[2] = p[0] + np.array([0.0, np.nextafter(r_prox, 0.0), 0.0])
         edges = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.6] or [(0, 1)])

@@ -10,6 +10,27 @@ from functools import lru_cache
 
 import numpy as np
 
+_EINSUM3_ORDER = None
+
+
+def einsum3_order_holds() -> bool:
+    """Whether numpy's einsum, summing products over an axis of 3 (the signatures of bearings() and of
+    core.cbf's solver), adds them as (x + z) + y here: its two-lane loop puts x and z in one lane. Plain-float
+    forms that must give einsum's numbers bit for bit use that order only if this holds (checked once, on
+    random products of mixed magnitudes, where the orders differ), else they leave the work to numpy."""
+    global _EINSUM3_ORDER
+    if _EINSUM3_ORDER is None:
+        rng = np.random.default_rng(0)
+        A = rng.standard_normal((1, 64, 3)) * 10.0 ** rng.integers(-4, 5, size=(1, 64, 3))
+        U = A[:, :1, :] * rng.standard_normal((1, 1, 3))
+        t = (A * A)[0].tolist(), (A * U[:, 0][:, None, :])[0].tolist(), (U * A)[0].tolist()
+        got = (np.einsum("bkx,bkx->bk", A, A)[0].tolist(), np.einsum("bkx,bx->bk", A, U[:, 0])[0].tolist(),
+               np.einsum("bpx,bkx->bpk", U, A)[0, 0].tolist(), np.einsum("bx,bx->b", A[0], A[0]).tolist(),
+               np.einsum("...x,...x->...", A[0], A[0]).tolist(), np.einsum("ijx,ijx->ij", A, A)[0].tolist())
+        want = [[(q[0] + q[2]) + q[1] for q in x] for x in (t[0], t[1], t[2], t[0], t[0], t[0])]
+        _EINSUM3_ORDER = [list(g) for g in got] == want
+    return _EINSUM3_ORDER
+
 
 def incidence(n: int, edges: np.ndarray) -> np.ndarray:
     """Signed incidence matrix (n, M): E[i, k] = -1, E[j, k] = +1 for edge k = (i, j)."""

@@ -26,6 +26,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .bearings import einsum3_order_holds
+
 
 def constraints(rel: np.ndarray, d_safe: float, gamma_c: float):
     """(A (..., K, 3), b (..., K)) of drone i's half-spaces A u_i <= b from rel = p_j - p_i (..., K, 3)."""
@@ -221,9 +223,9 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     when the answer needs the later stages (the caller then runs cbf_filter_i).
     Why: with drones in range the agent filters at most control steps, and the numpy solver's ~60 small
     calls cost many times the arithmetic. The same operations in numpy's order: np.sum over 3 adds x, y, z in
-    turn; einsum over 3 adds (x + z) + y (its two-lane loop), which _einsum_order_holds() checks on this
-    machine before the fast form is used; tests/unit/test_core_qp_cbf.py compares the two bit for bit."""
-    if not _einsum_order_holds():
+    turn; einsum over 3 adds (x + z) + y (core.bearings.einsum3_order_holds, checked on this machine
+    before the fast form is used); tests/unit/test_core_qp_cbf.py compares the two bit for bit."""
+    if not einsum3_order_holds():
         return None
     u0, u1, u2 = u
     uu = (u0 * u0 + u2 * u2) + u1 * u1                   # einsum("bx,bx->b", u0, u0)
@@ -256,25 +258,6 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
         else:
             return [x0, x1, x2], True, False
     return None
-
-
-_EINSUM_ORDER = None
-
-
-def _einsum_order_holds() -> bool:
-    """Whether numpy's einsum over an axis of 3, in the signatures of solve_halfspace_qp, adds (x + z) + y
-    here (checked once, on random products of mixed magnitudes, where the orders differ)."""
-    global _EINSUM_ORDER
-    if _EINSUM_ORDER is None:
-        rng = np.random.default_rng(0)
-        A = rng.standard_normal((1, 64, 3)) * 10.0 ** rng.integers(-4, 5, size=(1, 64, 3))
-        U = A[:, :1, :] * rng.standard_normal((1, 1, 3))
-        t = (A * A)[0].tolist(), (A * U[:, 0][:, None, :])[0].tolist(), (U * A)[0].tolist()
-        got = (np.einsum("bkx,bkx->bk", A, A)[0].tolist(), np.einsum("bkx,bx->bk", A, U[:, 0])[0].tolist(),
-               np.einsum("bpx,bkx->bpk", U, A)[0, 0].tolist(), np.einsum("bx,bx->b", A[0], A[0]).tolist())
-        want = [[(q[0] + q[2]) + q[1] for q in x] for x in (t[0], t[1], t[2], t[0])]
-        _EINSUM_ORDER = [list(g) for g in got] == want
-    return _EINSUM_ORDER
 
 
 @lru_cache(maxsize=16)

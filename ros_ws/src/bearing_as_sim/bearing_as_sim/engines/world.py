@@ -347,10 +347,40 @@ def min_pair_distance_lists(p: list, pairs: list) -> float:
 
 
 def bearings_proximity_lists(p: np.ndarray, edges: list, r_prox: float) -> tuple[list, list]:
-    """(core.bearings.bearings(p, edges)[0].tolist(), proximity_all_pairs(p, r_prox)) from one all-pairs
-    difference: the edge (i, j) is the pair's p_j - p_i, and its length the square root of the pair's d2 (the
-    same einsum over the same numbers, so every number is that of the two numpy forms; the division and square
-    root are IEEE's in both)."""
+    """(core.bearings.bearings(p, edges)[0].tolist(), proximity_all_pairs(p, r_prox)) in plain floats: the same
+    differences, einsum's sum of their squares ((x^2 + z^2) + y^2, core.bearings.einsum3_order_holds; else
+    numpy's einsum itself), IEEE's square root and division, so every number is that of the numpy forms.
+    Each pair is tested once; the far end's p_i - p_j is subtracted, not negated (the sign of an exact 0)."""
+    if not B.einsum3_order_holds():
+        return _bearings_proximity_einsum(p, edges, r_prox)
+    pl = p.tolist()
+    beta = []
+    for i, j in edges:
+        (xi, yi, zi), (xj, yj, zj) = pl[i], pl[j]
+        x, y, z = xj - xi, yj - yi, zj - zi
+        d = math.sqrt((x * x + z * z) + y * y)
+        beta.append([x / d, y / d, z / d])
+    r2 = r_prox ** 2
+    n = len(pl)
+    ids = [[] for _ in range(n)]
+    rels = [[] for _ in range(n)]
+    for i in range(n - 1):
+        xi, yi, zi = pl[i]
+        ids_i, rels_i = ids[i], rels[i]
+        for j in range(i + 1, n):
+            xj, yj, zj = pl[j]
+            x, y, z = xj - xi, yj - yi, zj - zi
+            if (x * x + z * z) + y * y < r2:
+                ids_i.append(j)
+                rels_i.append([x, y, z])
+                ids[j].append(i)
+                rels[j].append([xi - xj, yi - yj, zi - zj])
+    return beta, [(tuple(a), b) for a, b in zip(ids, rels)]
+
+
+def _bearings_proximity_einsum(p: np.ndarray, edges: list, r_prox: float) -> tuple[list, list]:
+    """bearings_proximity_lists with numpy's einsum for the squared lengths (one all-pairs difference: the
+    edge (i, j) is the pair's p_j - p_i, its length the square root of the pair's d2)."""
     rel = p[None, :, :] - p[:, None, :]            # rel[i, j] = p_j - p_i
     d2 = np.einsum("ijx,ijx->ij", rel, rel).tolist()
     rl = rel.tolist()
@@ -363,7 +393,7 @@ def bearings_proximity_lists(p: np.ndarray, edges: list, r_prox: float) -> tuple
     out = []
     for i, (row, d2i) in enumerate(zip(rl, d2)):
         ids = [j for j, q in enumerate(d2i) if q < r2 and j != i]
-        out.append((tuple(ids), [row[j] for j in ids]) if ids else ((), []))
+        out.append((tuple(ids), [row[j] for j in ids]))
     return beta, out
 
 
