@@ -227,8 +227,9 @@ class Agent:
             return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
                                    x=self._x_out(), consensus=tuple(self.cons.payload()), heading=self.psi,
                                    seen_ids=ids, seen_weights=ws, seen_bearings=bs)
-        return NeighborMessage(sender=self.i, step=step, round=rnd, p_hat=tuple(self.p_hat),
-                               x=self._x_out(), consensus=tuple(self.cons.payload()), heading=self.psi)
+        # positional, in the order of the fields: keyword arguments cost a third of the call (every round)
+        return NeighborMessage(self.i, step, rnd, tuple(self.p_hat), self._x_out(), tuple(self.cons.payload()),
+                               self.psi)
 
     def initial_message(self) -> NeighborMessage:
         """The message sent once before step 0 (step 0, round 0): p_hat_i(0), x_i(0), consensus(0)."""
@@ -639,8 +640,10 @@ def _float_lists(a) -> bool:
     if type(a) is not list:
         return False
     for r in a:
-        if not (type(r) is list and len(r) == 3 and type(r[0]) is float and type(r[1]) is float
-                and type(r[2]) is float):
+        if type(r) is not list or len(r) != 3:
+            return False
+        x, y, z = r
+        if type(x) is not float or type(y) is not float or type(z) is not float:
             return False
     return True
 

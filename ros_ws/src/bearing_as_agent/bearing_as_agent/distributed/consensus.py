@@ -122,24 +122,26 @@ class EdgeFlowConsensus:
         at different times, and the delayed loop diverges for w = 1/3 as soon as messages are one round late
         (measured: errors 1e31 on the 7-line); 1/(1 + delay) keeps it stable (measured up to 10 rounds late,
         test_distributed_consensus.py). The owner may choose any flow: the other end applies exactly it."""
-        # channel by channel (zip stops at the K estimates of a payload), each channel's operations in the
-        # order of the plain law: the input's change, the owned flows in sorted order, then the received ones
+        K = self.K
         z = self.z
-        y = [a + (b - c) for a, b, c in zip(z, r_new, self.r)]
-        F = self.F
+        y = [z[c] + (r_new[c] - self.r[c]) for c in range(K)]
         for j, w in zip(self.up, self.w_up):
+            zj = payloads[j]
             if ages:
                 w = w / (1.0 + ages.get(j, 0))
-            f = [w * (a - b) for a, b in zip(payloads[j], z)]
-            F[j] = [a + b for a, b in zip(F[j], f)]
-            y = [a + b for a, b in zip(y, f)]
-        applied = self.applied
+            F = self.F[j]
+            for c in range(K):
+                f = w * (zj[c] - z[c])
+                F[c] += f
+                y[c] += f
         for j in self.down:
             Fj = self.flow_from(payloads[j], j)
-            y = [a - (b - c) for a, b, c in zip(y, Fj, applied[j])]
-            applied[j] = list(Fj)
+            A = self.applied[j]
+            for c in range(K):
+                y[c] -= Fj[c] - A[c]
+                A[c] = Fj[c]
         if leak:
-            y = [(1.0 - leak) * a + leak * b for a, b in zip(y, r_new)]
+            y = [(1.0 - leak) * y[c] + leak * r_new[c] for c in range(K)]
         self.z = y
         self.r = list(r_new)
         return y

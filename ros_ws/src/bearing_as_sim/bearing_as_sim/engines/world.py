@@ -134,6 +134,7 @@ class World:
                 prox = proximity(self.p, self.params.r_prox)
                 bl = beta.tolist()
             self._v_l = self.v.tolist()
+            self._psi_l = self.psi.tolist()
             self._per_drone = []
             wl = (self.w_ij.tolist(), self.w_ji.tolist()) if self.sensing else None
             for i in range(self.n):
@@ -157,10 +158,9 @@ class World:
         velocity as the lists of measurement_lists (the same numbers; the Agent takes them as they are, without
         a round trip through arrays: the in-process network's form)."""
         seen, b_i, ids, rel_i, rel_v, w_i, heading = self.measurement_lists(i)
-        if not arrays:
-            return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen, bearings=b_i,
-                                applied_velocity=self._v_l[i], prox_ids=ids, prox_rel=rel_i, prox_rel_v=rel_v,
-                                weights=None if w_i is None else np.array(w_i), heading=heading)
+        if not arrays:   # positional, in the order of the fields (keyword arguments cost a third of the call)
+            return Measurements(int(i), self.steps_done, seen, b_i, self._v_l[i], ids, rel_i, rel_v,
+                                None if w_i is None else np.array(w_i), heading)
         return Measurements(drone=int(i), step=self.steps_done, neighbor_ids=seen,
                             bearings=_rows(b_i), applied_velocity=self.v[i].copy(),
                             prox_ids=ids, prox_rel=_rows(rel_i), prox_rel_v=rel_v,
@@ -174,7 +174,7 @@ class World:
         self._measure()
         b_i, ids, rel_i, seen, w_i = self._per_drone[i]
         rel_v = None if self.vehicle_is_integrator else self.v[list(ids)] - self.v[i]
-        return seen, b_i, ids, rel_i, rel_v, w_i, float(self.psi[i])
+        return seen, b_i, ids, rel_i, rel_v, w_i, self._psi_l[i]
 
     # ------------------------------------------------------------------------------------------- step
     def step(self, commands, omega=None) -> None:
