@@ -186,12 +186,12 @@ def test_violated_i_fast_matches_cbf_filter_i(seed):
     assert cbf.violated_i_fast(u.tolist(), rel.tolist(), 0.3, 10.0) == bool(np.any(active))
 
 def test_cbf_filter_i_fast_equals_cbf_filter_i_bit_for_bit():
-    """The plain-float first stage against the numpy solver: the same input, active and infeasible flags when
-    it answers, None exactly when the solver needs its later stages; mixed magnitudes, drones near the safety
-    distance and boxed-in cases (several rows violated)."""
+    """The plain-float first two stages against the numpy solver: the same input, active and infeasible flags
+    when they answer (one or a pair of active constraints), None when the solver needs the triples or the
+    least-violating input; mixed magnitudes, drones near the safety distance, several rows violated."""
     assert cbf.einsum3_order_holds()          # this machine's numpy adds an einsum over 3 as (x + z) + y
     rng = np.random.default_rng(11)
-    answered = fallback = 0
+    answered = fallback = pairs = 0
     for trial in range(1500):
         P = int(rng.integers(1, 7))
         rel = rng.normal(size=(P, 3)) * 10.0 ** rng.uniform(-1.5, 0.5, size=(P, 1))
@@ -208,7 +208,10 @@ def test_cbf_filter_i_fast_equals_cbf_filter_i_bit_for_bit():
         fu, factive, finfeasible = fast
         assert [x.hex() for x in fu] == [float(x).hex() for x in ref_u]
         assert factive == bool(np.any(ref_active)) and finfeasible == bool(np.any(ref_infeasible)) is False
-    assert answered > 500 and fallback > 50      # both branches were exercised
+        A, b = cbf.constraints(rel, d_safe, gamma_c)
+        tight = np.abs(A @ ref_u - b) <= 1e-7 * (1.0 + np.abs(b))
+        pairs += int(factive and tight.sum() >= 2)    # the answer of a pair of active constraints
+    assert answered > 500 and fallback > 50 and pairs > 20     # every branch was exercised
 
 
 def test_two_drones_head_on_never_closer_than_safety_distance():

@@ -218,9 +218,10 @@ def violated_i_fast(u, rel, d_safe, gamma_c) -> bool:
 
 def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     """cbf_filter_i(np.array(u), np.array(rel), d_safe, gamma_c) in plain floats when its answer comes from the
-    solver's first stage: no constraint violated, or a violated one whose projection satisfies all of them
-    (the first such in row order, as _project takes it). Returns (u as 3 floats, active, infeasible), or None
-    when the answer needs the later stages (the caller then runs cbf_filter_i).
+    solver's first two stages: no constraint violated, a violated one whose projection satisfies all of them
+    (the first such in row order, as _project takes it), or else the first independent pair with
+    non-negative multipliers whose projection does. Returns (u as 3 floats, active, infeasible), or None when
+    the answer needs the triples or the least-violating input (the caller then runs cbf_filter_i).
     Why: with drones in range the agent filters at most control steps, and the numpy solver's ~60 small
     calls cost many times the arithmetic. The same operations in numpy's order: np.sum over 3 adds x, y, z in
     turn; einsum over 3 adds (x + z) + y (core.bearings.einsum3_order_holds, checked on this machine
@@ -252,12 +253,38 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
         aa = (a0 * a0 + a1 * a1) + a2 * a2                   # np.sum(A * A, -1)
         coef = (Au - b) / (aa if aa > 0 else 1.0)
         x0, x1, x2 = u0 - coef * a0, u1 - coef * a1, u2 - coef * a2
-        for c0, c1, c2, cb, cvalid, ctol, _ in rows:
-            if cvalid and not ((x0 * c0 + x2 * c2) + x1 * c1 - cb <= ctol):   # _feasible's einsum
-                break
-        else:
+        if _feasible_fast(x0, x1, x2, rows):
             return [x0, x1, x2], True, False
+    # size 2: the independent pairs in combinations order, the first with both multipliers >= 0 and feasible
+    K = len(rows)
+    for i in range(K - 1):
+        a0, a1, a2, b1, v1, _, Au1 = rows[i]
+        m11 = (a0 * a0 + a1 * a1) + a2 * a2
+        r1 = Au1 - b1
+        for j in range(i + 1, K):
+            c0, c1, c2, b2, v2, _, Au2 = rows[j]
+            m22 = (c0 * c0 + c1 * c1) + c2 * c2
+            m12 = (a0 * c0 + a1 * c1) + a2 * c2
+            det = m11 * m22 - m12 * m12
+            if not (v1 and v2 and det > 1e-12 * m11 * m22):
+                continue
+            r2 = Au2 - b2
+            l1 = (m22 * r1 - m12 * r2) / det
+            l2 = (m11 * r2 - m12 * r1) / det
+            if not (l1 >= 0 and l2 >= 0):
+                continue
+            x0, x1, x2 = u0 - l1 * a0 - l2 * c0, u1 - l1 * a1 - l2 * c1, u2 - l1 * a2 - l2 * c2
+            if _feasible_fast(x0, x1, x2, rows):
+                return [x0, x1, x2], True, False
     return None
+
+
+def _feasible_fast(x0, x1, x2, rows) -> bool:
+    """_feasible of one candidate u = (x0, x1, x2) against cbf_filter_i_fast's rows (einsum's order)."""
+    for c0, c1, c2, cb, cvalid, ctol, _ in rows:
+        if cvalid and not ((x0 * c0 + x2 * c2) + x1 * c1 - cb <= ctol):
+            return False
+    return True
 
 
 @lru_cache(maxsize=16)

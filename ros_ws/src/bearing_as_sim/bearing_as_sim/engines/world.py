@@ -182,7 +182,10 @@ class World:
         psi <- wrap(psi + dt omega), W += dt (-rho W + B) with B = Pi_measured, or the weighted blocks of the
         sensing model."""
         u = np.asarray(commands, dtype=float).reshape(self.n, 3)
-        if not np.isfinite(u).all():
+        lists = self.n < LISTS_MAX_N
+        ul = u.tolist() if lists else None
+        # a finite sum proves every number finite; only if it is not, each one (finite numbers may overflow it)
+        if not ((lists and math.isfinite(sum(map(sum, ul)))) or np.isfinite(u).all()):
             raise ValueError(f"non-finite velocity command at step {self.steps_done}")
         if omega is not None:
             omega = np.asarray(omega, dtype=float).reshape(self.n)
@@ -207,8 +210,9 @@ class World:
         elif not self._yaw_rate_zero:
             self.yaw_rate = np.zeros(self.n)
             self._yaw_rate_zero = True
-        if self.n < LISTS_MAX_N:
-            a_peak, a_sum, s_peak = motion_lists(self.v.tolist(), v_before.tolist(), dt)
+        if lists:   # v(t) as _measure listed it; the integrator flew v(t + dt) = u
+            v_after = ul if self.fleet is None and self.vehicle_is_integrator else self.v.tolist()
+            a_peak, a_sum, s_peak = motion_lists(v_after, self._v_l, dt)
         else:
             a_peak, a_sum, s_peak = motion_numpy(self.v, v_before, dt)
         self.accel_peak = max(self.accel_peak, a_peak)
