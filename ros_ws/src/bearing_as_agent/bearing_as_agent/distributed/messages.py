@@ -212,7 +212,7 @@ class Inbox:
             heading = msg.heading
             # one sum of every number first (finite proves all are finite: all_finite), each field only if not;
             # without seen measurements (k = 0) their sums are 0
-            total = sum(p_hat) + sum(x) + sum(cons) + heading
+            total = sum(cons, sum(x, sum(p_hat, heading)))
             if k:
                 total += sum(sw) + sum(sb)
             if not math.isfinite(total) and not (
@@ -252,7 +252,7 @@ class Inbox:
             return sender > self.own_id
         if extra < 0 or extra % (K + 1):
             return False
-        ids = list(cons[K::K + 1])
+        ids = cons[K::K + 1]
         for v in ids:
             if not (v > sender and float(v).is_integer()):
                 return False
