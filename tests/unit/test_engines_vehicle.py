@@ -181,8 +181,8 @@ def test_compiled_lag_filter_solves_infeasible_instances_itself(monkeypatch):
 def _drop_odometry(monkeypatch, drone, step):
     real = World.measurements
 
-    def measurements(self, i):
-        m = real(self, i)
+    def measurements(self, i, **kw):
+        m = real(self, i, **kw)
         if i == drone and self.steps_done == step:
             m.applied_velocity = None
         return m
@@ -212,8 +212,8 @@ def test_missing_odometry_is_counted_and_the_command_assumed(monkeypatch):
 def test_lag_agent_needs_the_relative_velocities(monkeypatch):
     real = World.measurements
 
-    def measurements(self, i):
-        m = real(self, i)
+    def measurements(self, i, **kw):
+        m = real(self, i, **kw)
         m.prox_rel_v = None
         return m
     monkeypatch.setattr(World, "measurements", measurements)

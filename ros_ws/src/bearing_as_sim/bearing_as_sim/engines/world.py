@@ -156,7 +156,8 @@ class World:
     def measurements(self, i: int, arrays: bool = True) -> Measurements:
         """Drone i's Measurements at the current step. arrays=False: the bearings, relative positions and
         velocity as the lists of measurement_lists (the same numbers; the Agent takes them as they are, without
-        a round trip through arrays: the in-process network's form)."""
+        a round trip through arrays: the in-process network's form). They are the World's own lists of this
+        step: read them, do not modify them."""
         seen, b_i, ids, rel_i, rel_v, w_i, heading = self.measurement_lists(i)
         if not arrays:   # positional, in the order of the fields (keyword arguments cost a third of the call)
             return Measurements(int(i), self.steps_done, seen, b_i, self._v_l[i], ids, rel_i, rel_v,
