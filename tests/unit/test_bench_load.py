@@ -27,3 +27,29 @@ def test_ros_targets_parse_their_bounds():
     from bearing_as_sim.bench.ros import TARGETS, target_met
     assert target_met(144.0, ">= 100") and not target_met(0.06, "<= 0.05") and target_met(None, ">= 20") is None
     assert all(target_met(1.0, t) is not None for t in TARGETS.values())
+
+
+def test_settle_waits_until_the_load_is_quiet_or_the_time_is_up():
+    from bearing_as_sim.bench.load import settle
+
+    t = [0.0]
+    said = []
+
+    def fake(loads):
+        it = iter(loads)
+        return lambda: next(it)
+
+    def sleep(s):
+        t[0] += s
+
+    clock = lambda: t[0]   # noqa: E731
+    # quiet at once: no wait, nothing said
+    assert settle(100, said.append, fake([1.5]), sleep, clock) == 1.5 and said == [] and t[0] == 0
+    # falls below 2 on the third look: waited two polls
+    assert settle(100, said.append, fake([3.0, 2.5, 1.9]), sleep, clock, poll_s=5) == 1.9
+    assert t[0] == 10 and len(said) == 1 and "3.00" in said[0]
+    # never quiet: gives up after max_s and returns the last load
+    t[0] = 0.0
+    assert settle(12, said.append, fake([4.0] * 10), sleep, clock, poll_s=5) == 4.0 and t[0] == 12
+    # 0: never waits
+    assert settle(0, said.append, fake([9.0]), sleep, clock) == 9.0

@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
 import time
 
 from bearing_as_sim.bench.ros import bringup, mean_agent_cpu
-from bearing_as_sim.bench.load import load_average, verdict
+from bearing_as_sim.bench.load import load_average, settle, verdict
 
 TARGETS = ("inproc cost per drone-step at N = 112 within 1.5x of N = 7; with composition >= 40 drones at 50 Hz "
            "with < 1% missed deadlines; an agent <= 0.03 of a core at 50 Hz with composition")
@@ -91,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="K of the table, integers or auto (default 1,auto)")
     ap.add_argument("--auth-too", dest="auth_too", action="store_true",
                     help="the table's runs also with --auth (signed messages), side by side")
+    ap.add_argument("--settle", type=seconds, default=150.0,
+                    help="--table: before each run, wait up to this many seconds for the 1-minute load average to "
+                         "fall to 2 (the previous run's processes keep it up after they ended; 0: do not wait; "
+                         "default 150)")
     return ap
 
 
@@ -176,6 +181,17 @@ def maths_per_agent(n: int, rate: float = 50.0, seconds: float = 1.0) -> float:
     return (time.process_time() - c0) / (params.steps * n) * rate
 
 
+def seconds(text: str) -> float:
+    """`--settle`: a finite number of seconds >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--settle takes seconds, got {text!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"--settle takes a finite number of seconds >= 0, got {text}")
+    return v
+
+
 def table_ks(text: str) -> list:
     """`--table-ks`: comma-separated K (integers >= 1) or `auto`."""
     out = []
@@ -224,6 +240,7 @@ def realtime_table(args, root: str, dom: int) -> int:
         for k in args.table_ks:
             kk = auto_k(n, cores) if k == "auto" else min(int(k), n)
             for auth in ((False, True) if args.auth_too else (False,)):
+                settle(args.settle, say=lambda line: print(f"bench scale: {line}", flush=True))
                 r = realtime_run(root, dom, n, kk, args.realtime_duration, auth)
                 r["maths"], r["k_asked"] = maths[n], k
                 rows.append(r)
