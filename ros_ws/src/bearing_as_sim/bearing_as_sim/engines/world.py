@@ -35,7 +35,6 @@ speed's peak (speed_peak).
 """
 from __future__ import annotations
 
-import copy
 import functools
 import math
 
@@ -222,14 +221,6 @@ class World:
         self.speed_peak = max(self.speed_peak, s_peak)
         self.steps_done += 1
         self._track_separation()
-
-    def snapshot(self) -> "World":
-        """This step's state, to read (metrics, spectrum, positions) after the World has stepped on: the
-        realtime simulator records step t once it has published step t+1's measurements. A shallow copy is
-        enough because step() rebinds every array and list it changes and never writes into them, and the
-        caches are keyed by the step count (tests/unit/test_engines_world_snapshot.py holds it to a World that
-        did not step, bit for bit)."""
-        return copy.copy(self)
 
     def _fly(self, u, omega, dt) -> None:
         """The vehicle's step under the command (u, omega) held for dt: p, v (and psi with RotorPy)."""

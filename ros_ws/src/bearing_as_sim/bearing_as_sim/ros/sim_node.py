@@ -231,9 +231,7 @@ class SimNode(Node):
         pub.publish(msg)
         self.published[pub] = self.published.get(pub, 0) + 1
 
-    def publish_visuals(self, step: int, m: dict, world, p_hat) -> None:
-        """Step `step`'s metrics m, and at up to 1 / viz_period Hz the RViz messages of `world` (the World or its
-        snapshot of that step) and the estimates p_hat."""
+    def publish_visuals(self, step: int, m: dict) -> None:
         t = step * self.dt
         rejected, missed = int(self.schedule.rejected.sum()), int(self.schedule.missed.sum())
         wanted = self.demand.wanted
@@ -247,14 +245,15 @@ class SimNode(Node):
         now = time.monotonic()
         if now - self.t_last_viz >= self.viz_period:
             self.t_last_viz = now
+            p_hat = self.schedule.p_hat
             if wanted("/sim/ground_truth"):
-                self.publish(self.pub_truth, ros_visuals.pose_array_bytes(world.p, t, world.psi))
+                self.publish(self.pub_truth, ros_visuals.pose_array_bytes(self.world.p, t, self.world.psi))
             if wanted("/sim/estimates"):
                 self.publish(self.pub_est, ros_visuals.pose_array_bytes(p_hat, t))
             if wanted("/sim/markers"):
-                cam = world.camera if world.sensing else None
-                self.publish(self.pub_markers, ros_visuals.markers(world.p, p_hat, self.graph.edges, t,
-                                                                   psi=world.psi, camera=cam))
+                cam = self.world.camera if self.world.sensing else None
+                self.publish(self.pub_markers, ros_visuals.markers(self.world.p, p_hat, self.graph.edges, t,
+                                                                   psi=self.world.psi, camera=cam))
         if now - self.t_last_progress >= self.progress_period:
             self.t_last_progress = now
             print(f"progress t={t:.2f}/{self.steps_total * self.dt:.2f} s lambda4={m['lambda4']:.4g} "
@@ -285,20 +284,9 @@ class SimNode(Node):
         p_hat(t), |u(t)|, the order of engines.distributed), then integrate to t+1 unless t = T."""
         t = self.schedule.step
         self.latency.closed(t)
-        if self.mode == "realtime" and t < self.steps_total:
-            # the agents' next period starts now: step t+1's measurements go out first, and step t is recorded
-            # after them from its snapshot (the exact metrics take milliseconds at N = 40, every recorded step)
-            world, p_hat, lambda4_hat = self.world.snapshot(), self.schedule.p_hat, self.schedule.lambda4_hat.copy()
-            cmds = self.schedule.advance()
-            self.world.step(cmds, self.omega if self.world.sensing else None)
-            self.begin_step(t + 1)
-            m = self.results.step(t, cmds, world, p_hat, lambda4_hat)
-            if m is not None:
-                self.publish_visuals(t, m, world, p_hat)
-            return
         m = self.results.step(t, self.schedule.cmds, self.world, self.schedule.p_hat, self.schedule.lambda4_hat)
         if m is not None:
-            self.publish_visuals(t, m, self.world, self.schedule.p_hat)
+            self.publish_visuals(t, m)
         cmds = self.schedule.advance()
         if t >= self.steps_total:
             self.end("completed", 0)
