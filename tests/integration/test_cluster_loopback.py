@@ -164,18 +164,24 @@ def test_study_on_the_cluster_equals_the_local_study(cluster, tmp_path):
 EXPERIMENT = ("--graphs", "line,rbr", "--runs", "3", "--duration", "0.3", "--no-figures")
 
 
-def test_experiment_on_the_cluster_equals_the_local_one(cluster, tmp_path):
-    for backend, extra in (("centralized", ()), ("distributed", ("--graphs", "rbr", "--methods", "as", "--duration",
-                                                                 "0.2", "--backend-option", "rounds=2"))):
-        argv = (*EXPERIMENT, "--backend", backend, *extra)
-        runs = {w: tmp_path / f"{backend}-{w}" for w in ("local", "remote")}
-        local("experiment", *argv, "--workers", "1", "--no-progress", "--out", runs["local"])
-        r = cli("bearing_as_sim.experiment", *argv, "--cluster", cluster.address, "--out", runs["remote"])
-        assert r.returncode == 0, r.stderr
-        assert "chunks 2/2, runs " in r.stderr      # the cluster's progress, in the usual bar
-        summary = [json.loads((runs[w] / "summary.json").read_text())["results"] for w in ("local", "remote")]
-        assert summary[0] == summary[1], backend
-        assert_same_npz(runs["local"] / "timeseries.npz", runs["remote"] / "timeseries.npz")
+# the distributed backend goes through the same chunks and the same cluster code as the centralized one: its
+# equality is in make test-slow (make test's time)
+BACKENDS = {"centralized": (), "distributed": ("--graphs", "rbr", "--methods", "as", "--duration", "0.2",
+                                                "--backend-option", "rounds=2")}
+
+
+@pytest.mark.parametrize("backend", [pytest.param("centralized"),
+                                     pytest.param("distributed", marks=pytest.mark.slow)])
+def test_experiment_on_the_cluster_equals_the_local_one(cluster, tmp_path, backend):
+    argv = (*EXPERIMENT, "--backend", backend, *BACKENDS[backend])
+    runs = {w: tmp_path / f"{backend}-{w}" for w in ("local", "remote")}
+    local("experiment", *argv, "--workers", "1", "--no-progress", "--out", runs["local"])
+    r = cli("bearing_as_sim.experiment", *argv, "--cluster", cluster.address, "--out", runs["remote"])
+    assert r.returncode == 0, r.stderr
+    assert "chunks 2/2, runs " in r.stderr      # the cluster's progress, in the usual bar
+    summary = [json.loads((runs[w] / "summary.json").read_text())["results"] for w in ("local", "remote")]
+    assert summary[0] == summary[1], backend
+    assert_same_npz(runs["local"] / "timeseries.npz", runs["remote"] / "timeseries.npz")
 
 
 def test_workers_of_another_version_are_refused_in_one_line(cluster, tmp_path):
