@@ -65,3 +65,12 @@ def test_bad_kinds_are_one_line_errors(capsys):
     assert stress.main(["--kinds", "sigfoo", "--cycles", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: --kinds") and err.count("\n") == 1
+
+
+def test_an_out_folder_with_an_earlier_run_is_refused_in_one_line(tmp_path, capsys):
+    from bearing_as_sim.bench import stress
+
+    (tmp_path / "cycle-0000").mkdir()
+    assert stress.main(["--cycles", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "already holds a stress run" in err
