@@ -471,6 +471,10 @@ def main(argv=None) -> int:
     if args.cycles < 1 or not (0 < args.dump_after < args.deadline) or not args.duration > 0:
         print("error: need --cycles >= 1, 0 < --dump-after < --deadline and --duration > 0", file=sys.stderr)
         return 2
+    if args.out and os.path.isdir(args.out) and any(e.startswith("cycle-") for e in os.listdir(args.out)):
+        # its cycle folders would collide with this run's (every cycle would fail on them)
+        print(f"error: --out {args.out} already holds a stress run's cycles: give a new folder", file=sys.stderr)
+        return 2
     # Started in the background by a non-interactive shell (`cmd &`), we inherit SIGINT ignored, and so would
     # every bringup until it installs its own handler: a SIGINT sent then would be lost, which is not what a
     # Ctrl-C in a terminal does. Act as a foreground process: our own Ctrl-C stops the stress too.
@@ -479,10 +483,6 @@ def main(argv=None) -> int:
     if not have_spy:
         print("warning: py-spy is missing: no stacks of a stuck process will be taken "
               "(pip install py-spy==0.4.3)", file=sys.stderr)
-    if args.out and os.path.isdir(args.out) and any(e.startswith("cycle-") for e in os.listdir(args.out)):
-        # its cycle folders would collide with this run's (every cycle would fail on them)
-        print(f"error: --out {args.out} already holds a stress run's cycles: give a new folder", file=sys.stderr)
-        return 2
     root = args.out or tempfile.mkdtemp(prefix="bearing-as-stress-")
     os.makedirs(root, exist_ok=True)
     try:  # orphans of a killed bringup become our children: their exit status is known and no one else reaps
