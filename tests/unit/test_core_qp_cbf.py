@@ -214,6 +214,34 @@ def test_cbf_filter_i_fast_equals_cbf_filter_i_bit_for_bit():
     assert answered > 500 and fallback > 50 and pairs > 20     # every branch was exercised
 
 
+def test_cbf_filter_i_fast_triples_equal_cbf_filter_i_bit_for_bit():
+    """The plain-float third stage (three active constraints) against the numpy solver: drones boxed in by
+    3-10 neighbours near the safety distance, the nominal input pushing into them, so that most answers need a
+    triple; the same input in hex, or None exactly where the numpy solver falls back to the least-violating
+    input or has more rows than the fast form takes."""
+    assert cbf.einsum3_order_holds()
+    rng = np.random.default_rng(5)
+    triples = fallback = 0
+    for trial in range(1500):
+        P = int(rng.integers(3, cbf.FAST_TRIPLES_MAX_ROWS + 3))
+        d = rng.normal(size=(P, 3))
+        rel = d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0.3, 0.6, size=(P, 1))
+        u = -rel.mean(axis=0) * rng.uniform(-5.0, 40.0) + rng.normal(size=3) * 10.0 ** rng.uniform(-2, 1)
+        d_safe, gamma_c = (0.3, 10.0) if trial % 3 else (rng.uniform(0.1, 0.3), rng.uniform(1.0, 20.0))
+        ref_u, ref_active, ref_infeasible = cbf.cbf_filter_i(u, rel, d_safe, gamma_c)
+        fast = cbf.cbf_filter_i_fast(u.tolist(), rel.tolist(), d_safe, gamma_c)
+        if fast is None:
+            assert bool(np.any(ref_infeasible)) or P > cbf.FAST_TRIPLES_MAX_ROWS
+            fallback += 1
+            continue
+        fu, factive, finfeasible = fast
+        assert [x.hex() for x in fu] == [float(x).hex() for x in ref_u], (trial, P)
+        assert factive == bool(np.any(ref_active)) and finfeasible is False and not np.any(ref_infeasible)
+        A, b = cbf.constraints(rel, d_safe, gamma_c)
+        triples += int((np.abs(A @ ref_u - b) <= 1e-7 * (1.0 + np.abs(b))).sum() >= 3)
+    assert triples > 100 and fallback > 20, (triples, fallback)     # both branches were exercised
+
+
 def test_two_drones_head_on_never_closer_than_safety_distance():
     d_safe, gamma_c, dt = 0.3, 10.0, 0.01
     p = np.array([[-2.0, 0.0, 0.0], [2.0, 0.0, 0.0]])

@@ -72,3 +72,10 @@ def test_ticker_closes_each_period_once_and_resynchronises():
     assert tk.step(0.141)
     assert abs(tk.next_tick - (0.141 + dt)) < 1e-12     # re-synchronised: a full period for the next step
     np.testing.assert_allclose(tk.lateness, [0.001, 0.101])
+
+
+def test_ticker_time_left_counts_down_to_the_current_tick():
+    tk = Ticker(0.02, now=1.0)
+    assert abs(tk.time_left(1.005) - 0.015) < 1e-12
+    assert tk.step(1.0205)
+    assert abs(tk.time_left(1.0205) - 0.0195) < 1e-12     # the next period is measured from its own tick

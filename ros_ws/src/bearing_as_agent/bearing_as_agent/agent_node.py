@@ -387,9 +387,9 @@ class AgentNode(Node):
                     if rnd.round == 0 else None)  # the Agent takes the measurements on round 0
             u, message = self.agent.step(meas, rnd.messages, self.protocol.current_step(time.monotonic()))
             t = rnd.step * self.dt
-            self.send_state(message, t)
-            if u is not None:
+            if u is not None:   # the answer first: its deadline is now, the neighbours' is the next step
                 self.publish_answer(rnd.step, t, u)
+            self.send_state(message, t)
 
     def publish_answer(self, step: int, t: float, u) -> None:
         u = np.asarray(u, dtype=float)

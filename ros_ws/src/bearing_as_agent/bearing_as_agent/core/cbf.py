@@ -216,12 +216,19 @@ def violated_i_fast(u, rel, d_safe, gamma_c) -> bool:
     return False
 
 
+# cbf_filter_i_fast answers a triple of active constraints itself up to this many rows. Measured per call with
+# drones boxed in (most answers a triple): 6 rows 14 us against the numpy solver's 115 us, 10 rows 115 against
+# 282, 12 rows 243 against 353, 14 rows 350 against 383, 16 rows 621 against 465 (C(K, 3) triples).
+FAST_TRIPLES_MAX_ROWS = 12
+
+
 def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     """cbf_filter_i(np.array(u), np.array(rel), d_safe, gamma_c) in plain floats when its answer comes from the
-    solver's first two stages: no constraint violated, a violated one whose projection satisfies all of them
-    (the first such in row order, as _project takes it), or else the first independent pair with
-    non-negative multipliers whose projection does. Returns (u as 3 floats, active, infeasible), or None when
-    the answer needs the triples or the least-violating input (the caller then runs cbf_filter_i).
+    solver's exact stages: no constraint violated, a violated one whose projection satisfies all of them
+    (the first such in row order, as _project takes it), else the first independent pair with non-negative
+    multipliers whose projection does, else (up to FAST_TRIPLES_MAX_ROWS rows) the closest feasible point of
+    three independent planes. Returns (u as 3 floats, active, infeasible), or None when the answer needs the
+    least-violating input, or triples of more rows (the caller then runs cbf_filter_i).
     Why: with drones in range the agent filters at most control steps, and the numpy solver's ~60 small
     calls cost many times the arithmetic. The same operations in numpy's order: np.sum over 3 adds x, y, z in
     turn; einsum over 3 adds (x + z) + y (core.bearings.einsum3_order_holds, checked on this machine
@@ -233,6 +240,7 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     ds2 = d_safe ** 2
     half = 0.5 * gamma_c
     rows = []
+    aas = []
     violated = []
     for r0, r1, r2 in rel:
         h = (r0 * r0 + r1 * r1) + r2 * r2 - ds2              # constraints(): np.sum(rel * rel, -1) - D_s^2
@@ -243,6 +251,7 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
         tol = 1e-9 * ((1.0 + abs(b)) + math.sqrt(aa * uu))
         Au = (a0 * u0 + a2 * u2) + a1 * u1                   # einsum("bkx,bx->bk", A, u0)
         rows.append((a0, a1, a2, b, valid, tol, Au))
+        aas.append(aa)
         violated.append(valid and Au > b + tol)
     if not any(violated):
         return [float(u0), float(u1), float(u2)], False, False
@@ -276,7 +285,38 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
             x0, x1, x2 = u0 - l1 * a0 - l2 * c0, u1 - l1 * a1 - l2 * c1, u2 - l1 * a2 - l2 * c2
             if _feasible_fast(x0, x1, x2, rows):
                 return [x0, x1, x2], True, False
-    return None
+    if K > FAST_TRIPLES_MAX_ROWS:
+        return None
+    # size 3: the point of each independent triple of planes (combinations order), the closest feasible one;
+    # _project's formulas: det3 = a_i . (a_j x a_l) (np.sum: x, y, z in turn), scale = sqrt(|a_i|^2 |a_j|^2
+    # |a_l|^2) with einsum's norms (rows' aa), U3 = (b_i (a_j x a_l) + b_j (a_l x a_i) + b_l (a_i x a_j)) / det3,
+    # dist = |U3 - u0|^2 (np.sum); argmin keeps the first of equal distances, hence the strict "<"
+    best, best_u = math.inf, None
+    for i in range(K - 2):
+        a0, a1, a2, bi, vi, _, _ = rows[i]
+        for j in range(i + 1, K - 1):
+            c0, c1, c2, bj, vj, _, _ = rows[j]
+            x12 = (a1 * c2 - a2 * c1, a2 * c0 - a0 * c2, a0 * c1 - a1 * c0)          # a_i x a_j
+            for k in range(j + 1, K):
+                e0, e1, e2, bk, vk, _, _ = rows[k]
+                if not (vi and vj and vk):
+                    continue
+                x23 = (c1 * e2 - c2 * e1, c2 * e0 - c0 * e2, c0 * e1 - c1 * e0)      # a_j x a_l
+                x31 = (-(a1 * e2 - a2 * e1), -(a2 * e0 - a0 * e2), -(a0 * e1 - a1 * e0))   # -(a_i x a_l)
+                det3 = (a0 * x23[0] + a1 * x23[1]) + a2 * x23[2]
+                scale = math.sqrt(aas[i] * aas[j] * aas[k])
+                if not abs(det3) > 1e-9 * scale:
+                    continue
+                y0 = ((bi * x23[0] + bj * x31[0]) + bk * x12[0]) / det3
+                y1 = ((bi * x23[1] + bj * x31[1]) + bk * x12[1]) / det3
+                y2 = ((bi * x23[2] + bj * x31[2]) + bk * x12[2]) / det3
+                d0, d1, d2 = y0 - u0, y1 - u1, y2 - u2
+                dist = (d0 * d0 + d1 * d1) + d2 * d2
+                if dist < best and _feasible_fast(y0, y1, y2, rows):
+                    best, best_u = dist, [y0, y1, y2]
+    if best_u is None:
+        return None        # no feasible triple: the least-violating input (numpy solver)
+    return best_u, True, False
 
 
 def _feasible_fast(x0, x1, x2, rows) -> bool:

@@ -91,7 +91,17 @@ class Ticker:
     A timer at dt would not do: rcl timers fire a late period's callback immediately after the late one,
     which would close the next step before any agent could answer it (measured: bursts of missed deadlines
     with all latencies < 20 ms). Every step gets at least half a period to be answered; if the simulator
-    itself fell behind, the schedule is re-synchronised and the overrun counted."""
+    itself fell behind, the schedule is re-synchronised and the overrun counted.
+
+    The polling timer runs POLLS_PER_STEP times per period: a tick is closed at the first poll after it, so
+    up to dt / POLLS_PER_STEP late, which the agents lose of their period. A timer's phase cannot be set (its
+    calls came 0.5-4 ms before the ticks they were meant to follow in some runs, measured at 5 polls per
+    period), so the polls are fine instead: 20 per period, 1 ms apart at 50 Hz, at ~10 us of CPU each.
+
+    `time_left(now)`: seconds until the current period ends.
+    """
+
+    POLLS_PER_STEP = 20
 
     def __init__(self, dt: float, now: float):
         self.dt = float(dt)
@@ -99,6 +109,9 @@ class Ticker:
         self.grace = False
         self.overruns = 0                  # ticks at which the simulator itself was late
         self.lateness: list[float] = []    # seconds between each tick's due time and its poll
+
+    def time_left(self, now: float) -> float:
+        return self.next_tick - now
 
     def step(self, now: float) -> bool:
         """True if the period of the current step is over at wall time `now` (the caller closes it)."""

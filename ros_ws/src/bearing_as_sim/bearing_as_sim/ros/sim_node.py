@@ -11,8 +11,10 @@ Modes (parameter `mode`):
   may be lost (reliable QoS), so the run is deterministic and equals the in-process backend. An agent that
   does not answer within `step_timeout` s is named and the run stops (exit code 3).
 - realtime: a wall-clock timer at 1/`dt` Hz advances the world with the latest command of each drone; an
-  answer that has not arrived by the next tick is a missed deadline (the previous command is held). An
-  agent silent for `liveness_timeout` s is named and the run stops (exit code 3).
+  answer that has not arrived by the next tick is a missed deadline (the previous command is held). Once
+  every drone has answered step t, the step is closed at once and step t+1's messages are built, and its
+  tick only publishes them (close_step: why the numbers are the same). An agent silent for
+  `liveness_timeout` s is named and the run stops (exit code 3).
 
 Realtime with composed agent processes (parameter `agents_per_process` K > 1, the bringup's): each process
 gets its drones' measurements in one StepBatch per step on /agents/drones_<a>_to_<b>/measurements and answers
@@ -40,6 +42,7 @@ from struct import error as struct_error
 from bearing_as_msgs.msg import Bearings, Metrics, Proximity, StepBatch, StepDone
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
+from rclpy import clock as rcl_clock
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int64
@@ -68,6 +71,12 @@ LATE_WINDOW = 6  # realtime: late answers to the last 6 closed steps still count
 # t + 1 - RECORD_WINDOW. The publishers keep the last 10 (/clock) to 100 samples per topic for a reader that
 # has not acknowledged them; a window of a few steps keeps the recorder's backlog far below that (lossless).
 RECORD_WINDOW = 4
+
+
+# Realtime: step t+1 is built ahead of its tick (close_step's `prepare`) only with this much of the period left:
+# building it takes 2.6 ms at N = 40 (p50; 5.8 ms at p90, with the metrics of a recorded step), and a tick that
+# comes while it runs waits for it, which would move the work onto the agents' time instead of off it.
+PREPARE_MIN_S = 0.006
 
 
 class SimNode(Node):
@@ -110,6 +119,7 @@ class SimNode(Node):
         self.latency = Latency(LATE_WINDOW if self.mode == "realtime" else 0)
         self.results = Results(Recorder(self.n, record_every, self.world.sensing), self.steps_total, self.dt)
         self.ticker = None
+        self.prepared = None   # realtime: (step, its messages) built before its tick (close_step: why)
         self.omega = [0.0] * self.n  # heading rates of the latest used answers (sensing model)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)  # StepDone messages this node rejected, by reason
         self.warnings = rt.Warnings(self.get_logger())   # rejections: counted always, logged 1/s
@@ -193,6 +203,18 @@ class SimNode(Node):
 
     # --------------------------------------------------------------------------------- publishing
     def publish_measurements(self, step: int) -> None:
+        self.send(self.measurement_messages(step), step)
+
+    def send(self, messages, step: int) -> None:
+        """Publish step `step`'s (publisher, message, step to sign or None); then its latency clock starts."""
+        for pub, msg, signed_step in messages:
+            self.publish(pub, msg, signed_step)
+        self.latency.sent(step, time.monotonic())
+
+    def measurement_messages(self, step: int):
+        """Step `step`'s messages, in publishing order: (publisher, message, step to sign it for or None). A
+        generator: a composed process's batch is yielded as soon as its last drone is encoded, so that, sent as
+        they come, the process starts while the next ones are encoded."""
         t = step * self.dt
         wanted = self.demand.wanted
         outboxes = [batching.Outbox() for _ in self.batched]
@@ -209,20 +231,18 @@ class SimNode(Node):
             b = self.batch_of.get(i)
             for pub, kind, raw in msgs:
                 if b is None:
-                    self.publish(pub, raw, step)
+                    yield pub, raw, step
                     continue
                 if self.signer is not None:   # signed for the drone's own topic: the part is that message
                     raw = rt.signed(self.signer, self.topic_of[pub], raw, step)
                 outboxes[b].add(i, kind, raw)
                 if wanted(self.topic_of[pub]):
-                    pub.publish(raw)
-                    self.published[pub] = self.published.get(pub, 0) + 1
+                    yield pub, raw, None
             if b is not None and i == self.batched[b][-1]:   # its process can start while we encode the next
-                self.publish(self.pub_batch[b], rt.step_batch_bytes(step, t, *outboxes[b].take()))
-        self.latency.sent(step, time.monotonic())
+                yield self.pub_batch[b], rt.step_batch_bytes(step, t, *outboxes[b].take()), None
         if wanted("/clock"):
             rt.set_stamp(self.msg_clock.clock, t)
-            self.publish(self.pub_clock, self.msg_clock)
+            yield self.pub_clock, self.msg_clock, None
 
     def publish(self, pub, msg, step: int | None = None) -> None:
         """Publish `msg`; with --auth, a drone's input of `step` goes out signed."""
@@ -271,17 +291,25 @@ class SimNode(Node):
         self.watchdog.start(time.monotonic())
         self.begin_step(0)
         if self.mode == "realtime":
-            # a fine timer polls the ticker's absolute schedule (scheduler.Ticker: why)
+            # a fine timer polls the ticker's absolute schedule (scheduler.Ticker: why), on the steady clock
+            # (the node's clock is the system's, which may be stepped)
             self.ticker = Ticker(self.dt, time.monotonic())
-            self.create_timer(self.dt / 5.0, self.on_tick)
+            self.create_timer(self.dt / Ticker.POLLS_PER_STEP, self.on_tick,
+                              clock=rcl_clock.Clock(clock_type=rcl_clock.ClockType.STEADY_TIME))
 
     def begin_step(self, step: int) -> None:
         self.schedule.begin(step, time.monotonic())
         self.publish_measurements(step)
 
-    def close_step(self) -> None:
+    def close_step(self, prepare: bool = False) -> None:
         """Step t is answered (lockstep) or its period is over (realtime): record the metrics at t (p(t),
-        p_hat(t), |u(t)|, the order of engines.distributed), then integrate to t+1 unless t = T."""
+        p_hat(t), |u(t)|, the order of engines.distributed), then integrate to t+1 unless t = T.
+
+        `prepare` (realtime, every drone answered before the tick): the same, but step t+1's messages are
+        only built (self.prepared), and the tick publishes them. Nothing that closing step t reads can change
+        between the last answer and the tick (later answers to step t are repeats, and step t+1 is not out),
+        so the run's numbers are those of closing at the tick; the World's step, the metrics and the encoding
+        move off the agents' critical path, into the wait for the tick."""
         t = self.schedule.step
         self.latency.closed(t)
         m = self.results.step(t, self.schedule.cmds, self.world, self.schedule.p_hat, self.schedule.lambda4_hat)
@@ -292,6 +320,9 @@ class SimNode(Node):
             self.end("completed", 0)
             return
         self.world.step(cmds, self.omega if self.world.sensing else None)
+        if prepare:
+            self.prepared = (t + 1, list(self.measurement_messages(t + 1)))
+            return
         if self.mode == "lockstep" and self.recorded and not self.recorder_keeps_up(t + 1):
             self.recorder_wait = (t + 1, time.monotonic())
             self.schedule.deadline = None  # waiting for the recorder, not for the agents
@@ -364,8 +395,11 @@ class SimNode(Node):
         if used:
             self.omega[i] = float(msg.omega) if rt.finite([msg.omega]) else 0.0
         self.latency.step(step, now, due, used)
-        if used and self.mode == "lockstep" and self.schedule.complete:
-            self.close_step()
+        if used and self.schedule.complete:
+            if self.mode == "lockstep":
+                self.close_step()
+            elif self.schedule.step < self.steps_total and self.ticker.time_left(now) > PREPARE_MIN_S:
+                self.close_step(prepare=True)   # realtime: step t+1 waits for its tick, built
 
     def on_tick(self) -> None:
         """Realtime: when the period of step t is over, a drone that has not answered step t missed its
@@ -373,7 +407,13 @@ class SimNode(Node):
         if self.finished or not self.ticker.step(time.monotonic()):
             return
         self.schedule.expire()
-        self.close_step()
+        if self.prepared is None:
+            self.close_step()
+            return
+        step, messages = self.prepared
+        self.prepared = None
+        self.schedule.begin(step, time.monotonic())
+        self.send(messages, step)
 
     def all_matched(self) -> bool:
         """Every agent's measurement topics matched; with a recorder, also its reader on each recorded topic
