@@ -1,6 +1,6 @@
 """batching.py (the per-process batches of a realtime step) and demand.py (publish what someone reads),
 ROS-free: the parts come back as they went in, a malformed batch is refused whole, a port hands each part to
-its drone's handler and refuses foreign ones, the rule of who batches, and the matched-reader bookkeeping."""
+its drone's handler and refuses foreign ones, the rule of who batches, the matched-reader bookkeeping, and the work deferred to the end of a dispatch."""
 import pytest
 
 from bearing_as_agent import batching, ros_cdr
@@ -124,3 +124,23 @@ def test_port_sends_answers_in_chunks():
             port.send = lambda ids, kinds, parts: sent.append(list(ids))
     assert sent == [list(range(batching.ANSWER_CHUNK)), list(range(batching.ANSWER_CHUNK, 2 * batching.ANSWER_CHUNK))]
     assert port.take_answers()[0] == [2 * batching.ANSWER_CHUNK]    # the rest: the carrier's, after the dispatch
+
+
+def test_port_defers_work_queued_during_a_dispatch_until_run_later():
+    port = BatchPort([0, 1])
+    done = []
+    port.later(lambda: done.append("before"))          # not dispatching (the initial messages): at once
+    assert done == ["before"]
+
+    def on_part(part):
+        port.later(lambda: done.append(part))           # a drone's state, queued while the batch is served
+        done.append("answer " + part.decode())
+
+    port.join(0, {batching.BEARINGS: on_part})
+    port.join(1, {batching.BEARINGS: on_part})
+    port.dispatch([(0, batching.BEARINGS, b"a"), (1, batching.BEARINGS, b"b")])
+    assert done == ["before", "answer a", "answer b"]   # every answer first
+    port.run_later()
+    assert done == ["before", "answer a", "answer b", b"a", b"b"]
+    port.run_later()
+    assert len(done) == 5                               # run once

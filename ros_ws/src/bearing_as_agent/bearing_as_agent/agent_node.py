@@ -51,6 +51,7 @@ if __name__ == "__main__":  # before the heavy imports below: a stop during star
 import json
 import sys
 import time
+from functools import partial
 
 import numpy as np
 from bearing_as_msgs.msg import Bearings, NeighborState, Proximity, StepDone
@@ -331,9 +332,14 @@ class AgentNode(Node):
 
     def send_state(self, message, t: float) -> None:
         """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
-        co-hosted ones."""
+        co-hosted ones. Batched, the DDS copy goes out once the process has answered its whole batch
+        (BatchPort.later: why)."""
         if self.demand.wanted("state"):
-            self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
+            raw = rt.state_bytes(message, t)
+            if self.batch is None:
+                self.publish(self.pub_state, raw, message.step, message.round)
+            else:
+                self.batch.later(partial(self.publish, self.pub_state, raw, message.step, message.round))
         if self.local_nbrs:
             self.local.post(self.id, message, self.local_nbrs)
 

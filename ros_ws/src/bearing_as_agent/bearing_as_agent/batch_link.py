@@ -46,6 +46,7 @@ class BatchLink:
         ids, kinds, parts = self.port.take_answers()
         if parts:
             self.send(ids, kinds, parts)
+        self.port.run_later()
         self.batches += 1
         self.cpu_s += time.thread_time() - c0
 

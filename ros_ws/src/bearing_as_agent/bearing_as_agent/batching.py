@@ -81,7 +81,8 @@ class BatchPort:
     handler; the drones' answers queue up (`answer(i, part)`) and `take_answers()` empties the queue for the
     StepBatch the process sends back, which `send(ids, kinds, parts)` (set by the node that carries the
     batches) does as soon as ANSWER_CHUNK answers are queued, and the carrier at the end of each dispatch.
-    `matched` (set by that node too) says whether both batch topics are matched; until it is set, False."""
+    `matched` (set by that node too) says whether both batch topics are matched; until it is set, False.
+    `later(work)` queues work for after the batch (`run_later`)."""
 
     def __init__(self, ids: Iterable[int]):
         self.ids = frozenset(int(i) for i in ids)
@@ -90,6 +91,8 @@ class BatchPort:
         self.rejected = 0           # parts for a drone or of a kind this process does not take
         self.matched: Callable[[], bool] = lambda: False
         self.send: Callable | None = None
+        self.deferred: list[Callable[[], None]] = []
+        self.dispatching = False
 
     def join(self, i: int, handlers: dict) -> None:
         if int(i) not in self.ids:
@@ -104,12 +107,16 @@ class BatchPort:
         """Hand each (drone, kind, part) to its handler, in order; returns the parts refused (a drone not of
         this process, or a kind it does not take)."""
         refused = 0
-        for i, kind, part in received:
-            handler = self.handlers.get(i, {}).get(kind)
-            if handler is None:
-                refused += 1
-                continue
-            handler(part)
+        self.dispatching = True
+        try:
+            for i, kind, part in received:
+                handler = self.handlers.get(i, {}).get(kind)
+                if handler is None:
+                    refused += 1
+                    continue
+                handler(part)
+        finally:
+            self.dispatching = False
         self.rejected += refused
         return refused
 
@@ -120,3 +127,18 @@ class BatchPort:
 
     def take_answers(self) -> tuple[list, list, list]:
         return self.outbox.take()
+
+    def later(self, work: Callable[[], None]) -> None:
+        """Queue `work` for after the batch being dispatched (`run_later`, by the carrier once the last answers
+        are out); outside a dispatch (the initial messages before READY) it runs at once. For what no deadline
+        of this step waits for, the drones' states to the other processes' neighbours (they read them at
+        their next step): published in between, each (~55 us of CPU, a wake-up of the reader) delayed the
+        answers of every drone after it in the batch."""
+        if not self.dispatching:
+            return work()
+        self.deferred.append(work)
+
+    def run_later(self) -> None:
+        work, self.deferred = self.deferred, []
+        for w in work:
+            w()
