@@ -93,15 +93,18 @@ class Ticker:
     with all latencies < 20 ms). Every step gets at least half a period to be answered; if the simulator
     itself fell behind, the schedule is re-synchronised and the overrun counted.
 
-    The polling timer runs POLLS_PER_STEP times per period: a tick is closed at the first poll after it, so
-    up to dt / POLLS_PER_STEP late, which the agents lose of their period. A timer's phase cannot be set (its
-    calls came 0.5-4 ms before the ticks they were meant to follow in some runs, measured at 5 polls per
-    period), so the polls are fine instead: 20 per period, 1 ms apart at 50 Hz, at ~10 us of CPU each.
+    The caller polls `step` finely from shortly before each tick (the last POLL_WINDOW of the period, every
+    dt / POLLS_PER_STEP: 4 ms and 0.5 ms at 50 Hz) and not at all in between: a tick is closed at the first
+    poll after it, so up to one fine period late, which the agents lose of their period, and a poll costs the
+    simulator a wake-up (~20-30 us of CPU) taken from the agents' time in the middle of the period. A timer's
+    phase cannot be set (at 5 polls per period they came 0.5-4 ms before the ticks they were meant to
+    follow in some runs), so the window is started by a timer reset at each tick.
 
     `time_left(now)`: seconds until the current period ends.
     """
 
-    POLLS_PER_STEP = 20
+    POLLS_PER_STEP = 40
+    POLL_WINDOW = 0.2
 
     def __init__(self, dt: float, now: float):
         self.dt = float(dt)

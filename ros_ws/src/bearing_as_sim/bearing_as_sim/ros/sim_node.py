@@ -291,11 +291,14 @@ class SimNode(Node):
         self.watchdog.start(time.monotonic())
         self.begin_step(0)
         if self.mode == "realtime":
-            # a fine timer polls the ticker's absolute schedule (scheduler.Ticker: why), on the steady clock
-            # (the node's clock is the system's, which may be stepped)
+            # a fine timer polls the ticker's absolute schedule near each tick, a coarse one starts it
+            # (scheduler.Ticker: why); on the steady clock (the node's clock is the system's, which may be stepped)
+            steady = rcl_clock.Clock(clock_type=rcl_clock.ClockType.STEADY_TIME)
             self.ticker = Ticker(self.dt, time.monotonic())
-            self.create_timer(self.dt / Ticker.POLLS_PER_STEP, self.on_tick,
-                              clock=rcl_clock.Clock(clock_type=rcl_clock.ClockType.STEADY_TIME))
+            self.poll_fine = self.create_timer(self.dt / Ticker.POLLS_PER_STEP, self.on_tick, clock=steady)
+            self.poll_window = self.create_timer(self.dt * (1.0 - Ticker.POLL_WINDOW), self.on_poll_window,
+                                                 clock=steady)
+            self.poll_window.cancel()
 
     def begin_step(self, step: int) -> None:
         self.schedule.begin(step, time.monotonic())
@@ -406,6 +409,8 @@ class SimNode(Node):
         deadline: its previous command is held (and its previous estimate kept)."""
         if self.finished or not self.ticker.step(time.monotonic()):
             return
+        self.poll_fine.cancel()      # until shortly before the next tick
+        self.poll_window.reset()
         self.schedule.expire()
         if self.prepared is None:
             self.close_step()
@@ -414,6 +419,11 @@ class SimNode(Node):
         self.prepared = None
         self.schedule.begin(step, time.monotonic())
         self.send(messages, step)
+
+    def on_poll_window(self) -> None:
+        """Realtime: the next tick is near: poll it finely."""
+        self.poll_window.cancel()
+        self.poll_fine.reset()
 
     def all_matched(self) -> bool:
         """Every agent's measurement topics matched; with a recorder, also its reader on each recorded topic
