@@ -332,14 +332,16 @@ class AgentNode(Node):
 
     def send_state(self, message, t: float) -> None:
         """Our state to the neighbours: on DDS (the other processes' neighbours, tools), and in memory to the
-        co-hosted ones. Batched, the DDS copy goes out once the process has answered its whole batch
-        (BatchPort.later: why)."""
+        co-hosted ones. Batched (realtime), both once the process has answered its whole batch
+        (BatchPort.later: why), so that every neighbour, co-hosted or not, answers step t with the states of
+        step t - 1, whatever its place in the batch."""
+        if self.batch is not None:
+            return self.batch.later(partial(self._send_state, message, t))
+        self._send_state(message, t)
+
+    def _send_state(self, message, t: float) -> None:
         if self.demand.wanted("state"):
-            raw = rt.state_bytes(message, t)
-            if self.batch is None:
-                self.publish(self.pub_state, raw, message.step, message.round)
-            else:
-                self.batch.later(partial(self.publish, self.pub_state, raw, message.step, message.round))
+            self.publish(self.pub_state, rt.state_bytes(message, t), message.step, message.round)
         if self.local_nbrs:
             self.local.post(self.id, message, self.local_nbrs)
 
