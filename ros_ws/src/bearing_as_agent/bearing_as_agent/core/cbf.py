@@ -240,7 +240,8 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     ds2 = d_safe ** 2
     half = 0.5 * gamma_c
     rows = []
-    aas = []
+    aas = []      # |a|^2 in einsum's order ((x + z) + y: the tolerances, the triples' scale)
+    sq = []       # |a|^2 in np.sum's order ((x + y) + z: _project's stages 1 and 2)
     violated = []
     for r0, r1, r2 in rel:
         h = (r0 * r0 + r1 * r1) + r2 * r2 - ds2              # constraints(): np.sum(rel * rel, -1) - D_s^2
@@ -252,14 +253,14 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
         Au = (a0 * u0 + a2 * u2) + a1 * u1                   # einsum("bkx,bx->bk", A, u0)
         rows.append((a0, a1, a2, b, valid, tol, Au))
         aas.append(aa)
+        sq.append((a0 * a0 + a1 * a1) + a2 * a2)
         violated.append(valid and Au > b + tol)
     if not any(violated):
         return [float(u0), float(u1), float(u2)], False, False
     # _project, size 1: the projection on each violated row, the first feasible one wins
-    for (a0, a1, a2, b, valid, tol, Au), v in zip(rows, violated):
+    for (a0, a1, a2, b, valid, tol, Au), v, aa in zip(rows, violated, sq):
         if not v:
             continue
-        aa = (a0 * a0 + a1 * a1) + a2 * a2                   # np.sum(A * A, -1)
         coef = (Au - b) / (aa if aa > 0 else 1.0)
         x0, x1, x2 = u0 - coef * a0, u1 - coef * a1, u2 - coef * a2
         if _feasible_fast(x0, x1, x2, rows):
@@ -268,11 +269,11 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     K = len(rows)
     for i in range(K - 1):
         a0, a1, a2, b1, v1, _, Au1 = rows[i]
-        m11 = (a0 * a0 + a1 * a1) + a2 * a2
+        m11 = sq[i]
         r1 = Au1 - b1
         for j in range(i + 1, K):
             c0, c1, c2, b2, v2, _, Au2 = rows[j]
-            m22 = (c0 * c0 + c1 * c1) + c2 * c2
+            m22 = sq[j]
             m12 = (a0 * c0 + a1 * c1) + a2 * c2
             det = m11 * m22 - m12 * m12
             if not (v1 and v2 and det > 1e-12 * m11 * m22):
@@ -294,12 +295,16 @@ def cbf_filter_i_fast(u, rel, d_safe: float, gamma_c: float):
     best, best_u = math.inf, None
     for i in range(K - 2):
         a0, a1, a2, bi, vi, _, _ = rows[i]
+        if not vi:
+            continue
         for j in range(i + 1, K - 1):
             c0, c1, c2, bj, vj, _, _ = rows[j]
+            if not vj:
+                continue
             x12 = (a1 * c2 - a2 * c1, a2 * c0 - a0 * c2, a0 * c1 - a1 * c0)          # a_i x a_j
             for k in range(j + 1, K):
                 e0, e1, e2, bk, vk, _, _ = rows[k]
-                if not (vi and vj and vk):
+                if not vk:
                     continue
                 x23 = (c1 * e2 - c2 * e1, c2 * e0 - c0 * e2, c0 * e1 - c1 * e0)      # a_j x a_l
                 x31 = (-(a1 * e2 - a2 * e1), -(a2 * e0 - a0 * e2), -(a0 * e1 - a1 * e0))   # -(a_i x a_l)

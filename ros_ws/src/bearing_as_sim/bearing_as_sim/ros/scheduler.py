@@ -100,11 +100,15 @@ class Ticker:
     phase cannot be set (at 5 polls per period they came 0.5-4 ms before the ticks they were meant to
     follow in some runs), so the window is started by a timer reset at each tick.
 
-    `time_left(now)`: seconds until the current period ends.
+    `time_left(now)`: seconds until the current period ends; a fully answered step is closed and the next one
+    built ahead of its tick only while more than PREPARE_MIN_S is left (the simulator's close_step).
     """
 
     POLLS_PER_STEP = 40
     POLL_WINDOW = 0.2
+    # building step t+1 takes 2.6 ms at N = 40 (p50; 5.8 ms at p90, with the metrics of a recorded step), and
+    # a tick that comes while it runs waits for it: the work would move onto the agents' time, not off it
+    PREPARE_MIN_S = 0.006
 
     def __init__(self, dt: float, now: float):
         self.dt = float(dt)

@@ -73,12 +73,6 @@ LATE_WINDOW = 6  # realtime: late answers to the last 6 closed steps still count
 RECORD_WINDOW = 4
 
 
-# Realtime: step t+1 is built ahead of its tick (close_step's `prepare`) only with this much of the period left:
-# building it takes 2.6 ms at N = 40 (p50; 5.8 ms at p90, with the metrics of a recorded step), and a tick that
-# comes while it runs waits for it, which would move the work onto the agents' time instead of off it.
-PREPARE_MIN_S = 0.006
-
-
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim")
@@ -202,9 +196,6 @@ class SimNode(Node):
                                f"rate={1.0 / self.dt:g} Hz steps={self.steps_total}")
 
     # --------------------------------------------------------------------------------- publishing
-    def publish_measurements(self, step: int) -> None:
-        self.send(self.measurement_messages(step), step)
-
     def send(self, messages, step: int) -> None:
         """Publish step `step`'s (publisher, message, step to sign or None); then its latency clock starts."""
         for pub, msg, signed_step in messages:
@@ -300,9 +291,10 @@ class SimNode(Node):
                                                  clock=steady)
             self.poll_window.cancel()
 
-    def begin_step(self, step: int) -> None:
+    def begin_step(self, step: int, messages=None) -> None:
+        """Step `step` begins: its messages go out (`messages`: built ahead by close_step's `prepare`)."""
         self.schedule.begin(step, time.monotonic())
-        self.publish_measurements(step)
+        self.send(self.measurement_messages(step) if messages is None else messages, step)
 
     def close_step(self, prepare: bool = False) -> None:
         """Step t is answered (lockstep) or its period is over (realtime): record the metrics at t (p(t),
@@ -401,7 +393,7 @@ class SimNode(Node):
         if used and self.schedule.complete:
             if self.mode == "lockstep":
                 self.close_step()
-            elif self.schedule.step < self.steps_total and self.ticker.time_left(now) > PREPARE_MIN_S:
+            elif self.schedule.step < self.steps_total and self.ticker.time_left(now) > Ticker.PREPARE_MIN_S:
                 self.close_step(prepare=True)   # realtime: step t+1 waits for its tick, built
 
     def on_tick(self) -> None:
@@ -417,8 +409,7 @@ class SimNode(Node):
             return
         step, messages = self.prepared
         self.prepared = None
-        self.schedule.begin(step, time.monotonic())
-        self.send(messages, step)
+        self.begin_step(step, messages)
 
     def on_poll_window(self) -> None:
         """Realtime: the next tick is near: poll it finely."""
